@@ -1,0 +1,83 @@
+"""PAD's actors. Each module holds a frozen ``Config`` dataclass and ``async def run(node, cfg)``.
+
+:data:`ACTORS` is the one registry from actor kind to module; ``pad actor KIND`` and graph files
+name actors by these kinds.
+"""
+from __future__ import annotations
+
+import dataclasses
+import importlib
+import typing
+from types import ModuleType
+from typing import Any
+
+ACTORS: dict[str, str] = {
+    "ticker": "pad.actors.ticker",
+    "relay": "pad.actors.relay",
+    "counter": "pad.actors.counter",
+    "recorder": "pad.actors.recorder",
+}
+
+
+class ActorError(ValueError):
+    """An unknown actor kind or a bad parameter; the text names which."""
+
+
+def load(kind: str) -> ModuleType:
+    try:
+        return importlib.import_module(ACTORS[kind])
+    except KeyError:
+        raise ActorError(f"unknown actor {kind!r} (known: {', '.join(sorted(ACTORS))})") from None
+
+
+def _convert(kind: str, name: str, tp: Any, value: Any) -> Any:
+    def bad(want: str) -> ActorError:
+        return ActorError(f"actor {kind!r}: parameter {name!r}: expected {want}, got {value!r}")
+
+    if isinstance(value, str) and tp is not str:  # from the command line: k=v
+        text = value.strip()
+        if tp is bool:
+            if text.lower() in ("1", "true", "yes", "on"):
+                return True
+            if text.lower() in ("0", "false", "no", "off"):
+                return False
+            raise bad("true or false")
+        try:
+            return int(text) if tp is int else float(text) if tp is float else value
+        except ValueError:
+            raise bad("an integer" if tp is int else "a number") from None
+    if tp is float and type(value) is int:
+        return float(value)
+    if tp in (int, float, str, bool) and type(value) is not tp:
+        raise bad({int: "an integer", float: "a number", str: "a string", bool: "true or false"}[tp])
+    return value
+
+
+def make_config(kind: str, params: dict[str, Any]) -> Any:
+    """Build actor ``kind``'s Config from ``params`` (strings from the CLI or typed TOML values)."""
+    cls = load(kind).Config
+    hints = typing.get_type_hints(cls)
+    fields = {f.name for f in dataclasses.fields(cls)}
+    unknown = sorted(set(params) - fields)
+    if unknown:
+        raise ActorError(f"actor {kind!r}: unknown parameter {unknown[0]!r} "
+                         f"(known: {', '.join(sorted(fields))})")
+    values = {k: _convert(kind, k, hints[k], v) for k, v in params.items()}
+    try:
+        return cls(**values)
+    except (TypeError, ValueError) as e:
+        raise ActorError(f"actor {kind!r}: {e}") from None
+
+
+def describe(kind: str) -> list[tuple[str, str, Any, str]]:
+    """(name, type, default, comment) of each parameter of actor ``kind``, for help texts."""
+    mod = load(kind)
+    hints = typing.get_type_hints(mod.Config)
+    import inspect
+    src = inspect.getsource(mod.Config)
+    out = []
+    for f in dataclasses.fields(mod.Config):
+        line = next((ln for ln in src.splitlines() if ln.strip().startswith(f"{f.name}:")), "")
+        comment = line.split("#", 1)[1].strip() if "#" in line else ""
+        out.append((f.name, hints[f.name].__name__, f.default, comment))
+    return out

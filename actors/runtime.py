@@ -1,0 +1,255 @@
+"""The actor runtime: what every PAD actor process runs around its ``async def run(node, cfg)``.
+
+A :class:`Node` is the actor's handle on the bus:
+
+- ``node.subscribe(key, *schemas)`` declares a subscription whose samples flow into the node's
+  bounded :class:`~pad.actors.inbox.Inbox`; ``async for key, hdr, msg in node.messages()`` yields
+  them decoded and validated. A message that fails validation never reaches the actor: it is
+  counted and reported on ``pad/error/<actor>`` with the reason.
+- ``node.publisher(key, schema)`` returns a :class:`~pad.bus.Publisher` that stamps the header.
+- ``await node.ready()`` declares the liveliness token ``pad/alive/<actor>`` (call it once every
+  subscription is declared: the launcher starts sources only when all tokens are up);
+  ``await node.started()`` waits for the launcher's go (``pad/control/started``). Sources call both.
+- ``node.stopping`` turns true on SIGINT/SIGTERM; ``messages()`` then ends after the samples
+  already queued, and ``await node.sleep(dt)`` returns False.
+
+The runner publishes a heartbeat on ``pad/status/<actor>`` every second and a last one on stop,
+then undeclares everything and closes the session.
+"""
+from __future__ import annotations
+
+import asyncio
+import logging
+import os
+import signal
+import time
+from dataclasses import dataclass
+from typing import Any, AsyncIterator, Callable
+
+import zenoh
+
+from pad import schemas as S
+from pad.bus import BusConfig, Publisher, ReplacedKeys, keys, open_session
+
+from .inbox import POLICIES, Inbox
+
+log = logging.getLogger("pad.actor")
+
+HEARTBEAT_S = 1.0
+_RAW = ("raw",)  # inbox tag: deliver bytes undecoded
+STOP_GRACE_S = 5.0
+
+
+@dataclass
+class Counters:
+    msgs_in: int = 0
+    msgs_out: int = 0
+    rejected: int = 0
+
+
+class Node:
+    def __init__(self, session: zenoh.Session, name: str, kind: str, *, inbox_capacity: int = 4096,
+                 wait_for_start: bool = True):
+        self.session, self.name, self.kind = session, keys.check_actor_name(name), kind
+        self.inbox = Inbox(inbox_capacity)
+        self.counters = Counters()
+        self._subs: list[Any] = []
+        self._pubs: list[Publisher] = []
+        self._decoders: dict[str, tuple[type, ...] | None] = {}
+        self._token: Any = None
+        self._replaced = ReplacedKeys(session)
+        self._stop = asyncio.Event()
+        self._wait_for_start = wait_for_start
+        self._t0 = time.monotonic()
+        self.state = "starting"
+        self._errors = Publisher(session, keys.ERROR.format(actor=name), S.Rejection, name)
+        self._status = Publisher(session, keys.STATUS.format(actor=name), S.Status, name,
+                                 lossless=False)
+
+    # --- subscriptions -------------------------------------------------------------------------
+    def subscribe(self, key: str, *schemas: type, policy: str = "block", raw: bool = False) -> None:
+        """Receive samples on ``key`` (a key expression); only ``schemas`` are accepted there.
+
+        ``raw=True`` skips decoding: :meth:`messages` then yields ``(key, None, payload_bytes)``
+        (the recorder, which stores bytes as they came).
+        """
+        if policy not in POLICIES:
+            raise ValueError(f"policy {policy!r} is not one of {', '.join(POLICIES)}")
+        push, inbox = self.inbox.push, self.inbox
+        tag = _RAW if raw else schemas
+
+        def on_sample(sample: zenoh.Sample) -> None:
+            push((str(sample.key_expr), sample.payload.to_bytes(), tag), policy)
+
+        inbox.bind(asyncio.get_running_loop())
+        self._subs.append(self.session.declare_subscriber(key, on_sample))
+
+    async def messages(self, idle_s: float | None = None
+                       ) -> AsyncIterator[tuple[str | None, S.Header | None, Any]]:
+        """Decoded messages in arrival order, until stop (the queue is drained first).
+
+        With ``idle_s``, ``(None, None, None)`` is yielded whenever nothing came for that long,
+        so an actor can do periodic work (the recorder flushes) without a second task.
+        """
+        inbox = self.inbox
+        while True:
+            try:
+                key, payload, expect = inbox.get_nowait()
+            except IndexError:
+                if self._stop.is_set():
+                    return
+                if not await inbox.wait(idle_s or 0.2) and idle_s:
+                    yield None, None, None
+                continue
+            if expect is _RAW:
+                self.counters.msgs_in += 1
+                yield key, None, payload
+                continue
+            try:
+                hdr, msg = S.decode(payload, key, expect or None)
+            except S.SchemaError as e:
+                self.reject(e)
+                continue
+            self.counters.msgs_in += 1
+            yield key, hdr, msg
+
+    def reject(self, e: S.SchemaError) -> None:
+        """Count a bad message and report it on ``pad/error/<actor>``; never raises."""
+        self.counters.rejected += 1
+        try:
+            self._errors.put(S.Rejection(key=e.key or "", claimed_schema=e.schema or "",
+                                         field=e.field or "", problem=e.problem[:1000],
+                                         count=self.counters.rejected))
+        except Exception:  # reporting must not take the actor down
+            log.exception("could not publish a rejection")
+        if self.counters.rejected <= 10 or self.counters.rejected % 1000 == 0:
+            log.warning("%s: rejected (%d so far): %s", self.name, self.counters.rejected, e)
+
+    # --- publishing ----------------------------------------------------------------------------
+    def publisher(self, key: str, schema: type, *, lossless: bool = True) -> Publisher:
+        pub = Publisher(self.session, key, schema, self.name, lossless=lossless,
+                        replaced=self._replaced, on_put=self._count_out)
+        self._pubs.append(pub)
+        return pub
+
+    def _count_out(self) -> None:
+        self.counters.msgs_out += 1
+
+    # --- life cycle ----------------------------------------------------------------------------
+    async def ready(self) -> None:
+        """Announce that every subscription is declared (liveliness token ``pad/alive/<name>``)."""
+        if self._token is None:
+            self._token = self.session.liveliness().declare_token(keys.ALIVE.format(actor=self.name))
+            self.state = "ready"
+
+    async def started(self) -> bool:
+        """Wait for the launcher's go; False if stopped first. ``--no-wait`` skips the wait."""
+        await self.ready()
+        if self._wait_for_start:
+            got = asyncio.Event()
+            loop = asyncio.get_running_loop()
+
+            def on_token(sample: zenoh.Sample) -> None:
+                if sample.kind == zenoh.SampleKind.PUT:
+                    loop.call_soon_threadsafe(got.set)
+
+            sub = self.session.liveliness().declare_subscriber(keys.STARTED, on_token, history=True)
+            try:
+                stop = asyncio.ensure_future(self._stop.wait())
+                go = asyncio.ensure_future(got.wait())
+                await asyncio.wait({stop, go}, return_when=asyncio.FIRST_COMPLETED)
+                stop.cancel(), go.cancel()
+            finally:
+                sub.undeclare()
+        self.state = "running"
+        return not self._stop.is_set()
+
+    @property
+    def stopping(self) -> bool:
+        return self._stop.is_set()
+
+    def request_stop(self) -> None:
+        self._stop.set()
+
+    async def sleep(self, seconds: float) -> bool:
+        """Sleep unless asked to stop; True if the actor should carry on."""
+        if seconds > 0:
+            try:
+                await asyncio.wait_for(self._stop.wait(), seconds)
+            except asyncio.TimeoutError:
+                pass
+        else:
+            await asyncio.sleep(0)
+        return not self._stop.is_set()
+
+    def status(self) -> S.Status:
+        muted = sum(p.muted for p in self._pubs)
+        return S.Status(state=self.state, actor=self.kind, pid=os.getpid(),
+                        uptime_s=time.monotonic() - self._t0, msgs_in=self.counters.msgs_in,
+                        msgs_out=self.counters.msgs_out, rejected=self.counters.rejected,
+                        dropped=self.inbox.dropped, replaced=muted, queue_depth=len(self.inbox),
+                        queue_capacity=self.inbox.capacity)
+
+    async def heartbeat(self) -> None:
+        while not self._stop.is_set():
+            self._status.put(self.status())
+            await self.sleep(HEARTBEAT_S)
+
+    def close(self) -> None:
+        self.state = "stopped"
+        try:
+            self._status.put(self.status())
+        except Exception:
+            pass
+        self.inbox.close()
+        for s in self._subs:
+            s.undeclare()
+        for p in self._pubs:
+            p.undeclare()
+        if self._token is not None:
+            self._token.undeclare()
+        self._replaced.undeclare()
+
+
+RunFn = Callable[[Node, Any], Any]
+
+
+async def serve(run: RunFn, cfg: Any, *, name: str, kind: str, bus: BusConfig,
+                wait_for_start: bool = True, inbox_capacity: int = 4096) -> int:
+    """Open the session, run the actor until it returns or a stop signal, then clean up."""
+    session = open_session(bus)
+    try:
+        node = Node(session, name, kind, inbox_capacity=inbox_capacity,
+                    wait_for_start=wait_for_start)
+    except BaseException:
+        session.close()
+        raise
+    loop = asyncio.get_running_loop()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        loop.add_signal_handler(sig, node.request_stop)
+    beat = asyncio.ensure_future(node.heartbeat())
+    task = asyncio.ensure_future(run(node, cfg))
+    code = 0
+    try:
+        stop = asyncio.ensure_future(node._stop.wait())
+        await asyncio.wait({task, stop}, return_when=asyncio.FIRST_COMPLETED)
+        if not task.done():
+            node.state = "stopping"
+            done, _ = await asyncio.wait({task}, timeout=STOP_GRACE_S)
+            if not done:
+                log.warning("%s did not stop within %.0f s; cancelling", name, STOP_GRACE_S)
+                task.cancel()
+        stop.cancel()
+        try:
+            await task
+        except asyncio.CancelledError:
+            pass
+        except Exception:
+            log.exception("actor %s failed", name)
+            code = 1
+    finally:
+        node.request_stop()
+        beat.cancel()
+        node.close()
+        session.close()
+    return code

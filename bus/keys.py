@@ -1,0 +1,76 @@
+"""PAD's key space: the one module that spells ``pad/...`` keys.
+
+Every key that carries data is listed in :data:`KEYS` with its schema, nominal rate and delivery
+class; actors take their keys from their config (defaults from here), and ``pad schemas`` prints
+this table.
+"""
+from __future__ import annotations
+
+import fnmatch
+import re
+from dataclasses import dataclass
+
+from pad import schemas as S
+
+ROOT = "pad"
+ALL = "pad/**"
+ALIVE = "pad/alive/{actor}"          # liveliness token of each running actor
+ALIVE_ALL = "pad/alive/*"
+STARTED = "pad/control/started"      # liveliness token of the launcher once the graph is ready
+REPLACED = "pad/replaced/{key}"      # liveliness token: a replay stands in for data key {key}
+REPLACED_ALL = "pad/replaced/**"
+STATUS = "pad/status/{actor}"
+STATUS_ALL = "pad/status/*"
+ERROR = "pad/error/{actor}"
+ERROR_ALL = "pad/error/*"
+
+
+@dataclass(frozen=True)
+class KeySpec:
+    """One data key: what travels on it, how often, and whether it may lose samples."""
+
+    key: str
+    schema: type
+    rate_hz: float | None
+    lossless: bool
+    doc: str
+
+
+KEYS: tuple[KeySpec, ...] = (
+    KeySpec("pad/sensor/skeleton", S.SkeletonFrame, 20, True, "Kinect v1 skeleton of the demonstrator"),
+    KeySpec("pad/sensor/glove", S.GloveFrame, 100, True, "Vicon glove finger and wrist angles"),
+    KeySpec("pad/sensor/force", S.ForceFrame, 100, True, "FlexiForce fingertip forces"),
+    KeySpec("pad/sensor/cloud", S.PointCloud, 1, True, "RGB-D point cloud (scene or Lazy Susan view)"),
+    KeySpec("pad/sensor/markers", S.MarkerPoses, 30, True, "AR-marker poses seen by the Xtion"),
+    KeySpec("pad/sensor/mocap", S.MocapFrame, 10, True, "Vicon markers of the table-lifting task"),
+    KeySpec("pad/test/tick", S.Tick, None, True, "synthetic frames for tests and benchmarks"),
+    KeySpec(STATUS, S.Status, 1, False, "heartbeat of each actor ({actor} = instance name)"),
+    KeySpec(ERROR, S.Rejection, None, True, "messages an actor rejected, with the reason"),
+)
+
+_NAME = re.compile(r"^[A-Za-z0-9_][A-Za-z0-9_.-]*$")
+
+
+def check_actor_name(name: str) -> str:
+    """An actor instance name is one key chunk: letters, digits, ``_ . -``."""
+    if not _NAME.match(name):
+        raise ValueError(f"actor name {name!r} must be letters, digits, '_', '.', '-' "
+                         "(it becomes one key chunk)")
+    return name
+
+
+def spec_for(key: str) -> KeySpec | None:
+    """The :class:`KeySpec` whose key (``{actor}`` a wildcard chunk) matches ``key``."""
+    for spec in KEYS:
+        pattern = spec.key.replace("{actor}", "*")
+        if fnmatch.fnmatchcase(key, pattern) and key.count("/") == pattern.count("/"):
+            return spec
+    return None
+
+
+def glob_match(key: str, pattern: str) -> bool:
+    """Zenoh-style key glob: ``*`` one chunk, ``**`` any number of chunks (``pad/sensor/**``)."""
+    rx = "^" + "/".join(
+        ".*" if chunk == "**" else re.escape(chunk).replace(r"\*", "[^/]*")
+        for chunk in pattern.split("/")) + "$"
+    return re.match(rx.replace("/.*", "(/.*)?").replace("^.*/", "^(.*/)?"), key) is not None

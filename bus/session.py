@@ -1,0 +1,191 @@
+"""Zenoh session configuration and PAD's publisher: the only place Zenoh is opened.
+
+Default topology (a laptop needs nothing else): ``pad up`` hosts the rendezvous — a Zenoh router
+listening on ``tcp/127.0.0.1:7447`` — and every actor is a peer that connects to it, with multicast
+scouting off. Peers learn about each other from the router (gossip) and then talk directly.
+For a graph over several machines, run ``pad router --listen tcp/0.0.0.0:7447`` on one host and
+start actors elsewhere with ``--connect tcp/<host>:7447``.
+"""
+from __future__ import annotations
+
+import json
+import os
+import threading
+import time
+from dataclasses import dataclass, field
+from typing import Any, Callable
+
+import zenoh
+
+from pad import schemas as S
+
+from . import keys
+
+DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
+MSGPACK = zenoh.Encoding("application/msgpack")  # Zenoh 1.10 has no predefined constant for it
+ENV_ENDPOINT = "PAD_ENDPOINT"   # overrides the default endpoint (tests run graphs side by side)
+
+
+def default_endpoint() -> str:
+    return os.environ.get(ENV_ENDPOINT, DEFAULT_ENDPOINT)
+
+
+@dataclass(frozen=True)
+class BusConfig:
+    """How a process joins the bus.
+
+    mode : ``"peer"`` for actors, ``"router"`` for the launcher's rendezvous and ``pad router``.
+    connect : endpoints to connect to (``tcp/host:port``); peers default to the graph endpoint.
+    listen : endpoints to listen on; peers default to an ephemeral loopback port.
+    """
+
+    mode: str = "peer"
+    connect: tuple[str, ...] = ()
+    listen: tuple[str, ...] = ()
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    @classmethod
+    def for_actor(cls, connect: tuple[str, ...] = (), listen: tuple[str, ...] = ()) -> "BusConfig":
+        return cls("peer", tuple(connect) or (default_endpoint(),), tuple(listen))
+
+    @classmethod
+    def for_router(cls, listen: tuple[str, ...] = (), connect: tuple[str, ...] = ()) -> "BusConfig":
+        return cls("router", tuple(connect), tuple(listen) or (default_endpoint(),))
+
+    def to_zenoh(self) -> zenoh.Config:
+        if self.mode not in ("peer", "router", "client"):
+            raise ValueError(f"bus mode {self.mode!r} is not peer, router or client")
+        conf = zenoh.Config()
+        conf.insert_json5("mode", json.dumps(self.mode))
+        conf.insert_json5("scouting/multicast/enabled", "false")
+        listen = list(self.listen) or (["tcp/127.0.0.1:0"] if self.mode == "peer" else [])
+        conf.insert_json5("listen/endpoints", json.dumps(listen))
+        if self.connect:
+            conf.insert_json5("connect/endpoints", json.dumps(list(self.connect)))
+            # keep retrying the rendezvous instead of failing when it is not up yet
+            conf.insert_json5("connect/timeout_ms", "-1")
+            conf.insert_json5("connect/exit_on_failure", "false")
+        for k, v in self.extra.items():
+            conf.insert_json5(k, json.dumps(v))
+        return conf
+
+
+def open_session(cfg: BusConfig) -> zenoh.Session:
+    """Open a Zenoh session; a clear error when e.g. the listen port is taken."""
+    try:
+        return zenoh.open(cfg.to_zenoh())
+    except zenoh.ZError as e:
+        where = ", ".join(cfg.listen or cfg.connect)
+        raise ConnectionError(f"cannot open the bus ({cfg.mode} on {where}): {e}") from None
+
+
+class ReplacedKeys:
+    """Data keys a running replay stands in for (``pad replay --replace``).
+
+    Tracks the liveliness tokens ``pad/replaced/<key>``; a :class:`Publisher` on such a key mutes
+    its own puts and counts them, so the recorded source replaces the live one.
+    """
+
+    def __init__(self, session: zenoh.Session):
+        self._keys: set[str] = set()
+        self._lock = threading.Lock()
+        prefix = keys.REPLACED.format(key="")
+        self._prefix_len = len(prefix)
+
+        def on_token(sample: zenoh.Sample) -> None:
+            key = str(sample.key_expr)[self._prefix_len:]
+            with self._lock:
+                if sample.kind == zenoh.SampleKind.PUT:
+                    self._keys.add(key)
+                else:
+                    self._keys.discard(key)
+
+        self._sub = session.liveliness().declare_subscriber(keys.REPLACED_ALL, on_token, history=True)
+
+    def __contains__(self, key: str) -> bool:
+        return key in self._keys
+
+    def undeclare(self) -> None:
+        self._sub.undeclare()
+
+
+class Publisher:
+    """Publishes one schema on one key, stamping the common header.
+
+    Lossless keys use reliable delivery with blocking congestion control (a slow subscriber slows
+    the publisher rather than losing data); lossy ones drop under congestion.
+    """
+
+    def __init__(self, session: zenoh.Session, key: str, schema: type, src: str, *,
+                 lossless: bool = True, replaced: ReplacedKeys | None = None,
+                 on_put: Callable[[], None] | None = None):
+        self.key, self.schema, self.src = key, schema, src
+        self.seq = 0
+        self.muted = 0
+        self._replaced = replaced
+        self._on_put = on_put
+        self._pub = session.declare_publisher(
+            key,
+            congestion_control=zenoh.CongestionControl.BLOCK if lossless else zenoh.CongestionControl.DROP,
+            reliability=zenoh.Reliability.RELIABLE if lossless else zenoh.Reliability.BEST_EFFORT,
+            encoding=MSGPACK)
+
+    def put(self, msg: Any, t_src: int | None = None) -> bool:
+        """Publish ``msg`` (an instance of the schema); ``t_src`` [ns] defaults to now.
+
+        Returns False (and counts it) when a replay stands in for this key.
+        """
+        if type(msg) is not self.schema:
+            raise TypeError(f"{self.key} carries {self.schema.SCHEMA}, not {type(msg).__name__}")
+        if self._replaced is not None and self.key in self._replaced:
+            self.muted += 1
+            return False
+        now = time.time_ns()
+        self._pub.put(S.encode(msg, src=self.src, seq=self.seq, t_src=now if t_src is None else t_src,
+                               t_pub=now))
+        self.seq += 1
+        if self._on_put is not None:
+            self._on_put()
+        return True
+
+    def put_bytes(self, payload: bytes) -> None:
+        """Publish already-encoded bytes unchanged (replay)."""
+        self._pub.put(payload)
+
+    def undeclare(self) -> None:
+        self._pub.undeclare()
+
+
+def raw_publisher(session: zenoh.Session, key: str, lossless: bool = True) -> zenoh.Publisher:
+    """A plain Zenoh publisher for bytes that are already encoded (replay, ``pad topic pub``)."""
+    return session.declare_publisher(
+        key,
+        congestion_control=zenoh.CongestionControl.BLOCK if lossless else zenoh.CongestionControl.DROP,
+        reliability=zenoh.Reliability.RELIABLE if lossless else zenoh.Reliability.BEST_EFFORT,
+        encoding=MSGPACK)
+
+
+def wait_for_tokens(session: zenoh.Session, pattern: str, names: set[str], timeout_s: float,
+                    prefix_len: int) -> set[str]:
+    """Block until liveliness tokens for every name in ``names`` exist; return the missing ones."""
+    seen: set[str] = set()
+    cond = threading.Condition()
+
+    def on_token(sample: zenoh.Sample) -> None:
+        with cond:
+            name = str(sample.key_expr)[prefix_len:]
+            if sample.kind == zenoh.SampleKind.PUT:
+                seen.add(name)
+            else:
+                seen.discard(name)
+            cond.notify_all()
+
+    sub = session.liveliness().declare_subscriber(pattern, on_token, history=True)
+    try:
+        deadline = time.monotonic() + timeout_s
+        with cond:
+            while not names <= seen and time.monotonic() < deadline:
+                cond.wait(deadline - time.monotonic())
+            return names - seen
+    finally:
+        sub.undeclare()

@@ -1,0 +1,496 @@
+"""The ``pad`` command line. Each sub-command is a thin shell over a module of the package.
+
+User mistakes (a bad graph file, an unknown actor or parameter, a missing or corrupt ``.rrd``)
+end in one line ``pad: error: ...`` and exit code 2, never a traceback.
+"""
+from __future__ import annotations
+
+import argparse
+import asyncio
+import json
+import logging
+import signal
+import sys
+import time
+from pathlib import Path
+
+from pad import schemas as S
+
+EXIT_USAGE = 2
+
+
+class UserError(Exception):
+    """A mistake of the user's: printed as one line, exit code 2."""
+
+
+def _print_json_last(obj: dict) -> None:
+    print(json.dumps(obj, sort_keys=True, default=str))
+
+
+def _bus_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--connect", action="append", default=[], metavar="ENDPOINT",
+                   help="Zenoh endpoint to connect to, e.g. tcp/10.0.0.2:7447 (repeatable); "
+                        "default $PAD_ENDPOINT or tcp/127.0.0.1:7447")
+    p.add_argument("--listen", action="append", default=[], metavar="ENDPOINT",
+                   help="endpoint to listen on (repeatable)")
+
+
+def _session(args):
+    from pad.bus import BusConfig, open_session
+
+    try:
+        return open_session(BusConfig.for_actor(tuple(args.connect), tuple(args.listen)))
+    except ConnectionError as e:
+        raise UserError(str(e)) from None
+
+
+# --- actor / up / router ------------------------------------------------------------------------
+
+def cmd_actor(args) -> int:
+    from pad import actors
+    from pad.actors.runtime import serve
+    from pad.bus import BusConfig
+
+    params: dict = {}
+    if args.params_json:
+        try:
+            params.update(json.loads(args.params_json))
+        except json.JSONDecodeError as e:
+            raise UserError(f"--params-json: not JSON ({e})") from None
+    for kv in args.param:
+        if "=" not in kv:
+            raise UserError(f"--param {kv!r}: expected KEY=VALUE")
+        k, v = kv.split("=", 1)
+        params[k.strip()] = v
+    try:
+        mod = actors.load(args.kind)
+        cfg = actors.make_config(args.kind, params)
+    except actors.ActorError as e:
+        raise UserError(str(e)) from None
+    name = args.name or args.kind
+    try:
+        from pad.bus import keys
+        keys.check_actor_name(name)
+    except ValueError as e:
+        raise UserError(f"--name: {e}") from None
+    bus = BusConfig.for_actor(tuple(args.connect), tuple(args.listen))
+    try:
+        return asyncio.run(serve(mod.run, cfg, name=name, kind=args.kind, bus=bus,
+                                 wait_for_start=not args.no_wait,
+                                 inbox_capacity=args.inbox))
+    except ConnectionError as e:
+        raise UserError(str(e)) from None
+
+
+def cmd_up(args) -> int:
+    from pad.graph import GraphError, load_graph
+    from pad.launcher import LaunchError, Launcher, status_table
+
+    try:
+        graph = load_graph(args.graph)
+    except GraphError as e:
+        raise UserError(str(e)) from None
+    summary = run_graph(graph, endpoint=args.endpoint, table=not args.no_table and sys.stdout.isatty())
+    if args.json:
+        _print_json_last(summary)
+    failed = [n for n, a in summary["actors"].items() if a["exit_code"] not in (0, -15, None)]
+    return 1 if failed else 0
+
+
+def run_graph(graph, *, endpoint: str | None = None, table: bool = False) -> dict:
+    """Run a graph to its end, with a live status table on a terminal; Ctrl-C stops it."""
+    from pad.launcher import LaunchError, Launcher, status_table
+
+    launcher = Launcher(graph, endpoint=endpoint)
+    live = None
+    if table:
+        from rich.live import Live
+
+        live = Live(status_table(launcher), refresh_per_second=4, transient=False)
+        last = [0.0]
+
+        def update(lch):
+            if time.monotonic() - last[0] > 0.25:
+                last[0] = time.monotonic()
+                live.update(status_table(lch))
+
+        launcher.on_update = update
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: launcher.request_stop())
+    try:
+        if live:
+            with live:
+                summary = launcher.run()
+                live.update(status_table(launcher))
+        else:
+            summary = launcher.run()
+    except LaunchError as e:
+        raise UserError(str(e)) from None
+    return summary
+
+
+def cmd_router(args) -> int:
+    from pad.bus import BusConfig, open_session
+
+    cfg = BusConfig.for_router(tuple(args.listen), tuple(args.connect))
+    try:
+        session = open_session(cfg)
+    except ConnectionError as e:
+        raise UserError(str(e)) from None
+    print(f"pad router {session.zid()} listening on {', '.join(cfg.listen)}", flush=True)
+    stop = [False]
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.__setitem__(0, True))
+    while not stop[0]:
+        time.sleep(0.1)
+    session.close()
+    return 0
+
+
+# --- recordings ---------------------------------------------------------------------------------
+
+def _read_rrd(path: str):
+    from pad.recording import RecordingError, read_raw
+
+    try:
+        return read_raw(path)
+    except RecordingError as e:
+        raise UserError(str(e)) from None
+
+
+def cmd_replay(args) -> int:
+    from pad.replay import plan, run_replay
+
+    if args.speed == "max":
+        speed = None
+    else:
+        try:
+            speed = float(args.speed)
+            if speed <= 0:
+                raise ValueError
+        except ValueError:
+            raise UserError(f"--speed {args.speed!r}: expected a positive number or 'max'") from None
+    rows = _read_rrd(args.file)
+    p = plan(rows, tuple(args.only), tuple(args.replace))
+    if not p.rows:
+        raise UserError(f"{args.file}: no recorded message matches "
+                        f"{' '.join(args.only + args.replace) or 'the default selection'}")
+    session = _session(args)
+    stop = [False]
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.__setitem__(0, True))
+    t0 = time.monotonic()
+    try:
+        sent = run_replay(session, p, speed=speed, loop=args.loop,
+                          wait_subscribers_s=args.wait_subscribers, should_stop=lambda: stop[0])
+    finally:
+        session.close()
+    result = {"file": args.file, "sent": sent, "keys": len({r.key for r in p.rows}),
+              "replaced": list(p.replaced), "wall_s": round(time.monotonic() - t0, 3)}
+    print(f"replayed {sent} messages on {result['keys']} keys in {result['wall_s']} s"
+          + (f"; stood in for {', '.join(p.replaced)}" if p.replaced else ""))
+    if args.json:
+        _print_json_last(result)
+    return 0
+
+
+def cmd_rrd_info(args) -> int:
+    from rich.console import Console
+    from rich.table import Table
+
+    from pad.recording import summarise
+
+    rows = _read_rrd(args.file)
+    infos = summarise(rows)
+    span = (rows[-1].recv_ns - rows[0].recv_ns) / 1e9 if rows else 0.0
+    if not args.json:
+        t = Table(title=f"{args.file}: {len(rows)} messages over {span:.2f} s")
+        for col in ("key", "schema", "count", "rate (Hz)", "first (s)", "last (s)"):
+            t.add_column(col, justify="left" if col in ("key", "schema") else "right")
+        t0 = rows[0].recv_ns if rows else 0
+        for i in infos:
+            t.add_row(i.key, i.schema, str(i.count), f"{i.rate_hz:.1f}",
+                      f"{(i.first_ns - t0) / 1e9:.3f}", f"{(i.last_ns - t0) / 1e9:.3f}")
+        Console().print(t)
+    else:
+        _print_json_last({"file": args.file, "messages": len(rows), "span_s": span,
+                          "keys": [i.__dict__ for i in infos]})
+    return 0
+
+
+# --- topics -------------------------------------------------------------------------------------
+
+def cmd_topic(args) -> int:
+    import threading
+
+    import zenoh
+
+    session = _session(args)
+    lock = threading.Lock()
+    try:
+        if args.topic_cmd == "list":
+            seen: dict[str, list] = {}
+
+            def on_sample(s):
+                with lock:
+                    e = seen.setdefault(str(s.key_expr), [0, ""])
+                    e[0] += 1
+                    if not e[1]:
+                        try:
+                            e[1] = S.read_header(s.payload.to_bytes()).schema
+                        except S.SchemaError:
+                            e[1] = "?"
+
+            sub = session.declare_subscriber(args.key, on_sample)
+            time.sleep(args.duration)
+            sub.undeclare()
+            alive = [str(r.ok.key_expr).rsplit("/", 1)[-1]
+                     for r in session.liveliness().get("pad/alive/*", timeout=1.0) if r.ok]
+            for key, (n, schema) in sorted(seen.items()):
+                print(f"{key}  {schema}  {n / args.duration:.1f} Hz")
+            print(f"actors alive: {', '.join(sorted(alive)) or 'none'}")
+            if args.json:
+                _print_json_last({"keys": {k: {"schema": v[1], "rate_hz": v[0] / args.duration}
+                                           for k, v in seen.items()}, "actors": sorted(alive)})
+        elif args.topic_cmd == "echo":
+            n = [0]
+            done = threading.Event()
+
+            def on_sample(s):
+                payload = s.payload.to_bytes()
+                try:
+                    hdr, msg = S.decode(payload, str(s.key_expr))
+                    text = f"{s.key_expr} {hdr.schema} v{hdr.v} src={hdr.src} seq={hdr.seq}: {msg}"
+                except S.SchemaError as e:
+                    text = f"{s.key_expr} REJECTED: {e}"
+                with lock:
+                    print(text, flush=True)
+                    n[0] += 1
+                    if args.count and n[0] >= args.count:
+                        done.set()
+
+            sub = session.declare_subscriber(args.key, on_sample)
+            done.wait(args.timeout or None)
+            sub.undeclare()
+        elif args.topic_cmd == "hz":
+            stamps: list[float] = []
+            sub = session.declare_subscriber(args.key, lambda s: stamps.append(time.monotonic()))
+            t_end = time.monotonic() + args.duration
+            while time.monotonic() < t_end:
+                time.sleep(min(1.0, max(0.0, t_end - time.monotonic())))
+                recent = [t for t in stamps if t > time.monotonic() - args.window]
+                rate = (len(recent) - 1) / (recent[-1] - recent[0]) if len(recent) > 1 else 0.0
+                print(f"{args.key}: {rate:.1f} Hz over the last {args.window:.0f} s "
+                      f"({len(stamps)} messages)", flush=True)
+            sub.undeclare()
+            if args.json:
+                _print_json_last({"key": args.key, "rate_hz": rate, "messages": len(stamps)})
+        elif args.topic_cmd == "pub":
+            from pad.bus import Publisher
+
+            try:
+                cls = S.latest(args.schema)
+                fields = json.loads(args.data)
+                for spec in cls.FIELDS:
+                    if spec.type.__name__ == "ndarray" and spec.name in fields:
+                        import numpy as np
+                        fields[spec.name] = np.asarray(fields[spec.name], dtype=spec.meta.dtype)
+                msg = cls(**fields)
+            except (ValueError, TypeError) as e:
+                raise UserError(f"pad topic pub: {e}") from None
+            pub = Publisher(session, args.key, cls, args.src)
+            time.sleep(0.5)  # let the subscriptions arrive
+            for i in range(args.count):
+                pub.put(msg)
+                if args.rate:
+                    time.sleep(1.0 / args.rate)
+            print(f"published {args.count} × {cls.SCHEMA} on {args.key}")
+    finally:
+        session.close()
+    return 0
+
+
+# --- reference ----------------------------------------------------------------------------------
+
+def schema_reference(markdown: bool = False) -> str:
+    """The key and schema reference (``pad schemas``; the README carries the markdown form)."""
+    from pad.bus import keys
+
+    out = []
+    out.append("| key | schema | rate | delivery |")
+    out.append("|---|---|---|---|")
+    for k in keys.KEYS:
+        rate = f"{k.rate_hz:g} Hz" if k.rate_hz else "on event"
+        out.append(f"| `{k.key}` | `{k.schema.SCHEMA}` v{k.schema.VERSION} | {rate} | "
+                   f"{'lossless' if k.lossless else 'best effort'} |")
+    out.append("")
+    out.append("Every message also carries the header: `schema` (str), `v` (int), `src` (str, "
+               "actor), `seq` (int, from 0 per publisher), `t_src` (int [ns], sensor clock), "
+               "`t_pub` (int [ns], publish time). Arrays are maps `{dtype, shape, data}` with "
+               "little-endian numpy dtype strings (`<f4`, `|b1`, ...).")
+    for cls in S.registered():
+        out.append("")
+        out.append(f"#### `{cls.SCHEMA}` v{cls.VERSION}")
+        out.append("")
+        out.append(cls.DOC)
+        out.append("")
+        out.append("| field | type | unit | frame | meaning |")
+        out.append("|---|---|---|---|---|")
+        for f in cls.FIELDS:
+            m = f.meta
+            extra = []
+            if m.choices:
+                extra.append("one of " + ", ".join(f"`{c}`" for c in m.choices))
+            if m.ge is not None or m.le is not None:
+                extra.append(f"range [{m.ge if m.ge is not None else '-∞'}, "
+                             f"{m.le if m.le is not None else '∞'}]")
+            if (f.type is float or (m.dtype or "").startswith("float")) and m.finite:
+                extra.append("finite")
+            doc = m.doc + (f" ({'; '.join(extra)})" if extra else "")
+            out.append(f"| `{f.name}` | `{f.type_text()}` | {m.unit or '–'} | {m.frame or '–'} | {doc} |")
+    text = "\n".join(out)
+    if markdown:
+        return text
+    return text.replace("`", "")
+
+
+def cmd_schemas(args) -> int:
+    print(schema_reference(markdown=args.markdown))
+    return 0
+
+
+# --- demo and bench -----------------------------------------------------------------------------
+
+def cmd_demo(args) -> int:
+    from pad.demo import run_demo
+
+    return run_demo(args)
+
+
+def cmd_bench(args) -> int:
+    if args.bench_cmd == "bus":
+        from pad.bench.bus import main as bench_bus
+
+        return bench_bus(args)
+    raise UserError(f"unknown benchmark {args.bench_cmd!r}")
+
+
+# --- parser -------------------------------------------------------------------------------------
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="pad", description="PAD: robot assembly skills from human "
+                                 "demonstration, as actors on a Zenoh bus recorded with Rerun.")
+    ap.add_argument("-v", "--verbose", action="store_true", help="log at debug level")
+    sub = ap.add_subparsers(dest="cmd", required=True, metavar="COMMAND")
+
+    p = sub.add_parser("demo", help="the main job: run the whole pipeline that exists and report")
+    p.add_argument("--out", default="pad-out/demo", help="output folder (recording, reports)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--speed", default="realtime", choices=("realtime", "max"),
+                   help="real time, or as fast as possible")
+    p.add_argument("--frames", type=int, default=2000, help="frames the source sends")
+    p.add_argument("--json", action="store_true", help="print a JSON summary as the last line")
+    p.set_defaults(fn=cmd_demo)
+
+    p = sub.add_parser("actor", help="run one actor as this process")
+    p.add_argument("kind", help="actor kind (see `pad actor --list`)")
+    p.add_argument("--name", help="instance name (default: the kind)")
+    p.add_argument("--param", action="append", default=[], metavar="KEY=VALUE")
+    p.add_argument("--params-json", help="parameters as one JSON object")
+    p.add_argument("--no-wait", action="store_true",
+                   help="sources start at once instead of waiting for the graph's go")
+    p.add_argument("--inbox", type=int, default=4096, help="inbox capacity [messages]")
+    _bus_args(p)
+    p.set_defaults(fn=cmd_actor)
+
+    p = sub.add_parser("up", help="start a graph file's actors as processes and supervise them")
+    p.add_argument("graph", help="graph TOML file")
+    p.add_argument("--endpoint", help="rendezvous endpoint (default: the graph's, or "
+                                      "$PAD_ENDPOINT, or tcp/127.0.0.1:7447)")
+    p.add_argument("--no-table", action="store_true", help="no live status table")
+    p.add_argument("--json", action="store_true", help="print a JSON summary as the last line")
+    p.set_defaults(fn=cmd_up)
+
+    p = sub.add_parser("router", help="run a Zenoh router for a graph spread over machines")
+    _bus_args(p)
+    p.set_defaults(fn=cmd_router)
+
+    p = sub.add_parser("replay", help="re-publish a recording's messages with their timing")
+    p.add_argument("file")
+    p.add_argument("--speed", default="1", help="time factor, or 'max' (default 1 = as recorded)")
+    p.add_argument("--only", action="append", default=[], metavar="GLOB",
+                   help="replay only keys matching (repeatable), e.g. 'pad/sensor/**'")
+    p.add_argument("--replace", action="append", default=[], metavar="GLOB",
+                   help="replay these keys and mute the live publishers on them (repeatable)")
+    p.add_argument("--loop", action="store_true")
+    p.add_argument("--wait-subscribers", type=float, default=2.0, metavar="S",
+                   help="wait up to S seconds for subscribers on every key before sending")
+    p.add_argument("--json", action="store_true")
+    _bus_args(p)
+    p.set_defaults(fn=cmd_replay)
+
+    p = sub.add_parser("rrd", help="inspect recordings")
+    rs = p.add_subparsers(dest="rrd_cmd", required=True)
+    q = rs.add_parser("info", help="keys, counts, rates and time span of a recording")
+    q.add_argument("file")
+    q.add_argument("--json", action="store_true")
+    q.set_defaults(fn=cmd_rrd_info)
+
+    p = sub.add_parser("topic", help="look at the live bus (like ros2 topic)")
+    ts = p.add_subparsers(dest="topic_cmd", required=True)
+    q = ts.add_parser("list", help="keys seen and their rates, and the actors alive")
+    q.add_argument("key", nargs="?", default="pad/**")
+    q.add_argument("--duration", type=float, default=2.0, help="listen this long [s]")
+    q.add_argument("--json", action="store_true")
+    _bus_args(q)
+    q = ts.add_parser("echo", help="print decoded messages")
+    q.add_argument("key")
+    q.add_argument("--count", type=int, default=0, help="stop after N messages")
+    q.add_argument("--timeout", type=float, default=0.0, help="stop after S seconds")
+    _bus_args(q)
+    q = ts.add_parser("hz", help="measure a key's rate")
+    q.add_argument("key")
+    q.add_argument("--duration", type=float, default=5.0)
+    q.add_argument("--window", type=float, default=2.0)
+    q.add_argument("--json", action="store_true")
+    _bus_args(q)
+    q = ts.add_parser("pub", help="publish a message given as JSON fields")
+    q.add_argument("key")
+    q.add_argument("--schema", required=True, help="schema name, e.g. pad.ForceFrame")
+    q.add_argument("--data", required=True, help="fields as JSON; arrays as nested lists")
+    q.add_argument("--count", type=int, default=1)
+    q.add_argument("--rate", type=float, default=0.0, help="[Hz]; 0 = back to back")
+    q.add_argument("--src", default="cli", help="source name in the header")
+    _bus_args(q)
+    p.set_defaults(fn=cmd_topic)
+
+    p = sub.add_parser("schemas", help="print the key and schema reference")
+    p.add_argument("--markdown", action="store_true")
+    p.set_defaults(fn=cmd_schemas)
+
+    p = sub.add_parser("bench", help="benchmarks (ratios against a baseline in the same run)")
+    bs = p.add_subparsers(dest="bench_cmd", required=True)
+    q = bs.add_parser("bus", help="PAD's bus layer against raw zenoh + msgpack")
+    q.add_argument("--count", type=int, default=100_000, help="messages per throughput run")
+    q.add_argument("--pings", type=int, default=2000, help="round trips per latency run")
+    q.add_argument("--json", action="store_true")
+    q.set_defaults(fn=cmd_bench)
+    return ap
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = build_parser()
+    args = ap.parse_args(argv)
+    logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO,
+                        format="%(asctime)s %(name)s %(levelname)s %(message)s")
+    try:
+        return args.fn(args) or 0
+    except UserError as e:
+        print(f"pad: error: {e}", file=sys.stderr)
+        return EXIT_USAGE
+    except KeyboardInterrupt:
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,238 @@
+"""``pad up``: start a graph's actors as separate processes and keep them running.
+
+1. Host the rendezvous: a Zenoh router session on the graph endpoint.
+2. Start every actor as its own process (``python -m pad.actors KIND ...``).
+3. Wait until every actor's liveliness token is up (each declares it after its subscriptions),
+   then declare ``pad/control/started``: sources publish only from then on, so no subscriber
+   misses the first messages.
+4. Watch: restart a crashed actor by its policy (exponential backoff), show a status table from the
+   heartbeats, end when the ``stop_when`` actors are done (after ``drain_s``) or on Ctrl-C, and
+   stop every child with SIGTERM (SIGKILL after a grace period).
+
+An actor started by hand (``pad actor KIND --connect <endpoint>``) joins the same graph.
+"""
+from __future__ import annotations
+
+import json
+import logging
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from dataclasses import dataclass, field
+from typing import Callable
+
+import zenoh
+
+from pad import schemas as S
+from pad.bus import BusConfig, keys, open_session, wait_for_tokens
+from pad.bus.session import default_endpoint
+
+from .graph import ActorSpec, Graph
+
+log = logging.getLogger("pad.launcher")
+
+STARTUP_TIMEOUT_S = 60.0
+STOP_GRACE_S = 10.0
+MAX_BACKOFF_S = 5.0
+
+
+class LaunchError(RuntimeError):
+    """The graph could not be brought up (the text says which actor and why)."""
+
+
+@dataclass
+class Child:
+    spec: ActorSpec
+    proc: subprocess.Popen | None = None
+    restarts: int = 0
+    exit_code: int | None = None
+    done: bool = False
+    next_start: float | None = None
+    crashed_at: float = 0.0
+    restart_times: list[float] = field(default_factory=list)  # [s] crash detected → back up
+    status: S.Status | None = None
+
+
+def actor_command(spec: ActorSpec, endpoint: str, wait_for_start: bool = True) -> list[str]:
+    cmd = [sys.executable, "-m", "pad.actors", spec.kind, "--name", spec.name,
+           "--connect", endpoint, "--params-json", json.dumps(spec.params)]
+    return cmd if wait_for_start else cmd + ["--no-wait"]
+
+
+class Launcher:
+    def __init__(self, graph: Graph, *, endpoint: str | None = None,
+                 on_update: Callable[["Launcher"], None] | None = None):
+        self.graph = graph
+        self.endpoint = endpoint or graph.endpoint or default_endpoint()
+        self.children = {s.name: Child(s) for s in graph.actors}
+        self.on_update = on_update
+        self._stop = threading.Event()
+        self._lock = threading.Lock()
+        self.session: zenoh.Session | None = None
+
+    # --- processes -------------------------------------------------------------------------------
+    def _spawn(self, child: Child) -> None:
+        env = dict(os.environ, PYTHONUNBUFFERED="1")
+        child.proc = subprocess.Popen(actor_command(child.spec, self.endpoint), env=env,
+                                      stdin=subprocess.DEVNULL, start_new_session=True)
+        child.exit_code = None
+
+    def _on_status(self, sample: zenoh.Sample) -> None:
+        try:
+            hdr, st = S.decode(sample.payload.to_bytes(), str(sample.key_expr), (S.Status,))
+        except S.SchemaError:
+            return
+        child = self.children.get(hdr.src)
+        if child is not None:
+            child.status = st
+
+    def request_stop(self) -> None:
+        self._stop.set()
+
+    def run(self) -> dict:
+        """Bring the graph up, supervise it until it ends, and return a summary."""
+        try:
+            self.session = open_session(BusConfig.for_router(listen=(self.endpoint,)))
+        except ConnectionError as e:
+            raise LaunchError(f"{e} — is another graph running on {self.endpoint}? "
+                              "Use --endpoint or set PAD_ENDPOINT.") from None
+        status_sub = self.session.declare_subscriber(keys.STATUS_ALL, self._on_status)
+        started_token = None
+        t0 = time.monotonic()
+        try:
+            for child in self.children.values():
+                self._spawn(child)
+            prefix = len(keys.ALIVE.format(actor=""))
+            missing = set(self.children)
+            deadline = time.monotonic() + STARTUP_TIMEOUT_S
+            while missing and not self._stop.is_set():
+                missing = wait_for_tokens(self.session, keys.ALIVE_ALL, set(self.children), 0.2,
+                                          prefix)
+                for name, child in self.children.items():
+                    code = child.proc.poll()
+                    if code is not None and name in missing:
+                        raise LaunchError(f"actor {name!r} ({child.spec.kind}) exited with code "
+                                          f"{code} before it was ready")
+                if time.monotonic() > deadline:
+                    raise LaunchError(f"actors not ready after {STARTUP_TIMEOUT_S:.0f} s: "
+                                      + ", ".join(sorted(missing)))
+            if self._stop.is_set():
+                return self.summary(time.monotonic() - t0)
+            ready_s = time.monotonic() - t0
+            started_token = self.session.liveliness().declare_token(keys.STARTED)
+            log.info("graph %s ready in %.2f s: %d actors", self.graph.name, ready_s,
+                     len(self.children))
+            self._supervise()
+        finally:
+            self._stop_all()
+            if started_token is not None:
+                started_token.undeclare()
+            status_sub.undeclare()
+            self.session.close()
+        return self.summary(time.monotonic() - t0)
+
+    def _supervise(self) -> None:
+        stop_when = set(self.graph.stop_when)
+        drain_deadline = None
+        while not self._stop.is_set():
+            now = time.monotonic()
+            for child in self.children.values():
+                self._check(child, now)
+            if self.on_update is not None:
+                self.on_update(self)
+            if stop_when and all(self.children[n].done for n in stop_when):
+                if drain_deadline is None:
+                    drain_deadline = now + self.graph.drain_s
+                elif now >= drain_deadline and self._queues_empty():
+                    return
+            if self.children and all(c.done for c in self.children.values()):
+                return
+            self._stop.wait(0.05)
+
+    def _queues_empty(self) -> bool:
+        return all(c.done or c.status is None or c.status.queue_depth == 0
+                   for c in self.children.values())
+
+    def _check(self, child: Child, now: float) -> None:
+        if child.done:
+            return
+        if child.proc is None:
+            if child.next_start is not None and now >= child.next_start:
+                self._spawn(child)
+                child.restart_times.append(now - child.crashed_at)
+                log.warning("restarted %s (restart %d)", child.spec.name, child.restarts)
+            return
+        code = child.proc.poll()
+        if code is None:
+            return
+        child.exit_code = code
+        spec = child.spec
+        wants = spec.restart == "always" or (spec.restart == "on-failure" and code != 0)
+        if wants and child.restarts < spec.max_restarts:
+            child.restarts += 1
+            delay = min(spec.backoff_s * 2 ** (child.restarts - 1), MAX_BACKOFF_S)
+            log.warning("actor %s exited with code %s; restarting in %.2f s", spec.name, code, delay)
+            child.proc = None
+            child.crashed_at = now
+            child.next_start = now + delay
+        else:
+            if code != 0:
+                log.error("actor %s exited with code %s; not restarting (%d restarts used)",
+                          spec.name, code, child.restarts)
+            child.done = True
+
+    def _stop_all(self) -> None:
+        live = [c for c in self.children.values() if c.proc is not None and c.proc.poll() is None]
+        for c in live:
+            try:
+                c.proc.send_signal(signal.SIGTERM)
+            except ProcessLookupError:
+                pass
+        deadline = time.monotonic() + STOP_GRACE_S
+        for c in live:
+            try:
+                c.proc.wait(max(0.0, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                log.error("actor %s ignored SIGTERM; killing it", c.spec.name)
+                c.proc.kill()
+                c.proc.wait()
+        for c in self.children.values():
+            if c.proc is not None and c.exit_code is None:
+                c.exit_code = c.proc.returncode
+
+    def summary(self, wall_s: float) -> dict:
+        return {
+            "graph": self.graph.name,
+            "endpoint": self.endpoint,
+            "wall_s": round(wall_s, 3),
+            "actors": {
+                name: {"kind": c.spec.kind, "exit_code": c.exit_code, "restarts": c.restarts,
+                       "restart_s": [round(t, 3) for t in c.restart_times],
+                       "msgs_in": c.status.msgs_in if c.status else None,
+                       "msgs_out": c.status.msgs_out if c.status else None,
+                       "rejected": c.status.rejected if c.status else None,
+                       "dropped": c.status.dropped if c.status else None}
+                for name, c in self.children.items()},
+        }
+
+
+def status_table(launcher: Launcher):
+    """A rich Table of the graph's actors, from their heartbeats."""
+    from rich.table import Table
+
+    t = Table(title=f"graph {launcher.graph.name} on {launcher.endpoint}", expand=False)
+    for col in ("actor", "kind", "pid", "state", "in", "out", "rejected", "dropped", "queue",
+                "restarts"):
+        t.add_column(col, justify="right" if col not in ("actor", "kind", "state") else "left")
+    for name, c in launcher.children.items():
+        st = c.status
+        state = ("done" if c.done and c.exit_code == 0 else f"exit {c.exit_code}" if c.done
+                 else "restarting" if c.proc is None else st.state if st else "starting")
+        t.add_row(name, c.spec.kind, str(c.proc.pid if c.proc else "-"), state,
+                  *(str(getattr(st, f)) if st else "-" for f in ("msgs_in", "msgs_out", "rejected",
+                                                                  "dropped")),
+                  f"{st.queue_depth}/{st.queue_capacity}" if st else "-", str(c.restarts))
+    return t

@@ -1,0 +1,471 @@
+"""How a message type is declared, encoded and validated.
+
+A message type is a frozen dataclass decorated with :func:`message`; each field is annotated
+``Annotated[type, F(unit=..., frame=..., ...)]``. That one declaration is the single source of truth:
+the wire encoder, the validating decoder, ``pad schemas`` and the README reference are all derived
+from it.
+
+Validation runs in msgspec (C, about 1.5 µs for a 200 B message, 5× a hand-written Python check);
+array dtype/shape/finiteness checks are the one part msgspec has no type for, done here.
+
+Wire format (plain msgpack, so a third party needs only the ``msgpack`` package): one map holding
+the common header and the body fields side by side::
+
+    {"schema": "pad.ForceFrame", "v": 1, "src": "glove", "seq": 7,
+     "t_src": 1700000000000000000, "t_pub": 1700000000000100000,
+     "force": {"dtype": "<f4", "shape": [4], "data": b"..."}, "valid": {...}}
+
+numpy arrays travel as ``{"dtype": <numpy dtype str>, "shape": [...], "data": <raw bytes>}``
+(little-endian, C order), so dtype and shape survive the bus.
+"""
+from __future__ import annotations
+
+import math
+import re
+import typing
+from dataclasses import dataclass
+from typing import Any, Callable, ClassVar, Literal
+
+import msgspec
+import numpy as np
+
+#: Header keys every message carries; body fields may not reuse them.
+HEADER_KEYS = ("schema", "v", "src", "seq", "t_src", "t_pub")
+
+#: Hard limits applied while unpacking untrusted bytes (a hostile payload cannot allocate more).
+MAX_PAYLOAD_BYTES = 64 * 1024 * 1024
+MAX_STR_LEN = 64 * 1024
+MAX_CONTAINER_LEN = 1_000_000
+MAX_ARRAY_ELEMENTS = 16 * 1024 * 1024
+
+_ALLOWED_DTYPES = {
+    "<f4", "<f8", "<i1", "<i2", "<i4", "<i8", "|i1", "|u1", "<u1", "<u2", "<u4", "<u8", "|b1",
+}
+
+
+_DTYPES = {s: np.dtype(s) for s in _ALLOWED_DTYPES}
+
+
+class SchemaError(ValueError):
+    """A message that does not match its schema.
+
+    Attributes name where the problem is: the bus ``key`` it arrived on, the ``schema`` it claimed
+    (or ``None`` when not even that could be read), the ``field`` at fault (or ``None``) and the
+    ``problem`` in words.
+    """
+
+    def __init__(self, problem: str, *, key: str | None = None, schema: str | None = None,
+                 field: str | None = None):
+        self.problem = problem
+        self.key = key
+        self.schema = schema
+        self.field = field
+        super().__init__(self._text())
+
+    def _text(self) -> str:
+        where = []
+        if self.key:
+            where.append(f"key {self.key!r}")
+        if self.schema:
+            where.append(f"schema {self.schema}")
+        if self.field:
+            where.append(f"field {self.field!r}")
+        return (", ".join(where) + ": " if where else "") + self.problem
+
+    def at(self, key: str) -> "SchemaError":
+        """The same error, located on bus key ``key``."""
+        return SchemaError(self.problem, key=key, schema=self.schema, field=self.field)
+
+
+@dataclass(frozen=True)
+class F:
+    """Field metadata, in the manner of a ROS ``.msg`` comment.
+
+    Parameters
+    ----------
+    unit : physical unit in brackets in the docs (``"m"``, ``"rad"``, ``"lbf"``, ``"ns"``); ``""`` if none.
+    frame : coordinate frame of a spatial quantity (``"camera"``, ``"world"``); ``""`` if none.
+    doc : one line saying what the field is, including what sentinels mean.
+    dtype : for arrays, the numpy dtype the field must have (``"float32"``).
+    shape : for arrays, the shape; ``None`` in a position means any length there.
+    finite : for floats and float arrays, NaN and ±inf are rejected when True.
+    ge, le : inclusive bounds on numbers (applied element-wise to arrays).
+    choices : the allowed values of a string field.
+    """
+
+    unit: str = ""
+    frame: str = ""
+    doc: str = ""
+    dtype: str | None = None
+    shape: tuple[int | None, ...] | None = None
+    finite: bool = True
+    ge: float | None = None
+    le: float | None = None
+    choices: tuple[str, ...] | None = None
+
+
+@dataclass(frozen=True)
+class FieldSpec:
+    """One body field of a schema, as derived from its annotation (for docs and checks)."""
+
+    name: str
+    type: type
+    meta: F
+    optional: bool
+
+    def type_text(self) -> str:
+        if self.type is np.ndarray:
+            shape = "×".join("N" if s is None else str(s) for s in (self.meta.shape or ()))
+            text = f"{self.meta.dtype}[{shape}]"
+        elif self.type is list:
+            text = "list[str]"
+        else:
+            text = self.type.__name__
+        return text + (" | None" if self.optional else "")
+
+
+class Header(msgspec.Struct, frozen=True):
+    """The common header of every message.
+
+    ``t_src`` is the sensor's clock when the data was taken and ``t_pub`` the publisher's wall clock
+    when it was sent, both integer nanoseconds since the Unix epoch; ``seq`` counts from 0 per
+    publisher and key.
+    """
+
+    schema: str
+    v: typing.Annotated[int, msgspec.Meta(ge=1)]
+    src: typing.Annotated[str, msgspec.Meta(min_length=1, max_length=256)]
+    seq: typing.Annotated[int, msgspec.Meta(ge=0)]
+    t_src: typing.Annotated[int, msgspec.Meta(ge=0)]
+    t_pub: typing.Annotated[int, msgspec.Meta(ge=0)]
+
+
+class Message(msgspec.Struct, frozen=True, kw_only=True, eq=False):
+    """Base of every message type; :func:`message` fills the class attributes."""
+
+    SCHEMA: ClassVar[str]
+    VERSION: ClassVar[int]
+    FIELDS: ClassVar[tuple[FieldSpec, ...]]
+    DOC: ClassVar[str]
+    _check: ClassVar[Callable[[Any], None]]
+
+    def __post_init__(self) -> None:  # runs on construction and on decoding
+        type(self)._check(self)
+
+    def __eq__(self, other: Any) -> bool:
+        if type(other) is not type(self):
+            return NotImplemented
+        for spec in self.FIELDS:
+            x, y = getattr(self, spec.name), getattr(other, spec.name)
+            if isinstance(x, np.ndarray) or isinstance(y, np.ndarray):
+                if not (isinstance(x, np.ndarray) and isinstance(y, np.ndarray)
+                        and x.dtype == y.dtype and np.array_equal(x, y, equal_nan=True)):
+                    return False
+            elif x != y:
+                return False
+        return True
+
+
+_REGISTRY: dict[str, dict[int, type]] = {}
+_FLOAT_MAX = 1.7976931348623157e308
+
+
+def message(name: str, version: int) -> Callable[[type], type]:
+    """Declare message type ``name`` version ``version`` from a class of annotated fields.
+
+    Each field is ``Annotated[type, F(...)]`` with type float, int, str, bool, list[str] or
+    np.ndarray (optionally ``| None``); a class attribute gives a default. Returns the generated
+    frozen msgspec Struct class, registered for decoding.
+    """
+
+    def wrap(plain: type) -> type:
+        hints = typing.get_type_hints(plain, include_extras=True)
+        specs, fields = [], []
+        for fname, hint in hints.items():
+            spec = _field_spec(name, fname, hint)
+            specs.append(spec)
+            default = plain.__dict__.get(fname, None if spec.optional else msgspec.NODEFAULT)
+            fields.append((fname, _wire_type(spec), default))
+        cls = msgspec.defstruct(plain.__name__, fields, bases=(Message,), module=plain.__module__,
+                                frozen=True, kw_only=True, eq=False)
+        cls.__doc__ = plain.__doc__
+        cls.SCHEMA, cls.VERSION, cls.FIELDS = name, version, tuple(specs)
+        cls.DOC = " ".join((plain.__doc__ or "").split())
+        cls._check = staticmethod(_compile_array_checks(cls.FIELDS))
+        versions = _REGISTRY.setdefault(name, {})
+        if version in versions:
+            raise TypeError(f"schema {name} v{version} is declared twice")
+        versions[version] = cls
+        cls._decoder = msgspec.msgpack.Decoder(cls, dec_hook=_dec_hook)
+        return cls
+
+    return wrap
+
+
+def _field_spec(schema: str, name: str, hint: Any) -> FieldSpec:
+    if name in HEADER_KEYS:
+        raise TypeError(f"{schema}: field {name!r} clashes with a header key")
+    if typing.get_origin(hint) is not typing.Annotated:
+        raise TypeError(f"{schema}.{name}: annotate as Annotated[type, F(...)]")
+    base, *extras = typing.get_args(hint)
+    meta = next((e for e in extras if isinstance(e, F)), None)
+    if meta is None:
+        raise TypeError(f"{schema}.{name}: missing F(...) metadata")
+    optional = False
+    args = typing.get_args(base)
+    if type(None) in args:
+        optional = True
+        base = next(a for a in args if a is not type(None))
+    if typing.get_origin(base) is list:
+        base = list
+    if base not in (float, int, str, bool, list, np.ndarray):
+        raise TypeError(f"{schema}.{name}: unsupported field type {base!r}")
+    if base is np.ndarray and (meta.dtype is None or meta.shape is None):
+        raise TypeError(f"{schema}.{name}: arrays need dtype and shape in F(...)")
+    return FieldSpec(name, base, meta, optional)
+
+
+def _wire_type(spec: FieldSpec) -> Any:
+    """The msgspec type that checks a scalar field's type, bounds and choices in C."""
+    m = spec.meta
+    if spec.type is float:
+        lo = m.ge if m.ge is not None else (-_FLOAT_MAX if m.finite else None)
+        hi = m.le if m.le is not None else (_FLOAT_MAX if m.finite else None)
+        t = typing.Annotated[float, msgspec.Meta(ge=lo, le=hi)] if (lo, hi) != (None, None) else float
+    elif spec.type is int:
+        t = typing.Annotated[int, msgspec.Meta(ge=m.ge, le=m.le)] if (m.ge, m.le) != (None, None) else int
+    elif spec.type is str:
+        t = Literal[m.choices] if m.choices else typing.Annotated[str, msgspec.Meta(max_length=MAX_STR_LEN)]
+    elif spec.type is list:
+        t = list[str]
+    else:
+        t = spec.type
+    return (t | None) if spec.optional else t
+
+
+def _compile_array_checks(specs: tuple[FieldSpec, ...]) -> Callable[[Any], None]:
+    """dtype, shape, finiteness and bounds of each array field (msgspec has no type for these)."""
+    checks = []
+    for spec in specs:
+        if spec.type is not np.ndarray:
+            continue
+        m = spec.meta
+        dtype = _DTYPES.get(np.dtype(m.dtype).str, np.dtype(m.dtype))  # same instance as decoded
+        fixed = m.shape if None not in m.shape else None
+        checks.append((spec.name, dtype, m.shape, fixed, m.finite and dtype.kind == "f", m.ge, m.le))
+
+    def check(msg: Any) -> None:
+        for name, dtype, shape, fixed, finite, ge, le in checks:
+            arr = getattr(msg, name)
+            if arr is None:
+                continue
+            if type(arr) is not np.ndarray:
+                raise ValueError(f"field {name!r}: expected a numpy array, got {type(arr).__name__}")
+            if arr.dtype is not dtype and arr.dtype != dtype:
+                raise ValueError(f"field {name!r}: dtype {arr.dtype} where {dtype} is required")
+            if arr.shape != fixed and (len(arr.shape) != len(shape) or any(
+                    w is not None and w != s for w, s in zip(shape, arr.shape))):
+                want = str(tuple("N" if w is None else w for w in shape)).replace("'", "")
+                raise ValueError(f"field {name!r}: shape {arr.shape} where {want} is required")
+            if not arr.size:
+                continue
+            if finite and not _all_finite(arr):
+                raise ValueError(f"field {name!r}: contains NaN or inf")
+            if ge is not None and arr.min() < ge:
+                raise ValueError(f"field {name!r}: value {arr.min()!r} is below the minimum {ge}")
+            if le is not None and arr.max() > le:
+                raise ValueError(f"field {name!r}: value {arr.max()!r} is above the maximum {le}")
+
+    return check
+
+
+# --- arrays ---------------------------------------------------------------------------------------
+
+def _all_finite(arr: np.ndarray) -> bool:
+    """True when no element is NaN or ±inf.
+
+    Small arrays go through a Python sum (about 5× cheaper than a numpy ufunc call at that size);
+    a sum that comes out non-finite is re-checked element-wise, so overflow cannot reject data.
+    """
+    if arr.size <= 64:
+        s = sum(arr.ravel().tolist())
+        if s - s == 0.0:
+            return True
+    return bool(np.isfinite(arr).all())
+
+
+def decode_array(v: Any, name: str = "") -> np.ndarray:
+    """Rebuild a numpy array from its wire form ``{"dtype", "shape", "data"}``, checking each part."""
+    if type(v) is not dict:
+        raise SchemaError(f"expected an array map {{dtype, shape, data}}, got {type(v).__name__}",
+                          field=name)
+    try:
+        dtype, shape, data = v["dtype"], v["shape"], v["data"]
+    except KeyError as e:
+        raise SchemaError(f"array map lacks {e.args[0]!r}", field=name) from None
+    if type(dtype) is not str or dtype not in _ALLOWED_DTYPES:
+        raise SchemaError(f"array dtype {dtype!r} is not one of the allowed little-endian types",
+                          field=name)
+    if type(shape) is not list or not all(type(s) is int and s >= 0 for s in shape) or len(shape) > 8:
+        raise SchemaError(f"array shape {shape!r} is not a list of up to 8 non-negative integers",
+                          field=name)
+    if type(data) is not bytes:
+        raise SchemaError(f"array data must be bytes, got {type(data).__name__}", field=name)
+    dt = _DTYPES[dtype]
+    if len(data) > MAX_ARRAY_ELEMENTS * dt.itemsize:
+        raise SchemaError(f"array of {len(data)} bytes exceeds the limit of {MAX_ARRAY_ELEMENTS} "
+                          "elements", field=name)
+    try:
+        return np.frombuffer(data, dtype=dt).reshape(shape)
+    except ValueError:
+        raise SchemaError(f"array data has {len(data)} bytes; shape {tuple(shape)} of {dt} needs "
+                          f"{math.prod(shape) * dt.itemsize}", field=name) from None
+
+
+def encode_array(a: np.ndarray) -> dict:
+    """Wire form of a numpy array (made little-endian and C-contiguous)."""
+    a = np.asarray(a)
+    if a.dtype.byteorder == ">":
+        a = a.astype(a.dtype.newbyteorder("<"))
+    return {"dtype": a.dtype.str, "shape": list(a.shape), "data": np.ascontiguousarray(a).tobytes()}
+
+
+def _dec_hook(tp: type, obj: Any) -> Any:
+    if tp is np.ndarray:
+        return decode_array(obj)
+    raise NotImplementedError(f"no decoder for {tp!r}")
+
+
+def _enc_hook(obj: Any) -> Any:
+    if isinstance(obj, np.ndarray):
+        return encode_array(obj)
+    if isinstance(obj, np.generic):
+        return obj.item()
+    raise NotImplementedError(f"cannot encode {type(obj).__name__}")
+
+
+_header_decoder = msgspec.msgpack.Decoder(Header)
+_top_decoder = msgspec.msgpack.Decoder(dict)
+_encoder = msgspec.msgpack.Encoder(enc_hook=_enc_hook)
+_AT = re.compile(r" - at `\$\.([A-Za-z_][A-Za-z_0-9]*)[^`]*`")
+_MISSING = re.compile(r"^Object missing required field `([A-Za-z_][A-Za-z_0-9]*)`")
+_FIELD = re.compile(r"^field '([A-Za-z_][A-Za-z_0-9]*)': ")
+
+
+def _translate(e: msgspec.MsgspecError, schema: str | None) -> SchemaError:
+    """msgspec's message (``Expected `int`, got `str` - at `$.seq```) → a SchemaError with field."""
+    text = str(e)
+    field = None
+    m = _AT.search(text)
+    if m:
+        field, text = m.group(1), text[:m.start()] + text[m.end():]
+    else:
+        m = _FIELD.match(text)
+        if m:
+            field, text = m.group(1), text[m.end():]
+        elif _MISSING.match(text):
+            field, text = _MISSING.match(text).group(1), "missing"
+    if isinstance(e, msgspec.DecodeError) and not isinstance(e, msgspec.ValidationError):
+        text = f"not a msgpack message ({text})"
+    return SchemaError(text.rstrip(" -")[:300], schema=schema, field=field)
+
+
+def unpack(payload: bytes) -> dict:
+    """msgpack bytes → the top-level map, with the payload size limit applied."""
+    if len(payload) > MAX_PAYLOAD_BYTES:
+        raise SchemaError(f"payload of {len(payload)} bytes exceeds the limit {MAX_PAYLOAD_BYTES}")
+    try:
+        return _top_decoder.decode(payload)
+    except (msgspec.MsgspecError, RecursionError) as e:
+        raise SchemaError(f"not a msgpack map ({e})"[:300]) from None
+
+
+def read_header(payload: bytes) -> Header:
+    """Validate and return the common header of a message."""
+    if len(payload) > MAX_PAYLOAD_BYTES:
+        raise SchemaError(f"payload of {len(payload)} bytes exceeds the limit {MAX_PAYLOAD_BYTES}")
+    try:
+        return _header_decoder.decode(payload)
+    except msgspec.MsgspecError as e:
+        raise _translate(e, None) from None
+    except RecursionError:
+        raise SchemaError("nesting too deep") from None
+
+
+def lookup(name: str, version: int) -> type:
+    """The message class for ``name`` at ``version``; :class:`SchemaError` if unknown."""
+    versions = _REGISTRY.get(name)
+    if versions is None:
+        raise SchemaError(f"unknown schema {name!r}"[:200])
+    cls = versions.get(version)
+    if cls is None:
+        known = ", ".join(str(k) for k in sorted(versions))
+        raise SchemaError(f"unknown version {version} (known: {known})", schema=name, field="v")
+    return cls
+
+
+def latest(name: str) -> type:
+    """The newest version of schema ``name``; ValueError naming the known ones if unknown."""
+    versions = _REGISTRY.get(name)
+    if not versions:
+        raise ValueError(f"unknown schema {name!r} (known: {', '.join(sorted(_REGISTRY))})")
+    return versions[max(versions)]
+
+
+def decode(payload: bytes, key: str | None = None,
+           expect: tuple[type, ...] | None = None) -> tuple[Header, Any]:
+    """Decode and validate one message.
+
+    Parameters
+    ----------
+    payload : the msgpack bytes as received.
+    key : the bus key it arrived on, for the error text.
+    expect : the message classes allowed on this key; ``None`` allows any registered schema.
+
+    Returns
+    -------
+    (Header, message) — the message is an instance of its schema's class.
+
+    Raises
+    ------
+    SchemaError naming key, schema, field and problem.
+    """
+    try:
+        hdr = read_header(payload)
+        cls = lookup(hdr.schema, hdr.v)
+        if expect is not None and cls not in expect:
+            allowed = ", ".join(f"{c.SCHEMA} v{c.VERSION}" for c in expect)
+            raise SchemaError(f"this key carries {allowed}", schema=hdr.schema)
+        try:
+            return hdr, cls._decoder.decode(payload)
+        except msgspec.MsgspecError as e:
+            raise _translate(e, hdr.schema) from None
+        except RecursionError:
+            raise SchemaError("nesting too deep", schema=hdr.schema) from None
+    except SchemaError as e:
+        raise (e.at(key) if key else e) from None
+
+
+def _map_body(b: bytes) -> tuple[int, bytes]:
+    """(entry count, entry bytes) of a msgpack map, without its map header."""
+    first = b[0]
+    if first & 0xF0 == 0x80:
+        return first & 0x0F, b[1:]
+    if first == 0xDE:
+        return int.from_bytes(b[1:3], "big"), b[3:]
+    return int.from_bytes(b[1:5], "big"), b[5:]
+
+
+def encode(msg: Any, *, src: str, seq: int, t_src: int, t_pub: int) -> bytes:
+    """Pack ``msg`` with its header into one msgpack map (header and body entries side by side)."""
+    cls = type(msg)
+    n_h, h = _map_body(_encoder.encode(Header(cls.SCHEMA, cls.VERSION, src, seq, t_src, t_pub)))
+    n_b, body = _map_body(_encoder.encode(msg))
+    n = n_h + n_b
+    prefix = bytes((0x80 | n,)) if n < 16 else b"\xde" + n.to_bytes(2, "big")
+    return prefix + h + body
+
+
+def registered() -> list[type]:
+    """Every declared message class, all versions."""
+    return [cls for versions in _REGISTRY.values() for _, cls in sorted(versions.items())]
