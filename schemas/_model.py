@@ -20,6 +20,7 @@ numpy arrays travel as ``{"dtype": <numpy dtype str>, "shape": [...], "data": <r
 """
 from __future__ import annotations
 
+import functools
 import math
 import re
 import typing
@@ -44,6 +45,14 @@ _ALLOWED_DTYPES = {
 
 
 _DTYPES = {s: np.dtype(s) for s in _ALLOWED_DTYPES}
+
+
+class _ArrayWire(msgspec.Struct, frozen=True):
+    """Wire form of an array, validated by msgspec in C before numpy sees it."""
+
+    dtype: Literal[tuple(sorted(_ALLOWED_DTYPES))]  # type: ignore[valid-type]
+    shape: typing.Annotated[list[typing.Annotated[int, msgspec.Meta(ge=0)]], msgspec.Meta(max_length=8)]
+    data: bytes
 
 
 class SchemaError(ValueError):
@@ -196,7 +205,7 @@ def message(name: str, version: int) -> Callable[[type], type]:
         if version in versions:
             raise TypeError(f"schema {name} v{version} is declared twice")
         versions[version] = cls
-        cls._decoder = msgspec.msgpack.Decoder(cls, dec_hook=_dec_hook)
+        cls._decoder = msgspec.msgpack.Decoder(cls)
         return cls
 
     return wrap
@@ -238,6 +247,8 @@ def _wire_type(spec: FieldSpec) -> Any:
         t = Literal[m.choices] if m.choices else typing.Annotated[str, msgspec.Meta(max_length=MAX_STR_LEN)]
     elif spec.type is list:
         t = list[str]
+    elif spec.type is np.ndarray:
+        t = _ArrayWire  # turned into an ndarray by the message's __post_init__
     else:
         t = spec.type
     return (t | None) if spec.optional else t
@@ -259,7 +270,10 @@ def _compile_array_checks(specs: tuple[FieldSpec, ...]) -> Callable[[Any], None]
             arr = getattr(msg, name)
             if arr is None:
                 continue
-            if type(arr) is not np.ndarray:
+            if type(arr) is _ArrayWire:  # just decoded: build the array (a view on the bytes)
+                arr = _wire_to_array(name, arr)
+                msgspec.structs.force_setattr(msg, name, arr)
+            elif type(arr) is not np.ndarray:
                 raise ValueError(f"field {name!r}: expected a numpy array, got {type(arr).__name__}")
             if arr.dtype is not dtype and arr.dtype != dtype:
                 raise ValueError(f"field {name!r}: dtype {arr.dtype} where {dtype} is required")
@@ -294,46 +308,62 @@ def _all_finite(arr: np.ndarray) -> bool:
     return bool(np.isfinite(arr).all())
 
 
+def _wire_to_array(name: str, w: _ArrayWire) -> np.ndarray:
+    dt = _DTYPES[w.dtype]
+    count = math.prod(w.shape)
+    if count > MAX_ARRAY_ELEMENTS:
+        raise ValueError(f"field {name!r}: array of {count} elements exceeds the limit of "
+                         f"{MAX_ARRAY_ELEMENTS}")
+    if len(w.data) != count * dt.itemsize:
+        raise ValueError(f"field {name!r}: array data has {len(w.data)} bytes; shape "
+                         f"{tuple(w.shape)} of {dt} needs {count * dt.itemsize}")
+    return np.ndarray(w.shape, dt, w.data)
+
+
 def decode_array(v: Any, name: str = "") -> np.ndarray:
-    """Rebuild a numpy array from its wire form ``{"dtype", "shape", "data"}``, checking each part."""
+    """Rebuild a numpy array from its wire form ``{"dtype", "shape", "data"}``, checking each part.
+
+    The array is a read-only view on the received bytes (no copy).
+    """
     if type(v) is not dict:
         raise SchemaError(f"expected an array map {{dtype, shape, data}}, got {type(v).__name__}",
                           field=name)
-    try:
-        dtype, shape, data = v["dtype"], v["shape"], v["data"]
-    except KeyError as e:
-        raise SchemaError(f"array map lacks {e.args[0]!r}", field=name) from None
-    if type(dtype) is not str or dtype not in _ALLOWED_DTYPES:
+    dtype, shape, data = v.get("dtype"), v.get("shape"), v.get("data")
+    dt = _DTYPES.get(dtype) if type(dtype) is str else None
+    if dt is None:
+        for part in ("dtype", "shape", "data"):
+            if part not in v:
+                raise SchemaError(f"array map lacks {part!r}", field=name)
         raise SchemaError(f"array dtype {dtype!r} is not one of the allowed little-endian types",
                           field=name)
-    if type(shape) is not list or not all(type(s) is int and s >= 0 for s in shape) or len(shape) > 8:
-        raise SchemaError(f"array shape {shape!r} is not a list of up to 8 non-negative integers",
+    if type(shape) is not list or len(shape) > 8:
+        raise SchemaError(f"array shape {shape!r} is not a list of up to 8 non-negative integers"[:200],
                           field=name)
+    count = 1
+    for n in shape:  # a plain loop: a generator for all() costs more than the check itself
+        if type(n) is not int or n < 0:
+            raise SchemaError(f"array shape {shape!r} is not a list of up to 8 non-negative "
+                              "integers"[:200], field=name)
+        count *= n
     if type(data) is not bytes:
         raise SchemaError(f"array data must be bytes, got {type(data).__name__}", field=name)
-    dt = _DTYPES[dtype]
-    if len(data) > MAX_ARRAY_ELEMENTS * dt.itemsize:
-        raise SchemaError(f"array of {len(data)} bytes exceeds the limit of {MAX_ARRAY_ELEMENTS} "
-                          "elements", field=name)
-    try:
-        return np.frombuffer(data, dtype=dt).reshape(shape)
-    except ValueError:
+    if count > MAX_ARRAY_ELEMENTS:
+        raise SchemaError(f"array of {count} elements exceeds the limit of {MAX_ARRAY_ELEMENTS}",
+                          field=name)
+    if len(data) != count * dt.itemsize:
         raise SchemaError(f"array data has {len(data)} bytes; shape {tuple(shape)} of {dt} needs "
-                          f"{math.prod(shape) * dt.itemsize}", field=name) from None
+                          f"{count * dt.itemsize}", field=name)
+    return np.ndarray(shape, dt, data)
 
 
 def encode_array(a: np.ndarray) -> dict:
     """Wire form of a numpy array (made little-endian and C-contiguous)."""
-    a = np.asarray(a)
-    if a.dtype.byteorder == ">":
-        a = a.astype(a.dtype.newbyteorder("<"))
-    return {"dtype": a.dtype.str, "shape": list(a.shape), "data": np.ascontiguousarray(a).tobytes()}
-
-
-def _dec_hook(tp: type, obj: Any) -> Any:
-    if tp is np.ndarray:
-        return decode_array(obj)
-    raise NotImplementedError(f"no decoder for {tp!r}")
+    if type(a) is not np.ndarray or not a.flags.c_contiguous or a.dtype.byteorder == ">":
+        a = np.asarray(a)
+        if a.dtype.byteorder == ">":
+            a = a.astype(a.dtype.newbyteorder("<"))
+        a = np.ascontiguousarray(a)
+    return {"dtype": a.dtype.str, "shape": list(a.shape), "data": a.tobytes()}
 
 
 def _enc_hook(obj: Any) -> Any:
@@ -376,7 +406,7 @@ def unpack(payload: bytes) -> dict:
         raise SchemaError(f"payload of {len(payload)} bytes exceeds the limit {MAX_PAYLOAD_BYTES}")
     try:
         return _top_decoder.decode(payload)
-    except (msgspec.MsgspecError, RecursionError) as e:
+    except (msgspec.MsgspecError, RecursionError, UnicodeDecodeError) as e:
         raise SchemaError(f"not a msgpack map ({e})"[:300]) from None
 
 
@@ -390,6 +420,8 @@ def read_header(payload: bytes) -> Header:
         raise _translate(e, None) from None
     except RecursionError:
         raise SchemaError("nesting too deep") from None
+    except UnicodeDecodeError as e:  # msgspec lets invalid UTF-8 in a string through as this
+        raise SchemaError(f"a string is not valid UTF-8 ({e.reason} at byte {e.start})") from None
 
 
 def lookup(name: str, version: int) -> type:
@@ -442,6 +474,9 @@ def decode(payload: bytes, key: str | None = None,
             raise _translate(e, hdr.schema) from None
         except RecursionError:
             raise SchemaError("nesting too deep", schema=hdr.schema) from None
+        except UnicodeDecodeError as e:
+            raise SchemaError(f"a string is not valid UTF-8 ({e.reason} at byte {e.start})",
+                              schema=hdr.schema) from None
     except SchemaError as e:
         raise (e.at(key) if key else e) from None
 
@@ -456,14 +491,31 @@ def _map_body(b: bytes) -> tuple[int, bytes]:
     return int.from_bytes(b[1:5], "big"), b[5:]
 
 
+@functools.lru_cache(maxsize=1024)
+def _header_prefix(schema: str, version: int, src: str) -> bytes:
+    """The constant part of a publisher's header, packed once."""
+    _, b = _map_body(_encoder.encode({"schema": schema, "v": version, "src": src}))
+    return b
+
+
+def _uint64(key: bytes, value: int) -> bytes:
+    # fixed-width uint64 (0xcf): valid msgpack, and one to_bytes instead of a packer call
+    return key + b"\xcf" + value.to_bytes(8, "big")
+
+
+_SEQ, _T_SRC, _T_PUB = b"\xa3seq", b"\xa5t_src", b"\xa5t_pub"
+
+
 def encode(msg: Any, *, src: str, seq: int, t_src: int, t_pub: int) -> bytes:
     """Pack ``msg`` with its header into one msgpack map (header and body entries side by side)."""
     cls = type(msg)
-    n_h, h = _map_body(_encoder.encode(Header(cls.SCHEMA, cls.VERSION, src, seq, t_src, t_pub)))
+    if seq < 0 or t_src < 0 or t_pub < 0:
+        raise ValueError(f"header seq/t_src/t_pub must be ≥ 0, got {seq}/{t_src}/{t_pub}")
     n_b, body = _map_body(_encoder.encode(msg))
-    n = n_h + n_b
+    n = 6 + n_b
     prefix = bytes((0x80 | n,)) if n < 16 else b"\xde" + n.to_bytes(2, "big")
-    return prefix + h + body
+    return b"".join((prefix, _header_prefix(cls.SCHEMA, cls.VERSION, src), _uint64(_SEQ, seq),
+                     _uint64(_T_SRC, t_src), _uint64(_T_PUB, t_pub), body))
 
 
 def registered() -> list[type]:

@@ -1,0 +1,93 @@
+"""Test doubles for actors, in the manner of dora's ``MockNode``.
+
+``FakeNode(inputs)`` feeds scripted ``(key, message)`` pairs (or raw bytes) to an actor's
+``run(node, cfg)`` through the same decoding and validation as the real :class:`Node`, then stops;
+what the actor publishes is captured per key in ``node.outputs``. No Zenoh session is opened.
+"""
+from __future__ import annotations
+
+import asyncio
+import time
+from collections import defaultdict
+from typing import Any
+
+from pad import schemas as S
+from pad.bus import keys
+
+
+class _FakePublisher:
+    def __init__(self, node: "FakeNode", key: str, schema: type):
+        self.node, self.key, self.schema, self.seq, self.muted = node, key, schema, 0, 0
+
+    def put(self, msg: Any, t_src: int | None = None) -> bool:
+        if type(msg) is not self.schema:
+            raise TypeError(f"{self.key} carries {self.schema.SCHEMA}, not {type(msg).__name__}")
+        now = time.time_ns()
+        payload = S.encode(msg, src=self.node.name, seq=self.seq,
+                           t_src=now if t_src is None else t_src, t_pub=now)
+        self.seq += 1
+        self.node.outputs[self.key].append(S.decode(payload, self.key))
+        return True
+
+
+class FakeNode:
+    def __init__(self, inputs: list[tuple[str, Any]], name: str = "fake"):
+        self.name = name
+        self.inputs = inputs
+        self.outputs: dict[str, list[tuple[S.Header, Any]]] = defaultdict(list)
+        self.rejections: list[S.SchemaError] = []
+        self._subs: list[tuple[str, tuple[type, ...], bool]] = []
+        self._stop = False
+        self.is_ready = False
+
+    def subscribe(self, key: str, *schemas: type, policy: str = "block", raw: bool = False) -> None:
+        self._subs.append((key, schemas, raw))
+
+    def publisher(self, key: str, schema: type, *, lossless: bool = True) -> _FakePublisher:
+        return _FakePublisher(self, key, schema)
+
+    async def ready(self) -> None:
+        self.is_ready = True
+
+    async def started(self) -> bool:
+        self.is_ready = True
+        return True
+
+    @property
+    def stopping(self) -> bool:
+        return self._stop
+
+    def request_stop(self) -> None:
+        self._stop = True
+
+    async def sleep(self, seconds: float) -> bool:
+        await asyncio.sleep(0)
+        return not self._stop
+
+    def reject(self, e: S.SchemaError) -> None:
+        self.rejections.append(e)
+
+    async def messages(self, idle_s: float | None = None):
+        for seq, (key, item) in enumerate(self.inputs):
+            sub = next((s for s in self._subs if keys.glob_match(key, s[0])), None)
+            if sub is None:
+                continue
+            payload = item if isinstance(item, bytes) else S.encode(
+                item, src="script", seq=seq, t_src=seq, t_pub=seq)
+            if sub[2]:
+                yield key, None, payload
+                continue
+            try:
+                hdr, msg = S.decode(payload, key, sub[1] or None)
+            except S.SchemaError as e:
+                self.reject(e)
+                continue
+            yield key, hdr, msg
+        self._stop = True
+
+
+def run_actor(run, cfg, inputs: list[tuple[str, Any]], name: str = "fake") -> FakeNode:
+    """Run an actor to completion on scripted inputs; returns the node with its outputs."""
+    node = FakeNode(inputs, name)
+    asyncio.run(run(node, cfg))
+    return node

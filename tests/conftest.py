@@ -1,0 +1,37 @@
+import os
+import socket
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+SHARED_DATA = ROOT.parent / "shared" / "data"
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.fixture
+def endpoint(monkeypatch):
+    """A private rendezvous endpoint per test, so graphs never meet across tests."""
+    ep = f"tcp/127.0.0.1:{free_port()}"
+    monkeypatch.setenv("PAD_ENDPOINT", ep)
+    return ep
+
+
+def run_pad(*args: str, timeout: float = 120, env: dict | None = None, **kw) -> subprocess.CompletedProcess:
+    """Run the `pad` CLI in a subprocess, as a user would."""
+    return subprocess.run([sys.executable, "-m", "pad.cli", *args], capture_output=True, text=True,
+                          timeout=timeout, env={**os.environ, **(env or {})}, cwd=kw.get("cwd"))
+
+
+@pytest.fixture
+def shared_data():
+    if not SHARED_DATA.is_dir():
+        pytest.skip("../shared/data is absent (a fresh clone has no shared data)")
+    return SHARED_DATA
