@@ -12,6 +12,7 @@ from collections import defaultdict
 from typing import Any
 
 from pad import schemas as S
+from pad.actors.runtime import Counters
 from pad.bus import keys
 
 
@@ -36,6 +37,7 @@ class FakeNode:
         self.inputs = inputs
         self.outputs: dict[str, list[tuple[S.Header, Any]]] = defaultdict(list)
         self.rejections: list[S.SchemaError] = []
+        self.counters = Counters()
         self._subs: list[tuple[str, tuple[type, ...], bool]] = []
         self._stop = False
         self.is_ready = False
@@ -65,6 +67,7 @@ class FakeNode:
         return not self._stop
 
     def reject(self, e: S.SchemaError) -> None:
+        self.counters.rejected += 1
         self.rejections.append(e)
 
     async def messages(self, idle_s: float | None = None):
@@ -75,6 +78,7 @@ class FakeNode:
             payload = item if isinstance(item, bytes) else S.encode(
                 item, src="script", seq=seq, t_src=seq, t_pub=seq)
             if sub[2]:
+                self.counters.msgs_in += 1
                 yield key, None, payload
                 continue
             try:
@@ -82,6 +86,7 @@ class FakeNode:
             except S.SchemaError as e:
                 self.reject(e)
                 continue
+            self.counters.msgs_in += 1
             yield key, hdr, msg
         self._stop = True
 

@@ -1,0 +1,60 @@
+"""The CLI as a user meets it: one-line errors with exit code 2, never a traceback."""
+import pytest
+
+from .conftest import run_pad
+
+
+def _one_line_error(r, *words):
+    assert r.returncode == 2, (r.returncode, r.stdout, r.stderr)
+    assert "Traceback" not in r.stderr + r.stdout
+    lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
+    assert len(lines) == 1 and lines[0].startswith("pad: error: "), r.stderr
+    for w in words:
+        assert w in lines[0], (w, lines[0])
+
+
+def test_missing_graph_file(tmp_path):
+    _one_line_error(run_pad("up", str(tmp_path / "none.toml")), "none.toml", "cannot read")
+
+
+@pytest.mark.parametrize("text, words", [
+    ("[actors.x\n", ["g.toml", "line 1"]),
+    ("[actors.x]\nkind = 'warpdrive'\n", ["g.toml:2", "[actors.x.kind]", "unknown actor 'warpdrive'"]),
+    ("[actors.ticker]\nparams = { rate_hz = 'x' }\n", ["g.toml:2", "rate_hz", "expected a number"]),
+])
+def test_bad_graph_file(tmp_path, text, words):
+    g = tmp_path / "g.toml"
+    g.write_text(text)
+    _one_line_error(run_pad("up", str(g)), *words)
+
+
+def test_unknown_actor_and_bad_parameter():
+    _one_line_error(run_pad("actor", "warpdrive"), "unknown actor 'warpdrive'", "known:")
+    _one_line_error(run_pad("actor", "ticker", "--param", "rate_hz=fast"), "rate_hz", "a number")
+    _one_line_error(run_pad("actor", "ticker", "--param", "colour=red"), "unknown parameter 'colour'")
+    _one_line_error(run_pad("actor", "ticker", "--param", "rate_hz"), "KEY=VALUE")
+    _one_line_error(run_pad("actor", "relay", "--param", "schema=pad.Nope"), "unknown schema 'pad.Nope'")
+
+
+def test_missing_and_corrupt_rrd(tmp_path):
+    _one_line_error(run_pad("rrd", "info", str(tmp_path / "no.rrd")), "no.rrd", "no such file")
+    bad = tmp_path / "bad.rrd"
+    bad.write_bytes(b"this is not a recording" * 10)
+    _one_line_error(run_pad("rrd", "info", str(bad)), "bad.rrd", "not a readable .rrd")
+    _one_line_error(run_pad("replay", str(bad)), "bad.rrd")
+
+
+def test_schemas_reference_lists_keys_units_and_rates():
+    r = run_pad("schemas")
+    assert r.returncode == 0
+    for words in ("pad/sensor/skeleton", "pad.SkeletonFrame", "20 Hz", "lbf", "float32[20×3]"):
+        assert words in r.stdout
+
+
+def test_readme_carries_the_current_schema_reference():
+    """The README's reference is generated from the schemas; it must not drift."""
+    from pad.cli import schema_reference
+    from .conftest import ROOT
+    readme = (ROOT / "README.md").read_text()
+    assert schema_reference(markdown=True) in readme, \
+        "README's key/schema reference is stale: paste `pad schemas --markdown`"

@@ -1,0 +1,44 @@
+"""Graph files: valid ones parse; mistakes name the file, the line and the key."""
+import pytest
+
+from pad.graph import GraphError, parse_graph
+
+GOOD = """
+[graph]
+name = "g"
+stop_when = ["src"]
+
+[actors.src]
+kind = "ticker"
+params = { rate_hz = 10, count = 5 }
+
+[actors.rec]
+kind = "recorder"
+restart = "always"
+max_restarts = 2
+"""
+
+
+def test_good_graph_parses():
+    g = parse_graph(GOOD, "g.toml")
+    assert [a.name for a in g.actors] == ["src", "rec"]
+    assert g.actors[0].params == {"rate_hz": 10, "count": 5}
+    assert g.actors[1].restart == "always" and g.stop_when == ("src",)
+
+
+@pytest.mark.parametrize("text, words", [
+    ("[actors.x]\nkind = 'nope'\n", "g.toml:2: [actors.x.kind] unknown actor 'nope' (known: "),
+    ("[actors.ticker]\nparams = { rat_hz = 3 }\n", "g.toml:2: [actors.ticker.rat_hz] actor 'ticker': unknown parameter 'rat_hz'"),
+    ("[actors.ticker]\nparams = { rate_hz = 'fast' }\n", "g.toml:2: [actors.ticker.rate_hz] actor 'ticker': parameter 'rate_hz': expected a number"),
+    ("[actors.ticker]\nparams = { rate_hz = -1 }\n", "rate_hz must be ≥ 0"),
+    ("[actors.ticker]\nrestart = 'sometimes'\n", "g.toml:2: [actors.ticker.restart] 'sometimes' is not one of"),
+    ("[graph]\nstop_when = ['x']\n[actors.ticker]\n", "g.toml:2: [graph.stop_when] names 'x'"),
+    ("[graph]\nnmae = 'x'\n[actors.ticker]\n", "g.toml:2: [graph.nmae] unknown key"),
+    ("[graph]\nname = 'x'\n", "the graph lists no actors"),
+    ("[actors.ticker\n", "g.toml: "),
+    ("[actors.'bad name']\nkind = 'ticker'\n", "becomes one key chunk"),
+])
+def test_mistakes_name_file_line_and_key(text, words):
+    with pytest.raises(GraphError) as e:
+        parse_graph(text, "g.toml")
+    assert words in str(e.value)

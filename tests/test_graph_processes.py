@@ -1,0 +1,311 @@
+"""The runtime with real separate processes on loopback Zenoh (the acceptance tests of issue 2)."""
+import json
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+
+import msgpack
+import numpy as np
+import pytest
+import zenoh
+
+from pad import schemas as S
+from pad.bus import BusConfig, Publisher, keys, open_session
+from pad.graph import parse_graph
+from pad.launcher import Launcher
+from pad.recording import read_raw
+
+from .conftest import ROOT, run_pad
+
+
+def _last_json(stdout: str) -> dict:
+    return json.loads(stdout.strip().splitlines()[-1])
+
+
+@pytest.fixture
+def router(endpoint):
+    """A rendezvous for tests that run actors without `pad up`."""
+    s = open_session(BusConfig.for_router(listen=(endpoint,)))
+    yield s
+    s.close()
+
+
+def _collect(session, key):
+    got, lock = [], threading.Lock()
+
+    def cb(sample):
+        with lock:
+            got.append((str(sample.key_expr), sample.payload.to_bytes()))
+
+    return got, session.declare_subscriber(key, cb)
+
+
+def _wait(pred, timeout, step=0.05):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if pred():
+            return True
+        time.sleep(step)
+    return pred()
+
+
+def test_10k_frames_arrive_in_order_are_recorded_and_replay_byte_identical(tmp_path, endpoint):
+    rrd, report = tmp_path / "rec.rrd", tmp_path / "counter.json"
+    graph = tmp_path / "g.toml"
+    graph.write_text(f"""
+[graph]
+stop_when = ["ticker"]
+drain_s = 0.5
+[actors.recorder]
+params = {{ out = "{rrd}" }}
+[actors.counter]
+params = {{ key = "pad/test/**", out = "{report}" }}
+[actors.ticker]
+params = {{ rate_hz = 0, count = 10000 }}
+""")
+    r = run_pad("up", str(graph), "--no-table", "--json", timeout=180)
+    assert r.returncode == 0, r.stderr
+    summary = _last_json(r.stdout)
+    assert summary["actors"]["ticker"]["msgs_out"] == 10000
+
+    # the subscriber in the launched graph lost nothing published after launch
+    stats = json.loads(report.read_text())["streams"]["pad/test/tick ticker"]
+    assert stats == {"received": 10000, "first_seq": 0, "last_seq": 9999, "gaps": 0,
+                     "out_of_order": 0}
+
+    rows = [x for x in read_raw(rrd) if x.key == "pad/test/tick"]
+    assert [x.seq for x in rows] == list(range(10000))
+
+    # replay onto a fresh subscriber: the same bytes in the same order
+    router = subprocess.Popen([sys.executable, "-m", "pad.cli", "router", "--listen", endpoint])
+    try:
+        s = open_session(BusConfig.for_actor())
+        got, sub = _collect(s, "pad/test/**")
+        rp = run_pad("replay", str(rrd), "--speed", "max", "--only", "pad/test/**", "--json")
+        assert rp.returncode == 0, rp.stderr
+        assert _last_json(rp.stdout)["sent"] == 10000
+        assert _wait(lambda: len(got) >= 10000, 20)
+        sub.undeclare()
+        s.close()
+    finally:
+        router.terminate()
+        router.wait(10)
+    assert got == [(x.key, x.payload) for x in rows]
+
+
+def _launch(graph_text: str, endpoint: str):
+    launcher = Launcher(parse_graph(graph_text, "test.toml"), endpoint=endpoint)
+    out = {}
+    t = threading.Thread(target=lambda: out.setdefault("summary", launcher.run()), daemon=True)
+    t.start()
+    return launcher, t, out
+
+
+def test_sigkilled_actor_is_restarted_within_2_s(endpoint):
+    launcher, t, out = _launch("""
+[actors.ticker]
+restart = "on-failure"
+backoff_s = 0.1
+params = { rate_hz = 50, count = 0 }
+[actors.counter]
+params = { key = "pad/test/**" }
+""", endpoint)
+    s = open_session(BusConfig.for_actor(connect=(endpoint,)))
+    try:
+        assert _wait(lambda: launcher.children["ticker"].proc is not None and
+                     launcher.children["ticker"].status is not None, 30)
+        events = []
+        tok = s.liveliness().declare_subscriber(
+            keys.ALIVE.format(actor="ticker"),
+            lambda smp: events.append((smp.kind, time.monotonic())), history=False)
+        time.sleep(0.3)
+        old_pid = launcher.children["ticker"].proc.pid
+        t_kill = time.monotonic()
+        os.kill(old_pid, signal.SIGKILL)
+        assert _wait(lambda: any(k == zenoh.SampleKind.PUT for k, _ in events), 10)
+        back = next(ts for k, ts in events if k == zenoh.SampleKind.PUT) - t_kill
+        assert launcher.children["ticker"].proc.pid != old_pid
+        assert launcher.children["ticker"].restarts == 1
+        assert back < 2.0, f"restarted after {back:.2f} s"
+        tok.undeclare()
+    finally:
+        s.close()
+        launcher.request_stop()
+        t.join(30)
+    assert out["summary"]["actors"]["ticker"]["restarts"] == 1
+
+
+def test_actor_fed_10k_bad_messages_keeps_working_and_reports_each(endpoint):
+    launcher, t, _ = _launch("""
+[actors.relay]
+params = { in_key = "pad/test/in", out_key = "pad/test/out" }
+""", endpoint)
+    s = open_session(BusConfig.for_actor(connect=(endpoint,)))
+    try:
+        echoed, sub_out = _collect(s, "pad/test/out")
+        errors, sub_err = _collect(s, keys.ERROR.format(actor="relay"))
+        assert _wait(lambda: launcher.children["relay"].status is not None, 30)
+        good = Publisher(s, "pad/test/in", S.Tick, "tester")
+        raw = s.declare_publisher("pad/test/in", congestion_control=zenoh.CongestionControl.BLOCK)
+        time.sleep(0.5)
+        rng = np.random.default_rng(1)
+        valid = S.encode(S.Tick(n=0, values=np.zeros(16)), src="x", seq=0, t_src=0, t_pub=0)
+        bad_kinds = [
+            lambda i: rng.bytes(int(rng.integers(0, 300))),
+            lambda i: valid[: int(rng.integers(0, len(valid)))],
+            lambda i: S.encode(S.ForceFrame(force=np.zeros(4, np.float32), valid=np.ones(4, bool)),
+                               src="x", seq=i, t_src=0, t_pub=0),
+            lambda i: msgpack.packb({**msgpack.unpackb(valid), "v": 9}),
+            lambda i: msgpack.packb({**msgpack.unpackb(valid), "values": {
+                "dtype": "<f8", "shape": [16], "data": np.full(16, np.nan).tobytes()}}),
+            lambda i: b"\x91" * 5000,
+        ]
+        sent_good = 0
+        for i in range(10_000):
+            raw.put(bad_kinds[i % len(bad_kinds)](i))
+            if i % 100 == 0:
+                good.put(S.Tick(n=sent_good, values=np.full(16, 1.0)))
+                sent_good += 1
+        assert _wait(lambda: len(echoed) >= sent_good and len(errors) >= 10_000, 60), \
+            (len(echoed), len(errors))
+        assert [S.decode(p)[1].n for _, p in echoed] == list(range(sent_good))
+        last = S.decode(errors[-1][1])[1]
+        assert last.count == 10_000
+        assert _wait(lambda: launcher.children["relay"].status.rejected == 10_000, 5)
+        sub_out.undeclare(), sub_err.undeclare()
+    finally:
+        s.close()
+        launcher.request_stop()
+        t.join(30)
+
+
+def test_replace_token_mutes_the_live_publisher(endpoint):
+    launcher, t, _ = _launch("""
+[actors.ticker]
+params = { rate_hz = 100, count = 0 }
+""", endpoint)
+    s = open_session(BusConfig.for_actor(connect=(endpoint,)))
+    try:
+        got, sub = _collect(s, "pad/test/tick")
+        assert _wait(lambda: len(got) > 10, 30)
+        token = s.liveliness().declare_token(keys.REPLACED.format(key="pad/test/tick"))
+        time.sleep(0.5)
+        n0 = len(got)
+        time.sleep(1.0)
+        assert len(got) == n0, "the live source kept publishing while replaced"
+        assert _wait(lambda: launcher.children["ticker"].status.replaced > 50, 3)
+        token.undeclare()
+        assert _wait(lambda: len(got) > n0 + 10, 5), "the live source did not resume"
+        sub.undeclare()
+    finally:
+        s.close()
+        launcher.request_stop()
+        t.join(30)
+
+
+def _actor(kind: str, endpoint: str, *params: str) -> subprocess.Popen:
+    args = [sys.executable, "-m", "pad.actors", kind, "--no-wait", "--connect", endpoint]
+    for p in params:
+        args += ["--param", p]
+    return subprocess.Popen(args, stdin=subprocess.DEVNULL)
+
+
+def _wait_alive(session, name: str, timeout: float = 30) -> None:
+    ok = threading.Event()
+    tok = session.liveliness().declare_subscriber(keys.ALIVE.format(actor=name),
+                                                  lambda smp: ok.set(), history=True)
+    assert ok.wait(timeout), f"{name} never came up"
+    tok.undeclare()
+
+
+def test_recorder_killed_with_sigkill_leaves_a_readable_file(tmp_path, router, endpoint):
+    rrd = tmp_path / "killed.rrd"
+    rec = _actor("recorder", endpoint, f"out={rrd}", "flush_s=0.2")
+    try:
+        _wait_alive(router, "recorder")
+        pub = Publisher(router, "pad/test/tick", S.Tick, "t")
+        time.sleep(0.3)
+        for i in range(3000):
+            pub.put(S.Tick(n=i, values=np.zeros(16)))
+            if i % 100 == 0:
+                time.sleep(0.01)
+        time.sleep(1.0)  # > flush interval: everything sent is flushed
+        rec.send_signal(signal.SIGKILL)
+        rec.wait(10)
+    finally:
+        if rec.poll() is None:
+            rec.kill()
+    rows = [r for r in read_raw(rrd) if r.key == "pad/test/tick"]
+    assert [r.seq for r in rows] == list(range(3000))
+
+
+def _mixed_message(kind: int, i: int, rng) -> tuple[str, object]:
+    if kind == 0:
+        return "pad/sensor/skeleton", S.SkeletonFrame(
+            joints=rng.standard_normal((20, 3)).astype(np.float32), tracked=np.ones(20, bool),
+            arm_angles=np.zeros(8, np.float32))
+    if kind == 1:
+        return "pad/sensor/glove", S.GloveFrame(angles=np.zeros((3, 3), np.float32))
+    if kind == 2:
+        return "pad/sensor/force", S.ForceFrame(force=np.full(4, 0.5, np.float32),
+                                                valid=np.ones(4, bool))
+    return "pad/sensor/cloud", S.PointCloud(
+        xyz=rng.random((3000, 3)).astype(np.float32), rgb=np.zeros((3000, 3), np.uint8),
+        T_world_camera=np.eye(4), mode="scene", view=0)
+
+
+def test_recorder_keeps_up_with_2000_msgs_of_mixed_traffic(tmp_path, router, endpoint):
+    """3 s of 2,000 msg/s (skeleton, glove, force, 3000-point clouds): nothing lost."""
+    rrd = tmp_path / "mixed.rrd"
+    rec = _actor("recorder", endpoint, f"out={rrd}")
+    rng = np.random.default_rng(0)
+    sent: dict[str, int] = {}
+    try:
+        _wait_alive(router, "recorder")
+        pubs = {}
+        schedule = []
+        for i in range(6000):  # per 1000: 100 skeleton, 450 glove, 449 force, 1 cloud
+            k = i % 1000
+            schedule.append(3 if k == 0 else 0 if k % 10 == 1 else 1 if k % 2 else 2)
+        for kind in range(4):
+            key, msg = _mixed_message(kind, 0, rng)
+            pubs[kind] = Publisher(router, key, type(msg), "mix")
+        msgs = {kind: _mixed_message(kind, 0, rng)[1] for kind in range(4)}
+        time.sleep(0.3)
+        t0 = time.monotonic()
+        for i, kind in enumerate(schedule):
+            pubs[kind].put(msgs[kind])
+            sent[pubs[kind].key] = sent.get(pubs[kind].key, 0) + 1
+            delay = t0 + (i + 1) / 2000 - time.monotonic()
+            if delay > 0:
+                time.sleep(delay)
+        rate = len(schedule) / (time.monotonic() - t0)
+        time.sleep(1.0)
+        rec.send_signal(signal.SIGTERM)
+        assert rec.wait(20) == 0
+    finally:
+        if rec.poll() is None:
+            rec.kill()
+    assert rate > 1800, f"the test itself only managed {rate:.0f} msg/s"
+    counts: dict[str, int] = {}
+    for r in read_raw(rrd):
+        counts[r.key] = counts.get(r.key, 0) + 1
+    for key, n in sent.items():
+        assert counts.get(key) == n, (key, counts.get(key), n)
+
+
+def test_a_plain_zenoh_msgpack_script_is_a_live_sensor(router, endpoint):
+    """The README's live sensor, run as an independent script, is accepted by PAD's decoder."""
+    s = router
+    got, sub = _collect(s, "pad/sensor/force")
+    script = subprocess.run([sys.executable, str(ROOT / "examples" / "live_force_sensor.py"),
+                             endpoint, "50"], capture_output=True, text=True, timeout=60)
+    assert script.returncode == 0, script.stderr
+    assert _wait(lambda: len(got) >= 50, 10)
+    for key, payload in got:
+        hdr, msg = S.decode(payload, key, (S.ForceFrame,))
+        assert hdr.src == "my-flexiforce" and msg.force.shape == (4,)
+    sub.undeclare()
