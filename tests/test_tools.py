@@ -1,0 +1,59 @@
+"""`pad topic ...` and `pad demo` end to end, as a user runs them."""
+import json
+import subprocess
+import sys
+import time
+
+import pytest
+
+from pad.bus import BusConfig, open_session
+
+from .conftest import run_pad
+
+
+@pytest.fixture
+def router(endpoint):
+    s = open_session(BusConfig.for_router(listen=(endpoint,)))
+    yield s
+    s.close()
+
+
+def test_topic_pub_echo_list_and_hz(router, endpoint):
+    echo = subprocess.Popen([sys.executable, "-m", "pad.cli", "topic", "echo", "pad/sensor/force",
+                             "--count", "3", "--timeout", "60"], stdout=subprocess.PIPE, text=True)
+    time.sleep(2.0)
+    r = run_pad("topic", "pub", "pad/sensor/force", "--schema", "pad.ForceFrame", "--count", "3",
+                "--data", '{"force": [0.1, 0.2, 0.3, 0.4], "valid": [true, true, true, false]}')
+    assert r.returncode == 0, r.stderr
+    out, _ = echo.communicate(timeout=60)
+    lines = [ln for ln in out.splitlines() if ln.startswith("pad/sensor/force")]
+    assert len(lines) == 3 and "pad.ForceFrame v1 src=cli seq=0" in lines[0]
+
+    bad = run_pad("topic", "pub", "pad/sensor/force", "--schema", "pad.ForceFrame",
+                  "--data", '{"force": [2, 0, 0, 0], "valid": [true, true, true, true]}')
+    assert bad.returncode == 2 and "maximum" in bad.stderr and "Traceback" not in bad.stderr
+
+    ticker = subprocess.Popen([sys.executable, "-m", "pad.actors", "ticker", "--no-wait",
+                               "--param", "rate_hz=50", "--param", "count=0"])
+    try:
+        hz = run_pad("topic", "hz", "pad/test/tick", "--duration", "4", "--json")
+        assert hz.returncode == 0, hz.stderr
+        rate = json.loads(hz.stdout.strip().splitlines()[-1])["rate_hz"]
+        assert 20 < rate < 80, rate  # a 50 Hz source, measured on a busy 2-core machine
+        ls = run_pad("topic", "list", "--duration", "2", "--json")
+        info = json.loads(ls.stdout.strip().splitlines()[-1])
+        assert info["keys"]["pad/test/tick"]["schema"] == "pad.Tick"
+        assert "ticker" in info["actors"]
+    finally:
+        ticker.terminate()
+        assert ticker.wait(20) == 0  # SIGTERM is a clean stop
+
+
+def test_demo_runs_end_to_end(tmp_path, endpoint):
+    r = run_pad("demo", "--speed", "max", "--frames", "500", "--out", str(tmp_path), "--json",
+                timeout=300)
+    assert r.returncode == 0, r.stdout + r.stderr
+    res = json.loads(r.stdout.strip().splitlines()[-1])
+    assert res["ok"] is True
+    assert res["checks"]["replay byte-identical, same order"]["got"] is True
+    assert (tmp_path / "recording.rrd").is_file()
