@@ -186,7 +186,7 @@ def main(args) -> int:
     port = 17600 + os.getpid() % 300
     endpoint = f"tcp/127.0.0.1:{port}"
     session = open_session(BusConfig.for_router(listen=(endpoint,)))
-    repeats = getattr(args, "repeats", 3)
+    repeats = getattr(args, "repeats", 5)
     console = Console(stderr=False)
     res: dict = {"count": args.count, "pings": args.pings, "repeats": repeats,
                  "cores": os.cpu_count(), "message_bytes": len(S.encode(
@@ -200,6 +200,11 @@ def main(args) -> int:
             thr["pad_actor"].append(_throughput(session, "actor-sink", endpoint, args.count, True))
         for k, v in thr.items():
             res[f"throughput_{k}_msg_s"] = round(statistics.median(v))
+        # ratios paired round by round (raw and PAD ran back to back), so drift in the machine's
+        # load between rounds cancels; the spread says how much to trust them
+        for k in ("pad_bus", "pad_actor"):
+            ratios = [p / r for p, r in zip(thr[k], thr["raw"])]
+            res[f"ratio_throughput_{k.split('_')[1]}_rounds"] = [round(x, 3) for x in ratios]
         paced = max(50, args.pings // 10)
         console.print(f"round trips: {args.pings} back to back, {paced} at 20 Hz ...")
         lat = {}
@@ -212,18 +217,22 @@ def main(args) -> int:
                 res[f"rtt_{label}_{kind}_p99_ms"] = round(_pct(lat[label][kind], 99), 4)
     finally:
         session.close()
-    res["ratio_throughput_bus"] = round(res["throughput_pad_bus_msg_s"] / res["throughput_raw_msg_s"], 3)
-    res["ratio_throughput_actor"] = round(res["throughput_pad_actor_msg_s"] / res["throughput_raw_msg_s"], 3)
+    for k in ("bus", "actor"):
+        res[f"ratio_throughput_{k}"] = round(statistics.median(res[f"ratio_throughput_{k}_rounds"]), 3)
     for kind in ("b2b", "paced"):
         res[f"ratio_rtt_{kind}_p50"] = round(res[f"rtt_pad_{kind}_p50_ms"] / res[f"rtt_raw_{kind}_p50_ms"], 3)
 
     t = Table(title=f"pad bench bus: {res['message_bytes']} B messages, 2 processes on loopback")
     for col in ("figure", "raw zenoh+msgpack", "PAD", "PAD / raw"):
         t.add_column(col, justify="left" if col == "figure" else "right")
+    def spread(k):
+        r = res[f"ratio_throughput_{k}_rounds"]
+        return f"{res[f'ratio_throughput_{k}']:.2f} ({min(r):.2f}–{max(r):.2f})"
+
     t.add_row("throughput, bus layer (msg/s)", f"{res['throughput_raw_msg_s']:,}",
-              f"{res['throughput_pad_bus_msg_s']:,}", f"{res['ratio_throughput_bus']:.2f}")
+              f"{res['throughput_pad_bus_msg_s']:,}", spread("bus"))
     t.add_row("throughput, into an actor (msg/s)", f"{res['throughput_raw_msg_s']:,}",
-              f"{res['throughput_pad_actor_msg_s']:,}", f"{res['ratio_throughput_actor']:.2f}")
+              f"{res['throughput_pad_actor_msg_s']:,}", spread("actor"))
     for kind, name in (("b2b", "back to back"), ("paced", "at 20 Hz")):
         t.add_row(f"round trip p50 {name} (ms)", f"{res[f'rtt_raw_{kind}_p50_ms']:.3f}",
                   f"{res[f'rtt_pad_{kind}_p50_ms']:.3f}", f"{res[f'ratio_rtt_{kind}_p50']:.2f}")

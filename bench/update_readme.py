@@ -25,9 +25,11 @@ def bench_table(res: dict) -> str:
         "| figure | raw zenoh+msgpack | PAD | PAD / raw | target |",
         "|---|---|---|---|---|",
         f"| throughput, bus layer (msg/s) | {res['throughput_raw_msg_s']:,} | "
-        f"{res['throughput_pad_bus_msg_s']:,} | {res['ratio_throughput_bus']:.2f} | ≥ 0.75 |",
+        f"{res['throughput_pad_bus_msg_s']:,} | {res['ratio_throughput_bus']:.2f} "
+        f"({min(res['ratio_throughput_bus_rounds']):.2f}–{max(res['ratio_throughput_bus_rounds']):.2f}) | ≥ 0.75 |",
         f"| throughput, into an actor (msg/s) | {res['throughput_raw_msg_s']:,} | "
-        f"{res['throughput_pad_actor_msg_s']:,} | {res['ratio_throughput_actor']:.2f} | |",
+        f"{res['throughput_pad_actor_msg_s']:,} | {res['ratio_throughput_actor']:.2f} "
+        f"({min(res['ratio_throughput_actor_rounds']):.2f}–{max(res['ratio_throughput_actor_rounds']):.2f}) | |",
     ]
     for kind, name in (("b2b", "back to back"), ("paced", "at 20 Hz")):
         rows.append(f"| round trip p50 {name} (ms) | {res[f'rtt_raw_{kind}_p50_ms']:.3f} | "

@@ -473,7 +473,7 @@ def build_parser() -> argparse.ArgumentParser:
     q = bs.add_parser("bus", help="PAD's bus layer against raw zenoh + msgpack")
     q.add_argument("--count", type=int, default=100_000, help="messages per throughput run")
     q.add_argument("--pings", type=int, default=2000, help="round trips per latency run")
-    q.add_argument("--repeats", type=int, default=3, help="alternating rounds (median)")
+    q.add_argument("--repeats", type=int, default=5, help="alternating rounds (median)")
     q.add_argument("--json", action="store_true")
     q.set_defaults(fn=cmd_bench)
     return ap
