@@ -8,14 +8,19 @@ from __future__ import annotations
 import dataclasses
 import importlib
 import typing
-from types import ModuleType
+from types import SimpleNamespace
 from typing import Any
 
-ACTORS: dict[str, str] = {
+ACTORS: dict[str, str] = {   # kind → "module" (its run) or "module:function"
     "ticker": "pad.actors.ticker",
     "relay": "pad.actors.relay",
     "counter": "pad.actors.counter",
     "recorder": "pad.actors.recorder",
+    "demonstrator": "pad.actors.demonstrator",
+    "kinect": "pad.actors.sensors:run_kinect",
+    "glove": "pad.actors.sensors:run_glove",
+    "force": "pad.actors.sensors:run_force",
+    "skeleton_file": "pad.actors.skeleton_file",
 }
 
 
@@ -23,11 +28,15 @@ class ActorError(ValueError):
     """An unknown actor kind or a bad parameter; the text names which."""
 
 
-def load(kind: str) -> ModuleType:
+def load(kind: str) -> SimpleNamespace:
+    """The actor ``kind``: its ``Config`` class and ``run`` coroutine function."""
     try:
-        return importlib.import_module(ACTORS[kind])
+        target = ACTORS[kind]
     except KeyError:
         raise ActorError(f"unknown actor {kind!r} (known: {', '.join(sorted(ACTORS))})") from None
+    module, _, fn = target.partition(":")
+    mod = importlib.import_module(module)
+    return SimpleNamespace(Config=mod.Config, run=getattr(mod, fn or "run"), module=mod)
 
 
 def _convert(kind: str, name: str, tp: Any, value: Any) -> Any:

@@ -187,7 +187,8 @@ def main(args) -> int:
     endpoint = f"tcp/127.0.0.1:{port}"
     session = open_session(BusConfig.for_router(listen=(endpoint,)))
     repeats = getattr(args, "repeats", 5)
-    console = Console(stderr=False)
+    from pad.cli import _console
+    console = _console()
     res: dict = {"count": args.count, "pings": args.pings, "repeats": repeats,
                  "cores": os.cpu_count(), "message_bytes": len(S.encode(
                      S.Tick(n=0, values=np.zeros(16)), src="bench", seq=0, t_src=0, t_pub=0))}

@@ -19,6 +19,7 @@ ALIVE_ALL = "pad/alive/*"
 STARTED = "pad/control/started"      # liveliness token of the launcher once the graph is ready
 REPLACED = "pad/replaced/{key}"      # liveliness token: a replay stands in for data key {key}
 REPLACED_ALL = "pad/replaced/**"
+TRUTH_ALL = "pad/truth/**"          # ground truth: only sim sensors and evaluation read it
 STATUS = "pad/status/{actor}"
 STATUS_ALL = "pad/status/*"
 ERROR = "pad/error/{actor}"
@@ -43,6 +44,9 @@ KEYS: tuple[KeySpec, ...] = (
     KeySpec("pad/sensor/cloud", S.PointCloud, 1, True, "RGB-D point cloud (scene or Lazy Susan view)"),
     KeySpec("pad/sensor/markers", S.MarkerPoses, 30, True, "AR-marker poses seen by the Xtion"),
     KeySpec("pad/sensor/mocap", S.MocapFrame, 10, True, "Vicon markers of the table-lifting task"),
+    KeySpec("pad/truth/body", S.BodyState, 100, True, "ground truth: the demonstrator's body"),
+    KeySpec("pad/truth/segment", S.ActionSegment, None, True, "ground truth: each action performed"),
+    KeySpec("pad/truth/objects", S.ObjectPoses, 10, True, "ground truth: object poses"),
     KeySpec("pad/test/tick", S.Tick, None, True, "synthetic frames for tests and benchmarks"),
     KeySpec(STATUS, S.Status, 1, False, "heartbeat of each actor ({actor} = instance name)"),
     KeySpec(ERROR, S.Rejection, None, True, "messages an actor rejected, with the reason"),

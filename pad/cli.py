@@ -23,6 +23,14 @@ class UserError(Exception):
     """A mistake of the user's: printed as one line, exit code 2."""
 
 
+def _console():
+    """A rich console that does not squeeze tables to 80 columns when piped."""
+    from rich.console import Console
+
+    c = Console()
+    return c if c.is_terminal else Console(width=140)
+
+
 def _print_json_last(obj: dict) -> None:
     print(json.dumps(obj, sort_keys=True, default=str))
 
@@ -211,7 +219,7 @@ def cmd_rrd_info(args) -> int:
         for i in infos:
             t.add_row(i.key, i.schema, str(i.count), f"{i.rate_hz:.1f}",
                       f"{(i.first_ns - t0) / 1e9:.3f}", f"{(i.last_ns - t0) / 1e9:.3f}")
-        Console().print(t)
+        _console().print(t)
     else:
         _print_json_last({"file": args.file, "messages": len(rows), "span_s": span,
                           "keys": [i.__dict__ for i in infos]})

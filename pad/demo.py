@@ -47,7 +47,8 @@ def run_demo(args) -> int:
             params.update(rate_hz=rate, count=args.frames, seed=args.seed)
         actors.append(dataclasses.replace(a, params=params))
     g = dataclasses.replace(g, actors=tuple(actors))
-    console = Console()
+    from pad.cli import _console
+    console = _console()
     console.print(f"[bold]pad demo[/]: graph {g.name}, {args.frames} frames "
                   f"{'as fast as possible' if rate == 0 else f'at {rate:g} Hz'}")
     summary = run_graph(g, table=console.is_terminal)

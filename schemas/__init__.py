@@ -6,13 +6,14 @@ catalog for ``pad schemas`` and the README reference.
 from ._model import (F, FieldSpec, Header, HEADER_KEYS, Message, SchemaError, decode, decode_array, encode,
                      encode_array, latest, lookup, message, read_header, registered, unpack)
 from .runtime import Rejection, Status, Tick
+from .truth import ActionSegment, BodyState, ObjectPoses
 from .sensors import (ARM_ANGLES, FORCE_FINGERS, GLOVE_JOINTS, KINECT_JOINTS, ForceFrame,
                       GloveFrame, MarkerPoses, MocapFrame, PointCloud, SkeletonFrame)
 
 __all__ = [
     "F", "FieldSpec", "Header", "HEADER_KEYS", "Message", "SchemaError", "decode", "decode_array", "encode",
     "encode_array", "latest", "lookup", "message", "read_header", "registered", "unpack",
-    "Rejection", "Status", "Tick",
+    "Rejection", "Status", "Tick", "ActionSegment", "BodyState", "ObjectPoses",
     "ARM_ANGLES", "FORCE_FINGERS", "GLOVE_JOINTS", "KINECT_JOINTS",
     "ForceFrame", "GloveFrame", "MarkerPoses", "MocapFrame", "PointCloud", "SkeletonFrame",
 ]

@@ -38,8 +38,9 @@ class SkeletonFrame:
     """One Kinect v1 skeleton frame (20 joints), as the OpenNI / Kinect SDK tracker gives it."""
 
     joints: Annotated[np.ndarray, F(unit="m", frame="camera", dtype="float32", shape=(20, 3),
-                                    doc="joint positions in KINECT_JOINTS order; x right, y up, "
-                                        "z away from the sensor")]
+                                    doc="joint positions in KINECT_JOINTS order; Kinect SDK "
+                                        "skeleton space: x to the sensor's left, y up, z away "
+                                        "from the sensor")]
     tracked: Annotated[np.ndarray, F(dtype="bool", shape=(20,),
                                      doc="False where the tracker lost the joint (its position is "
                                          "then the last estimate)")]

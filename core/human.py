@@ -1,0 +1,240 @@
+"""Kinematic model of a human upper body: forward kinematics, joint limits and IK.
+
+Body frame B: origin on the floor between the feet, x forward, y to the subject's left, z up [m].
+Each arm has 8 joints (all [rad]):
+
+    0 shoulder flexion   (raise forward)        4 elbow pronation (forearm twist)
+    1 shoulder abduction (raise sideways)       5 wrist flexion   (pitch)
+    2 shoulder rotation  (about the upper arm)  6 wrist deviation (yaw)
+    3 elbow flexion                             7 wrist roll
+
+At zero the arm hangs down with the palm facing the body; the left arm is the mirror image of the
+right (rotations about x and z change sign). The hand frame's -z axis points from the wrist along
+the fingers; the Kinect "hand" joint is the palm centre, half a hand length from the wrist.
+
+The index finger and thumb have roll, pitch and yaw each (what the Vicon glove of dissertation
+4.2.1 measures); they move the fingertips but nothing else, so they are not part of the arm chain.
+
+IK is damped least squares on a numerical Jacobian, batched through one vectorised FK call per
+iteration, with the subject's preferred posture pulled in through the null space. No library does
+IK for a custom 8-joint human chain with posture bias and limits (pybullet would need a URDF
+and gives no null-space control), hence the hand-written solver.
+
+References
+----------
+C. W. Wampler, "Manipulator inverse kinematic solutions based on vector formulations and damped
+least-squares methods", IEEE Trans. SMC 16(1), 1986.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .anthropometry import Segments, Subject, segments
+
+N_ARM = 8
+ARM_JOINTS = ("shoulder_flexion", "shoulder_abduction", "shoulder_rotation", "elbow_flexion",
+              "elbow_pronation", "wrist_flexion", "wrist_deviation", "wrist_roll")
+#: joint limits [rad], shape (8, 2), the same for both arms in the mirrored convention
+ARM_LIMITS = np.deg2rad(np.array([
+    [-50, 180], [-30, 150], [-90, 90], [0, 150], [-90, 90], [-70, 70], [-25, 35], [-30, 30],
+], dtype=float))
+FINGER_JOINTS = ("index_roll", "index_pitch", "index_yaw", "thumb_roll", "thumb_pitch", "thumb_yaw")
+FINGER_LIMITS = np.deg2rad(np.array([
+    [-15, 15], [0, 100], [-20, 20], [-30, 30], [0, 80], [-40, 40],
+], dtype=float))
+
+ORIENT_WEIGHT = 0.1   # [m/rad]: 1 rad of hand orientation error weighs like 10 cm of position
+
+
+def _rx(a):
+    c, s = np.cos(a), np.sin(a)
+    o, z = np.ones_like(a), np.zeros_like(a)
+    return np.stack([np.stack([o, z, z], -1), np.stack([z, c, -s], -1), np.stack([z, s, c], -1)], -2)
+
+
+def _ry(a):
+    c, s = np.cos(a), np.sin(a)
+    o, z = np.ones_like(a), np.zeros_like(a)
+    return np.stack([np.stack([c, z, s], -1), np.stack([z, o, z], -1), np.stack([-s, z, c], -1)], -2)
+
+
+def _rz(a):
+    c, s = np.cos(a), np.sin(a)
+    o, z = np.ones_like(a), np.zeros_like(a)
+    return np.stack([np.stack([c, -s, z], -1), np.stack([s, c, z], -1), np.stack([z, z, o], -1)], -2)
+
+
+def rotvec_of(R: np.ndarray) -> np.ndarray:
+    """Rotation vectors [rad] of rotation matrices, shape (..., 3, 3) → (..., 3)."""
+    from scipy.spatial.transform import Rotation
+
+    shape = R.shape[:-2]
+    return Rotation.from_matrix(R.reshape(-1, 3, 3)).as_rotvec().reshape(*shape, 3)
+
+
+@dataclass(frozen=True)
+class ArmPose:
+    """FK result for a batch of arm configurations (all in body frame B)."""
+
+    shoulder: np.ndarray   # (..., 3) [m]
+    elbow: np.ndarray      # (..., 3) [m]
+    wrist: np.ndarray      # (..., 3) [m]
+    palm: np.ndarray       # (..., 3) [m]
+    R_hand: np.ndarray     # (..., 3, 3) hand orientation in B
+
+
+class HumanModel:
+    """One subject's kinematics: FK of both arms and the body's fixed joints, and arm IK."""
+
+    def __init__(self, subject: Subject):
+        self.subject = subject
+        self.seg: Segments = segments(subject)
+        # tall subjects lean further over the same table
+        lean = subject.style.lean + 0.5 * max(0.0, subject.height_m - 1.70)
+        self.R_torso = _ry(np.array(lean))              # torso leans forward about the hips
+        self.hip_center = np.array([0.0, 0.0, self.seg.hip_height])
+        up = self.seg.shoulder_height - self.seg.hip_height
+        self.shoulder_center = self.hip_center + self.R_torso @ np.array([0.0, 0.0, up])
+        s = self.seg.shoulder_half_width
+        self.shoulders = {side: self.hip_center + self.R_torso @ np.array([0.0, -side * s, up])
+                          for side in (1, -1)}          # 1 = right, -1 = left
+        st = subject.style
+        self.rest = np.array([0.25, st.elbow_out, 0.0, 1.2, 0.0, 0.0, 0.0, 0.0])
+
+    # --- forward kinematics --------------------------------------------------------------------
+    def arm_fk(self, q: np.ndarray, side: int = 1) -> ArmPose:
+        """FK of the right (``side=1``) or left (``-1``) arm; ``q`` shape (..., 8) [rad]."""
+        q = np.asarray(q, dtype=float)
+        seg = self.seg
+        R_sh = self.R_torso @ _ry(-q[..., 0]) @ _rx(-side * q[..., 1]) @ _rz(side * q[..., 2])
+        R_el = R_sh @ _ry(-q[..., 3]) @ _rz(side * q[..., 4])
+        R_hand = R_el @ _ry(-q[..., 5]) @ _rx(side * q[..., 6]) @ _rz(side * q[..., 7])
+        sh = np.broadcast_to(self.shoulders[side], q.shape[:-1] + (3,))
+        elbow = sh - seg.upper_arm * R_sh[..., :, 2]
+        wrist = elbow - seg.forearm * R_el[..., :, 2]
+        palm = wrist - 0.5 * seg.hand * R_hand[..., :, 2]
+        return ArmPose(sh, elbow, wrist, palm, R_hand)
+
+    def fingertips(self, pose: ArmPose, fingers: np.ndarray, side: int = 1) -> np.ndarray:
+        """Index and thumb tip positions (..., 2, 3) for finger angles (..., 6) [rad]."""
+        f = np.asarray(fingers, dtype=float)
+        L = self.seg.hand
+        base_i = pose.palm - 0.3 * L * pose.R_hand[..., :, 2] + 0.02 * L * pose.R_hand[..., :, 0]
+        base_t = pose.wrist - 0.25 * L * pose.R_hand[..., :, 2] + 0.25 * L * pose.R_hand[..., :, 0]
+        R_i = pose.R_hand @ _rx(side * f[..., 0]) @ _ry(-f[..., 1]) @ _rz(side * f[..., 2])
+        R_t = pose.R_hand @ _rz(side * f[..., 3]) @ _ry(-f[..., 4]) @ _rx(side * f[..., 5])
+        tip_i = base_i - 0.45 * L * R_i[..., :, 2]
+        tip_t = base_t - 0.35 * L * R_t[..., :, 2]
+        return np.stack([tip_i, tip_t], axis=-2)
+
+    def kinect_joints(self, q_right: np.ndarray, q_left: np.ndarray) -> np.ndarray:
+        """The 20 Kinect v1 joints (..., 20, 3) in body frame B, standing, for both arms' angles."""
+        r, l = self.arm_fk(q_right, 1), self.arm_fk(q_left, -1)
+        shape = r.palm.shape[:-1]
+        seg = self.seg
+        out = np.empty(shape + (20, 3))
+        hip = self.hip_center
+
+        def put(i, p):
+            out[..., i, :] = p
+
+        put(0, hip)
+        put(1, hip + 0.45 * (self.shoulder_center - hip))
+        put(2, self.shoulder_center)
+        put(3, self.shoulder_center + self.R_torso @ np.array([0, 0, seg.head_height - seg.shoulder_height]))
+        for base, arm in ((4, l), (8, r)):
+            put(base, arm.shoulder)
+            put(base + 1, arm.elbow)
+            put(base + 2, arm.wrist)
+            put(base + 3, arm.palm)
+        for base, side in ((12, -1), (16, 1)):
+            y = -side * seg.hip_half_width
+            put(base, [0, y, seg.hip_height])
+            put(base + 1, [0.02, y, seg.knee_height])
+            put(base + 2, [0, y, seg.ankle_height])
+            put(base + 3, [0.6 * seg.foot, y, 0.0])
+        return out
+
+    # --- inverse kinematics --------------------------------------------------------------------
+    def arm_ik(self, palm: np.ndarray, R_hand: np.ndarray | None, q0: np.ndarray, side: int = 1,
+               *, tol: float = 1e-4, max_iter: int = 100, damping: float = 0.01,
+               posture_gain: float = 0.05) -> tuple[np.ndarray, float]:
+        """Joint angles putting the palm at ``palm`` [m, B], then the hand at ``R_hand``.
+
+        Task-priority damped least squares: the palm position is the primary task; the hand
+        orientation is pursued in the position task's null space (it yields where the arm cannot
+        do both), and the subject's preferred posture in what is left. Starts from ``q0`` (the
+        previous frame's solution keeps trajectories continuous), respects :data:`ARM_LIMITS`,
+        and stops when the palm is within ``tol`` [m] and the step has become negligible.
+        Returns (q, palm position error [m]).
+        """
+        lo, hi = ARM_LIMITS[:, 0], ARM_LIMITS[:, 1]
+        q = np.clip(np.asarray(q0, float), lo, hi)
+        eps = 1e-6
+        eye = eps * np.eye(N_ARM)
+        I = np.eye(N_ARM)
+        err = np.inf
+        for _ in range(max_iter):
+            pose = self.arm_fk(np.vstack([q, q + eye]), side)
+            E = self._errors(pose, palm, R_hand)        # (9, 3|6): unperturbed, then each joint
+            e = E[0]
+            err = float(np.sqrt(e[:3] @ e[:3]))
+            J = (E[0] - E[1:]).T / eps                  # d(residual)/dq, shape (3|6, 8)
+            Jp = J[:3]
+            Jp_pinv = np.linalg.solve(Jp @ Jp.T + damping ** 2 * np.eye(3), Jp).T
+            dq = Jp_pinv @ e[:3]
+            N = I - Jp_pinv @ Jp
+            if R_hand is not None:
+                Jo = J[3:] @ N
+                Jo_pinv = np.linalg.solve(Jo @ Jo.T + (3 * damping) ** 2 * np.eye(3), Jo).T
+                dq = dq + Jo_pinv @ (e[3:] - J[3:] @ dq)
+                N = N - Jo_pinv @ Jo
+            dq = dq + N @ (posture_gain * (self.rest - q))
+            step = np.sqrt(dq @ dq)
+            if step > 0.5:
+                dq *= 0.5 / step
+            q = np.clip(q + dq, lo, hi)
+            if err < tol and step < 1e-3:
+                break
+        pose = self.arm_fk(q, side)
+        return q, float(np.linalg.norm(pose.palm - palm))
+
+    @staticmethod
+    def _errors(pose: ArmPose, palm, R_hand) -> np.ndarray:
+        """Weighted residuals [m] of a batch of poses against the target: (B, 3) or (B, 6)."""
+        ep = palm - pose.palm
+        if R_hand is None:
+            return ep
+        R_err = R_hand @ np.swapaxes(pose.R_hand, -1, -2)
+        # log map of R_err, vectorised and safe at small angles
+        cos = np.clip((np.trace(R_err, axis1=-2, axis2=-1) - 1) / 2, -1.0, 1.0)
+        ang = np.arccos(cos)
+        v = np.stack([R_err[:, 2, 1] - R_err[:, 1, 2], R_err[:, 0, 2] - R_err[:, 2, 0],
+                      R_err[:, 1, 0] - R_err[:, 0, 1]], -1)
+        sin = np.sin(ang)
+        scale = np.where(ang < 1e-6, 0.5, ang / (2 * np.where(sin == 0, 1.0, sin)))
+        return np.concatenate([ep, ORIENT_WEIGHT * v * scale[:, None]], axis=-1)
+
+    def solve_trajectory(self, palms: np.ndarray, R_hands: np.ndarray | None, side: int = 1,
+                         q0: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """IK along a trajectory: (q (T, 8), palm error (T,) [m]).
+
+        Each frame starts from the last solution extrapolated by its velocity, so a smooth path
+        needs two or three iterations a frame.
+        """
+        q = self.rest.copy() if q0 is None else np.asarray(q0, float)
+        q_prev = q
+        qs, res = np.empty((len(palms), N_ARM)), np.empty(len(palms))
+        for t in range(len(palms)):
+            guess = q + 0.8 * (q - q_prev)
+            q_prev = q
+            q, res[t] = self.arm_ik(palms[t], None if R_hands is None else R_hands[t], guess, side,
+                                    max_iter=30)
+            qs[t] = q
+        return qs, res
+
+
+def within_limits(q: np.ndarray, limits: np.ndarray = ARM_LIMITS, tol: float = 1e-9) -> bool:
+    return bool(np.all(q >= limits[:, 0] - tol) and np.all(q <= limits[:, 1] + tol))

@@ -1,0 +1,53 @@
+"""The objects of the dissertation's tasks, with real sizes.
+
+Breakfast objects (3.4), assembly parts and tools (Table 4.1, Fig. 4.8; Table 5.4). Sizes are the
+bounding box [m] (x, y, z) of the object standing in its base frame (origin at the centre of its
+base, z up); ``grip`` is where the hand holds a tool or a part, in that frame [m].
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class CatalogObject:
+    name: str
+    kind: str                                 # "breakfast" | "part" | "tool"
+    size: tuple[float, float, float]          # [m] bounding box in the object's base frame
+    color: tuple[int, int, int]               # RGB 0-255, for the renderer
+    grip: tuple[float, float, float] = (0.0, 0.0, 0.0)   # [m] where the hand holds it
+    symmetric: bool = False                   # rotationally symmetric about z (2 template views)
+
+
+CATALOG: dict[str, CatalogObject] = {o.name: o for o in (
+    # breakfast (3.4)
+    CatalogObject("bowl", "breakfast", (0.15, 0.15, 0.07), (230, 230, 220), symmetric=True),
+    CatalogObject("milk box", "breakfast", (0.07, 0.07, 0.20), (240, 240, 250), (0, 0, 0.12)),
+    CatalogObject("coffee can", "breakfast", (0.10, 0.10, 0.13), (120, 70, 30), (0, 0, 0.07), True),
+    CatalogObject("cup", "breakfast", (0.08, 0.08, 0.10), (200, 30, 30), (0, 0, 0.05), True),
+    CatalogObject("cereal box", "breakfast", (0.19, 0.07, 0.28), (240, 200, 40), (0, 0, 0.15)),
+    # assembly parts (Tables 4.1, 5.4)
+    CatalogObject("bolt", "part", (0.012, 0.012, 0.06), (170, 170, 175), (0, 0, 0.05), True),
+    CatalogObject("nut", "part", (0.02, 0.02, 0.01), (160, 160, 165), (0, 0, 0.005), True),
+    CatalogObject("screw", "part", (0.008, 0.008, 0.05), (190, 190, 150), (0, 0, 0.045), True),
+    CatalogObject("red board", "part", (0.12, 0.08, 0.02), (200, 40, 40)),
+    CatalogObject("blue board", "part", (0.14, 0.06, 0.02), (40, 60, 200)),
+    CatalogObject("long board", "part", (0.30, 0.05, 0.02), (190, 150, 90)),
+    # tools (Table 4.1)
+    CatalogObject("hammer", "tool", (0.30, 0.03, 0.09), (90, 60, 40), (-0.10, 0, 0.015)),
+    CatalogObject("screwdriver", "tool", (0.20, 0.03, 0.03), (230, 200, 20), (-0.06, 0, 0.015)),
+    CatalogObject("wrench", "tool", (0.18, 0.04, 0.01), (150, 150, 160), (-0.07, 0, 0.005)),
+    CatalogObject("saw", "tool", (0.45, 0.02, 0.12), (180, 180, 190), (-0.18, 0, 0.08)),
+    CatalogObject("drill", "tool", (0.22, 0.07, 0.20), (30, 120, 200), (-0.05, 0, 0.08)),
+    CatalogObject("wood planer", "tool", (0.25, 0.06, 0.10), (200, 90, 40), (-0.05, 0, 0.07)),
+    CatalogObject("G clamp", "tool", (0.15, 0.02, 0.20), (60, 60, 60), (0, 0, 0.15)),
+)}
+
+
+def get(name: str) -> CatalogObject:
+    """The catalog entry ``name``; a ValueError listing the catalog if there is none."""
+    try:
+        return CATALOG[name]
+    except KeyError:
+        raise ValueError(f"object {name!r} is not in the catalog "
+                         f"({', '.join(sorted(CATALOG))})") from None

@@ -1,0 +1,429 @@
+"""Scenarios: a subject performs a sequence of steps at a table, and we get the whole truth.
+
+A scenario is a list of :class:`Step` (action, target object, tool, reference part). Rendering it
+for one subject and seed gives a :class:`Timeline` at ``rate`` Hz: both arms' joint angles (the
+acting arm from IK on the hand path, the other at rest with a slight sway), finger angles,
+fingertip forces, every object's pose, and the action segments. Between actions the hand reaches,
+picks up and puts back tools, carries parts and idles, so nothing arrives pre-segmented.
+
+World frame W is the subject's body frame (origin on the floor between the feet, x forward, y left,
+z up [m]); the table top is at :data:`TABLE_HEIGHT`, its edge ``style.stand_off`` in front.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.spatial.transform import Rotation, Slerp
+
+from pad.core.anthropometry import Subject
+from pad.core.human import ARM_LIMITS, HumanModel
+
+from . import actions as A
+from . import catalog
+
+TABLE_HEIGHT = 0.90   # [m] a standing work table (kitchen counter height)
+RATE_HZ = 100.0       # truth rate: the glove's and the force sensors'
+
+
+@dataclass(frozen=True)
+class Step:
+    """One demonstrated step: ``action`` applied to ``target`` (with ``tool``), ``part2`` the
+    reference part it is assembled to (PAD, Table 5.4)."""
+
+    action: str
+    target: str
+    tool: str | None = None
+    part2: str | None = None
+
+    def __post_init__(self):
+        spec = A.get(self.action)
+        catalog.get(self.target)
+        if self.target not in spec.targets:
+            raise ValueError(f"action {self.action!r} does not act on {self.target!r} "
+                             f"(it acts on {', '.join(spec.targets)})")
+        for o in (self.tool, self.part2):
+            if o is not None:
+                catalog.get(o)
+
+
+@dataclass(frozen=True)
+class Segment:
+    step: int
+    action: str
+    target: str
+    tool: str | None
+    part2: str | None
+    t0: float   # [s] from the scenario start
+    t1: float
+
+
+@dataclass
+class Timeline:
+    """The truth of one rendered scenario, at ``rate`` Hz (T frames)."""
+
+    subject: Subject
+    side: int                       # acting arm: 1 right, -1 left
+    rate: float
+    q_right: np.ndarray             # (T, 8) [rad]
+    q_left: np.ndarray              # (T, 8) [rad]
+    fingers: np.ndarray             # (T, 6) acting hand [rad]
+    force: np.ndarray               # (T, 4) true fingertip force [lbf]
+    objects: tuple[str, ...]
+    obj_pos: np.ndarray             # (T, N, 3) [m] in W
+    obj_yaw: np.ndarray             # (T, N) [rad]
+    segments: list[Segment] = field(default_factory=list)
+    ik_residual: np.ndarray | None = None   # (T,) palm position error [m] of the acting arm
+
+    @property
+    def n(self) -> int:
+        return len(self.q_right)
+
+    @property
+    def duration_s(self) -> float:
+        return self.n / self.rate
+
+    def label_at(self) -> np.ndarray:
+        """Per frame, the index of the segment being performed, or -1."""
+        lab = np.full(self.n, -1)
+        for i, s in enumerate(self.segments):
+            lab[int(round(s.t0 * self.rate)):int(round(s.t1 * self.rate))] = i
+        return lab
+
+    def q_acting(self) -> np.ndarray:
+        return self.q_right if self.side == 1 else self.q_left
+
+
+def _minjerk(n: int) -> np.ndarray:
+    s = np.linspace(0.0, 1.0, n)
+    return 10 * s ** 3 - 15 * s ** 4 + 6 * s ** 5
+
+
+class _Builder:
+    """Accumulates the hand path, the acting hand's signals and object poses, frame by frame."""
+
+    def __init__(self, model: HumanModel, side: int, rate: float, rng: np.random.Generator,
+                 layout: dict[str, tuple[np.ndarray, float]]):
+        self.m, self.side, self.rate, self.rng = model, side, rate, rng
+        self.names = tuple(layout)
+        self.pos = {k: v[0].copy() for k, v in layout.items()}
+        self.yaw = {k: v[1] for k, v in layout.items()}
+        rest = model.arm_fk(model.rest, side)
+        self.palm, self.R = rest.palm.copy(), rest.R_hand.copy()
+        self.idle_palm, self.idle_R = rest.palm.copy(), rest.R_hand.copy()
+        self.chunks: list[dict] = []
+        self.carrying: str | None = None
+        self.carry_offset = np.zeros(3)
+        self.fingers = A.RELAXED.copy()
+        self.t = 0.0
+        self.segments: list[Segment] = []
+
+    # object frame ↔ world
+    def frame(self, name: str) -> tuple[np.ndarray, np.ndarray]:
+        return self.pos[name], _rz(self.yaw[name])
+
+    def _mirror(self, p: np.ndarray, R: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        if self.side == 1:
+            return p, R
+        M = np.diag([1.0, -1.0, 1.0])
+        return p * np.array([1.0, -1.0, 1.0]), M @ R @ M
+
+    def _emit(self, palms, Rs, overlay, fingers, force, label: int | None = None):
+        n = len(palms)
+        poses = {k: np.broadcast_to(self.pos[k], (n, 3)).copy() for k in self.names}
+        if self.carrying is not None:
+            poses[self.carrying] = palms + self.carry_offset
+        self.chunks.append(dict(palm=palms, R=Rs, overlay=overlay, fingers=fingers, force=force,
+                                pos=np.stack([poses[k] for k in self.names], 1),
+                                yaw=np.tile([self.yaw[k] for k in self.names], (n, 1))))
+        if self.carrying is not None:
+            self.pos[self.carrying] = poses[self.carrying][-1].copy()
+        self.palm, self.R = palms[-1].copy(), Rs[-1].copy()
+        self.fingers = fingers[-1].copy()
+        self.t += n / self.rate
+
+    def move(self, palm1: np.ndarray, R1: np.ndarray, duration: float, fingers1=None,
+             force=A.F_NONE):
+        n = max(2, int(round(duration * self.rate)))
+        w = _minjerk(n)[:, None]
+        palms = self.palm + w * (palm1 - self.palm)
+        slerp = Slerp([0.0, 1.0], Rotation.from_matrix(np.stack([self.R, R1])))
+        Rs = slerp(w[:, 0]).as_matrix()
+        f1 = self.fingers if fingers1 is None else fingers1
+        fingers = self.fingers + w * (f1 - self.fingers)
+        self._emit(palms, Rs, np.zeros((n, 8)), fingers, np.tile(force, (n, 1)))
+
+    def idle(self, duration: float):
+        n = max(2, int(round(duration * self.rate)))
+        ph = self.rng.uniform(0, 2 * np.pi, 3)
+        t = np.arange(n) / self.rate
+        sway = 0.004 * np.stack([np.sin(0.8 * t + ph[i]) - np.sin(ph[i]) for i in range(3)], -1)
+        self._emit(self.palm + sway, np.tile(self.R, (n, 1, 1)), np.zeros((n, 8)),
+                   np.tile(self.fingers, (n, 1)), np.tile(A.F_NONE, (n, 1)))
+
+    def hand_pose_at(self, name: str, offset: np.ndarray, R_local: np.ndarray):
+        p_o, R_o = self._mirror(offset, R_local)
+        origin, R_obj = self.frame(name)
+        return origin + R_obj @ p_o, R_obj @ R_o
+
+    def act(self, step_i: int, step: Step, frame_obj: str, motion: A.Motion):
+        origin, R_obj = self.frame(frame_obj)
+        M = np.array([1.0, -1.0, 1.0]) if self.side == -1 else np.ones(3)
+        palms = origin + (motion.palm * M) @ R_obj.T
+        _, R_base = self._mirror(np.zeros(3), motion.R_hand)
+        Rs = np.tile(R_obj @ R_base, (motion.n, 1, 1))
+        t0 = self.t
+        self._emit(palms, Rs, motion.overlay, motion.fingers, motion.force)
+        self.segments.append(Segment(step_i, step.action, step.target, step.tool, step.part2,
+                                     t0, self.t))
+
+    def finish(self) -> dict:
+        cat = {k: np.concatenate([c[k] for c in self.chunks]) for k in self.chunks[0]}
+        return cat
+
+
+def _rz(a: float) -> np.ndarray:
+    c, s = np.cos(a), np.sin(a)
+    return np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
+
+
+# --- what each step does to the objects (Table 5.4) ------------------------------------------------
+
+HOLES = {"red board": ((0.043, 0.0), (-0.03, 0.0)), "blue board": ((0.04, 0.0), (-0.04, 0.0)),
+         "long board": ((0.1, 0.0), (-0.1, 0.0))}
+BOLT_STANDS_OUT = 0.034   # [m] an inserted bolt stands 34 mm proud until hammered (S_2)
+
+
+def layout_for(steps: list[Step], side: int, style_stand_off: float,
+               rng: np.random.Generator, reach: float = 1.0) -> dict[str, tuple[np.ndarray, float]]:
+    """Place every object the steps use on the table, on the acting hand's side, with jitter.
+
+    ``reach`` scales the layout (a short subject keeps things closer: height / 1.75 m).
+    """
+    names = []
+    for s in steps:
+        for o in (s.part2, s.target, s.tool):
+            if o is not None and o not in names:
+                names.append(o)
+    x0 = style_stand_off + 0.12 * reach
+    # two rows of three on the acting hand's side, then a third row
+    spots = [(x0 + 0.09 * reach * (i // 3), side * reach * (-0.04 - 0.1 * (i % 3)))
+             for i in range(len(names))]
+    # the reference part goes in the middle of the work area
+    out = {}
+    for name, (x, y) in zip(names, spots):
+        p = np.array([x + rng.uniform(-0.03, 0.03), y + rng.uniform(-0.03, 0.03), TABLE_HEIGHT])
+        yaw = np.arctan2(p[1], p[0]) + rng.uniform(-0.25, 0.25)
+        out[name] = (p, float(yaw))
+    return out
+
+
+def render(steps: list[Step], subject: Subject, seed: int, *, side: int = -1,
+           rate: float = RATE_HZ) -> Timeline:
+    """Perform ``steps`` as ``subject`` (same seed → identical timeline)."""
+    if side not in (1, -1):
+        raise ValueError(f"side must be 1 (right) or -1 (left), got {side}")
+    if not steps:
+        raise ValueError("a scenario needs at least one step")
+    rng = np.random.default_rng(seed)
+    model = HumanModel(subject)
+    style = subject.style
+    b = _Builder(model, side, rate, rng, layout_for(steps, side, style.stand_off, rng,
+                                                    reach=subject.height_m / 1.75))
+    b.idle(rng.uniform(0.5, 1.0))
+    for i, step in enumerate(steps):
+        tempo = style.tempo * rng.uniform(0.85, 1.15)
+        origin, R_obj = b.frame(step.target)
+        mouth_w = model.shoulder_center + model.R_torso @ np.array(
+            [0.1, 0.0, 0.6 * (model.seg.head_height - model.seg.shoulder_height)])
+        mouth_o = R_obj.T @ (mouth_w - origin)
+        if side == -1:
+            mouth_o = mouth_o * np.array([1.0, -1.0, 1.0])
+        motion = A.execute(step.action, style, rng, rate, mouth_o)
+        frame_obj = step.target
+        carry = step.action in ("inserting", "aligning")
+        if carry:
+            # pick the part up, carry it to its place on the reference part
+            p, R = b.hand_pose_at(step.target, np.array([-0.01, 0, 0.06]), A.FINGERS_DOWN)
+            b.move(p, R, 0.9 * tempo, A.PINCH)
+            b.carrying = step.target
+            b.carry_offset = b.pos[step.target] - b.palm
+            frame_obj = _place_target(b, step)
+        if step.tool is not None:
+            p, R = b.hand_pose_at(step.tool, np.array([-0.02, 0, 0.08]), A.FINGERS_FORWARD)
+            b.move(p, R, 0.9 * tempo, A.POWER)
+            b.carrying = step.tool
+            b.carry_offset = b.pos[step.tool] - b.palm
+        start_p, start_R = b.hand_pose_at(frame_obj, motion.palm[0], motion.R_hand)
+        hold = 0.1 * A.F_POWER if b.carrying else A.F_NONE
+        b.move(start_p, start_R, 1.0 * tempo, motion.fingers[0], force=hold)
+        b.act(i, step, frame_obj, motion)
+        _apply_effect(b, step, frame_obj)
+        if step.tool is not None:   # put the tool back where it was
+            home = b.hand_pose_at(step.tool, np.array([-0.02, 0, 0.08]), A.FINGERS_FORWARD)
+            tool_home = b.pos[step.tool].copy()
+            b.move(*home, 0.9 * tempo, A.POWER, force=0.1 * A.F_POWER)
+            b.carrying = None
+            b.pos[step.tool] = tool_home
+        b.carrying = None
+        b.move(b.idle_palm + rng.uniform(-0.02, 0.02, 3), b.idle_R, 0.8 * tempo, A.RELAXED)
+        b.idle(rng.uniform(0.4, 1.2))
+    return _solve(b, model, subject, side, rate, rng)
+
+
+def _place_target(b: _Builder, step: Step) -> str:
+    """For inserting/aligning, the motion happens at the hole of the reference part; returns the
+    name of a pseudo-object standing there (the hole), added to the layout."""
+    ref = step.part2 or "red board"
+    origin, R = b.frame(ref)
+    hole_i = 0 if step.target == "bolt" else 1
+    if step.target == "nut":   # the nut goes onto the bolt standing in hole 0
+        hx, hy = HOLES.get(ref, HOLES["red board"])[0]
+        z = catalog.get("bolt").size[2]
+    else:
+        hx, hy = HOLES.get(ref, HOLES["red board"])[hole_i]
+        z = catalog.get(ref).size[2] + (BOLT_STANDS_OUT if step.target == "bolt" else 0.02)
+    name = f"{ref}/hole{hole_i}" if step.target != "nut" else f"{ref}/bolt-top"
+    # a site: a frame to act in, not an object (it is not in the object list)
+    b.pos[name] = origin + R @ np.array([hx, hy, z])
+    b.yaw[name] = b.yaw[ref]
+    return name
+
+
+def _apply_effect(b: _Builder, step: Step, frame_obj: str) -> None:
+    """The part's new pose after the action (the bolt sinks 34 mm when hammered, turns 30° when
+    wrenched; an inserted part rests at its hole)."""
+    if step.action in ("inserting", "aligning"):
+        b.pos[step.target] = b.pos[frame_obj].copy()
+        b.yaw[step.target] = b.yaw[frame_obj]
+    elif step.action == "hammering" and step.target == "bolt":
+        b.pos["bolt"] = b.pos["bolt"] - np.array([0, 0, BOLT_STANDS_OUT])
+    elif step.action == "wrenching":
+        b.yaw[step.target] += np.deg2rad(30)
+    elif step.action == "screwing" and step.target == "screw":
+        b.pos["screw"] = b.pos["screw"] - np.array([0, 0, 0.015])
+        b.yaw["screw"] += 4 * np.pi
+
+
+IK_RATE_HZ = 25.0   # IK is solved at this rate and the joint angles interpolated (C2 spline)
+
+
+def _solve(b: _Builder, model: HumanModel, subject: Subject, side: int, rate: float,
+           rng: np.random.Generator) -> Timeline:
+    from scipy.interpolate import CubicSpline
+
+    d = b.finish()
+    n = len(d["palm"])
+    step = max(1, int(round(rate / IK_RATE_HZ)))
+    keys = np.unique(np.r_[np.arange(0, n, step), n - 1])
+    q_keys, _ = model.solve_trajectory(d["palm"][keys], d["R"][keys], side, q0=model.rest)
+    q_act = CubicSpline(keys, q_keys, axis=0)(np.arange(n))
+    q_act = np.clip(q_act + d["overlay"], ARM_LIMITS[:, 0], ARM_LIMITS[:, 1])
+    # what the hand really did, against what was asked (position of the palm before overlays)
+    res = np.linalg.norm(model.arm_fk(np.clip(q_act - d["overlay"], ARM_LIMITS[:, 0],
+                                              ARM_LIMITS[:, 1]), side).palm - d["palm"], axis=1)
+    t = np.arange(n) / rate
+    ph = rng.uniform(0, 2 * np.pi, 8)
+    q_other = model.rest + 0.02 * np.sin(0.5 * t[:, None] + ph[None, :])
+    q_other = np.clip(q_other, ARM_LIMITS[:, 0], ARM_LIMITS[:, 1])
+    q_right, q_left = (q_act, q_other) if side == 1 else (q_other, q_act)
+    return Timeline(subject, side, rate, q_right, q_left, d["fingers"],
+                    np.clip(d["force"], 0.0, None), b.names, d["pos"], d["yaw"], b.segments, res)
+
+
+# --- the dissertation's scenarios ----------------------------------------------------------------
+
+def pad_task() -> list[Step]:
+    """The six-step assembly of Table 5.4 (p1 is the reference part)."""
+    return [Step("inserting", "bolt", None, "red board"),
+            Step("hammering", "bolt", "hammer", "red board"),
+            Step("wrenching", "bolt", "wrench", "red board"),
+            Step("aligning", "nut", None, "red board"),
+            Step("inserting", "screw", None, "red board"),
+            Step("screwing", "screw", "screwdriver", "red board")]
+
+
+def four_step_task() -> list[Step]:
+    """The four scripts of ch. 6 (Table 6.1): insert and hammer the bolt, insert and drive the screw."""
+    return [Step("inserting", "bolt", None, "red board"),
+            Step("hammering", "bolt", "hammer", "red board"),
+            Step("inserting", "screw", None, "red board"),
+            Step("screwing", "screw", "screwdriver", "red board")]
+
+
+FINE_TARGETS = {"hammering": "bolt", "screwing": "screw", "wrenching": "bolt",
+                "sawing": "long board", "drilling": "blue board", "rasping": "long board",
+                "fixing": "red board", "inserting": "bolt", "aligning": "nut"}
+
+
+def fine_session(actions: tuple[str, ...], repeats: int, rng: np.random.Generator) -> list[Step]:
+    """Ch. 4 / 5.4.2 sessions: each action repeated, in a shuffled order, on its part with its tool."""
+    seq = [a for a in actions for _ in range(repeats)]
+    rng.shuffle(seq)
+    out = []
+    for a in seq:
+        spec = A.get(a)
+        part2 = "red board" if a in ("inserting", "aligning") else None
+        out.append(Step(a, FINE_TARGETS[a], spec.tool, part2))
+    return out
+
+
+#: the breakfast routine's habitual order (Fig. 3.8): each step's successors and their weights
+BREAKFAST_ORDER = {
+    "start": [(("fill", "coffee can"), 0.7), (("fill", "cereal box"), 0.3)],
+    ("fill", "coffee can"): [(("pour", "milk box"), 0.8), (("stir", "cup"), 0.2)],
+    ("pour", "milk box"): [(("stir", "cup"), 0.7), (("shake", "milk box"), 0.3)],
+    ("shake", "milk box"): [(("stir", "cup"), 1.0)],
+    ("stir", "cup"): [(("drink", "cup"), 1.0)],
+    ("drink", "cup"): [(("pour", "cup"), 0.6), (("fill", "cereal box"), 0.4)],
+    ("pour", "cup"): [(("fill", "cereal box"), 1.0)],
+    ("fill", "cereal box"): [(("pour", "bowl"), 0.5), (("stir", "bowl"), 0.5)],
+    ("pour", "bowl"): [(("stir", "bowl"), 0.6), (("eat", "bowl"), 0.4)],
+    ("stir", "bowl"): [(("eat", "bowl"), 1.0)],
+    ("eat", "bowl"): [(("drink", "bowl"), 0.4), ("end", 0.6)],
+    ("drink", "bowl"): [("end", 1.0)],
+}
+
+
+def breakfast_routine(rng: np.random.Generator, max_steps: int = 12) -> list[Step]:
+    """One breakfast (ch. 3) drawn from the habitual order: pour before drink, fill before pour."""
+    state, out = "start", []
+    while len(out) < max_steps:
+        options = BREAKFAST_ORDER[state]
+        weights = np.array([w for _, w in options])
+        state = options[rng.choice(len(options), p=weights / weights.sum())][0]
+        if state == "end":
+            break
+        out.append(Step(state[0], state[1]))
+    return out
+
+
+SCENARIOS = ("pad", "four-step", "fine", "pad-actions", "breakfast")
+
+
+def steps_for(name: str, rng: np.random.Generator, repeats: int = 1) -> tuple[list[Step], int]:
+    """(steps, acting side) of a named scenario.
+
+    ``pad``: Table 5.4; ``four-step``: ch. 6; ``fine``: the 7 actions of ch. 4, ``pad-actions``:
+    the 9 of 5.4.2 (each ``repeats`` times, shuffled); ``breakfast``: ``repeats`` routines of ch. 3.
+    The dissertation's glove and force sensors were on the left hand (4.4.1), its breakfast
+    actions right-handed (3.4).
+    """
+    if repeats < 1:
+        raise ValueError(f"repeats must be ≥ 1, got {repeats}")
+    if name == "pad":
+        return pad_task(), -1
+    if name == "four-step":
+        return four_step_task(), -1
+    if name == "fine":
+        return fine_session(A.FINE_ACTIONS, repeats, rng), -1
+    if name == "pad-actions":
+        return fine_session(A.PAD_ACTIONS, repeats, rng), -1
+    if name == "breakfast":
+        return [s for _ in range(repeats) for s in breakfast_routine(rng)], 1
+    raise ValueError(f"unknown scenario {name!r} (known: {', '.join(SCENARIOS)})")
+
+
+def kinect_joints(tl: Timeline) -> np.ndarray:
+    """The 20 Kinect joints (T, 20, 3) [m] in W of every frame of a timeline."""
+    return HumanModel(tl.subject).kinect_joints(tl.q_right, tl.q_left)
