@@ -13,7 +13,7 @@ A :class:`Node` is the actor's handle on the bus:
 - ``node.stopping`` turns true on SIGINT/SIGTERM; ``messages()`` then ends after the samples
   already queued, and ``await node.sleep(dt)`` returns False.
 
-The runner publishes a heartbeat on ``pad/status/<actor>`` every second and a last one on stop,
+The runner publishes a heartbeat on ``pad/status/<actor>`` every 0.5 s and a last one on stop,
 then undeclares everything and closes the session.
 """
 from __future__ import annotations
@@ -35,9 +35,11 @@ from .inbox import POLICIES, Inbox
 
 log = logging.getLogger("pad.actor")
 
-HEARTBEAT_S = 1.0
+HEARTBEAT_S = 0.5
 _RAW = ("raw",)  # inbox tag: deliver bytes undecoded
+_STATUS_PREFIX = keys.STATUS.format(actor="")
 STOP_GRACE_S = 5.0
+LINGER_S = 2.0   # [s] a finished actor not under a launcher keeps its session this long
 
 
 @dataclass
@@ -102,7 +104,9 @@ class Node:
                     yield None, None, None
                 continue
             if expect is _RAW:
-                self.counters.msgs_in += 1
+                # heartbeats are not counted, so counts say whether *data* is still flowing
+                if not key.startswith(_STATUS_PREFIX):
+                    self.counters.msgs_in += 1
                 yield key, None, payload
                 continue
             try:
@@ -110,7 +114,8 @@ class Node:
             except S.SchemaError as e:
                 self.reject(e)
                 continue
-            self.counters.msgs_in += 1
+            if not key.startswith(_STATUS_PREFIX):
+                self.counters.msgs_in += 1
             yield key, hdr, msg
 
     def reject(self, e: S.SchemaError) -> None:
@@ -215,8 +220,16 @@ RunFn = Callable[[Node, Any], Any]
 
 
 async def serve(run: RunFn, cfg: Any, *, name: str, kind: str, bus: BusConfig,
-                wait_for_start: bool = True, inbox_capacity: int = 4096) -> int:
-    """Open the session, run the actor until it returns or a stop signal, then clean up."""
+                wait_for_start: bool = True, inbox_capacity: int = 4096,
+                linger: bool = False) -> int:
+    """Open the session, run the actor until it returns or a stop signal, then clean up.
+
+    When ``run`` returns by itself, the session must not close at once: a Zenoh session that
+    closes drops what its links still carry (measured: half of a source's last 1.2 MB never
+    reached a slow recorder). With ``linger`` (the launcher passes it) the actor reports state
+    'done' and keeps its session until it is told to stop, which the launcher does once the whole
+    graph is quiescent; without it, it waits :data:`LINGER_S` before closing.
+    """
     session = open_session(bus)
     try:
         node = Node(session, name, kind, inbox_capacity=inbox_capacity,
@@ -247,6 +260,13 @@ async def serve(run: RunFn, cfg: Any, *, name: str, kind: str, bus: BusConfig,
         except Exception:
             log.exception("actor %s failed", name)
             code = 1
+        if code == 0 and not node._stop.is_set():   # finished by itself
+            node.state = "done"
+            node._status.put(node.status())
+            if linger:
+                await node._stop.wait()
+            else:
+                await node.sleep(LINGER_S)
     finally:
         node.request_stop()
         beat.cancel()

@@ -22,7 +22,8 @@ from pad import schemas as S
 from . import keys
 
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
-MSGPACK = zenoh.Encoding("application/msgpack")  # Zenoh 1.10 has no predefined constant for it
+MSGPACK = zenoh.Encoding("application/msgpack")
+BLOCK_CLOSE_US = 60_000_000   # [µs] see to_zenoh()  # Zenoh 1.10 has no predefined constant for it
 ENV_ENDPOINT = "PAD_ENDPOINT"   # overrides the default endpoint (tests run graphs side by side)
 
 
@@ -65,6 +66,10 @@ class BusConfig:
             # keep retrying the rendezvous instead of failing when it is not up yet
             conf.insert_json5("connect/timeout_ms", "-1")
             conf.insert_json5("connect/exit_on_failure", "false")
+        # A blocked lossless put closes the link after this long (Zenoh's default: 5 s, which a
+        # recorder catching up at full speed can exceed, losing the link and what was in it).
+        conf.insert_json5("transport/link/tx/queue/congestion_control/block/wait_before_close",
+                          str(BLOCK_CLOSE_US))
         for k, v in self.extra.items():
             conf.insert_json5(k, json.dumps(v))
         return conf

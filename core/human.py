@@ -36,9 +36,11 @@ from .anthropometry import Segments, Subject, segments
 N_ARM = 8
 ARM_JOINTS = ("shoulder_flexion", "shoulder_abduction", "shoulder_rotation", "elbow_flexion",
               "elbow_pronation", "wrist_flexion", "wrist_deviation", "wrist_roll")
-#: joint limits [rad], shape (8, 2), the same for both arms in the mirrored convention
+#: joint limits [rad], shape (8, 2), the same for both arms in the mirrored convention. Shoulder
+#: abduction goes to -90° because, with the arm flexed forward, it is horizontal adduction (reaching
+#: across the body); the model has no collision with the torso.
 ARM_LIMITS = np.deg2rad(np.array([
-    [-50, 180], [-30, 150], [-90, 90], [0, 150], [-90, 90], [-70, 70], [-25, 35], [-30, 30],
+    [-50, 180], [-90, 150], [-90, 90], [0, 150], [-90, 90], [-70, 70], [-25, 35], [-30, 30],
 ], dtype=float))
 FINGER_JOINTS = ("index_roll", "index_pitch", "index_yaw", "thumb_roll", "thumb_pitch", "thumb_yaw")
 FINGER_LIMITS = np.deg2rad(np.array([
@@ -48,22 +50,33 @@ FINGER_LIMITS = np.deg2rad(np.array([
 ORIENT_WEIGHT = 0.1   # [m/rad]: 1 rad of hand orientation error weighs like 10 cm of position
 
 
+# Elementary rotations, batched over the shape of ``a``. Filled in place: np.stack of nested
+# lists cost 4x more and dominated the IK's time.
 def _rx(a):
+    a = np.asarray(a, float)
     c, s = np.cos(a), np.sin(a)
-    o, z = np.ones_like(a), np.zeros_like(a)
-    return np.stack([np.stack([o, z, z], -1), np.stack([z, c, -s], -1), np.stack([z, s, c], -1)], -2)
+    R = np.zeros(a.shape + (3, 3))
+    R[..., 0, 0] = 1.0
+    R[..., 1, 1], R[..., 1, 2], R[..., 2, 1], R[..., 2, 2] = c, -s, s, c
+    return R
 
 
 def _ry(a):
+    a = np.asarray(a, float)
     c, s = np.cos(a), np.sin(a)
-    o, z = np.ones_like(a), np.zeros_like(a)
-    return np.stack([np.stack([c, z, s], -1), np.stack([z, o, z], -1), np.stack([-s, z, c], -1)], -2)
+    R = np.zeros(a.shape + (3, 3))
+    R[..., 1, 1] = 1.0
+    R[..., 0, 0], R[..., 0, 2], R[..., 2, 0], R[..., 2, 2] = c, s, -s, c
+    return R
 
 
 def _rz(a):
+    a = np.asarray(a, float)
     c, s = np.cos(a), np.sin(a)
-    o, z = np.ones_like(a), np.zeros_like(a)
-    return np.stack([np.stack([c, -s, z], -1), np.stack([s, c, z], -1), np.stack([z, z, o], -1)], -2)
+    R = np.zeros(a.shape + (3, 3))
+    R[..., 2, 2] = 1.0
+    R[..., 0, 0], R[..., 0, 1], R[..., 1, 0], R[..., 1, 1] = c, -s, s, c
+    return R
 
 
 def rotvec_of(R: np.ndarray) -> np.ndarray:

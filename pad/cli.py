@@ -85,7 +85,7 @@ def cmd_actor(args) -> int:
     try:
         return asyncio.run(serve(mod.run, cfg, name=name, kind=args.kind, bus=bus,
                                  wait_for_start=not args.no_wait,
-                                 inbox_capacity=args.inbox))
+                                 inbox_capacity=args.inbox, linger=args.linger))
     except ConnectionError as e:
         raise UserError(str(e)) from None
 
@@ -375,6 +375,97 @@ def cmd_demo(args) -> int:
     return run_demo(args)
 
 
+def _progress(total: int, label: str):
+    """A rich progress bar on stderr; returns (advance(text), close())."""
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+    from rich.console import Console
+
+    prog = Progress(TextColumn(label), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
+                    TextColumn("{task.description}"), console=Console(stderr=True))
+    task = prog.add_task("", total=total)
+    prog.start()
+    first = [True]
+
+    def advance(text: str) -> None:
+        if not first[0]:
+            prog.advance(task)
+        first[0] = False
+        prog.update(task, description=text)
+
+    def close() -> None:
+        prog.update(task, completed=total)
+        prog.stop()
+
+    return advance, close
+
+
+def cmd_sim(args) -> int:
+    from pad.core.anthropometry import subject_set
+    from pad.sims.separability import GROUPS, separability
+
+    try:
+        subjects = subject_set(args.subjects)
+    except ValueError as e:
+        raise UserError(str(e)) from None
+    n_actions = len({a for acts, _ in GROUPS.values() for a in acts})
+    advance, close = _progress(n_actions * len(subjects), "rendering executions")
+    try:
+        res = separability(subjects, args.train, args.test, args.seed, progress=advance)
+    except ValueError as e:
+        raise UserError(str(e)) from None
+    finally:
+        close()
+    from rich.table import Table
+
+    t = Table(title=f"motion-only separability: nearest centroid, trained on subject "
+                    f"{subjects[0].id}, tested on {', '.join(s.id for s in subjects[1:])}")
+    for col in ("group", "channel", "accuracy", "chance", "meant to be"):
+        t.add_column(col)
+    for name, r in res.items():
+        t.add_row(name, r["channel"], f"{r['accuracy']:.2f}", f"{r['chance']:.2f}",
+                  "hard (≤ 0.75)" if r["hard"] else "easy")
+    _console().print(t)
+    if args.json:
+        _print_json_last({"groups": res, "subjects": [s.id for s in subjects],
+                          "train": args.train, "test": args.test, "seed": args.seed})
+    return 0
+
+
+def cmd_dataset(args) -> int:
+    from pad.core.anthropometry import subject_set
+    from pad.sims.dataset import generate
+
+    try:
+        subjects = subject_set(args.subjects)
+        if args.repeats < 1:
+            raise ValueError(f"--repeats must be ≥ 1, got {args.repeats}")
+    except ValueError as e:
+        raise UserError(str(e)) from None
+    advance, close = _progress(len(subjects) * args.repeats, f"dataset {args.scenario}")
+    try:
+        metas = generate(args.scenario, subjects, args.repeats, args.seed, Path(args.out),
+                         progress=advance)
+    except ValueError as e:
+        raise UserError(str(e)) from None
+    finally:
+        close()
+    frames = sum(m["frames"] for m in metas)
+    print(f"wrote {len(metas)} recordings ({frames / 100:.0f} s of demonstration) to {args.out}")
+    if args.json:
+        _print_json_last({"out": args.out, "recordings": len(metas), "seconds": frames / 100})
+    return 0
+
+
+def cmd_actors(args) -> int:
+    from pad import actors
+
+    for kind in sorted(actors.ACTORS):
+        print(kind)
+        for name, tp, default, comment in actors.describe(kind):
+            print(f"    {name}: {tp} = {default!r}" + (f"    # {comment}" if comment else ""))
+    return 0
+
+
 def cmd_bench(args) -> int:
     if args.bench_cmd == "bus":
         from pad.bench.bus import main as bench_bus
@@ -392,22 +483,27 @@ def build_parser() -> argparse.ArgumentParser:
     sub = ap.add_subparsers(dest="cmd", required=True, metavar="COMMAND")
 
     p = sub.add_parser("demo", help="the main job: run the whole pipeline that exists and report")
+    p.add_argument("--pipeline", default="pad", choices=("pad", "bus-check"),
+                   help="pad: the demonstration of Table 5.4; bus-check: the runtime's own check")
     p.add_argument("--out", default="pad-out/demo", help="output folder (recording, reports)")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--subject", default="fine:1", help="fine:ID, breakfast:ID or random:N:SEED")
     p.add_argument("--speed", default="realtime", choices=("realtime", "max"),
                    help="real time, or as fast as possible")
-    p.add_argument("--frames", type=int, default=2000, help="frames the source sends")
+    p.add_argument("--frames", type=int, default=2000, help="bus-check: frames the source sends")
     p.add_argument("--json", action="store_true", help="print a JSON summary as the last line")
     p.set_defaults(fn=cmd_demo)
 
     p = sub.add_parser("actor", help="run one actor as this process")
-    p.add_argument("kind", help="actor kind (see `pad actor --list`)")
+    p.add_argument("kind", help="actor kind (see `pad actors`)")
     p.add_argument("--name", help="instance name (default: the kind)")
     p.add_argument("--param", action="append", default=[], metavar="KEY=VALUE")
     p.add_argument("--params-json", help="parameters as one JSON object")
     p.add_argument("--no-wait", action="store_true",
                    help="sources start at once instead of waiting for the graph's go")
     p.add_argument("--inbox", type=int, default=4096, help="inbox capacity [messages]")
+    p.add_argument("--linger", action="store_true",
+                   help="when finished, keep the session open until stopped (the launcher's way)")
     _bus_args(p)
     p.set_defaults(fn=cmd_actor)
 
@@ -472,6 +568,31 @@ def build_parser() -> argparse.ArgumentParser:
     _bus_args(q)
     p.set_defaults(fn=cmd_topic)
 
+    p = sub.add_parser("actors", help="list the actor kinds and their parameters")
+    p.set_defaults(fn=cmd_actors)
+
+    p = sub.add_parser("sim", help="the simulator's own checks")
+    ss = p.add_subparsers(dest="sim_cmd", required=True)
+    q = ss.add_parser("separability", help="how separable the actions are on motion alone")
+    q.add_argument("--subjects", default="fine", help="breakfast | fine | random:N:SEED; the "
+                                                     "first subject trains, the others test")
+    q.add_argument("--train", type=int, default=10, help="executions per action, training subject")
+    q.add_argument("--test", type=int, default=8, help="executions per action, each test subject")
+    q.add_argument("--seed", type=int, default=0)
+    q.add_argument("--json", action="store_true")
+    q.set_defaults(fn=cmd_sim)
+
+    p = sub.add_parser("dataset", help="simulated training and test sets")
+    ds = p.add_subparsers(dest="dataset_cmd", required=True)
+    q = ds.add_parser("generate", help="render demonstrations and write their sensor streams")
+    q.add_argument("--scenario", required=True, help="pad | four-step | fine | pad-actions | breakfast")
+    q.add_argument("--subjects", default="fine", help="breakfast | fine | fine:1,2 | random:N:SEED")
+    q.add_argument("--repeats", type=int, default=1)
+    q.add_argument("--seed", type=int, default=0)
+    q.add_argument("--out", required=True)
+    q.add_argument("--json", action="store_true")
+    q.set_defaults(fn=cmd_dataset)
+
     p = sub.add_parser("schemas", help="print the key and schema reference")
     p.add_argument("--markdown", action="store_true")
     p.set_defaults(fn=cmd_schemas)
@@ -499,6 +620,9 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_USAGE
     except KeyboardInterrupt:
         return 130
+    except BrokenPipeError:  # `pad ... | head`
+        sys.stderr.close()
+        return 0
 
 
 if __name__ == "__main__":

@@ -6,8 +6,10 @@
    then declare ``pad/control/started``: sources publish only from then on, so no subscriber
    misses the first messages.
 4. Watch: restart a crashed actor by its policy (exponential backoff), show a status table from the
-   heartbeats, end when the ``stop_when`` actors are done (after ``drain_s``) or on Ctrl-C, and
-   stop every child with SIGTERM (SIGKILL after a grace period).
+   heartbeats, and end on Ctrl-C or when the ``stop_when`` actors are done and the rest of the
+   graph is quiescent (after ``drain_s``, two heartbeats in a row with unchanged message counts
+   and empty inboxes: nothing in flight is lost); stop every child with SIGTERM (SIGKILL after a
+   grace period).
 
 An actor started by hand (``pad actor KIND --connect <endpoint>``) joins the same graph.
 """
@@ -37,6 +39,7 @@ log = logging.getLogger("pad.launcher")
 STARTUP_TIMEOUT_S = 60.0
 STOP_GRACE_S = 10.0
 MAX_BACKOFF_S = 5.0
+QUIESCE_TIMEOUT_S = 60.0
 
 
 class LaunchError(RuntimeError):
@@ -54,11 +57,12 @@ class Child:
     crashed_at: float = 0.0
     restart_times: list[float] = field(default_factory=list)  # [s] crash detected → back up
     status: S.Status | None = None
+    beats: list[tuple[float, int, int, int]] = field(default_factory=list)  # (t, in, out, queue)
 
 
 def actor_command(spec: ActorSpec, endpoint: str, wait_for_start: bool = True) -> list[str]:
     cmd = [sys.executable, "-m", "pad.actors", spec.kind, "--name", spec.name,
-           "--connect", endpoint, "--params-json", json.dumps(spec.params)]
+           "--connect", endpoint, "--params-json", json.dumps(spec.params), "--linger"]
     return cmd if wait_for_start else cmd + ["--no-wait"]
 
 
@@ -88,6 +92,8 @@ class Launcher:
         child = self.children.get(hdr.src)
         if child is not None:
             child.status = st
+            child.beats = child.beats[-4:] + [(time.monotonic(), st.msgs_in, st.msgs_out,
+                                               st.queue_depth)]
 
     def request_stop(self) -> None:
         self._stop.set()
@@ -146,15 +152,32 @@ class Launcher:
             if stop_when and all(self.children[n].done for n in stop_when):
                 if drain_deadline is None:
                     drain_deadline = now + self.graph.drain_s
-                elif now >= drain_deadline and self._queues_empty():
+                    done_at = now
+                elif now >= drain_deadline and self._quiescent(done_at):
+                    return
+                elif now > done_at + QUIESCE_TIMEOUT_S:
+                    log.warning("graph not quiescent %.0f s after its sources finished; "
+                                "stopping anyway", QUIESCE_TIMEOUT_S)
                     return
             if self.children and all(c.done for c in self.children.values()):
                 return
             self._stop.wait(0.05)
 
-    def _queues_empty(self) -> bool:
-        return all(c.done or c.status is None or c.status.queue_depth == 0
-                   for c in self.children.values())
+    def _quiescent(self, since: float) -> bool:
+        """Every running actor has sent two heartbeats since ``since`` with the same message
+        counts and an empty inbox: nothing is in flight any more, so stopping loses nothing."""
+        for c in self.children.values():
+            if c.done and (c.proc is None or c.proc.poll() is not None):
+                continue   # exited
+            if c.status is not None and c.status.state == "done" and c.status.queue_depth == 0:
+                continue   # finished its work: a source that keeps its session open
+            recent = [b for b in c.beats if b[0] > since]
+            if len(recent) < 2:
+                return False
+            (_, i1, o1, q1), (_, i2, o2, q2) = recent[-2], recent[-1]
+            if (i1, o1) != (i2, o2) or q2 != 0:
+                return False
+        return True
 
     def _check(self, child: Child, now: float) -> None:
         if child.done:
@@ -167,6 +190,8 @@ class Launcher:
             return
         code = child.proc.poll()
         if code is None:
+            if child.status is not None and child.status.state == "done":
+                child.done = True   # finished; it keeps its session until the graph stops
             return
         child.exit_code = code
         spec = child.spec
@@ -186,6 +211,8 @@ class Launcher:
 
     def _stop_all(self) -> None:
         live = [c for c in self.children.values() if c.proc is not None and c.proc.poll() is None]
+        # done actors are lingering sources: they hold data other actors may still be reading,
+        # so everything stops together
         for c in live:
             try:
                 c.proc.send_signal(signal.SIGTERM)

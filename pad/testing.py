@@ -1,6 +1,6 @@
 """Test doubles for actors, in the manner of dora's ``MockNode``.
 
-``FakeNode(inputs)`` feeds scripted ``(key, message)`` pairs (or raw bytes) to an actor's
+``FakeNode(inputs)`` feeds scripted ``(key, message[, t_src])`` items (or raw bytes) to an actor's
 ``run(node, cfg)`` through the same decoding and validation as the real :class:`Node`, then stops;
 what the actor publishes is captured per key in ``node.outputs``. No Zenoh session is opened.
 """
@@ -71,12 +71,13 @@ class FakeNode:
         self.rejections.append(e)
 
     async def messages(self, idle_s: float | None = None):
-        for seq, (key, item) in enumerate(self.inputs):
+        for seq, (key, item, *when) in enumerate(self.inputs):
+            t_src = when[0] if when else seq
             sub = next((s for s in self._subs if keys.glob_match(key, s[0])), None)
             if sub is None:
                 continue
             payload = item if isinstance(item, bytes) else S.encode(
-                item, src="script", seq=seq, t_src=seq, t_pub=seq)
+                item, src="script", seq=seq, t_src=t_src, t_pub=t_src)
             if sub[2]:
                 self.counters.msgs_in += 1
                 yield key, None, payload

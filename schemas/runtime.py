@@ -12,8 +12,9 @@ from ._model import F, message
 class Status:
     """Heartbeat of one actor, published about once a second and when it stops."""
 
-    state: Annotated[str, F(doc="life-cycle state", choices=("starting", "ready", "running",
-                                                              "stopping", "stopped"))]
+    state: Annotated[str, F(doc="life-cycle state; 'done': finished its work, session kept open "
+                                 "until the graph stops", choices=("starting", "ready", "running",
+                                                                   "done", "stopping", "stopped"))]
     actor: Annotated[str, F(doc="registered actor kind, e.g. 'recorder'")]
     pid: Annotated[int, F(doc="OS process id", ge=0)]
     uptime_s: Annotated[float, F(unit="s", doc="time since the process started", ge=0)]

@@ -283,7 +283,7 @@ ACTIONS: dict[str, ActionSpec] = {a.name: a for a in (
     ActionSpec("sawing", 4.0, BOARDS, "saw", _sawing),
     ActionSpec("drilling", 3.0, BOARDS, "drill", _drilling),
     ActionSpec("rasping", 4.0, BOARDS, "wood planer", _rasping),
-    ActionSpec("fixing", 3.5, BOARDS, "G clamp", _fixing),
+    ActionSpec("fixing", 4.0, BOARDS, "G clamp", _fixing),
     ActionSpec("inserting", 2.5, ("bolt", "screw", "nut"), None, _inserting),
     ActionSpec("aligning", 3.0, ("nut", "bolt", "screw"), None, _aligning),
 )}

@@ -17,7 +17,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
 from pad.core.anthropometry import Subject
-from pad.core.human import ARM_LIMITS, HumanModel
+from pad.core.human import ARM_LIMITS, FINGER_LIMITS, HumanModel
 
 from . import actions as A
 from . import catalog
@@ -207,7 +207,7 @@ def layout_for(steps: list[Step], side: int, style_stand_off: float,
                 names.append(o)
     x0 = style_stand_off + 0.12 * reach
     # two rows of three on the acting hand's side, then a third row
-    spots = [(x0 + 0.09 * reach * (i // 3), side * reach * (-0.04 - 0.1 * (i % 3)))
+    spots = [(x0 + 0.09 * reach * (i // 3), side * reach * (-0.08 - 0.09 * (i % 3)))
              for i in range(len(names))]
     # the reference part goes in the middle of the work area
     out = {}
@@ -327,7 +327,8 @@ def _solve(b: _Builder, model: HumanModel, subject: Subject, side: int, rate: fl
     q_other = model.rest + 0.02 * np.sin(0.5 * t[:, None] + ph[None, :])
     q_other = np.clip(q_other, ARM_LIMITS[:, 0], ARM_LIMITS[:, 1])
     q_right, q_left = (q_act, q_other) if side == 1 else (q_other, q_act)
-    return Timeline(subject, side, rate, q_right, q_left, d["fingers"],
+    fingers = np.clip(d["fingers"], FINGER_LIMITS[:, 0], FINGER_LIMITS[:, 1])
+    return Timeline(subject, side, rate, q_right, q_left, fingers,
                     np.clip(d["force"], 0.0, None), b.names, d["pos"], d["yaw"], b.segments, res)
 
 

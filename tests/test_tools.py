@@ -50,10 +50,25 @@ def test_topic_pub_echo_list_and_hz(router, endpoint):
 
 
 def test_demo_runs_end_to_end(tmp_path, endpoint):
-    r = run_pad("demo", "--speed", "max", "--frames", "500", "--out", str(tmp_path), "--json",
-                timeout=300)
+    r = run_pad("demo", "--speed", "max", "--out", str(tmp_path), "--json", timeout=300)
+    assert r.returncode == 0, r.stdout + r.stderr
+    res = json.loads(r.stdout.strip().splitlines()[-1])
+    assert res["ok"] is True
+    assert [s["action"] for s in res["steps"]] == ["inserting", "hammering", "wrenching",
+                                                   "aligning", "inserting", "screwing"]
+    s1, s2, s3 = (res["steps"][i]["state"] for i in range(3))   # Dx Dy Dz [mm], angles [°]
+    assert s2[0] == pytest.approx(43.0, abs=0.5)                   # the bolt's hole, Eq. 5.13
+    assert s1[2] - s2[2] == pytest.approx(34.0, abs=0.2)            # hammered down 34 mm
+    assert s3[5] - s2[5] == pytest.approx(30.0, abs=0.2)            # wrenched 30°
+    assert res["replay"]["identical"] and res["replay"]["sent"] == res["replay"]["received"]
+    assert res["counts"]["pad/sensor/glove"] == res["counts"]["pad/truth/body"]
+    assert (tmp_path / "recording.rrd").is_file()
+
+
+def test_demo_bus_check_pipeline(tmp_path, endpoint):
+    r = run_pad("demo", "--pipeline", "bus-check", "--speed", "max", "--frames", "500",
+                "--out", str(tmp_path), "--json", timeout=300)
     assert r.returncode == 0, r.stdout + r.stderr
     res = json.loads(r.stdout.strip().splitlines()[-1])
     assert res["ok"] is True
     assert res["checks"]["replay byte-identical, same order"]["got"] is True
-    assert (tmp_path / "recording.rrd").is_file()

@@ -1,0 +1,198 @@
+"""The simulated demonstrator and its sensors (issue 3)."""
+import numpy as np
+import pytest
+
+from pad.core import anthropometry as AN
+from pad.core.human import ARM_LIMITS, FINGER_LIMITS, HumanModel, rotvec_of, within_limits
+from pad.core.kinect import arm_angles
+from pad.sims import actions as A
+from pad.sims import catalog
+from pad.sims import scenario as sc
+from pad.sims import sensors as M
+
+
+def test_subject_tables_are_the_dissertations():
+    assert [(s.sex, s.height_cm, s.weight_lb) for s in AN.BREAKFAST_SUBJECTS] == [
+        ("male", 177, 180), ("female", 155, 100), ("male", 185, 190), ("male", 170, 160)]
+    assert [(s.height_cm, s.weight_lb) for s in AN.FINE_SUBJECTS] == [
+        (177, 180), (155, 100), (185, 190), (168, 140), (177, 170)]
+
+
+def test_subject_generator_is_seeded_and_in_range():
+    a, b = AN.random_subjects(50, seed=4), AN.random_subjects(50, seed=4)
+    assert a == b and a != AN.random_subjects(50, seed=5)
+    assert all(150 <= s.height_cm <= 195 for s in a)
+    assert all(17.9 <= s.bmi <= 35.1 for s in a)   # BMI 18-35, after rounding h and w
+
+
+def test_segments_scale_with_height():
+    short, tall = (AN.segments(AN.Subject("x", "male", h, 160)) for h in (150, 195))
+    assert tall.upper_arm / short.upper_arm == pytest.approx(195 / 150)
+    assert AN.segments(AN.FINE_SUBJECTS[0]).forearm == pytest.approx(0.146 * 1.77)
+
+
+@pytest.mark.parametrize("make, words", [
+    (lambda: AN.Subject("x", "male", -170, 160), "height -170 cm is outside"),
+    (lambda: AN.Subject("x", "male", 170, 10), "weight 10 lb is outside"),
+    (lambda: AN.Subject("x", "robot", 170, 160), "sex 'robot'"),
+    (lambda: AN.random_subjects(-1, 0), "must be ≥ 0"),
+    (lambda: AN.subject_set("fine:9"), "no subject '9'"),
+    (lambda: sc.Step("juggling", "bolt"), "unknown action 'juggling'"),
+    (lambda: sc.Step("hammering", "anvil", "hammer"), "object 'anvil' is not in the catalog"),
+    (lambda: sc.Step("eat", "bolt"), "does not act on 'bolt'"),
+    (lambda: sc.steps_for("lunch", np.random.default_rng(0)), "unknown scenario 'lunch'"),
+    (lambda: sc.render([], AN.FINE_SUBJECTS[0], 0), "at least one step"),
+])
+def test_out_of_range_parameters_give_a_clear_error(make, words):
+    with pytest.raises(ValueError, match=words):
+        make()
+
+
+def _smooth_reachable_path(model, rng, n=150):
+    """Joint paths inside the limits, through FK: hand poses the arm can certainly reach."""
+    lo, hi = ARM_LIMITS[:, 0] * 0.6, ARM_LIMITS[:, 1] * 0.6
+    a, b = rng.uniform(lo, hi), rng.uniform(lo, hi)
+    w = (1 - np.cos(np.linspace(0, np.pi, n)))[:, None] / 2
+    q = a + w * (b - a)
+    return model.arm_fk(q, -1), q[0]
+
+
+def test_ik_reproduces_commanded_hand_poses_within_2_mm():
+    rng = np.random.default_rng(0)
+    pos_err, ang_err = [], []
+    for subject in AN.FINE_SUBJECTS[:3]:
+        model = HumanModel(subject)
+        for _ in range(4):
+            target, q0 = _smooth_reachable_path(model, rng)
+            q, res = model.solve_trajectory(target.palm, target.R_hand, -1, q0=q0 + 0.05)
+            got = model.arm_fk(q, -1)
+            pos_err.append(np.linalg.norm(got.palm - target.palm, axis=1))
+            ang_err.append(np.linalg.norm(rotvec_of(got.R_hand @ np.swapaxes(target.R_hand, 1, 2)), axis=1))
+            assert within_limits(q)
+    pos_err, ang_err = np.concatenate(pos_err), np.rad2deg(np.concatenate(ang_err))
+    assert np.percentile(pos_err, 99) < 0.002, np.percentile(pos_err, 99)
+    assert np.median(ang_err) < 1.0, np.median(ang_err)
+
+
+@pytest.fixture(scope="module")
+def pad_timeline():
+    return sc.render(sc.pad_task(), AN.FINE_SUBJECTS[0], seed=3)
+
+
+def test_the_six_step_task_is_performed_with_object_effects(pad_timeline):
+    tl = pad_timeline
+    assert [(s.action, s.target, s.tool) for s in tl.segments] == [
+        ("inserting", "bolt", None), ("hammering", "bolt", "hammer"), ("wrenching", "bolt", "wrench"),
+        ("aligning", "nut", None), ("inserting", "screw", None), ("screwing", "screw", "screwdriver")]
+    lab = tl.label_at()
+    assert (lab == -1).sum() > 0.3 * tl.n, "nothing arrives pre-segmented: reaching and idling in between"
+    bolt, board = tl.objects.index("bolt"), tl.objects.index("red board")
+    z = lambda i: tl.obj_pos[i, bolt, 2] - tl.obj_pos[i, board, 2]   # noqa: E731
+    after = [int(s.t1 * tl.rate) + 1 for s in tl.segments]
+    assert z(after[0]) - z(after[1]) == pytest.approx(0.034, abs=1e-9)      # hammered down 34 mm
+    assert tl.obj_yaw[after[2], bolt] - tl.obj_yaw[after[1], bolt] == pytest.approx(np.deg2rad(30))
+
+
+def test_joint_angles_stay_inside_human_limits(pad_timeline):
+    tl = pad_timeline
+    assert within_limits(tl.q_left) and within_limits(tl.q_right)
+    assert within_limits(tl.fingers, FINGER_LIMITS)
+    bf = sc.render(sc.breakfast_routine(np.random.default_rng(1)), AN.BREAKFAST_SUBJECTS[1], 1, side=1)
+    assert within_limits(bf.q_right) and within_limits(bf.fingers, FINGER_LIMITS)
+
+
+def test_same_seed_same_streams_and_another_seed_differs(pad_timeline):
+    again = sc.render(sc.pad_task(), AN.FINE_SUBJECTS[0], seed=3)
+    assert np.array_equal(again.q_left, pad_timeline.q_left)
+    assert np.array_equal(again.force, pad_timeline.force)
+    other = sc.render(sc.pad_task(), AN.FINE_SUBJECTS[0], seed=4)
+    assert other.n != again.n or not np.array_equal(other.q_left, again.q_left)
+    j = sc.kinect_joints(again)[::5]
+    a = M.KinectModel().observe(j, M.camera_pose(), np.random.default_rng(9))
+    b = M.KinectModel().observe(j, M.camera_pose(), np.random.default_rng(9))
+    assert all(np.array_equal(x, y) for x, y in zip(a, b))
+
+
+def test_sensor_noise_matches_the_stated_figures(pad_timeline):
+    rng = np.random.default_rng(0)
+    tl = pad_timeline
+    kin = M.KinectModel(lost_frame_p=0.0)
+    joints_w = sc.kinect_joints(tl)[::5]
+    cam_true = M.world_to_camera(joints_w, M.camera_pose())
+    noisy, _, _ = kin.observe(joints_w, M.camera_pose(), rng)
+    assert np.std(noisy - cam_true) == pytest.approx(kin.jitter_m, rel=0.1)
+
+    glove = M.GloveModel()
+    g = glove.observe(tl.fingers, tl.q_left, rng)
+    g_true = glove.observe(tl.fingers, tl.q_left, _ZeroNoise())
+    assert np.std(g - g_true) == pytest.approx(0.7 / 20, rel=0.1)
+
+    force = M.ForceModel()
+    f = np.full((20000, 4), 0.5)
+    got, valid = force.observe(f, rng)
+    assert np.std(got[valid] - 0.5) == pytest.approx(force.noise_lbf, rel=0.1)
+    assert (~valid[:, 0]).mean() == pytest.approx(force.drop_p, rel=0.15)
+    assert np.all(got[~valid] == 0)
+    sat, _ = force.observe(np.full((100, 4), 3.0), rng)
+    assert sat.max() == pytest.approx(1.0)
+
+    lossy = M.KinectModel()
+    _, tracked, _ = lossy.observe(np.repeat(joints_w[:1], 20000, 0), M.camera_pose(), rng)
+    assert (~tracked[:, 0]).mean() == pytest.approx(lossy.lost_frame_p, rel=0.2)
+
+
+class _ZeroNoise:
+    def normal(self, loc, scale, size):
+        return np.zeros(size)
+
+
+def test_kinect_angles_from_positions_on_known_poses():
+    model = HumanModel(AN.FINE_SUBJECTS[0])
+    hang = np.zeros(8)
+    forward = np.array([np.pi / 2, 0, 0, 0, 0, 0, 0, 0])
+    bent = np.array([0, 0, 0, np.pi / 2, 0, 0, 0, 0])
+    side = np.array([0, np.pi / 2, 0, 0, 0, 0, 0, 0])
+    ang = np.rad2deg(arm_angles(model.kinect_joints(np.stack([hang, forward, bent, side]),
+                                                    np.stack([hang] * 4))))
+    right = ang[:, 4:]     # right shoulder roll, pitch, elbow roll, yaw
+    assert right[0, :3] == pytest.approx([0, 0, 0], abs=6)      # the torso leans slightly
+    assert right[1, 1] == pytest.approx(90, abs=6)
+    assert right[2, 2] == pytest.approx(90, abs=1)
+    assert right[3, 0] == pytest.approx(90, abs=6)
+    with pytest.raises(ValueError, match="shape"):
+        arm_angles(np.zeros((19, 3)))
+    with pytest.raises(ValueError, match="NaN"):
+        arm_angles(np.full((20, 3), np.nan))
+
+
+def test_confusions_hold_by_construction():
+    """The hard pairs share their motion primitive exactly, before any noise."""
+    style = AN.FINE_SUBJECTS[0].style
+    m = {a: A.execute(a, style, np.random.default_rng(5), 100.0) for a in
+         ("pour", "stir", "fill", "sawing", "rasping", "screwing", "fixing", "drilling")}
+    assert np.array_equal(m["pour"].palm, m["stir"].palm) and np.array_equal(m["pour"].palm, m["fill"].palm)
+    assert np.array_equal(m["sawing"].palm, m["rasping"].palm)
+    assert np.array_equal(m["screwing"].fingers, m["fixing"].fingers)
+    assert m["screwing"].force.mean() > 2.5 * m["fixing"].force.mean()
+    assert np.ptp(m["drilling"].palm, axis=0).max() < 0.02          # the arm stays still
+    drill = m["drilling"].force
+    assert drill[:, 1].max() > 0.5 and np.delete(drill, 1, axis=1).max() < 0.05
+
+
+def test_hard_groups_are_hard_and_distinct_actions_easy():
+    from pad.sims.separability import separability
+
+    res = separability((AN.FINE_SUBJECTS[0], AN.FINE_SUBJECTS[2]), n_train=5, n_test=5, seed=0)
+    for name, r in res.items():
+        if r["hard"]:
+            assert r["accuracy"] <= 0.75, (name, r)
+    assert res["distinct: hammering/wrenching/drilling/inserting (arm)"]["accuracy"] >= 0.85
+
+
+def test_catalog_has_the_parts_and_tools():
+    for name in ("bolt", "nut", "screw", "red board", "hammer", "wrench", "screwdriver", "saw",
+                 "drill", "wood planer", "G clamp", "cup", "bowl", "milk box", "coffee can",
+                 "cereal box"):
+        assert catalog.get(name).size[2] > 0
+    with pytest.raises(ValueError, match="not in the catalog"):
+        catalog.get("anvil")

@@ -1,0 +1,112 @@
+"""Simulator and sensor actors on scripted inputs, the truth-key rule, and real skeleton files."""
+import numpy as np
+import pytest
+
+from pad import actors
+from pad import schemas as S
+from pad.bus import keys
+from pad.core.kinect import arm_angles
+from pad.core.skeleton_io import SkeletonFileError, read, read_utkinect_labels
+from pad.testing import run_actor
+
+#: actors allowed to read ground truth: the simulated sensors observe it, the recorder stores it
+TRUTH_READERS = {"kinect", "glove", "force", "recorder"}
+
+
+def _subscriptions(kind: str, params: dict) -> list[str]:
+    a = actors.load(kind)
+    node = run_actor(a.run, actors.make_config(kind, params), [])
+    return [k for k, _, _ in node._subs]
+
+
+def test_no_actor_but_sensors_and_recorder_subscribes_to_truth(shared_data):
+    params = {"demonstrator": {"speed": 0, "scenario": "four-step"}, "ticker": {"count": 1},
+              "skeleton_file": {"path": str(shared_data / "utkinect" / "joints_s01_e01.txt"),
+                                "speed": 0}}
+    for kind in sorted(actors.ACTORS):
+        subs = _subscriptions(kind, params.get(kind, {}))
+        # a subscription reads truth if its key expression matches any truth key
+        reads_truth = any(keys.glob_match(t.key, k) for k in subs for t in keys.KEYS
+                          if t.key.startswith("pad/truth/"))
+        if reads_truth:
+            assert kind in TRUTH_READERS, f"actor {kind!r} subscribes to ground truth: {subs}"
+    for kind in ("kinect", "glove", "force"):
+        assert "pad/truth/body" in _subscriptions(kind, {})
+
+
+def test_sensor_actors_turn_truth_into_their_schemas():
+    from pad.actors import sensors
+    from pad.actors.demonstrator import Config, run as demo_run
+
+    demo = run_actor(demo_run, Config(scenario="four-step", speed=0), [])
+    bodies = [("pad/truth/body", m, h.t_src) for h, m in demo.outputs["pad/truth/body"]]
+    assert len(bodies) > 1000
+    segs = demo.outputs["pad/truth/segment"]
+    assert [m.action for _, m in segs] == ["inserting", "hammering", "inserting", "screwing"]
+
+    cfg = sensors.Config(seed=1)
+    kin = run_actor(sensors.run_kinect, cfg, bodies).outputs["pad/sensor/skeleton"]
+    glove = run_actor(sensors.run_glove, cfg, bodies).outputs["pad/sensor/glove"]
+    force = run_actor(sensors.run_force, cfg, bodies).outputs["pad/sensor/force"]
+    assert len(glove) == len(force) == len(bodies)
+    assert len(kin) == pytest.approx(len(bodies) / 5, abs=2)            # 20 Hz from 100 Hz
+    t = np.array([h.t_src for h, _ in kin])
+    assert np.allclose(np.diff(t), 50_000_000, atol=10_000_001)
+    assert all(m.arm_angles is not None for _, m in kin)
+    again = run_actor(sensors.run_force, cfg, bodies).outputs["pad/sensor/force"]
+    assert all(a[1] == b[1] for a, b in zip(force, again))             # same seed, same readings
+
+
+def test_utkinect_files_read_and_play_as_a_skeleton_source(shared_data):
+    path = shared_data / "utkinect" / "joints_s01_e01.txt"
+    seq = read(path, "utkinect")
+    assert seq.joints.shape[1:] == (20, 3) and len(seq.joints) > 100
+    labels = read_utkinect_labels(shared_data / "utkinect" / "actionLabel.txt")
+    assert labels["s01_e01"]["walk"] == (252, 390) and len(labels) == 20
+
+    from pad.actors.skeleton_file import Config, run
+    node = run_actor(run, Config(path=str(path), speed=0), [])
+    out = node.outputs["pad/sensor/skeleton"]
+    assert len(out) == len(seq.joints)
+    _, first = out[0]
+    assert np.allclose(first.arm_angles, arm_angles(seq.joints[0].astype(np.float32)), atol=1e-5)
+
+
+def test_bad_skeleton_files_give_the_file_and_line(tmp_path):
+    bad = tmp_path / "joints_s99_e01.txt"
+    bad.write_text("1 0.1 0.2\n")
+    with pytest.raises(SkeletonFileError, match=r"joints_s99_e01.txt:1: expected a frame id and 60"):
+        read(bad, "utkinect")
+    with pytest.raises(SkeletonFileError, match="no such file"):
+        read(tmp_path / "none.txt", "utkinect")
+    with pytest.raises(SkeletonFileError, match="layout 'kinect2'"):
+        read(bad, "kinect2")
+
+
+def test_msr_layouts(tmp_path):
+    rng = np.random.default_rng(0)
+    frames = rng.random((3, 20, 3))
+    a3d = tmp_path / "a01_s01_e01_skeleton.txt"
+    a3d.write_text("\n".join(f"{x} {y} {z} 1" for f in frames for x, y, z in f))
+    assert np.allclose(read(a3d, "msr-action3d").joints, frames)
+    daily = tmp_path / "a01_s01_e01_skeleton_daily.txt"
+    lines = ["3 20"]
+    for f in frames:
+        lines.append("40")
+        lines += [f"{x} {y} {z} 1" for x, y, z in f] + ["0 0 0 0"] * 20
+    daily.write_text("\n".join(lines))
+    assert np.allclose(read(daily, "msr-daily").joints, frames)
+
+
+def test_dataset_generation_is_byte_identical_for_a_seed(tmp_path):
+    from .conftest import run_pad
+    for out in ("a", "b"):
+        r = run_pad("dataset", "generate", "--scenario", "four-step", "--subjects", "fine:2",
+                    "--seed", "5", "--out", str(tmp_path / out), "--json")
+        assert r.returncode == 0, r.stderr
+    files = sorted(p.relative_to(tmp_path / "a") for p in (tmp_path / "a").rglob("*") if p.is_file())
+    assert len(files) == 11
+    for f in files:
+        assert (tmp_path / "a" / f).read_bytes() == (tmp_path / "b" / f).read_bytes(), f
+    bad = run_pad("dataset", "generate", "--scenario", "lunch", "--out", str(tmp_path / "c"))
+    assert bad.returncode == 2 and "unknown scenario 'lunch'" in bad.stderr
