@@ -1,7 +1,8 @@
-"""Regenerate the README's generated sections: ``python -m pad.bench.update_readme [bench.json]``.
+"""Regenerate the README's generated sections.
 
-The schema reference comes from ``pad schemas --markdown``; the bus figures from the JSON line that
-``pad bench bus --json`` printed (a file holding that output).
+``python -m pad.bench.update_readme [--bus F] [--sim F] [--separability F]``: the schema reference
+comes from ``pad schemas --markdown``; each figure table from the JSON line that ``pad bench bus
+--json``, ``pad bench sim --json`` or ``pad sim separability --json`` printed into file F.
 """
 from __future__ import annotations
 
@@ -42,12 +43,48 @@ def bench_table(res: dict) -> str:
     return "\n".join(rows)
 
 
+def sim_table(res: dict) -> str:
+    return "\n".join([
+        "| figure | value | target |", "|---|---|---|",
+        f"| demonstrator + Kinect/glove/force, × real time | {res['x_realtime_total']} | ≥ 20 |",
+        f"| body sensor models alone, × real time | {res['x_realtime_sensors']} | |",
+        f"| IK palm error on the commanded paths, p50 / p95 / max (mm) | "
+        f"{res['ik_palm_error_mm_p50']} / {res['ik_palm_error_mm_p95']} / {res['ik_palm_error_mm_max']} | |",
+        "", f"({res['demonstration_s']} s of demonstration by the five subjects of Table 4.8.)"])
+
+
+def separability_table(res: dict) -> str:
+    rows = ["| group | channel | accuracy | chance | meant to be |", "|---|---|---|---|---|"]
+    for name, r in res["groups"].items():
+        rows.append(f"| {name} | {r['channel']} | {r['accuracy']:.2f} | {r['chance']:.2f} | "
+                    f"{'hard (≤ 0.75)' if r['hard'] else 'easy'} |")
+    rows.append("")
+    rows.append(f"(Nearest centroid, trained on subject {res['subjects'][0]} with {res['train']} "
+                f"executions per action, tested on subjects {', '.join(res['subjects'][1:])} with "
+                f"{res['test']} each.)")
+    return "\n".join(rows)
+
+
+def _last_json(path: str) -> dict:
+    return json.loads(Path(path).read_text().strip().splitlines()[-1])
+
+
 def main() -> None:
+    import argparse
+
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--bus")
+    ap.add_argument("--sim")
+    ap.add_argument("--separability")
+    args = ap.parse_args()
     text = README.read_text()
     text = _replace(text, "schema-reference", schema_reference(markdown=True))
-    if len(sys.argv) > 1:
-        last = Path(sys.argv[1]).read_text().strip().splitlines()[-1]
-        text = _replace(text, "bench-bus", bench_table(json.loads(last)))
+    if args.bus:
+        text = _replace(text, "bench-bus", bench_table(_last_json(args.bus)))
+    if args.sim:
+        text = _replace(text, "bench-sim", sim_table(_last_json(args.sim)))
+    if args.separability:
+        text = _replace(text, "separability", separability_table(_last_json(args.separability)))
     README.write_text(text)
 
 

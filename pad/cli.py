@@ -471,6 +471,10 @@ def cmd_bench(args) -> int:
         from pad.bench.bus import main as bench_bus
 
         return bench_bus(args)
+    if args.bench_cmd == "sim":
+        from pad.bench.sim import main as bench_sim
+
+        return bench_sim(args)
     raise UserError(f"unknown benchmark {args.bench_cmd!r}")
 
 
@@ -603,6 +607,10 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--count", type=int, default=100_000, help="messages per throughput run")
     q.add_argument("--pings", type=int, default=2000, help="round trips per latency run")
     q.add_argument("--repeats", type=int, default=5, help="alternating rounds (median)")
+    q.add_argument("--json", action="store_true")
+    q.set_defaults(fn=cmd_bench)
+    q = bs.add_parser("sim", help="the simulated demonstrator and body sensors against real time")
+    q.add_argument("--seed", type=int, default=0)
     q.add_argument("--json", action="store_true")
     q.set_defaults(fn=cmd_bench)
     return ap

@@ -309,3 +309,27 @@ def test_a_plain_zenoh_msgpack_script_is_a_live_sensor(router, endpoint):
         hdr, msg = S.decode(payload, key, (S.ForceFrame,))
         assert hdr.src == "my-flexiforce" and msg.force.shape == (4,)
     sub.undeclare()
+
+
+def test_a_plain_script_is_the_skeleton_source_of_a_graph(shared_data, tmp_path, endpoint):
+    """The independent example script (no PAD import) feeds a launched graph's counter."""
+    report = tmp_path / "c.json"
+    launcher, t, out = _launch(f"""
+[actors.counter]
+params = {{ key = "pad/sensor/**", out = "{report}" }}
+""", endpoint)
+    try:
+        assert _wait(lambda: launcher.children["counter"].status is not None, 30)
+        joints = shared_data / "utkinect" / "joints_s01_e01.txt"
+        n = sum(1 for ln in joints.read_text().splitlines() if ln.strip())
+        script = subprocess.run([sys.executable, str(ROOT / "examples" / "live_skeleton_source.py"),
+                                 str(joints), endpoint, "200"], capture_output=True, text=True,
+                                timeout=120)
+        assert script.returncode == 0, script.stderr
+        assert _wait(lambda: launcher.children["counter"].status.msgs_in >= n, 10)
+    finally:
+        launcher.request_stop()
+        t.join(30)
+    stats = json.loads(report.read_text())
+    assert stats["rejected"] == 0
+    assert stats["streams"]["pad/sensor/skeleton utkinect-file"]["received"] == n
