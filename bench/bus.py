@@ -180,7 +180,6 @@ def _pct(xs: list[float], q: float) -> float:
 
 
 def main(args) -> int:
-    from rich.console import Console
     from rich.table import Table
 
     port = 17600 + os.getpid() % 300

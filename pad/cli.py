@@ -92,7 +92,6 @@ def cmd_actor(args) -> int:
 
 def cmd_up(args) -> int:
     from pad.graph import GraphError, load_graph
-    from pad.launcher import LaunchError, Launcher, status_table
 
     try:
         graph = load_graph(args.graph)
@@ -203,7 +202,6 @@ def cmd_replay(args) -> int:
 
 
 def cmd_rrd_info(args) -> int:
-    from rich.console import Console
     from rich.table import Table
 
     from pad.recording import summarise
@@ -231,7 +229,6 @@ def cmd_rrd_info(args) -> int:
 def cmd_topic(args) -> int:
     import threading
 
-    import zenoh
 
     session = _session(args)
     lock = threading.Lock()

@@ -19,7 +19,6 @@ import time
 from importlib import resources
 from pathlib import Path
 
-import numpy as np
 from rich.table import Table
 from scipy.spatial.transform import Rotation
 

@@ -174,7 +174,7 @@ class Launcher:
             recent = [b for b in c.beats if b[0] > since]
             if len(recent) < 2:
                 return False
-            (_, i1, o1, q1), (_, i2, o2, q2) = recent[-2], recent[-1]
+            (_, i1, o1, _), (_, i2, o2, q2) = recent[-2], recent[-1]
             if (i1, o1) != (i2, o2) or q2 != 0:
                 return False
         return True

@@ -13,12 +13,10 @@ A process killed with SIGKILL leaves a file readable up to its last flush.
 """
 from __future__ import annotations
 
-import os
 import warnings
 from collections import defaultdict
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Iterator
 
 import numpy as np
 import pyarrow as pa
@@ -255,15 +253,3 @@ def summarise(rows: list[RawRow]) -> list[KeyInfo]:
         rate = (len(rs) - 1) / span if span > 0 else 0.0
         out.append(KeyInfo(key, schema, len(rs), rate, rs[0].recv_ns, rs[-1].recv_ns))
     return out
-
-
-def file_size(path: str | Path) -> int:
-    return os.path.getsize(path)
-
-
-def iter_keys(rows: list[RawRow]) -> Iterator[str]:
-    seen = set()
-    for r in rows:
-        if r.key not in seen:
-            seen.add(r.key)
-            yield r.key

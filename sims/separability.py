@@ -18,7 +18,6 @@ from typing import Callable
 import numpy as np
 
 from pad.core.anthropometry import Subject
-from pad.core.kinect import arm_angles
 
 from . import actions as A
 from . import scenario as sc

@@ -35,3 +35,13 @@ def shared_data():
     if not SHARED_DATA.is_dir():
         pytest.skip("../shared/data is absent (a fresh clone has no shared data)")
     return SHARED_DATA
+
+
+@pytest.fixture
+def router(endpoint):
+    """A rendezvous (Zenoh router) for tests that run actors without `pad up`."""
+    from pad.bus import BusConfig, open_session
+
+    s = open_session(BusConfig.for_router(listen=(endpoint,)))
+    yield s
+    s.close()

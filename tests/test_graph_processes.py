@@ -9,7 +9,6 @@ import time
 
 import msgpack
 import numpy as np
-import pytest
 import zenoh
 
 from pad import schemas as S
@@ -23,14 +22,6 @@ from .conftest import ROOT, run_pad
 
 def _last_json(stdout: str) -> dict:
     return json.loads(stdout.strip().splitlines()[-1])
-
-
-@pytest.fixture
-def router(endpoint):
-    """A rendezvous for tests that run actors without `pad up`."""
-    s = open_session(BusConfig.for_router(listen=(endpoint,)))
-    yield s
-    s.close()
 
 
 def _collect(session, key):

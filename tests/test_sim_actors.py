@@ -3,7 +3,6 @@ import numpy as np
 import pytest
 
 from pad import actors
-from pad import schemas as S
 from pad.bus import keys
 from pad.core.kinect import arm_angles
 from pad.core.skeleton_io import SkeletonFileError, read, read_utkinect_labels

@@ -6,16 +6,8 @@ import time
 
 import pytest
 
-from pad.bus import BusConfig, open_session
 
 from .conftest import run_pad
-
-
-@pytest.fixture
-def router(endpoint):
-    s = open_session(BusConfig.for_router(listen=(endpoint,)))
-    yield s
-    s.close()
 
 
 def test_topic_pub_echo_list_and_hz(router, endpoint):
