@@ -23,6 +23,7 @@ from __future__ import annotations
 import functools
 import math
 import re
+import struct
 import typing
 from dataclasses import dataclass
 from typing import Any, Callable, ClassVar, Literal
@@ -255,58 +256,70 @@ def _wire_type(spec: FieldSpec) -> Any:
 
 
 def _compile_array_checks(specs: tuple[FieldSpec, ...]) -> Callable[[Any], None]:
-    """dtype, shape, finiteness and bounds of each array field (msgspec has no type for these)."""
+    """dtype, shape, finiteness and bounds of each array field (msgspec has no type for these).
+
+    This runs for every message received, so the decoded case is a straight line: compare the
+    wire's dtype string and shape list with the expected ones, then build the array once.
+    """
     checks = []
     for spec in specs:
         if spec.type is not np.ndarray:
             continue
         m = spec.meta
-        dtype = _DTYPES.get(np.dtype(m.dtype).str, np.dtype(m.dtype))  # same instance as decoded
-        fixed = m.shape if None not in m.shape else None
-        checks.append((spec.name, dtype, m.shape, fixed, m.finite and dtype.kind == "f", m.ge, m.le))
+        dtype = _DTYPES.get(np.dtype(m.dtype).str, np.dtype(m.dtype))
+        fixed = list(m.shape) if None not in m.shape else None
+        nbytes = math.prod(m.shape) * dtype.itemsize if fixed is not None else None
+        checks.append((spec.name, dtype, dtype.str, tuple(m.shape), fixed, nbytes,
+                       m.finite and dtype.kind == "f", m.ge, m.le))
 
     def check(msg: Any) -> None:
-        for name, dtype, shape, fixed, finite, ge, le in checks:
-            arr = getattr(msg, name)
-            if arr is None:
+        for name, dtype, dstr, shape, fixed, nbytes, finite, ge, le in checks:
+            v = getattr(msg, name)
+            if v is None:
                 continue
-            if type(arr) is _ArrayWire:  # just decoded: build the array (a view on the bytes)
-                arr = _wire_to_array(name, arr)
+            if type(v) is _ArrayWire:  # just decoded: check the wire form, build the array once
+                if v.dtype != dstr:
+                    raise ValueError(f"field {name!r}: dtype {np.dtype(v.dtype)} where {dtype} "
+                                     "is required")
+                if fixed is not None and v.shape == fixed and len(v.data) == nbytes:
+                    arr = np.ndarray(fixed, dtype, v.data)
+                else:
+                    _check_shape(name, tuple(v.shape), shape)
+                    arr = _wire_to_array(name, v)
                 msgspec.structs.force_setattr(msg, name, arr)
-            elif type(arr) is not np.ndarray:
-                raise ValueError(f"field {name!r}: expected a numpy array, got {type(arr).__name__}")
-            if arr.dtype is not dtype and arr.dtype != dtype:
-                raise ValueError(f"field {name!r}: dtype {arr.dtype} where {dtype} is required")
-            if arr.shape != fixed and (len(arr.shape) != len(shape) or any(
-                    w is not None and w != s for w, s in zip(shape, arr.shape))):
-                want = str(tuple("N" if w is None else w for w in shape)).replace("'", "")
-                raise ValueError(f"field {name!r}: shape {arr.shape} where {want} is required")
-            if not arr.size:
+            elif type(v) is np.ndarray:  # constructed in this process
+                arr = v
+                if arr.dtype != dtype:
+                    raise ValueError(f"field {name!r}: dtype {arr.dtype} where {dtype} is required")
+                if arr.shape != shape:
+                    _check_shape(name, arr.shape, shape)
+            else:
+                raise ValueError(f"field {name!r}: expected a numpy array, got {type(v).__name__}")
+            if not (finite or ge is not None or le is not None) or not arr.size:
                 continue
-            if finite and not _all_finite(arr):
-                raise ValueError(f"field {name!r}: contains NaN or inf")
-            if ge is not None and arr.min() < ge:
-                raise ValueError(f"field {name!r}: value {arr.min()!r} is below the minimum {ge}")
-            if le is not None and arr.max() > le:
-                raise ValueError(f"field {name!r}: value {arr.max()!r} is above the maximum {le}")
+            small = arr.size <= 64   # Python on a short list beats numpy's per-call overhead
+            vals = arr.ravel().tolist() if small else None
+            if finite:
+                total = sum(vals) if small else 0.0
+                if (not small or total - total != 0.0) and not np.isfinite(arr).all():
+                    raise ValueError(f"field {name!r}: contains NaN or inf")
+            lo = (min(vals) if small else arr.min()) if ge is not None else None
+            hi = (max(vals) if small else arr.max()) if le is not None else None
+            if ge is not None and lo < ge:
+                raise ValueError(f"field {name!r}: value {lo!r} is below the minimum {ge}")
+            if le is not None and hi > le:
+                raise ValueError(f"field {name!r}: value {hi!r} is above the maximum {le}")
 
     return check
 
 
+def _check_shape(name: str, got: tuple, shape: tuple) -> None:
+    if len(got) != len(shape) or any(w is not None and w != s for w, s in zip(shape, got)):
+        want = str(tuple("N" if w is None else w for w in shape)).replace("'", "")
+        raise ValueError(f"field {name!r}: shape {got} where {want} is required")
+
+
 # --- arrays ---------------------------------------------------------------------------------------
-
-def _all_finite(arr: np.ndarray) -> bool:
-    """True when no element is NaN or ±inf.
-
-    Small arrays go through a Python sum (about 5× cheaper than a numpy ufunc call at that size);
-    a sum that comes out non-finite is re-checked element-wise, so overflow cannot reject data.
-    """
-    if arr.size <= 64:
-        s = sum(arr.ravel().tolist())
-        if s - s == 0.0:
-            return True
-    return bool(np.isfinite(arr).all())
-
 
 def _wire_to_array(name: str, w: _ArrayWire) -> np.ndarray:
     dt = _DTYPES[w.dtype]
@@ -498,12 +511,8 @@ def _header_prefix(schema: str, version: int, src: str) -> bytes:
     return b
 
 
-def _uint64(key: bytes, value: int) -> bytes:
-    # fixed-width uint64 (0xcf): valid msgpack, and one to_bytes instead of a packer call
-    return key + b"\xcf" + value.to_bytes(8, "big")
-
-
-_SEQ, _T_SRC, _T_PUB = b"\xa3seq", b"\xa5t_src", b"\xa5t_pub"
+# seq, t_src, t_pub as fixed-width uint64 (0xcf): valid msgpack, packed in one struct call
+_HEADER_INTS = struct.Struct(">4sBQ6sBQ6sBQ")
 
 
 def encode(msg: Any, *, src: str, seq: int, t_src: int, t_pub: int) -> bytes:
@@ -514,8 +523,8 @@ def encode(msg: Any, *, src: str, seq: int, t_src: int, t_pub: int) -> bytes:
     n_b, body = _map_body(_encoder.encode(msg))
     n = 6 + n_b
     prefix = bytes((0x80 | n,)) if n < 16 else b"\xde" + n.to_bytes(2, "big")
-    return b"".join((prefix, _header_prefix(cls.SCHEMA, cls.VERSION, src), _uint64(_SEQ, seq),
-                     _uint64(_T_SRC, t_src), _uint64(_T_PUB, t_pub), body))
+    ints = _HEADER_INTS.pack(b"\xa3seq", 0xCF, seq, b"\xa5t_src", 0xCF, t_src, b"\xa5t_pub", 0xCF, t_pub)
+    return b"".join((prefix, _header_prefix(cls.SCHEMA, cls.VERSION, src), ints, body))
 
 
 def registered() -> list[type]:

@@ -78,7 +78,7 @@ def _mutated(mutate):
     (lambda d: d.update(seq=-1), "seq", ">= 0"),
     (lambda d: d.update(src=""), "src", "length"),
     (lambda d: d.pop("force"), "force", "missing"),
-    (lambda d: d["force"].update(dtype="<f8"), "force", "needs"),
+    (lambda d: d["force"].update(dtype="<f8"), "force", "dtype float64 where float32"),
     (lambda d: d["force"].update(data=np.array([0, 0, 2, 0], "<f4").tobytes()), "force", "maximum"),
     (lambda d: d["force"].update(data=np.array([0, np.nan, 0, 0], "<f4").tobytes()), "force", "NaN"),
     (lambda d: d["force"].update(shape=[2, 2]), "force", "shape"),
@@ -178,8 +178,12 @@ def test_deep_nesting_is_rejected(depth):
 def test_huge_declared_array_is_rejected_without_allocating():
     d = msgpack.unpackb(VALID[0])
     d["values"] = {"dtype": "<f8", "shape": [10**9, 10**9], "data": b""}
-    with pytest.raises(S.SchemaError, match="exceeds the limit"):
+    with pytest.raises(S.SchemaError, match="shape"):
         S.decode(msgpack.packb(d), "pad/x")
+    cloud = msgpack.unpackb(VALID[5])     # xyz is (N, 3): only the element limit stops it
+    cloud["xyz"] = {"dtype": "<f4", "shape": [10**9, 3], "data": b""}
+    with pytest.raises(S.SchemaError, match="exceeds the limit"):
+        S.decode(msgpack.packb(cloud), "pad/x")
 
 
 def test_every_schema_documents_units_and_meaning():
