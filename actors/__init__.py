@@ -20,6 +20,7 @@ ACTORS: dict[str, str] = {   # kind → "module" (its run) or "module:function"
     "kinect": "pad.actors.sensors:run_kinect",
     "glove": "pad.actors.sensors:run_glove",
     "force": "pad.actors.sensors:run_force",
+    "markers": "pad.actors.sensors:run_markers",
     "skeleton_file": "pad.actors.skeleton_file",
 }
 

@@ -1,7 +1,7 @@
 """demonstrator: the simulated human. Performs a scenario and publishes the truth of it.
 
 Keys out: ``pad/truth/body`` (100 Hz), ``pad/truth/segment`` (when each action ends),
-``pad/truth/objects`` (10 Hz). Sensor actors observe the body; only evaluation reads the rest.
+``pad/truth/objects`` (25 Hz). Sensor actors observe the body; only evaluation reads the rest.
 The scenario is rendered before the actor reports ready, then played at ``speed`` × real time
 (0 = as fast as the bus takes it) on a sensor clock starting at ``t0_ns``.
 """
@@ -66,7 +66,7 @@ async def run(node: Node, cfg: Config) -> None:
         body.put(S.BodyState(subject=tl.subject.id, side=tl.side, q_right=tl.q_right[i],
                              q_left=tl.q_left[i], fingers=tl.fingers[i], force=tl.force[i],
                              joints=joints[i]), t_src=t_src)
-        if i % int(tl.rate // 10) == 0:
+        if i % int(tl.rate // 25) == 0:
             quat = Rotation.from_euler("z", tl.obj_yaw[i][:, None]).as_quat()
             obj_pub.put(S.ObjectPoses(names=list(tl.objects), pos=tl.obj_pos[i], quat=quat),
                         t_src=t_src)

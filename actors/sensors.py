@@ -1,7 +1,8 @@
-"""Simulated Kinect, glove and FlexiForce actors: each observes ``pad/truth/body`` as its device.
+"""Simulated Kinect, glove, FlexiForce and AR-marker actors: each observes the truth as its device.
 
-Keys in: ``pad/truth/body``. Keys out: ``pad/sensor/skeleton`` (20 Hz), ``pad/sensor/glove`` and
-``pad/sensor/force`` (100 Hz). Each is seeded (``seed`` plus the device's name), so the same truth
+Keys in: ``pad/truth/body`` (and ``pad/truth/objects`` for the markers). Keys out:
+``pad/sensor/skeleton`` (20 Hz), ``pad/sensor/glove`` and ``pad/sensor/force`` (100 Hz),
+``pad/sensor/markers`` (25 Hz). Each is seeded (``seed`` plus the device's name), so the same truth
 gives the same readings; the noise models are in :mod:`pad.sims.sensors`. A live device replaces
 one of these by publishing the same schema on the same key.
 """
@@ -13,6 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from pad import schemas as S
+from pad.sims import markers as MK
 from pad.sims import sensors as M
 
 from .runtime import Node
@@ -64,3 +66,20 @@ async def run_force(node: Node, cfg: Config) -> None:
     async for _k, hdr, body in node.messages():
         force, valid = model.observe(body.force, rng)
         pub.put(S.ForceFrame(force=force, valid=valid), t_src=hdr.t_src)
+
+
+async def run_markers(node: Node, cfg: Config) -> None:
+    model, T_wc, rng = MK.MarkerModel(), MK.xtion_pose(), _rng(cfg.seed, "markers")
+    pub = node.publisher(cfg.out_key or "pad/sensor/markers", S.MarkerPoses)
+    node.subscribe(cfg.truth_key, S.BodyState)
+    node.subscribe("pad/truth/objects", S.ObjectPoses)
+    await node.ready()
+    hands, layout, names = np.zeros((0, 3)), None, None
+    async for key, hdr, msg in node.messages():
+        if isinstance(msg, S.BodyState):
+            hands = msg.joints[[7, 11]]     # Kinect hand joints: left, right
+            continue
+        if layout is None or msg.names != names:
+            names, layout = msg.names, MK.marker_layout(tuple(msg.names))
+        ids, pos, quat = model.observe(layout, msg.names, msg.pos, msg.quat, hands, T_wc, rng)
+        pub.put(S.MarkerPoses(ids=ids, pos=pos, quat=quat), t_src=hdr.t_src)

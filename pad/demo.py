@@ -1,7 +1,7 @@
 """``pad demo``: the main job — runs the whole pipeline that exists today, end to end.
 
 ``--pipeline pad`` (default): the simulated human performs the six-step task of Table 5.4, seen by
-the Kinect, glove and force actors, everything recorded; then the recorded sensor streams are
+the Kinect, glove, force and AR-marker actors, everything recorded; then the recorded sensor streams are
 replayed onto a fresh subscriber and compared byte for byte (the check that recorded data can
 stand in for the simulated sensors). The recognizers, registrar and compiler that turn the
 sensor streams into a skill script are issues 4 and 5; until they exist the table shows the
@@ -24,6 +24,9 @@ from scipy.spatial.transform import Rotation
 
 from pad import schemas as S
 from pad.graph import parse_graph
+
+
+SENSOR_KEYS = ("pad/sensor/skeleton", "pad/sensor/glove", "pad/sensor/force", "pad/sensor/markers")
 
 
 def bundled_graph(name: str, source_name: str | None = None):
@@ -113,7 +116,7 @@ def run_demo(args) -> int:
     g = _with_params(bundled_graph("pad-demo"), recorder={"out": str(rrd)},
                      demonstrator={"seed": args.seed, "subject": args.subject, "speed": speed},
                      kinect={"seed": args.seed}, glove={"seed": args.seed},
-                     force={"seed": args.seed})
+                     force={"seed": args.seed}, markers={"seed": args.seed})
     console.print(f"[bold]pad demo[/]: subject {args.subject} performs the six-step task of "
                   f"Table 5.4 ({'as fast as possible' if not speed else 'in real time'})")
     t0 = time.monotonic()
@@ -139,15 +142,14 @@ def run_demo(args) -> int:
     t2 = Table(title="sensor streams")
     for col in ("key", "messages", "rate on the sensor clock"):
         t2.add_column(col)
-    for key in ("pad/sensor/skeleton", "pad/sensor/glove", "pad/sensor/force"):
+    for key in SENSOR_KEYS:
         t2.add_row(key, str(counts.get(key, 0)),
                    f"{counts.get(key, 0) / demo_s:.1f} Hz" if demo_s else "-")
     console.print(t2)
     rejected = sum(a["rejected"] or 0 for a in summary["actors"].values())
     restarts = sum(a["restarts"] for a in summary["actors"].values())
     ok = (identical and got == sent and len(steps) == 6 and rejected == 0 and restarts == 0
-          and all(counts.get(k, 0) > 0 for k in ("pad/sensor/skeleton", "pad/sensor/glove",
-                                                 "pad/sensor/force")))
+          and all(counts.get(k, 0) > 0 for k in SENSOR_KEYS))
     console.print(f"demonstration {demo_s:.1f} s, graph wall time {wall:.1f} s; replay of "
                   f"{sent} sensor messages {'byte-identical' if identical else 'DIFFERENT'} "
                   f"({got} received, {replay_s:.2f} s); rejected {rejected}, restarts {restarts}")

@@ -113,7 +113,7 @@ class RrdWriter:
             case S.MarkerPoses():
                 self.rec.set_time("sensor_time", timestamp=np.datetime64(t, "ns"))
                 for i, p, q in zip(msg.ids, msg.pos, msg.quat):
-                    self.rec.log(f"world/camera/markers/{int(i)}",
+                    self.rec.log(f"world/xtion/markers/{int(i)}",
                                  rr.Transform3D(translation=p, quaternion=q))
             case S.MocapFrame():
                 self.rec.set_time("sensor_time", timestamp=np.datetime64(t, "ns"))

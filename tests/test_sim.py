@@ -196,3 +196,33 @@ def test_catalog_has_the_parts_and_tools():
         assert catalog.get(name).size[2] > 0
     with pytest.raises(ValueError, match="not in the catalog"):
         catalog.get("anvil")
+
+
+def test_marker_tracker_error_and_dropouts_match_the_stated_figures():
+    from scipy.spatial.transform import Rotation
+    from pad.sims import markers as MK
+
+    model, rng, T_wc = MK.MarkerModel(), np.random.default_rng(2), MK.xtion_pose()
+    names = ["red board", "bolt"]
+    pos = np.array([[0.45, 0.1, 0.9], [0.49, 0.1, 0.92]])
+    quat = np.tile([0, 0, 0, 1.0], (2, 1))
+    layout = MK.marker_layout(tuple(names))
+    assert [m.id for m in layout] == [0, 10, 11]          # two markers on the bolt, which turns
+    truth_ids, truth_p, truth_q = MK.MarkerModel(mean_pos_error_m=1e-12, mean_rot_error_deg=1e-9,
+                                                 dropout_p=0.0).observe(
+        layout, names, pos, quat, np.zeros((0, 3)), T_wc, rng)
+    assert 0 in truth_ids and len(truth_ids) == 2          # the bolt's far-side marker faces away
+    p_err, r_err, seen = [], [], 0
+    for _ in range(4000):
+        ids, p, q = model.observe(layout, names, pos, quat, np.zeros((0, 3)), T_wc, rng)
+        seen += len(ids)
+        for k, i in enumerate(ids):
+            j = list(truth_ids).index(i)
+            p_err.append(np.linalg.norm(p[k] - truth_p[j]))
+            r_err.append((Rotation.from_quat(q[k]) * Rotation.from_quat(truth_q[j]).inv()).magnitude())
+    assert np.mean(p_err) == pytest.approx(model.mean_pos_error_m, rel=0.1)
+    assert np.rad2deg(np.mean(r_err)) == pytest.approx(model.mean_rot_error_deg, rel=0.1)
+    assert 1 - seen / (4000 * 2) == pytest.approx(model.dropout_p, rel=0.25)
+    hand_on_board = pos[:1] + [0, 0, 0.03]
+    ids, _, _ = model.observe(layout, names, pos, quat, hand_on_board, T_wc, rng)
+    assert 0 not in ids                                    # the hand covers the board's marker

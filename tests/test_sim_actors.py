@@ -9,7 +9,7 @@ from pad.core.skeleton_io import SkeletonFileError, read, read_utkinect_labels
 from pad.testing import run_actor
 
 #: actors allowed to read ground truth: the simulated sensors observe it, the recorder stores it
-TRUTH_READERS = {"kinect", "glove", "force", "recorder"}
+TRUTH_READERS = {"kinect", "glove", "force", "markers", "recorder"}
 
 
 def _subscriptions(kind: str, params: dict) -> list[str]:
