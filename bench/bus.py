@@ -5,7 +5,8 @@ subscribes. Each figure is measured for both stacks, alternately, ``--repeats`` 
 
 - throughput: ``--count`` ~200 B messages back to back with blocking congestion control, from the
   first put to the child's report that the last one arrived.
-  raw = ``msgpack.packb(dict)`` → ``put`` → callback ``msgpack.unpackb``;
+  raw = ``msgpack.packb(dict)`` of the header fields and the array's ``tobytes()`` → ``put`` →
+  callback ``msgpack.unpackb`` (no validation, no numpy on the receiving side);
   PAD bus = ``Publisher.put(Tick)`` (header stamped) → callback ``schemas.decode`` (validated);
   PAD actor = the same into an asyncio actor's bounded inbox (``Node.messages()``).
 - round trip: ping → echo → pong, paced at 20 Hz and back to back; raw echo re-packs the unpacked
@@ -121,7 +122,6 @@ def _throughput(session, mode: str, endpoint: str, count: int, pad_pub: bool) ->
         done = threading.Event()
         sub = session.declare_subscriber(DONE, lambda s: done.set())
         values = np.random.default_rng(0).standard_normal(16)
-        vbytes = values.tobytes()
         if pad_pub:
             pub = Publisher(session, KEY, S.Tick, "bench")
             time.sleep(0.2)
@@ -132,8 +132,8 @@ def _throughput(session, mode: str, endpoint: str, count: int, pad_pub: bool) ->
             pub = raw_publisher(session, KEY)
             time.sleep(0.2)
             t0 = time.perf_counter()
-            for i in range(count):
-                pub.put(msgpack.packb(_raw_msg(i, vbytes)))
+            for i in range(count):   # a sensor serialises its array every frame, as PAD does
+                pub.put(msgpack.packb(_raw_msg(i, values.tobytes())))
         if not done.wait(120):
             raise RuntimeError(f"{mode}: not all {count} messages arrived")
         rate = count / (time.perf_counter() - t0)
@@ -150,7 +150,6 @@ def _round_trips(session, mode: str, endpoint: str, pings: int, hz: float | None
         got = threading.Event()
         sub = session.declare_subscriber(REPLY, lambda s: got.set())
         values = np.zeros(16)
-        vbytes = values.tobytes()
         pad = mode == "pad-echo"
         pub = Publisher(session, KEY, S.Tick, "bench") if pad else raw_publisher(session, KEY)
         time.sleep(0.3)
@@ -161,7 +160,7 @@ def _round_trips(session, mode: str, endpoint: str, pings: int, hz: float | None
             if pad:
                 pub.put(S.Tick(n=i, values=values))
             else:
-                pub.put(msgpack.packb(_raw_msg(i, vbytes)))
+                pub.put(msgpack.packb(_raw_msg(i, values.tobytes())))
             if not got.wait(5):
                 raise RuntimeError(f"{mode}: no reply to ping {i}")
             if i >= 20:  # warm-up

@@ -125,6 +125,7 @@ class Publisher:
                  lossless: bool = True, replaced: ReplacedKeys | None = None,
                  on_put: Callable[[], None] | None = None):
         self.key, self.schema, self.src = key, schema, src
+        self._prefix = S.header_prefix(schema, src)
         self.seq = 0
         self.muted = 0
         self._replaced = replaced
@@ -146,8 +147,7 @@ class Publisher:
             self.muted += 1
             return False
         now = time.time_ns()
-        self._pub.put(S.encode(msg, src=self.src, seq=self.seq, t_src=now if t_src is None else t_src,
-                               t_pub=now))
+        self._pub.put(S.encode_with(self._prefix, msg, self.seq, now if t_src is None else t_src, now))
         self.seq += 1
         if self._on_put is not None:
             self._on_put()

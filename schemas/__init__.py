@@ -3,7 +3,7 @@
 ``decode``/``encode`` are the only way bytes become messages and back; ``registered()`` lists the
 catalog for ``pad schemas`` and the README reference.
 """
-from ._model import (F, FieldSpec, Header, HEADER_KEYS, Message, SchemaError, decode, decode_array, encode,
+from ._model import (F, FieldSpec, Header, HEADER_KEYS, Message, SchemaError, decode, decode_array, encode, encode_with, header_prefix,
                      encode_array, latest, lookup, message, read_header, registered, unpack)
 from .runtime import Rejection, Status, Tick
 from .truth import ActionSegment, BodyState, ObjectPoses
@@ -11,7 +11,7 @@ from .sensors import (ARM_ANGLES, FORCE_FINGERS, GLOVE_JOINTS, KINECT_JOINTS, Fo
                       GloveFrame, MarkerPoses, MocapFrame, PointCloud, SkeletonFrame)
 
 __all__ = [
-    "F", "FieldSpec", "Header", "HEADER_KEYS", "Message", "SchemaError", "decode", "decode_array", "encode",
+    "F", "FieldSpec", "Header", "HEADER_KEYS", "Message", "SchemaError", "decode", "decode_array", "encode", "encode_with", "header_prefix",
     "encode_array", "latest", "lookup", "message", "read_header", "registered", "unpack",
     "Rejection", "Status", "Tick", "ActionSegment", "BodyState", "ObjectPoses",
     "ARM_ANGLES", "FORCE_FINGERS", "GLOVE_JOINTS", "KINECT_JOINTS",

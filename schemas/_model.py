@@ -370,13 +370,13 @@ def decode_array(v: Any, name: str = "") -> np.ndarray:
 
 
 def encode_array(a: np.ndarray) -> dict:
-    """Wire form of a numpy array (made little-endian and C-contiguous)."""
-    if type(a) is not np.ndarray or not a.flags.c_contiguous or a.dtype.byteorder == ">":
-        a = np.asarray(a)
-        if a.dtype.byteorder == ">":
-            a = a.astype(a.dtype.newbyteorder("<"))
-        a = np.ascontiguousarray(a)
-    return {"dtype": a.dtype.str, "shape": list(a.shape), "data": a.tobytes()}
+    """Wire form of a numpy array: little-endian, C order (``tobytes`` gives C order always)."""
+    a = np.asarray(a)
+    dstr = a.dtype.str
+    if dstr[0] == ">":
+        a = a.astype(a.dtype.newbyteorder("<"))
+        dstr = a.dtype.str
+    return {"dtype": dstr, "shape": list(a.shape), "data": a.tobytes()}
 
 
 def _enc_hook(obj: Any) -> Any:
@@ -515,16 +515,30 @@ def _header_prefix(schema: str, version: int, src: str) -> bytes:
 _HEADER_INTS = struct.Struct(">4sBQ6sBQ6sBQ")
 
 
-def encode(msg: Any, *, src: str, seq: int, t_src: int, t_pub: int) -> bytes:
-    """Pack ``msg`` with its header into one msgpack map (header and body entries side by side)."""
-    cls = type(msg)
+def header_prefix(cls: type, src: str) -> bytes:
+    """The constant part of the header of ``cls`` messages from ``src`` (a publisher packs it once)."""
+    return _header_prefix(cls.SCHEMA, cls.VERSION, src)
+
+
+def encode_with(prefix: bytes, msg: Any, seq: int, t_src: int, t_pub: int) -> bytes:
+    """:func:`encode` with the header's constant part already packed (the publisher's hot path)."""
     if seq < 0 or t_src < 0 or t_pub < 0:
         raise ValueError(f"header seq/t_src/t_pub must be ≥ 0, got {seq}/{t_src}/{t_pub}")
-    n_b, body = _map_body(_encoder.encode(msg))
-    n = 6 + n_b
-    prefix = bytes((0x80 | n,)) if n < 16 else b"\xde" + n.to_bytes(2, "big")
+    body = _encoder.encode(msg)
+    first = body[0]
+    if first & 0xF0 == 0x80:   # fixmap: the common case
+        n, body = 6 + (first & 0x0F), body[1:]
+    else:
+        n_b, body = _map_body(body)
+        n = 6 + n_b
+    head = bytes((0x80 | n,)) if n < 16 else b"\xde" + n.to_bytes(2, "big")
     ints = _HEADER_INTS.pack(b"\xa3seq", 0xCF, seq, b"\xa5t_src", 0xCF, t_src, b"\xa5t_pub", 0xCF, t_pub)
-    return b"".join((prefix, _header_prefix(cls.SCHEMA, cls.VERSION, src), ints, body))
+    return b"".join((head, prefix, ints, body))
+
+
+def encode(msg: Any, *, src: str, seq: int, t_src: int, t_pub: int) -> bytes:
+    """Pack ``msg`` with its header into one msgpack map (header and body entries side by side)."""
+    return encode_with(header_prefix(type(msg), src), msg, seq, t_src, t_pub)
 
 
 def registered() -> list[type]:
