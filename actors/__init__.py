@@ -21,6 +21,7 @@ ACTORS: dict[str, str] = {   # kind → "module" (its run) or "module:function"
     "glove": "pad.actors.sensors:run_glove",
     "force": "pad.actors.sensors:run_force",
     "markers": "pad.actors.sensors:run_markers",
+    "rgbd": "pad.actors.sensors:run_rgbd",
     "skeleton_file": "pad.actors.skeleton_file",
 }
 

@@ -1,8 +1,10 @@
-"""Simulated Kinect, glove, FlexiForce and AR-marker actors: each observes the truth as its device.
+"""Simulated Kinect, glove, FlexiForce, AR-marker and RGB-D actors: each observes the truth as its
+device.
 
 Keys in: ``pad/truth/body`` (and ``pad/truth/objects`` for the markers). Keys out:
 ``pad/sensor/skeleton`` (20 Hz), ``pad/sensor/glove`` and ``pad/sensor/force`` (100 Hz),
-``pad/sensor/markers`` (25 Hz). Each is seeded (``seed`` plus the device's name), so the same truth
+``pad/sensor/markers`` (25 Hz), ``pad/sensor/cloud`` (scene mode: ``rgbd_rate_hz``; template mode:
+every catalog object's Lazy Susan views, then done). Each is seeded (``seed`` plus the device's name), so the same truth
 gives the same readings; the noise models are in :mod:`pad.sims.sensors`. A live device replaces
 one of these by publishing the same schema on the same key.
 """
@@ -14,6 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from pad import schemas as S
+from pad.sims import catalog
 from pad.sims import markers as MK
 from pad.sims import sensors as M
 
@@ -24,7 +27,21 @@ from .runtime import Node
 class Config:
     seed: int = 0
     truth_key: str = "pad/truth/body"
-    out_key: str = ""     # "" = the device's documented key
+    out_key: str = ""          # "" = the device's documented key
+    rgbd_mode: str = "scene"   # rgbd: scene | template
+    rgbd_rate_hz: float = 1.0  # [Hz] rgbd scene mode, on the sensor clock
+    width: int = 320           # [px] rgbd image
+    height: int = 240          # [px]
+    distractors: int = 2       # rgbd scene mode: look-alike red blocks beside the red board
+    objects: str = ""          # rgbd template mode: comma-separated catalog names ("" = all parts/tools)
+
+    def __post_init__(self):
+        if self.rgbd_mode not in ("scene", "template"):
+            raise ValueError(f"rgbd_mode {self.rgbd_mode!r} is not scene or template")
+        if self.rgbd_rate_hz <= 0:
+            raise ValueError(f"rgbd_rate_hz must be > 0, got {self.rgbd_rate_hz}")
+        for name in filter(None, self.objects.split(",")):
+            catalog.get(name.strip())
 
 
 def _rng(seed: int, device: str) -> np.random.Generator:
@@ -83,3 +100,69 @@ async def run_markers(node: Node, cfg: Config) -> None:
             names, layout = msg.names, MK.marker_layout(tuple(msg.names))
         ids, pos, quat = model.observe(layout, msg.names, msg.pos, msg.quat, hands, T_wc, rng)
         pub.put(S.MarkerPoses(ids=ids, pos=pos, quat=quat), t_src=hdr.t_src)
+
+
+async def run_rgbd(node: Node, cfg: Config) -> None:
+    from pad.sims import rgbd
+
+    cam, rng = rgbd.RGBDCamera(cfg.width, cfg.height), _rng(cfg.seed, "rgbd")
+    pub = node.publisher(cfg.out_key or "pad/sensor/cloud", S.PointCloud)
+    try:
+        if cfg.rgbd_mode == "template":
+            await _templates(node, cfg, cam, pub, rng)
+        else:
+            await _scene(node, cfg, cam, pub, rng)
+    finally:
+        cam.close()
+
+
+async def _templates(node, cfg, cam, pub, rng) -> None:
+    from pad.sims import rgbd
+
+    names = [n.strip() for n in cfg.objects.split(",") if n.strip()] or [
+        o.name for o in catalog.CATALOG.values() if o.kind in ("part", "tool")]
+    T = rgbd.lazy_susan_camera()
+    if not await node.started():
+        return
+    for name in names:
+        cam.add_object(name)
+        n = rgbd.template_views(name)
+        for k in range(n):
+            quat = [0, 0, np.sin(np.pi * k / n), np.cos(np.pi * k / n)]   # turned 2πk/n about z
+            cam.place(name, rgbd.LAZY_SUSAN, quat)
+            xyz, rgb = cam.capture(T, rng)
+            pub.put(S.PointCloud(xyz=xyz, rgb=rgb, T_world_camera=T, mode="template", view=k,
+                                 label=name))
+            await node.sleep(0)
+        cam.hide(name)
+
+
+async def _scene(node, cfg, cam, pub, rng) -> None:
+    from pad.sims import rgbd
+
+    T = rgbd.scene_camera()
+    node.subscribe(cfg.truth_key, S.BodyState)
+    node.subscribe("pad/truth/objects", S.ObjectPoses)
+    await node.ready()
+    period = int(1e9 / cfg.rgbd_rate_hz)
+    next_t, known = None, set()
+    async for _key, hdr, msg in node.messages():
+        if isinstance(msg, S.BodyState):
+            cam.place_hand(msg.joints[7] if msg.side == -1 else msg.joints[11])
+            continue
+        for name, p, q in zip(msg.names, msg.pos, msg.quat):
+            if name not in known:
+                cam.add_object(name)
+                known.add(name)
+                if name == "red board":   # look-alike red blocks: clutter for the recognizer
+                    for j in range(cfg.distractors):
+                        cam.add_object("red board", f"distractor{j}")
+                        cam.place(f"distractor{j}", p + [0.0, 0.14 * (j + 1) * np.sign(p[1] or 1), 0],
+                                  name="red board")
+            cam.place(name, p, q)
+        if next_t is not None and hdr.t_src < next_t:
+            continue
+        next_t = (hdr.t_src // period + 1) * period
+        xyz, rgb = cam.capture(T, rng)
+        pub.put(S.PointCloud(xyz=xyz, rgb=rgb, T_world_camera=T, mode="scene", view=0),
+                t_src=hdr.t_src)

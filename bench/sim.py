@@ -37,13 +37,30 @@ def main(args) -> int:
         rows.append((subject.id, subject.height_cm, tl.duration_s, t1 - t0, t2 - t1,
                      float(np.percentile(tl.ik_residual, 95) * 1000)))
     ik_all = np.concatenate(ik) * 1000
+    from pad.sims import rgbd
+    frame_ms = {}
+    for w, h in ((320, 240), (640, 480)):
+        cam = rgbd.RGBDCamera(w, h)
+        for k, name in enumerate(tl.objects):
+            cam.add_object(name)
+            cam.place(name, tl.obj_pos[-1, k])
+        rng = np.random.default_rng(0)
+        T = rgbd.scene_camera()
+        cam.capture(T, rng)
+        t0 = time.perf_counter()
+        for _ in range(20):
+            cam.capture(T, rng)
+        frame_ms[f"{w}x{h}"] = (time.perf_counter() - t0) / 20 * 1000
+        cam.close()
     res = {"demonstration_s": round(demo_s, 2), "render_s": round(render_s, 3),
            "sensors_s": round(sensor_s, 3),
            "x_realtime_total": round(demo_s / (render_s + sensor_s), 1),
            "x_realtime_sensors": round(demo_s / sensor_s, 1),
            "ik_palm_error_mm_p50": round(float(np.median(ik_all)), 3),
            "ik_palm_error_mm_p95": round(float(np.percentile(ik_all, 95)), 2),
-           "ik_palm_error_mm_max": round(float(ik_all.max()), 1)}
+           "ik_palm_error_mm_max": round(float(ik_all.max()), 1),
+           "rgbd_frame_ms_320x240": round(frame_ms["320x240"], 1),
+           "rgbd_frame_ms_640x480": round(frame_ms["640x480"], 1)}
     t = Table(title="pad bench sim: six-step task, ch. 4 subjects (baseline: real time)")
     for col in ("subject", "height (cm)", "demonstration (s)", "render (s)", "sensors (s)",
                 "× real time", "IK palm error p95 (mm)"):
@@ -53,7 +70,8 @@ def main(args) -> int:
     _console().print(t)
     print(f"all: {res['x_realtime_total']}× real time (body sensors alone "
           f"{res['x_realtime_sensors']}×); IK palm error p50 {res['ik_palm_error_mm_p50']} mm, "
-          f"p95 {res['ik_palm_error_mm_p95']} mm")
+          f"p95 {res['ik_palm_error_mm_p95']} mm; RGB-D frame {res['rgbd_frame_ms_320x240']} ms at "
+          f"320×240, {res['rgbd_frame_ms_640x480']} ms at 640×480 (render, noise, point cloud)")
     if args.json:
         print(json.dumps(res, sort_keys=True))
     return 0

@@ -49,6 +49,8 @@ def sim_table(res: dict) -> str:
         f"| body sensor models alone, × real time | {res['x_realtime_sensors']} | |",
         f"| IK palm error on the commanded paths, p50 / p95 / max (mm) | "
         f"{res['ik_palm_error_mm_p50']} / {res['ik_palm_error_mm_p95']} / {res['ik_palm_error_mm_max']} | |",
+        f"| RGB-D frame at 320×240: render, noise, point cloud (ms) | {res['rgbd_frame_ms_320x240']} | ≤ 100 |",
+        f"| RGB-D frame at 640×480 (ms) | {res['rgbd_frame_ms_640x480']} | |",
         "", f"({res['demonstration_s']} s of demonstration by the five subjects of Table 4.8.)"])
 
 

@@ -1,7 +1,7 @@
 """``pad demo``: the main job — runs the whole pipeline that exists today, end to end.
 
 ``--pipeline pad`` (default): the simulated human performs the six-step task of Table 5.4, seen by
-the Kinect, glove, force and AR-marker actors, everything recorded; then the recorded sensor streams are
+the Kinect, glove, force, AR-marker and RGB-D actors, everything recorded; then the recorded sensor streams are
 replayed onto a fresh subscriber and compared byte for byte (the check that recorded data can
 stand in for the simulated sensors). The recognizers, registrar and compiler that turn the
 sensor streams into a skill script are issues 4 and 5; until they exist the table shows the
@@ -26,7 +26,8 @@ from pad import schemas as S
 from pad.graph import parse_graph
 
 
-SENSOR_KEYS = ("pad/sensor/skeleton", "pad/sensor/glove", "pad/sensor/force", "pad/sensor/markers")
+SENSOR_KEYS = ("pad/sensor/skeleton", "pad/sensor/glove", "pad/sensor/force", "pad/sensor/markers",
+               "pad/sensor/cloud")
 
 
 def bundled_graph(name: str, source_name: str | None = None):
@@ -116,7 +117,8 @@ def run_demo(args) -> int:
     g = _with_params(bundled_graph("pad-demo"), recorder={"out": str(rrd)},
                      demonstrator={"seed": args.seed, "subject": args.subject, "speed": speed},
                      kinect={"seed": args.seed}, glove={"seed": args.seed},
-                     force={"seed": args.seed}, markers={"seed": args.seed})
+                     force={"seed": args.seed}, markers={"seed": args.seed},
+                     rgbd={"seed": args.seed})
     console.print(f"[bold]pad demo[/]: subject {args.subject} performs the six-step task of "
                   f"Table 5.4 ({'as fast as possible' if not speed else 'in real time'})")
     t0 = time.monotonic()

@@ -79,6 +79,8 @@ class PointCloud:
     mode: Annotated[str, F(doc="'template': object alone on the Lazy Susan; 'scene': task scene",
                            choices=("template", "scene"))]
     view: Annotated[int, F(doc="Lazy Susan view index in template mode, 0 in scene mode", ge=0)]
+    label: Annotated[str, F(doc="template mode: the object the operator put on the Lazy Susan; "
+                                "'' in scene mode")] = ""
 
 
 @message("pad.MarkerPoses", 1)

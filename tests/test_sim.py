@@ -226,3 +226,32 @@ def test_marker_tracker_error_and_dropouts_match_the_stated_figures():
     hand_on_board = pos[:1] + [0, 0, 0.03]
     ids, _, _ = model.observe(layout, names, pos, quat, hand_on_board, T_wc, rng)
     assert 0 not in ids                                    # the hand covers the board's marker
+
+
+def test_rgbd_geometry_noise_views_and_occlusion():
+    from pad.sims import rgbd
+
+    cam = rgbd.RGBDCamera()
+    try:
+        rng = np.random.default_rng(0)
+        # a flat table seen straight down from 1.0 m: the depth spread is the stated noise
+        T_down = rgbd.look_at([0.55, 0.0, 1.9], [0.55, 0.0, 0.9], up=(1.0, 0.0, 0.0))
+        xyz, _ = cam.capture(T_down, rng)
+        centre = np.abs(xyz[:, 0]) < 0.1
+        assert np.std(xyz[centre, 2]) == pytest.approx(cam.noise.sigma(1.0), rel=0.1)
+        # a red board on the table: its top where it should be, in the world frame
+        cam.add_object("red board")
+        cam.place("red board", [0.45, 0.0, sc.TABLE_HEIGHT])
+        T = rgbd.scene_camera()
+        xyz, rgb = cam.capture(T, rng)
+        world = xyz @ T[:3, :3].T + T[:3, 3]
+        red = (rgb[:, 0] > 150) & (rgb[:, 1] < 80)
+        assert np.median(world[red, 2]) == pytest.approx(sc.TABLE_HEIGHT + 0.02, abs=0.003)
+        assert world[red, :2].mean(0) == pytest.approx([0.45, 0.0], abs=0.01)
+        # the hand above the board hides part of it
+        cam.place_hand([0.45, 0.0, sc.TABLE_HEIGHT + 0.08])
+        _, rgb2 = cam.capture(T, rng)
+        assert ((rgb2[:, 0] > 150) & (rgb2[:, 1] < 80)).sum() < 0.8 * red.sum()
+    finally:
+        cam.close()
+    assert rgbd.template_views("bolt") == 2 and rgbd.template_views("hammer") == 4

@@ -9,7 +9,7 @@ from pad.core.skeleton_io import SkeletonFileError, read, read_utkinect_labels
 from pad.testing import run_actor
 
 #: actors allowed to read ground truth: the simulated sensors observe it, the recorder stores it
-TRUTH_READERS = {"kinect", "glove", "force", "markers", "recorder"}
+TRUTH_READERS = {"kinect", "glove", "force", "markers", "rgbd", "recorder"}
 
 
 def _subscriptions(kind: str, params: dict) -> list[str]:
@@ -20,6 +20,7 @@ def _subscriptions(kind: str, params: dict) -> list[str]:
 
 def test_no_actor_but_sensors_and_recorder_subscribes_to_truth(shared_data):
     params = {"demonstrator": {"speed": 0, "scenario": "four-step"}, "ticker": {"count": 1},
+              "rgbd": {"rgbd_mode": "scene"},
               "skeleton_file": {"path": str(shared_data / "utkinect" / "joints_s01_e01.txt"),
                                 "speed": 0}}
     for kind in sorted(actors.ACTORS):
