@@ -65,24 +65,33 @@ async def run_kinect(node: Node, cfg: Config) -> None:
         pub.put(S.SkeletonFrame(joints=joints, tracked=tracked, arm_angles=angles), t_src=hdr.t_src)
 
 
-async def run_glove(node: Node, cfg: Config) -> None:
-    model, rng = M.GloveModel(), _rng(cfg.seed, "glove")
-    pub = node.publisher(cfg.out_key or "pad/sensor/glove", S.GloveFrame)
+async def _each_body(node: Node, cfg: Config, out_key: str, schema: type, observe) -> None:
+    """The shell of a sensor that turns every truth frame into one reading."""
+    pub = node.publisher(cfg.out_key or out_key, schema)
     node.subscribe(cfg.truth_key, S.BodyState)
     await node.ready()
     async for _k, hdr, body in node.messages():
+        pub.put(observe(body), t_src=hdr.t_src)
+
+
+async def run_glove(node: Node, cfg: Config) -> None:
+    model, rng = M.GloveModel(), _rng(cfg.seed, "glove")
+
+    def observe(body: S.BodyState) -> S.GloveFrame:
         q = body.q_right if body.side == 1 else body.q_left
-        pub.put(S.GloveFrame(angles=model.observe(body.fingers, q, rng)), t_src=hdr.t_src)
+        return S.GloveFrame(angles=model.observe(body.fingers, q, rng))
+
+    await _each_body(node, cfg, "pad/sensor/glove", S.GloveFrame, observe)
 
 
 async def run_force(node: Node, cfg: Config) -> None:
     model, rng = M.ForceModel(), _rng(cfg.seed, "force")
-    pub = node.publisher(cfg.out_key or "pad/sensor/force", S.ForceFrame)
-    node.subscribe(cfg.truth_key, S.BodyState)
-    await node.ready()
-    async for _k, hdr, body in node.messages():
+
+    def observe(body: S.BodyState) -> S.ForceFrame:
         force, valid = model.observe(body.force, rng)
-        pub.put(S.ForceFrame(force=force, valid=valid), t_src=hdr.t_src)
+        return S.ForceFrame(force=force, valid=valid)
+
+    await _each_body(node, cfg, "pad/sensor/force", S.ForceFrame, observe)
 
 
 async def run_markers(node: Node, cfg: Config) -> None:

@@ -67,16 +67,17 @@ def child(mode: str, endpoint: str, count: int) -> None:
     reply = raw_publisher(session, REPLY)
     n = [0]
 
-    if mode == "raw-sink":
+    if mode in ("raw-sink", "pad-sink"):
+        def raw(payload):
+            msgpack.unpackb(payload)
+
+        def pad(payload):
+            S.decode(payload, KEY, (S.Tick,))
+
+        decode = raw if mode == "raw-sink" else pad
+
         def cb(s):
-            msgpack.unpackb(s.payload.to_bytes())
-            n[0] += 1
-            if n[0] == count:
-                n[0] = 0
-                done_pub.put(b"done")
-    elif mode == "pad-sink":
-        def cb(s):
-            S.decode(s.payload.to_bytes(), KEY, (S.Tick,))
+            decode(s.payload.to_bytes())
             n[0] += 1
             if n[0] == count:
                 n[0] = 0
