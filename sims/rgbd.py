@@ -98,27 +98,40 @@ class RGBDCamera:
         return pybullet.createMultiBody(0, -1, vis, physicsClientId=self.client)
 
     def add_object(self, name: str, label: str | None = None) -> None:
-        """Add catalog object ``name`` (as ``label``, for a second copy or a distractor)."""
-        o = catalog.get(name)
+        """Add catalog object ``name`` (as ``label``, for a second copy or a distractor), built
+        from its primitives as one body whose base frame is the object's."""
         label = label or name
-        if o.symmetric:
-            vis = pybullet.createVisualShape(pybullet.GEOM_CYLINDER, radius=o.size[0] / 2,
-                                             length=o.size[2],
-                                             rgbaColor=[c / 255 for c in o.color] + [1],
-                                             physicsClientId=self.client)
-        else:
-            vis = pybullet.createVisualShape(pybullet.GEOM_BOX, halfExtents=[s / 2 for s in o.size],
-                                             rgbaColor=[c / 255 for c in o.color] + [1],
-                                             physicsClientId=self.client)
-        self.bodies[label] = pybullet.createMultiBody(0, -1, vis, physicsClientId=self.client)
+        visuals, offsets, orients = [], [], []
+        for prim in catalog.shapes(name):
+            color = [c / 255 for c in prim.color] + [1]
+            if prim.kind == "box":
+                vis = pybullet.createVisualShape(pybullet.GEOM_BOX,
+                                                 halfExtents=[d / 2 for d in prim.dims],
+                                                 rgbaColor=color, physicsClientId=self.client)
+                q = [0, 0, 0, 1]
+            else:
+                radius, length, axis = prim.dims
+                vis = pybullet.createVisualShape(pybullet.GEOM_CYLINDER, radius=radius,
+                                                 length=length, rgbaColor=color,
+                                                 physicsClientId=self.client)
+                q = [0, np.sin(np.pi / 4), 0, np.cos(np.pi / 4)] if axis == "x" else [0, 0, 0, 1]
+            visuals.append(vis)
+            offsets.append(list(prim.at))
+            orients.append(q)
+        k = len(visuals)
+        self.bodies[label] = pybullet.createMultiBody(
+            0, -1, -1, linkMasses=[0] * k, linkCollisionShapeIndices=[-1] * k,
+            linkVisualShapeIndices=visuals, linkPositions=offsets, linkOrientations=orients,
+            linkInertialFramePositions=[[0, 0, 0]] * k,
+            linkInertialFrameOrientations=[[0, 0, 0, 1]] * k, linkParentIndices=[0] * k,
+            linkJointTypes=[pybullet.JOINT_FIXED] * k, linkJointAxis=[[0, 0, 1]] * k,
+            physicsClientId=self.client)
         self.hide(label)
 
     def place(self, label: str, pos, quat=(0, 0, 0, 1), name: str | None = None) -> None:
         """Put an object's base frame (origin at the centre of its base) at ``pos``, ``quat``."""
-        h = catalog.get(name or label).size[2]
-        centre = np.asarray(pos, float) + Rotation.from_quat(quat).apply([0, 0, h / 2])
-        pybullet.resetBasePositionAndOrientation(self.bodies[label], centre.tolist(), list(quat),
-                                                 physicsClientId=self.client)
+        pybullet.resetBasePositionAndOrientation(self.bodies[label], list(map(float, pos)),
+                                                 list(map(float, quat)), physicsClientId=self.client)
 
     def hide(self, label: str) -> None:
         pybullet.resetBasePositionAndOrientation(self.bodies[label], [0, 0, -10], [0, 0, 0, 1],

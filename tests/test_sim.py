@@ -255,3 +255,19 @@ def test_rgbd_geometry_noise_views_and_occlusion():
     finally:
         cam.close()
     assert rgbd.template_views("bolt") == 2 and rgbd.template_views("hammer") == 4
+
+
+def test_every_objects_primitives_fit_its_stated_size():
+    for name, o in catalog.CATALOG.items():
+        lo, hi = np.full(3, np.inf), np.full(3, -np.inf)
+        for p in catalog.shapes(name):
+            if p.kind == "box":
+                half = np.array(p.dims) / 2
+            else:
+                r, length, axis = p.dims
+                half = np.array([length / 2, r, r]) if axis == "x" else np.array([r, r, length / 2])
+            lo, hi = np.minimum(lo, np.array(p.at) - half), np.maximum(hi, np.array(p.at) + half)
+        assert lo[2] == pytest.approx(0.0, abs=1e-3), name           # it stands on its base
+        extent = hi - lo
+        assert np.all(extent <= np.array(o.size) + 0.011), (name, extent, o.size)
+        assert extent.max() >= 0.8 * max(o.size), name
