@@ -22,6 +22,7 @@ ACTORS: dict[str, str] = {   # kind → "module" (its run) or "module:function"
     "force": "pad.actors.sensors:run_force",
     "markers": "pad.actors.sensors:run_markers",
     "rgbd": "pad.actors.sensors:run_rgbd",
+    "mocap": "pad.actors.sensors:run_mocap",
     "skeleton_file": "pad.actors.skeleton_file",
 }
 

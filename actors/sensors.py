@@ -3,7 +3,7 @@ device.
 
 Keys in: ``pad/truth/body`` (and ``pad/truth/objects`` for the markers). Keys out:
 ``pad/sensor/skeleton`` (20 Hz), ``pad/sensor/glove`` and ``pad/sensor/force`` (100 Hz),
-``pad/sensor/markers`` (25 Hz), ``pad/sensor/cloud`` (scene mode: ``rgbd_rate_hz``; template mode:
+``pad/sensor/markers`` (25 Hz), ``pad/sensor/mocap`` (10 Hz), ``pad/sensor/cloud`` (scene mode: ``rgbd_rate_hz``; template mode:
 every catalog object's Lazy Susan views, then done). Each is seeded (``seed`` plus the device's name), so the same truth
 gives the same readings; the noise models are in :mod:`pad.sims.sensors`. A live device replaces
 one of these by publishing the same schema on the same key.
@@ -175,3 +175,28 @@ async def _scene(node, cfg, cam, pub, rng) -> None:
         xyz, rgb = cam.capture(T, rng)
         pub.put(S.PointCloud(xyz=xyz, rgb=rgb, T_world_camera=T, mode="scene", view=0),
                 t_src=hdr.t_src)
+
+
+MOCAP_MARKERS = ("human_wrist_left", "human_wrist_right", "table_corner_1", "table_corner_2",
+                 "table_corner_3", "table_corner_4")
+
+
+async def run_mocap(node: Node, cfg: Config) -> None:
+    """Vicon markers of the scene at 10 fps: the demonstrator's wrists and the table's corners
+    (the table-lifting scene of issue 7 adds the robot's wrist and torso)."""
+    from pad.sims.scenario import TABLE_CORNERS
+
+    model, rng = M.MocapModel(), _rng(cfg.seed, "mocap")
+    pub = node.publisher(cfg.out_key or "pad/sensor/mocap", S.MocapFrame)
+    node.subscribe(cfg.truth_key, S.BodyState)
+    await node.ready()
+    period = int(1e9 / model.rate_hz)
+    next_t, last = None, None
+    async for _k, hdr, body in node.messages():
+        if next_t is not None and hdr.t_src < next_t:
+            continue
+        next_t = (hdr.t_src // period + 1) * period
+        points = np.vstack([body.joints[[6, 10]], TABLE_CORNERS])   # Kinect wrist joints
+        pos, visible = model.observe(points, rng, last)
+        last = pos
+        pub.put(S.MocapFrame(names=list(MOCAP_MARKERS), pos=pos, visible=visible), t_src=hdr.t_src)

@@ -23,6 +23,9 @@ from . import actions as A
 from . import catalog
 
 TABLE_HEIGHT = 0.90   # [m] a standing work table (kitchen counter height)
+#: the table top's corners in W [m] (the rendered table: 0.9 m deep, 1.2 m wide, from x = 0.10)
+TABLE_CORNERS = np.array([[0.10, -0.6, TABLE_HEIGHT], [0.10, 0.6, TABLE_HEIGHT],
+                          [1.00, 0.6, TABLE_HEIGHT], [1.00, -0.6, TABLE_HEIGHT]])
 RATE_HZ = 100.0       # truth rate: the glove's and the force sensors'
 
 

@@ -12,6 +12,8 @@ noise it produces matches them within 10 %.
   0.7 / 20 = 0.035 rad (dissertation 4.2.1).
 - FlexiForce, 4 fingertips, 100 Hz: 0–1 lbf range (saturates), noise, and samples lost by the
   XBee link (flagged invalid, reported as 0).
+- Vicon mocap, 10 fps (dissertation 2.3): named markers with 0.7 mm noise; an occluded marker is
+  flagged invisible and keeps its last position.
 """
 from __future__ import annotations
 
@@ -98,3 +100,20 @@ class ForceModel:
         valid = rng.random(f.shape[:-1] + (1,)) >= self.drop_p   # the whole 4-channel packet
         valid = np.broadcast_to(valid, f.shape).copy()
         return np.where(valid, noisy, 0.0).astype(np.float32), valid
+
+
+@dataclass(frozen=True)
+class MocapModel:
+    rate_hz: float = 10.0         # the dissertation's Vicon setting (2.3)
+    noise_m: float = 0.0007       # marker tolerance of the Vicon MX system
+    occlusion_p: float = 0.01     # probability that a marker is hidden in a frame
+
+    def observe(self, points: np.ndarray, rng: np.random.Generator,
+                last: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """(positions (N, 3) float32 [m] world, visible (N,) bool) of one frame of markers."""
+        p = np.asarray(points, float)
+        noisy = p + rng.normal(0.0, self.noise_m, p.shape)
+        visible = rng.random(len(p)) >= self.occlusion_p
+        if last is not None:
+            noisy[~visible] = last[~visible]
+        return noisy.astype(np.float32), visible

@@ -271,3 +271,14 @@ def test_every_objects_primitives_fit_its_stated_size():
         extent = hi - lo
         assert np.all(extent <= np.array(o.size) + 0.011), (name, extent, o.size)
         assert extent.max() >= 0.8 * max(o.size), name
+
+
+def test_mocap_noise_matches_the_vicon_tolerance():
+    model, rng = M.MocapModel(), np.random.default_rng(3)
+    points = np.tile(sc.TABLE_CORNERS, (2000, 1))
+    pos, visible = model.observe(points, rng)
+    assert np.std(pos[visible] - points[visible]) == pytest.approx(0.0007, rel=0.1)
+    assert (~visible).mean() == pytest.approx(model.occlusion_p, rel=0.3)
+    last = np.zeros_like(points, dtype=np.float32)
+    pos2, vis2 = model.observe(points, rng, last)
+    assert np.all(pos2[~vis2] == 0)            # an occluded marker keeps its last position

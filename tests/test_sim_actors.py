@@ -9,7 +9,7 @@ from pad.core.skeleton_io import SkeletonFileError, read, read_utkinect_labels
 from pad.testing import run_actor
 
 #: actors allowed to read ground truth: the simulated sensors observe it, the recorder stores it
-TRUTH_READERS = {"kinect", "glove", "force", "markers", "rgbd", "recorder"}
+TRUTH_READERS = {"kinect", "glove", "force", "markers", "rgbd", "mocap", "recorder"}
 
 
 def _subscriptions(kind: str, params: dict) -> list[str]:
@@ -46,6 +46,9 @@ def test_sensor_actors_turn_truth_into_their_schemas():
 
     cfg = sensors.Config(seed=1)
     kin = run_actor(sensors.run_kinect, cfg, bodies).outputs["pad/sensor/skeleton"]
+    mocap = run_actor(sensors.run_mocap, cfg, bodies).outputs["pad/sensor/mocap"]
+    assert len(mocap) == pytest.approx(len(bodies) / 10, abs=2)        # 10 fps
+    assert mocap[0][1].names[0] == "human_wrist_left" and mocap[0][1].pos.shape == (6, 3)
     glove = run_actor(sensors.run_glove, cfg, bodies).outputs["pad/sensor/glove"]
     force = run_actor(sensors.run_force, cfg, bodies).outputs["pad/sensor/force"]
     assert len(glove) == len(force) == len(bodies)
