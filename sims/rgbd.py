@@ -21,7 +21,6 @@ from dataclasses import dataclass
 
 import numpy as np
 import pybullet
-from scipy.spatial.transform import Rotation
 
 from . import catalog
 from .scenario import TABLE_HEIGHT
