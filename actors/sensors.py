@@ -182,21 +182,30 @@ MOCAP_MARKERS = ("human_wrist_left", "human_wrist_right", "table_corner_1", "tab
 
 
 async def run_mocap(node: Node, cfg: Config) -> None:
-    """Vicon markers of the scene at 10 fps: the demonstrator's wrists and the table's corners
-    (the table-lifting scene of issue 7 adds the robot's wrist and torso)."""
+    """Vicon markers of the scene at 10 fps: the demonstrator's wrists, the table's corners, and
+    every object of ``pad/truth/objects`` whose name starts with ``robot`` (the table-lifting
+    scene publishes the robot's wrist and torso there)."""
     from pad.sims.scenario import TABLE_CORNERS
 
     model, rng = M.MocapModel(), _rng(cfg.seed, "mocap")
     pub = node.publisher(cfg.out_key or "pad/sensor/mocap", S.MocapFrame)
     node.subscribe(cfg.truth_key, S.BodyState)
+    node.subscribe("pad/truth/objects", S.ObjectPoses)
     await node.ready()
     period = int(1e9 / model.rate_hz)
-    next_t, last = None, None
-    async for _k, hdr, body in node.messages():
+    next_t, last, robot = None, None, ([], np.zeros((0, 3)))
+    async for _k, hdr, msg in node.messages():
+        if isinstance(msg, S.ObjectPoses):
+            keep = [i for i, n in enumerate(msg.names) if n.startswith("robot")]
+            robot = ([msg.names[i] for i in keep], msg.pos[keep])
+            continue
         if next_t is not None and hdr.t_src < next_t:
             continue
         next_t = (hdr.t_src // period + 1) * period
-        points = np.vstack([body.joints[[6, 10]], TABLE_CORNERS])   # Kinect wrist joints
+        names = list(MOCAP_MARKERS) + robot[0]
+        points = np.vstack([msg.joints[[6, 10]], TABLE_CORNERS, robot[1]])   # Kinect wrists
+        if last is not None and len(last) != len(points):
+            last = None   # the marker set changed
         pos, visible = model.observe(points, rng, last)
         last = pos
-        pub.put(S.MocapFrame(names=list(MOCAP_MARKERS), pos=pos, visible=visible), t_src=hdr.t_src)
+        pub.put(S.MocapFrame(names=names, pos=pos, visible=visible), t_src=hdr.t_src)

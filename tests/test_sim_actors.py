@@ -3,6 +3,7 @@ import numpy as np
 import pytest
 
 from pad import actors
+from pad import schemas as S
 from pad.bus import keys
 from pad.core.kinect import arm_angles
 from pad.core.skeleton_io import SkeletonFileError, read, read_utkinect_labels
@@ -49,6 +50,13 @@ def test_sensor_actors_turn_truth_into_their_schemas():
     mocap = run_actor(sensors.run_mocap, cfg, bodies).outputs["pad/sensor/mocap"]
     assert len(mocap) == pytest.approx(len(bodies) / 10, abs=2)        # 10 fps
     assert mocap[0][1].names[0] == "human_wrist_left" and mocap[0][1].pos.shape == (6, 3)
+    h0 = bodies[0][2]
+    robot = S.ObjectPoses(names=["robot_wrist", "bolt"], pos=np.array([[0.6, 0.3, 1.0], [0, 0, 0]]),
+                          quat=np.tile([0, 0, 0, 1.0], (2, 1)))
+    with_robot = run_actor(sensors.run_mocap, cfg, [("pad/truth/objects", robot, h0)] + bodies[:20])
+    frame = with_robot.outputs["pad/sensor/mocap"][0][1]
+    assert frame.names[-1] == "robot_wrist" and "bolt" not in frame.names
+    assert np.abs(frame.pos[-1] - [0.6, 0.3, 1.0]).max() < 0.005
     glove = run_actor(sensors.run_glove, cfg, bodies).outputs["pad/sensor/glove"]
     force = run_actor(sensors.run_force, cfg, bodies).outputs["pad/sensor/force"]
     assert len(glove) == len(force) == len(bodies)
