@@ -40,6 +40,7 @@ STARTUP_TIMEOUT_S = 60.0
 STOP_GRACE_S = 10.0
 MAX_BACKOFF_S = 5.0
 QUIESCE_TIMEOUT_S = 60.0
+STABLE_S = 10.0   # [s] an actor that ran this long before crashing restarts with the first backoff
 
 
 class LaunchError(RuntimeError):
@@ -55,6 +56,8 @@ class Child:
     done: bool = False
     next_start: float | None = None
     crashed_at: float = 0.0
+    started_at: float = 0.0
+    backoff_n: int = 0      # restarts since the actor last ran stably (the backoff's exponent)
     restart_times: list[float] = field(default_factory=list)  # [s] crash detected → back up
     status: S.Status | None = None
     beats: list[tuple[float, int, int, int]] = field(default_factory=list)  # (t, in, out, queue)
@@ -83,6 +86,7 @@ class Launcher:
         child.proc = subprocess.Popen(actor_command(child.spec, self.endpoint), env=env,
                                       stdin=subprocess.DEVNULL, start_new_session=True)
         child.exit_code = None
+        child.started_at = time.monotonic()
 
     def _on_status(self, sample: zenoh.Sample) -> None:
         try:
@@ -198,7 +202,10 @@ class Launcher:
         wants = spec.restart == "always" or (spec.restart == "on-failure" and code != 0)
         if wants and child.restarts < spec.max_restarts:
             child.restarts += 1
-            delay = min(spec.backoff_s * 2 ** (child.restarts - 1), MAX_BACKOFF_S)
+            if now - child.started_at > STABLE_S:
+                child.backoff_n = 0   # it had run stably: start the backoff afresh
+            delay = min(spec.backoff_s * 2 ** child.backoff_n, MAX_BACKOFF_S)
+            child.backoff_n += 1
             log.warning("actor %s exited with code %s; restarting in %.2f s", spec.name, code, delay)
             child.proc = None
             child.crashed_at = now
