@@ -132,7 +132,7 @@ def run_demo(args) -> int:
     sent, got, identical, replay_s = replay_check(rows, "pad/sensor/**")
 
     t = Table(title="the demonstration: ground truth of each step (the skill script's Σ_i)")
-    for col in ("step", "action A", "tool T", "P1 (reference)", "P2", "state S: Dx Dy Dz [mm], ψ θ φ [°]",
+    for col in ("step", "action A", "tool T", "P1 (reference)", "P2", "state S: Dx Dy Dz (mm), ψ θ φ (°)",
                 "compiled"):
         t.add_column(col)
     for s in steps:
