@@ -33,7 +33,7 @@ async def run(node: Node, cfg: Config) -> None:
     try:
         async for key, _hdr, payload in node.messages(idle_s=cfg.flush_s):
             if key is not None:
-                writer.add(key, payload, time.time_ns())
+                writer.add(key, payload, node.last_arrival_ns)
             if time.monotonic() >= next_flush:
                 writer.flush()
                 next_flush = time.monotonic() + cfg.flush_s

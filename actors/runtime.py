@@ -64,6 +64,7 @@ class Node:
         self._wait_for_start = wait_for_start
         self._t0 = time.monotonic()
         self.state = "starting"
+        self.last_arrival_ns = 0
         self._errors = Publisher(session, keys.ERROR.format(actor=name), S.Rejection, name)
         self._status = Publisher(session, keys.STATUS.format(actor=name), S.Status, name,
                                  lossless=False)
@@ -73,15 +74,21 @@ class Node:
         """Receive samples on ``key`` (a key expression); only ``schemas`` are accepted there.
 
         ``raw=True`` skips decoding: :meth:`messages` then yields ``(key, None, payload_bytes)``
-        (the recorder, which stores bytes as they came).
+        (the recorder, which stores bytes as they came), and ``node.last_arrival_ns`` is the
+        wall-clock time [ns] that sample arrived from the bus.
         """
         if policy not in POLICIES:
             raise ValueError(f"policy {policy!r} is not one of {', '.join(POLICIES)}")
         push, inbox = self.inbox.push, self.inbox
         tag = _RAW if raw else schemas
 
-        def on_sample(sample: zenoh.Sample) -> None:
-            push((str(sample.key_expr), sample.payload.to_bytes(), tag), policy)
+        if raw:   # stamp the arrival here, not when the actor gets to it (the recorder's clock)
+            def on_sample(sample: zenoh.Sample) -> None:
+                push((str(sample.key_expr), (sample.payload.to_bytes(), time.time_ns()), tag),
+                     policy)
+        else:
+            def on_sample(sample: zenoh.Sample) -> None:
+                push((str(sample.key_expr), sample.payload.to_bytes(), tag), policy)
 
         inbox.bind(asyncio.get_running_loop())
         self._subs.append(self.session.declare_subscriber(key, on_sample))
@@ -107,6 +114,7 @@ class Node:
                 # heartbeats are not counted, so counts say whether *data* is still flowing
                 if not key.startswith(_STATUS_PREFIX):
                     self.counters.msgs_in += 1
+                payload, self.last_arrival_ns = payload
                 yield key, None, payload
                 continue
             try:

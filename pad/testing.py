@@ -38,6 +38,7 @@ class FakeNode:
         self.outputs: dict[str, list[tuple[S.Header, Any]]] = defaultdict(list)
         self.rejections: list[S.SchemaError] = []
         self.counters = Counters()
+        self.last_arrival_ns = 0
         self._subs: list[tuple[str, tuple[type, ...], bool]] = []
         self._stop = False
         self.is_ready = False
@@ -80,6 +81,7 @@ class FakeNode:
                 item, src="script", seq=seq, t_src=t_src, t_pub=t_src)
             if sub[2]:
                 self.counters.msgs_in += 1
+                self.last_arrival_ns = t_src
                 yield key, None, payload
                 continue
             try:
