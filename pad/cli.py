@@ -397,6 +397,8 @@ def _progress(total: int, label: str):
 
 
 def cmd_sim(args) -> int:
+    import numpy as np
+
     from pad.core.anthropometry import subject_set
     from pad.sims.separability import GROUPS, separability
 
@@ -422,8 +424,14 @@ def cmd_sim(args) -> int:
         t.add_row(name, r["channel"], f"{r['accuracy']:.2f}", f"{r['chance']:.2f}",
                   "hard (≤ 0.75)" if r["hard"] else "easy")
     _console().print(t)
+    from pad.plots import confusion_grid
+
+    png = confusion_grid(args.png, [(name, r["actions"], np.array(r["confusion"]))
+                                    for name, r in res.items()],
+                         title=f"motion-only nearest centroid: trained on subject {subjects[0].id}")
+    print(f"confusion matrices: {png}")
     if args.json:
-        _print_json_last({"groups": res, "subjects": [s.id for s in subjects],
+        _print_json_last({"groups": res, "subjects": [s.id for s in subjects], "png": str(png),
                           "train": args.train, "test": args.test, "seed": args.seed})
     return 0
 
@@ -580,6 +588,7 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--train", type=int, default=10, help="executions per action, training subject")
     q.add_argument("--test", type=int, default=8, help="executions per action, each test subject")
     q.add_argument("--seed", type=int, default=0)
+    q.add_argument("--png", default="pad-out/separability.png", help="confusion matrices picture")
     q.add_argument("--json", action="store_true")
     q.set_defaults(fn=cmd_sim)
 

@@ -282,3 +282,10 @@ def test_mocap_noise_matches_the_vicon_tolerance():
     last = np.zeros_like(points, dtype=np.float32)
     pos2, vis2 = model.observe(points, rng, last)
     assert np.all(pos2[~vis2] == 0)            # an occluded marker keeps its last position
+
+
+def test_confusion_matrices_come_as_a_picture(tmp_path):
+    from pad.plots import confusion_grid
+
+    png = confusion_grid(tmp_path / "c.png", [("a/b", ["a", "b"], np.array([[3, 1], [0, 4]]))])
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 2000

@@ -1,0 +1,45 @@
+"""Pictures of results (PNG, matplotlib's Agg backend: no screen needed)."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+
+def confusion_grid(path: str | Path, panels: list[tuple[str, list[str], np.ndarray]],
+                   title: str = "") -> Path:
+    """One heatmap per (title, class labels, confusion counts rows=true, cols=predicted),
+    normalised per row, with the counts written in the cells."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    n = len(panels)
+    cols = min(n, 3)
+    rows = (n + cols - 1) // cols
+    fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, 3.8 * rows), squeeze=False)
+    for ax in axes.ravel()[n:]:
+        ax.axis("off")
+    for ax, (name, labels, conf) in zip(axes.ravel(), panels):
+        conf = np.asarray(conf, float)
+        frac = conf / np.maximum(conf.sum(1, keepdims=True), 1)
+        ax.imshow(frac, vmin=0, vmax=1, cmap="Blues")
+        ax.set_xticks(range(len(labels)), labels, rotation=30, ha="right", fontsize=8)
+        ax.set_yticks(range(len(labels)), labels, fontsize=8)
+        ax.set_xlabel("predicted", fontsize=8)
+        ax.set_ylabel("true", fontsize=8)
+        acc = np.trace(conf) / max(conf.sum(), 1)
+        ax.set_title(f"{name}\naccuracy {acc:.2f}", fontsize=9)
+        for i in range(len(labels)):
+            for j in range(len(labels)):
+                ax.text(j, i, f"{int(conf[i, j])}", ha="center", va="center", fontsize=8,
+                        color="white" if frac[i, j] > 0.5 else "black")
+    if title:
+        fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
