@@ -1,7 +1,7 @@
 """A bounded queue from Zenoh's callback threads to an actor's asyncio loop.
 
 Zenoh calls subscribers on its own threads. Handing every sample to asyncio with
-``call_soon_threadsafe`` costs a self-pipe write each (about 10 µs here); instead samples go into a
+``call_soon_threadsafe`` costs a self-pipe write and a loop wake-up each; instead samples go into a
 deque and the loop is woken only when it is actually waiting, so a busy actor pays nothing extra.
 
 Overflow policy, per subscription, when the inbox holds ``capacity`` items:

@@ -29,7 +29,7 @@ from typing import Any, AsyncIterator, Callable
 import zenoh
 
 from pad import schemas as S
-from pad.bus import BusConfig, Publisher, ReplacedKeys, keys, open_session
+from pad.bus import BusConfig, Publisher, keys, open_session, replaced_keys
 
 from .inbox import POLICIES, Inbox
 
@@ -59,7 +59,7 @@ class Node:
         self._pubs: list[Publisher] = []
         self._decoders: dict[str, tuple[type, ...] | None] = {}
         self._token: Any = None
-        self._replaced = ReplacedKeys(session)
+        self._replaced = replaced_keys(session)
         self._stop = asyncio.Event()
         self._wait_for_start = wait_for_start
         self._t0 = time.monotonic()

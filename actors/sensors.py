@@ -44,6 +44,19 @@ class Config:
             catalog.get(name.strip())
 
 
+class _Every:
+    """Passes one frame per ``1 / rate_hz`` of sensor time: a slower device sampling the truth."""
+
+    def __init__(self, rate_hz: float):
+        self.period, self.next_t = int(1e9 / rate_hz), None
+
+    def due(self, t_src: int) -> bool:
+        if self.next_t is not None and t_src < self.next_t:
+            return False
+        self.next_t = (t_src // self.period + 1) * self.period
+        return True
+
+
 def _rng(seed: int, device: str) -> np.random.Generator:
     return np.random.default_rng([seed, zlib.crc32(device.encode())])
 
@@ -54,12 +67,10 @@ async def run_kinect(node: Node, cfg: Config) -> None:
     pub = node.publisher(cfg.out_key or "pad/sensor/skeleton", S.SkeletonFrame)
     node.subscribe(cfg.truth_key, S.BodyState)
     await node.ready()
-    period = int(1e9 / model.rate_hz)
-    next_t, last = None, None
+    every, last = _Every(model.rate_hz), None
     async for _k, hdr, body in node.messages():
-        if next_t is not None and hdr.t_src < next_t:
+        if not every.due(hdr.t_src):
             continue
-        next_t = (hdr.t_src // period + 1) * period
         joints, tracked, angles = model.observe(body.joints, T_wc, rng, last)
         last = joints
         pub.put(S.SkeletonFrame(joints=joints, tracked=tracked, arm_angles=angles), t_src=hdr.t_src)
@@ -153,8 +164,7 @@ async def _scene(node, cfg, cam, pub, rng) -> None:
     node.subscribe(cfg.truth_key, S.BodyState)
     node.subscribe("pad/truth/objects", S.ObjectPoses)
     await node.ready()
-    period = int(1e9 / cfg.rgbd_rate_hz)
-    next_t, known = None, set()
+    every, known = _Every(cfg.rgbd_rate_hz), set()
     async for _key, hdr, msg in node.messages():
         if isinstance(msg, S.BodyState):
             cam.place_hand(msg.joints[7] if msg.side == -1 else msg.joints[11])
@@ -169,9 +179,8 @@ async def _scene(node, cfg, cam, pub, rng) -> None:
                         cam.place(f"distractor{j}", p + [0.0, 0.14 * (j + 1) * np.sign(p[1] or 1), 0],
                                   name="red board")
             cam.place(name, p, q)
-        if next_t is not None and hdr.t_src < next_t:
+        if not every.due(hdr.t_src):
             continue
-        next_t = (hdr.t_src // period + 1) * period
         xyz, rgb = cam.capture(T, rng)
         pub.put(S.PointCloud(xyz=xyz, rgb=rgb, T_world_camera=T, mode="scene", view=0),
                 t_src=hdr.t_src)
@@ -192,16 +201,14 @@ async def run_mocap(node: Node, cfg: Config) -> None:
     node.subscribe(cfg.truth_key, S.BodyState)
     node.subscribe("pad/truth/objects", S.ObjectPoses)
     await node.ready()
-    period = int(1e9 / model.rate_hz)
-    next_t, last, robot = None, None, ([], np.zeros((0, 3)))
+    every, last, robot = _Every(model.rate_hz), None, ([], np.zeros((0, 3)))
     async for _k, hdr, msg in node.messages():
         if isinstance(msg, S.ObjectPoses):
             keep = [i for i, n in enumerate(msg.names) if n.startswith("robot")]
             robot = ([msg.names[i] for i in keep], msg.pos[keep])
             continue
-        if next_t is not None and hdr.t_src < next_t:
+        if not every.due(hdr.t_src):
             continue
-        next_t = (hdr.t_src // period + 1) * period
         names = list(MOCAP_MARKERS) + robot[0]
         points = np.vstack([msg.joints[[6, 10]], TABLE_CORNERS, robot[1]])   # Kinect wrists
         if last is not None and len(last) != len(points):

@@ -6,7 +6,6 @@ this table.
 """
 from __future__ import annotations
 
-import fnmatch
 import re
 from dataclasses import dataclass
 
@@ -15,11 +14,8 @@ from pad import schemas as S
 ROOT = "pad"
 ALL = "pad/**"
 ALIVE = "pad/alive/{actor}"          # liveliness token of each running actor
-ALIVE_ALL = "pad/alive/*"
 STARTED = "pad/control/started"      # liveliness token of the launcher once the graph is ready
 REPLACED = "pad/replaced/{key}"      # liveliness token: a replay stands in for data key {key}
-REPLACED_ALL = "pad/replaced/**"
-TRUTH_ALL = "pad/truth/**"          # ground truth: only sim sensors and evaluation read it
 STATUS = "pad/status/{actor}"
 STATUS_ALL = "pad/status/*"
 ERROR = "pad/error/{actor}"
@@ -61,15 +57,6 @@ def check_actor_name(name: str) -> str:
         raise ValueError(f"actor name {name!r} must be letters, digits, '_', '.', '-' "
                          "(it becomes one key chunk)")
     return name
-
-
-def spec_for(key: str) -> KeySpec | None:
-    """The :class:`KeySpec` whose key (``{actor}`` a wildcard chunk) matches ``key``."""
-    for spec in KEYS:
-        pattern = spec.key.replace("{actor}", "*")
-        if fnmatch.fnmatchcase(key, pattern) and key.count("/") == pattern.count("/"):
-            return spec
-    return None
 
 
 def glob_match(key: str, pattern: str) -> bool:

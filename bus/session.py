@@ -84,34 +84,48 @@ def open_session(cfg: BusConfig) -> zenoh.Session:
         raise ConnectionError(f"cannot open the bus ({cfg.mode} on {where}): {e}") from None
 
 
-class ReplacedKeys:
-    """Data keys a running replay stands in for (``pad replay --replace``).
+class Tokens:
+    """The names of the live liveliness tokens under ``prefix`` (``pad/alive/``, ``pad/replaced/``).
 
-    Tracks the liveliness tokens ``pad/replaced/<key>``; a :class:`Publisher` on such a key mutes
-    its own puts and counts them, so the recorded source replaces the live one.
+    One liveliness subscriber with history keeps the set current; :meth:`wait_for` blocks until
+    some names are all present. Used for the launcher's readiness barrier and for the keys a
+    replay stands in for (a :class:`Publisher` on a replaced key mutes its own puts).
     """
 
-    def __init__(self, session: zenoh.Session):
-        self._keys: set[str] = set()
-        self._lock = threading.Lock()
-        prefix = keys.REPLACED.format(key="")
-        self._prefix_len = len(prefix)
+    def __init__(self, session: zenoh.Session, prefix: str):
+        self._names: set[str] = set()
+        self._cond = threading.Condition()
+        n = len(prefix)
 
         def on_token(sample: zenoh.Sample) -> None:
-            key = str(sample.key_expr)[self._prefix_len:]
-            with self._lock:
+            name = str(sample.key_expr)[n:]
+            with self._cond:
                 if sample.kind == zenoh.SampleKind.PUT:
-                    self._keys.add(key)
+                    self._names.add(name)
                 else:
-                    self._keys.discard(key)
+                    self._names.discard(name)
+                self._cond.notify_all()
 
-        self._sub = session.liveliness().declare_subscriber(keys.REPLACED_ALL, on_token, history=True)
+        self._sub = session.liveliness().declare_subscriber(prefix + "**", on_token, history=True)
 
-    def __contains__(self, key: str) -> bool:
-        return key in self._keys
+    def __contains__(self, name: str) -> bool:
+        return name in self._names
+
+    def wait_for(self, names: set[str], timeout_s: float) -> set[str]:
+        """Block until every name in ``names`` is live (or the timeout); return the missing ones."""
+        deadline = time.monotonic() + timeout_s
+        with self._cond:
+            while not names <= self._names and time.monotonic() < deadline:
+                self._cond.wait(deadline - time.monotonic())
+            return names - self._names
 
     def undeclare(self) -> None:
         self._sub.undeclare()
+
+
+def replaced_keys(session: zenoh.Session) -> Tokens:
+    """Data keys a running replay stands in for (``pad replay --replace``)."""
+    return Tokens(session, keys.REPLACED.format(key=""))
 
 
 class Publisher:
@@ -122,7 +136,7 @@ class Publisher:
     """
 
     def __init__(self, session: zenoh.Session, key: str, schema: type, src: str, *,
-                 lossless: bool = True, replaced: ReplacedKeys | None = None,
+                 lossless: bool = True, replaced: Tokens | None = None,
                  on_put: Callable[[], None] | None = None):
         self.key, self.schema, self.src = key, schema, src
         self._prefix = S.header_prefix(schema, src)
@@ -168,29 +182,3 @@ def raw_publisher(session: zenoh.Session, key: str, lossless: bool = True) -> ze
         congestion_control=zenoh.CongestionControl.BLOCK if lossless else zenoh.CongestionControl.DROP,
         reliability=zenoh.Reliability.RELIABLE if lossless else zenoh.Reliability.BEST_EFFORT,
         encoding=MSGPACK)
-
-
-def wait_for_tokens(session: zenoh.Session, pattern: str, names: set[str], timeout_s: float,
-                    prefix_len: int) -> set[str]:
-    """Block until liveliness tokens for every name in ``names`` exist; return the missing ones."""
-    seen: set[str] = set()
-    cond = threading.Condition()
-
-    def on_token(sample: zenoh.Sample) -> None:
-        with cond:
-            name = str(sample.key_expr)[prefix_len:]
-            if sample.kind == zenoh.SampleKind.PUT:
-                seen.add(name)
-            else:
-                seen.discard(name)
-            cond.notify_all()
-
-    sub = session.liveliness().declare_subscriber(pattern, on_token, history=True)
-    try:
-        deadline = time.monotonic() + timeout_s
-        with cond:
-            while not names <= seen and time.monotonic() < deadline:
-                cond.wait(deadline - time.monotonic())
-            return names - seen
-    finally:
-        sub.undeclare()

@@ -50,8 +50,9 @@ FINGER_LIMITS = np.deg2rad(np.array([
 ORIENT_WEIGHT = 0.1   # [m/rad]: 1 rad of hand orientation error weighs like 10 cm of position
 
 
-# Elementary rotations, batched over the shape of ``a``. Filled in place: np.stack of nested
-# lists cost 4x more and dominated the IK's time.
+# Elementary rotations, batched over the shape of ``a``. Filled in place: with np.stack of nested
+# lists, stack() was the IK's top entry in cProfile, and rendering the six-step task took about
+# 4x longer (pad bench sim measures the present speed).
 def _rx(a):
     a = np.asarray(a, float)
     c, s = np.cos(a), np.sin(a)

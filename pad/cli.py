@@ -249,8 +249,10 @@ def cmd_topic(args) -> int:
             sub = session.declare_subscriber(args.key, on_sample)
             time.sleep(args.duration)
             sub.undeclare()
-            alive = [str(r.ok.key_expr).rsplit("/", 1)[-1]
-                     for r in session.liveliness().get("pad/alive/*", timeout=1.0) if r.ok]
+            from pad.bus import keys
+
+            replies = session.liveliness().get(keys.ALIVE.format(actor="*"), timeout=1.0)
+            alive = [str(r.ok.key_expr).rsplit("/", 1)[-1] for r in replies if r.ok]
             for key, (n, schema) in sorted(seen.items()):
                 print(f"{key}  {schema}  {n / args.duration:.1f} Hz")
             print(f"actors alive: {', '.join(sorted(alive)) or 'none'}")

@@ -29,7 +29,7 @@ from typing import Callable
 import zenoh
 
 from pad import schemas as S
-from pad.bus import BusConfig, keys, open_session, wait_for_tokens
+from pad.bus import BusConfig, Tokens, keys, open_session
 from pad.bus.session import default_endpoint
 
 from .graph import ActorSpec, Graph
@@ -110,17 +110,16 @@ class Launcher:
             raise LaunchError(f"{e} — is another graph running on {self.endpoint}? "
                               "Use --endpoint or set PAD_ENDPOINT.") from None
         status_sub = self.session.declare_subscriber(keys.STATUS_ALL, self._on_status)
+        alive = Tokens(self.session, keys.ALIVE.format(actor=""))
         started_token = None
         t0 = time.monotonic()
         try:
             for child in self.children.values():
                 self._spawn(child)
-            prefix = len(keys.ALIVE.format(actor=""))
             missing = set(self.children)
             deadline = time.monotonic() + STARTUP_TIMEOUT_S
             while missing and not self._stop.is_set():
-                missing = wait_for_tokens(self.session, keys.ALIVE_ALL, set(self.children), 0.2,
-                                          prefix)
+                missing = alive.wait_for(set(self.children), 0.2)
                 for name, child in self.children.items():
                     code = child.proc.poll()
                     if code is not None and name in missing:
@@ -140,6 +139,7 @@ class Launcher:
             self._stop_all()
             if started_token is not None:
                 started_token.undeclare()
+            alive.undeclare()
             status_sub.undeclare()
             self.session.close()
         return self.summary(time.monotonic() - t0)

@@ -3,16 +3,17 @@
 ``decode``/``encode`` are the only way bytes become messages and back; ``registered()`` lists the
 catalog for ``pad schemas`` and the README reference.
 """
-from ._model import (F, FieldSpec, Header, HEADER_KEYS, Message, SchemaError, decode, decode_array, encode, encode_with, header_prefix,
-                     encode_array, latest, lookup, message, read_header, registered, unpack)
+from ._model import (F, FieldSpec, Header, HEADER_KEYS, Message, SchemaError, decode, encode,
+                     encode_array, encode_with, header_prefix, latest, lookup, message,
+                     read_header, registered)
 from .runtime import Rejection, Status, Tick
 from .truth import ActionSegment, BodyState, ObjectPoses
 from .sensors import (ARM_ANGLES, FORCE_FINGERS, GLOVE_JOINTS, KINECT_JOINTS, ForceFrame,
                       GloveFrame, MarkerPoses, MocapFrame, PointCloud, SkeletonFrame)
 
 __all__ = [
-    "F", "FieldSpec", "Header", "HEADER_KEYS", "Message", "SchemaError", "decode", "decode_array", "encode", "encode_with", "header_prefix",
-    "encode_array", "latest", "lookup", "message", "read_header", "registered", "unpack",
+    "F", "FieldSpec", "Header", "HEADER_KEYS", "Message", "SchemaError", "decode", "encode",
+    "encode_with", "header_prefix", "encode_array", "latest", "lookup", "message", "read_header", "registered",
     "Rejection", "Status", "Tick", "ActionSegment", "BodyState", "ObjectPoses",
     "ARM_ANGLES", "FORCE_FINGERS", "GLOVE_JOINTS", "KINECT_JOINTS",
     "ForceFrame", "GloveFrame", "MarkerPoses", "MocapFrame", "PointCloud", "SkeletonFrame",

@@ -5,8 +5,8 @@ A message type is a frozen dataclass decorated with :func:`message`; each field 
 the wire encoder, the validating decoder, ``pad schemas`` and the README reference are all derived
 from it.
 
-Validation runs in msgspec (C, about 1.5 µs for a 200 B message, 5× a hand-written Python check);
-array dtype/shape/finiteness checks are the one part msgspec has no type for, done here.
+Validation runs in msgspec (C) for the header, the scalars and the arrays' wire maps; the array
+dtype/shape/finiteness checks msgspec has no type for are done here, on the wire form.
 
 Wire format (plain msgpack, so a third party needs only the ``msgpack`` package): one map holding
 the common header and the body fields side by side::
@@ -333,42 +333,6 @@ def _wire_to_array(name: str, w: _ArrayWire) -> np.ndarray:
     return np.ndarray(w.shape, dt, w.data)
 
 
-def decode_array(v: Any, name: str = "") -> np.ndarray:
-    """Rebuild a numpy array from its wire form ``{"dtype", "shape", "data"}``, checking each part.
-
-    The array is a read-only view on the received bytes (no copy).
-    """
-    if type(v) is not dict:
-        raise SchemaError(f"expected an array map {{dtype, shape, data}}, got {type(v).__name__}",
-                          field=name)
-    dtype, shape, data = v.get("dtype"), v.get("shape"), v.get("data")
-    dt = _DTYPES.get(dtype) if type(dtype) is str else None
-    if dt is None:
-        for part in ("dtype", "shape", "data"):
-            if part not in v:
-                raise SchemaError(f"array map lacks {part!r}", field=name)
-        raise SchemaError(f"array dtype {dtype!r} is not one of the allowed little-endian types",
-                          field=name)
-    if type(shape) is not list or len(shape) > 8:
-        raise SchemaError(f"array shape {shape!r} is not a list of up to 8 non-negative integers"[:200],
-                          field=name)
-    count = 1
-    for n in shape:  # a plain loop: a generator for all() costs more than the check itself
-        if type(n) is not int or n < 0:
-            raise SchemaError(f"array shape {shape!r} is not a list of up to 8 non-negative "
-                              "integers"[:200], field=name)
-        count *= n
-    if type(data) is not bytes:
-        raise SchemaError(f"array data must be bytes, got {type(data).__name__}", field=name)
-    if count > MAX_ARRAY_ELEMENTS:
-        raise SchemaError(f"array of {count} elements exceeds the limit of {MAX_ARRAY_ELEMENTS}",
-                          field=name)
-    if len(data) != count * dt.itemsize:
-        raise SchemaError(f"array data has {len(data)} bytes; shape {tuple(shape)} of {dt} needs "
-                          f"{count * dt.itemsize}", field=name)
-    return np.ndarray(shape, dt, data)
-
-
 def encode_array(a: np.ndarray) -> dict:
     """Wire form of a numpy array: little-endian, C order (``tobytes`` gives C order always)."""
     a = np.asarray(a)
@@ -388,7 +352,6 @@ def _enc_hook(obj: Any) -> Any:
 
 
 _header_decoder = msgspec.msgpack.Decoder(Header)
-_top_decoder = msgspec.msgpack.Decoder(dict)
 _encoder = msgspec.msgpack.Encoder(enc_hook=_enc_hook)
 _AT = re.compile(r" - at `\$\.([A-Za-z_][A-Za-z_0-9]*)[^`]*`")
 _MISSING = re.compile(r"^Object missing required field `([A-Za-z_][A-Za-z_0-9]*)`")
@@ -411,16 +374,6 @@ def _translate(e: msgspec.MsgspecError, schema: str | None) -> SchemaError:
     if isinstance(e, msgspec.DecodeError) and not isinstance(e, msgspec.ValidationError):
         text = f"not a msgpack message ({text})"
     return SchemaError(text.rstrip(" -")[:300], schema=schema, field=field)
-
-
-def unpack(payload: bytes) -> dict:
-    """msgpack bytes → the top-level map, with the payload size limit applied."""
-    if len(payload) > MAX_PAYLOAD_BYTES:
-        raise SchemaError(f"payload of {len(payload)} bytes exceeds the limit {MAX_PAYLOAD_BYTES}")
-    try:
-        return _top_decoder.decode(payload)
-    except (msgspec.MsgspecError, RecursionError, UnicodeDecodeError) as e:
-        raise SchemaError(f"not a msgpack map ({e})"[:300]) from None
 
 
 def read_header(payload: bytes) -> Header:
@@ -524,13 +477,8 @@ def encode_with(prefix: bytes, msg: Any, seq: int, t_src: int, t_pub: int) -> by
     """:func:`encode` with the header's constant part already packed (the publisher's hot path)."""
     if seq < 0 or t_src < 0 or t_pub < 0:
         raise ValueError(f"header seq/t_src/t_pub must be ≥ 0, got {seq}/{t_src}/{t_pub}")
-    body = _encoder.encode(msg)
-    first = body[0]
-    if first & 0xF0 == 0x80:   # fixmap: the common case
-        n, body = 6 + (first & 0x0F), body[1:]
-    else:
-        n_b, body = _map_body(body)
-        n = 6 + n_b
+    n_b, body = _map_body(_encoder.encode(msg))
+    n = 6 + n_b
     head = bytes((0x80 | n,)) if n < 16 else b"\xde" + n.to_bytes(2, "big")
     ints = _HEADER_INTS.pack(b"\xa3seq", 0xCF, seq, b"\xa5t_src", 0xCF, t_src, b"\xa5t_pub", 0xCF, t_pub)
     return b"".join((head, prefix, ints, body))
