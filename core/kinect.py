@@ -73,3 +73,19 @@ def arm_angles(joints: np.ndarray) -> np.ndarray:
     left = _arm_angles(joints, SHOULDER_L, ELBOW_L, WRIST_L, "left", fwd, lat, up)
     right = _arm_angles(joints, SHOULDER_R, ELBOW_R, WRIST_R, "right", fwd, lat, up)
     return np.stack(left + right, axis=-1)
+
+
+def hand_in_torso(joints: np.ndarray, side: int) -> np.ndarray:
+    """(..., 3) the hand of arm ``side`` (1 right, −1 left) relative to its shoulder, in the torso
+    frame (forward, lateral, up) [m].
+
+    Measured from the shoulder in the body's own frame, the same hand path gives the same numbers
+    wherever the camera is and however the person stands.
+    """
+    joints = np.asarray(joints, dtype=float)
+    if joints.shape[-2:] != (20, 3):
+        raise ValueError(f"skeleton joints must have shape (..., 20, 3), got {joints.shape}")
+    sh, hand = (SHOULDER_R, WRIST_R + 1) if side == 1 else (SHOULDER_L, WRIST_L + 1)
+    fwd, lat, up = torso_frame(joints)
+    d = joints[..., hand, :] - joints[..., sh, :]
+    return np.stack([np.sum(d * fwd, -1), np.sum(d * lat, -1), np.sum(d * up, -1)], -1)

@@ -8,8 +8,9 @@ import numpy as np
 
 def confusion_grid(path: str | Path, panels: list[tuple[str, list[str], np.ndarray]],
                    title: str = "") -> Path:
-    """One heatmap per (title, class labels, confusion counts rows=true, cols=predicted),
-    normalised per row, with the counts written in the cells."""
+    """One heatmap per (title, column labels, confusion counts rows=true, cols=decided),
+    normalised per row, with the counts written in the cells. The rows are the first
+    ``conf.shape[0]`` labels; extra columns (e.g. "not detected") come last."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -25,14 +26,15 @@ def confusion_grid(path: str | Path, panels: list[tuple[str, list[str], np.ndarr
         conf = np.asarray(conf, float)
         frac = conf / np.maximum(conf.sum(1, keepdims=True), 1)
         ax.imshow(frac, vmin=0, vmax=1, cmap="Blues")
-        ax.set_xticks(range(len(labels)), labels, rotation=30, ha="right", fontsize=8)
-        ax.set_yticks(range(len(labels)), labels, fontsize=8)
-        ax.set_xlabel("predicted", fontsize=8)
+        nr, nc = conf.shape
+        ax.set_xticks(range(nc), labels[:nc], rotation=30, ha="right", fontsize=8)
+        ax.set_yticks(range(nr), labels[:nr], fontsize=8)
+        ax.set_xlabel("decided", fontsize=8)
         ax.set_ylabel("true", fontsize=8)
-        acc = np.trace(conf) / max(conf.sum(), 1)
+        acc = np.trace(conf[:, :nr]) / max(conf.sum(), 1)
         ax.set_title(f"{name}\naccuracy {acc:.2f}", fontsize=9)
-        for i in range(len(labels)):
-            for j in range(len(labels)):
+        for i in range(nr):
+            for j in range(nc):
                 ax.text(j, i, f"{int(conf[i, j])}", ha="center", va="center", fontsize=8,
                         color="white" if frac[i, j] > 0.5 else "black")
     if title:

@@ -119,8 +119,9 @@ def _overlay(c: _Ctx, **joints: np.ndarray) -> np.ndarray:
 # --- shared primitives ---------------------------------------------------------------------------
 
 def _hover_above(c: _Ctx, height: float = 0.2) -> np.ndarray:
-    """pour / stir / fill: the hand held above the container, wandering slightly."""
-    return np.array([-0.09, 0.0, height]) + c.drift(0.012 * c.amp)
+    """pour / stir / fill: the hand held above the container (4 cm short of its centre: the
+    spout or spoon is over it), wandering slightly."""
+    return np.array([-0.04, 0.0, height]) + c.drift(0.012 * c.amp)
 
 
 def _reciprocate(c: _Ctx, stroke: float = 0.09, cycles: float = 4.0) -> np.ndarray:

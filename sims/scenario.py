@@ -32,12 +32,16 @@ RATE_HZ = 100.0       # truth rate: the glove's and the force sensors'
 @dataclass(frozen=True)
 class Step:
     """One demonstrated step: ``action`` applied to ``target`` (with ``tool``), ``part2`` the
-    reference part it is assembled to (PAD, Table 5.4)."""
+    reference part it is assembled to (PAD, Table 5.4). A ``fresh`` step is an exercise, not an
+    assembly step: its effect on the parts is undone afterwards (the dissertation's subjects
+    repeated each action on the same setup, 4.4.2), so repeats do not drive a bolt through the
+    table."""
 
     action: str
     target: str
     tool: str | None = None
     part2: str | None = None
+    fresh: bool = False
 
     def __post_init__(self):
         spec = A.get(self.action)
@@ -208,14 +212,27 @@ def layout_for(steps: list[Step], side: int, style_stand_off: float,
         for o in (s.part2, s.target, s.tool):
             if o is not None and o not in names:
                 names.append(o)
-    x0 = style_stand_off + 0.12 * reach
-    # two rows of three on the acting hand's side, then a third row
-    spots = [(x0 + 0.09 * reach * (i // 3), side * reach * (-0.08 - 0.09 * (i % 3)))
-             for i in range(len(names))]
-    # the reference part goes in the middle of the work area
+    x0 = style_stand_off + 0.10 * reach
+    # rows across the acting hand's side, each object turned to face the subject (its x axis
+    # radial, a tool's handle towards them) and spaced by its footprint so that nothing overlaps:
+    # 4 cm between neighbours, a row as deep as its deepest object + 4 cm; the short objects
+    # (parts, breakfast things) in the front row, the long tools behind them, handles forward
+    order = sorted(names, key=lambda n: (catalog.get(n).size[0] > 0.16, names.index(n)))
+    spot: dict[str, tuple[float, float]] = {}
+    y_edge, x_row, depth, budget = 0.06 * reach, x0, 0.0, 0.62 * reach
+    for name in order:
+        sx, sy, _ = catalog.get(name).size
+        w = max(sy, 0.03)
+        if y_edge + w > budget and depth > 0:
+            x_row += depth + 0.04
+            y_edge, depth = 0.06 * reach, 0.0
+        spot[name] = (x_row + sx / 2, side * -(y_edge + w / 2))
+        y_edge += w + 0.04
+        depth = max(depth, sx)
+    spots = [spot[n] for n in names]
     out = {}
-    for name, (x, y) in zip(names, spots):
-        p = np.array([x + rng.uniform(-0.03, 0.03), y + rng.uniform(-0.03, 0.03), TABLE_HEIGHT])
+    for name, (x, y) in zip(names, spots):   # jitter within the 4 cm gaps
+        p = np.array([x + rng.uniform(-0.015, 0.015), y + rng.uniform(-0.015, 0.015), TABLE_HEIGHT])
         yaw = np.arctan2(p[1], p[0]) + rng.uniform(-0.25, 0.25)
         out[name] = (p, float(yaw))
     return out
@@ -235,6 +252,7 @@ def render(steps: list[Step], subject: Subject, seed: int, *, side: int = -1,
                                                     reach=subject.height_m / 1.75))
     b.idle(rng.uniform(0.5, 1.0))
     for i, step in enumerate(steps):
+        before = ({k: v.copy() for k, v in b.pos.items()}, dict(b.yaw)) if step.fresh else None
         tempo = style.tempo * rng.uniform(0.85, 1.15)
         origin, R_obj = b.frame(step.target)
         mouth_w = model.shoulder_center + model.R_torso @ np.array(
@@ -245,6 +263,15 @@ def render(steps: list[Step], subject: Subject, seed: int, *, side: int = -1,
         motion = A.execute(step.action, style, rng, rate, mouth_o)
         frame_obj = step.target
         carry = step.action in ("inserting", "aligning")
+        held = step.action in HELD_ACTIONS
+        homes = {o: (b.pos[o].copy(), b.yaw[o]) for o in (step.tool, step.target)
+                 if o is not None}
+        if held:   # lift the cup / milk box: it moves with the hand through the action
+            p, R = b.hand_pose_at(step.target, np.asarray(catalog.get(step.target).grip)
+                                  + [-0.04, 0, 0], A.FINGERS_FORWARD)
+            b.move(p, R, 0.9 * tempo, A.POWER)
+            b.carrying = step.target
+            b.carry_offset = b.pos[step.target] - b.palm
         if carry:
             # pick the part up, carry it to its place on the reference part
             p, R = b.hand_pose_at(step.target, np.array([-0.01, 0, 0.06]), A.FINGERS_DOWN)
@@ -262,13 +289,22 @@ def render(steps: list[Step], subject: Subject, seed: int, *, side: int = -1,
         b.move(start_p, start_R, 1.0 * tempo, motion.fingers[0], force=hold)
         b.act(i, step, frame_obj, motion)
         _apply_effect(b, step, frame_obj)
-        if step.tool is not None:   # put the tool back where it was
-            home = b.hand_pose_at(step.tool, np.array([-0.02, 0, 0.08]), A.FINGERS_FORWARD)
-            tool_home = b.pos[step.tool].copy()
+        for o, grip in ((step.tool, np.array([-0.02, 0, 0.08])),
+                        (step.target if held else None,
+                         np.asarray(catalog.get(step.target).grip) + [-0.04, 0, 0])):
+            if o is None:
+                continue
+            # put it back where it was: the hand goes to its grip there, and lets go
+            b.pos[o], b.yaw[o] = homes[o][0].copy(), homes[o][1]
+            home = b.hand_pose_at(o, grip, A.FINGERS_FORWARD)
+            b.pos[o] = b.palm + b.carry_offset
             b.move(*home, 0.9 * tempo, A.POWER, force=0.1 * A.F_POWER)
             b.carrying = None
-            b.pos[step.tool] = tool_home
+            b.pos[o], b.yaw[o] = homes[o][0].copy(), homes[o][1]
         b.carrying = None
+        if before is not None:   # a fresh part for the next repeat
+            b.pos.update(before[0])
+            b.yaw.update(before[1])
         b.move(b.idle_palm + rng.uniform(-0.02, 0.02, 3), b.idle_R, 0.8 * tempo, A.RELAXED)
         b.idle(rng.uniform(0.4, 1.2))
     return _solve(b, model, subject, side, rate, rng)
@@ -307,6 +343,9 @@ def _apply_effect(b: _Builder, step: Step, frame_obj: str) -> None:
         b.pos["screw"] = b.pos["screw"] - np.array([0, 0, 0.015])
         b.yaw["screw"] += 4 * np.pi
 
+
+#: breakfast actions done with the object in the hand (lifted from the table and put back)
+HELD_ACTIONS = ("drink", "pour", "shake")
 
 IK_RATE_HZ = 25.0   # IK is solved at this rate and the joint angles interpolated (C2 spline)
 
@@ -368,7 +407,7 @@ def fine_session(actions: tuple[str, ...], repeats: int, rng: np.random.Generato
     for a in seq:
         spec = A.get(a)
         part2 = "red board" if a in ("inserting", "aligning") else None
-        out.append(Step(a, FINE_TARGETS[a], spec.tool, part2))
+        out.append(Step(a, FINE_TARGETS[a], spec.tool, part2, fresh=True))
     return out
 
 

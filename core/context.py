@@ -1,0 +1,55 @@
+"""Which object the hand is working on (dissertation 3.4.1: "according to the relative position
+of the human's hand and the object, the object to be manipulated can be determined")."""
+from __future__ import annotations
+
+import numpy as np
+
+HOLD_RADIUS_M = 0.08   # the hand within this (table-plane) distance of an object ...
+HOLD_HEIGHT_M = 0.22   # ... and at most this high above its base is at it
+DWELL_FRAMES = 8       # ... for this many frames in a row (passing over an object is not using it)
+
+
+def manipulated_objects(hand: np.ndarray, objects: np.ndarray, reach: float | None = None,
+                        moved: float | None = None, hold_radius: float = HOLD_RADIUS_M
+                        ) -> np.ndarray:
+    """(T,) index of the manipulated object at each frame, −1 for none.
+
+    hand (T, 3) and objects (T, N, 3) in one frame with z up [m]. By default the object nearest
+    the hand in the table plane while the hand is within ``hold_radius`` of one, and the last such
+    object while the hand is away (lifting a cup to the mouth). With ``reach`` (a tool in the
+    hand): the nearest object within that 3-D distance, no holding; with ``moved``, only objects at
+    least that far from their position at frame 0.
+    """
+    hand = np.asarray(hand, float)
+    objects = np.asarray(objects, float)
+    if objects.ndim != 3 or objects.shape[0] != hand.shape[0] or objects.shape[2] != 3:
+        raise ValueError(f"objects must be (T, N, 3) with T = {hand.shape[0]}, "
+                         f"got {objects.shape}")
+    T, N, _ = objects.shape
+    if N == 0:
+        return np.full(T, -1)
+    ok = np.ones((T, N), bool)
+    if moved is not None:
+        ok &= np.linalg.norm(objects - objects[:1], axis=-1) >= moved
+    if reach is not None:
+        d = np.linalg.norm(objects - hand[:, None], axis=-1)
+        d = np.where(ok & (d <= reach), d, np.inf)
+        k = d.argmin(1)
+        return np.where(np.isfinite(d[np.arange(T), k]), k, -1)
+    d = np.linalg.norm(objects[..., :2] - hand[:, None, :2], axis=-1)
+    d = np.where(ok, d, np.inf)
+    k = d.argmin(1)
+    above = hand[:, 2] - objects[np.arange(T), k, 2]
+    near = (d[np.arange(T), k] <= hold_radius) & (above <= HOLD_HEIGHT_M)
+    out = np.full(T, -1)
+    last, run, run_k = -1, 0, -1
+    for t in range(T):   # hold the last object dwelt at while the hand is away
+        if near[t]:
+            run = run + 1 if k[t] == run_k else 1
+            run_k = int(k[t])
+            if run >= DWELL_FRAMES:
+                last = run_k
+        else:
+            run, run_k = 0, -1
+        out[t] = last if last >= 0 else int(k[t]) if np.isfinite(d[t, k[t]]) else -1
+    return out

@@ -1,0 +1,1 @@
+"""Evaluations that reproduce the dissertation's result tables (``pad eval ...``)."""

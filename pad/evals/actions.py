@@ -1,0 +1,363 @@
+"""Action recognition evaluations: ``pad eval breakfast | fine | pad-actions``.
+
+Protocol (3.4.1, 4.4.1, 5.4.2): the models are trained on subject 1 and tested on the others
+(or on subjects generated from a seed no test has seen). Subject 1 performs the training sessions
+twice: the first recording trains the HMMs and counts P(A | O) / P(A | P, T) and the high-level
+transitions; the second ("held-out training data") measures the mid-level's confusion, which is
+the high-level HMM's emission matrix B_h (3.3.4).
+
+Each test session is a continuous stream — reaching, carrying, idling between the actions — scored
+window by window (15 frames, step 1) as online recognition does; an execution's decision at each
+level is the most frequent decision over the windows that lie inside it, or "not detected" when
+fewer than half of them are detected. The object context comes from the hand: the object nearest
+the acting hand is the manipulated one (3.4.1), a tool within reach of the hand is the tool in use;
+the class the object recognizer gives it is drawn from the object recognizer's measured confusion
+matrix (``pad eval objects``), once per execution, and turned into P(O | ψ_o) by Bayes' rule on
+that same matrix.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from pad.core import bayes, fusion
+from pad.core.anthropometry import Subject, subject_set
+from pad.core.features import FEATURES, GROUPS, feature_indices
+from pad.core.hmm import ActionHMMs
+from pad.core.sequence import SequenceHMM
+from pad.sims import actions as A
+from pad.sims import catalog
+
+from . import report
+from .recordings import Recording, record_many
+
+TOOL_REACH_M = 0.15        # a tool this close to the hand ...
+TOOL_MOVED_M = 0.05        # ... and this far from where it lay on the table is in use
+FEATURE_THRESHOLD = 0.10   # ρ_ij over this keeps feature i for action j (Eq. 4.3)
+CANDIDATES = ("arm", "fingers", "force")   # feature-level fusion chooses among these features
+
+
+@dataclass
+class Setup:
+    """What an evaluation runs: the scenario, its actions, subjects and sizes."""
+
+    scenario: str
+    actions: tuple[str, ...]
+    train_subject: Subject
+    test_subjects: tuple[Subject, ...]
+    train_repeats: int
+    test_repeats: int
+    seed: int
+    emission: str = "categorical"
+    progress: Callable[[str], None] = field(default=lambda s: None)
+
+
+# --- data --------------------------------------------------------------------------------------
+
+def _record(setup: Setup) -> tuple[Recording, Recording, list[Recording]]:
+    jobs = [(setup.scenario, setup.train_subject, setup.train_repeats, setup.seed * 1000 + 1),
+            (setup.scenario, setup.train_subject, setup.train_repeats, setup.seed * 1000 + 2)]
+    jobs += [(setup.scenario, s, setup.test_repeats, setup.seed * 1000 + 10 + i)
+             for i, s in enumerate(setup.test_subjects)]
+    recs = record_many(jobs, progress=lambda d, n: setup.progress(
+        f"simulating sessions {d}/{n}"))
+    return recs[0], recs[1], recs[2:]
+
+
+def training_segments(rec: Recording, actions: tuple[str, ...]) -> dict[str, list[np.ndarray]]:
+    return {a: [rec.X[s.f0:s.f1] for s in rec.segments if s.action == a] for a in actions
+            if any(s.action == a for s in rec.segments)}
+
+
+def background_segments(rec: Recording) -> list[np.ndarray]:
+    """The stretches of a recording between its actions (reaching, carrying, idling)."""
+    inside = np.zeros(len(rec.X), bool)
+    for s in rec.segments:
+        inside[s.f0:s.f1] = True
+    edges = np.flatnonzero(np.diff(np.r_[0, (~inside).astype(int), 0]))
+    return [rec.X[a:b] for a, b in zip(edges[::2], edges[1::2])]
+
+
+def _window_range(seg, W: int) -> slice:
+    return slice(seg.f0, max(seg.f0, seg.f1 - W + 1))
+
+
+def segment_vote(decisions: np.ndarray, detected: np.ndarray, seg, W: int) -> int:
+    """An execution's decision: the most frequent among its detected windows, −1 (not detected)
+    when fewer than half of its windows are detected."""
+    sl = _window_range(seg, W)
+    d, det = decisions[sl], detected[sl]
+    if len(d) == 0 or det.sum() < 0.5 * len(d):
+        return -1
+    return int(np.bincount(d[det]).argmax())
+
+
+# --- object context ----------------------------------------------------------------------------
+
+class ObjectContext:
+    """P(O | ψ_o) of the object recognizer, from its measured confusion matrix."""
+
+    def __init__(self, classes: list[str], confusion: np.ndarray):
+        self.classes = list(classes)
+        self.p_decided = bayes.confusion_to_likelihood(np.asarray(confusion)[:, :len(classes)])
+
+    def decide(self, true: str, rng: np.random.Generator) -> int:
+        if true not in self.classes:
+            raise ValueError(f"object {true!r} is not in the object recognizer's classes "
+                             f"({', '.join(self.classes)})")
+        return int(rng.choice(len(self.classes), p=self.p_decided[self.classes.index(true)]))
+
+    def posterior(self, decided: int, among: list[str]) -> np.ndarray:
+        """P(O | ψ_o) over ``among`` (a subset of the classes, in that order)."""
+        idx = [self.classes.index(c) for c in among]
+        return bayes.normalise(self.p_decided[idx][:, decided])
+
+
+def nearest(rec: Recording, kind: str, reach: float | None = None,
+            moved: float | None = None) -> np.ndarray:
+    """(T,) index into ``rec.objects`` of the manipulated object of ``kind`` at each frame (−1 if
+    none): the object under the hand (nearest in the table plane, as the hand works above it),
+    held while the hand is away (carrying a cup to the mouth) — :func:`pad.core.context.
+    manipulated_objects`. With ``reach``, only an object within that 3-D distance [m] (a tool in
+    the hand), and with ``moved`` only one at least that far from where it lay at the start (a tool
+    in use has left its place on the table)."""
+    cand = [i for i, o in enumerate(rec.objects) if catalog.get(o).kind == kind]
+    if not cand:
+        return np.full(len(rec.X), -1)
+    from pad.core.context import manipulated_objects
+
+    k = manipulated_objects(rec.hand, rec.obj_pos[:, cand], reach=reach, moved=moved)
+    return np.where(k >= 0, np.asarray(cand)[np.maximum(k, 0)], -1)
+
+
+def _context_per_window(rec: Recording, kind: str, ctx: ObjectContext, among: list[str],
+                        rng: np.random.Generator, W: int, reach: float | None = None,
+                        moved: float | None = None) -> np.ndarray:
+    """(N windows, len(among) [+1 for N/A]) P(O | ψ_o) of the object of ``kind`` by the hand at
+    each window's last frame; each object instance's decided class is drawn once per execution
+    (an instance outside executions keeps its decision from the last one)."""
+    near = nearest(rec, kind, reach, moved)
+    N = len(rec.X) - W + 1
+    na = reach is not None
+    out = np.zeros((max(N, 0), len(among) + na))
+    decided: dict[int, int] = {}
+    bounds = sorted((s.f0, s.f1) for s in rec.segments)
+    b = 0
+    for n in range(max(N, 0)):
+        t = n + W - 1
+        while b < len(bounds) and t >= bounds[b][0]:
+            decided = {}          # a new execution: the recognizer looks again
+            b += 1
+        i = near[t]
+        if i < 0:
+            out[n, -1] = 1.0
+            continue
+        if i not in decided:
+            decided[i] = ctx.decide(rec.objects[i], rng)
+        p = ctx.posterior(decided[i], among)
+        out[n, :len(among)] = p
+    return out
+
+
+# --- levels ------------------------------------------------------------------------------------
+
+def fit_bank(rec: Recording, setup: Setup, features, name: str) -> ActionHMMs:
+    setup.progress(f"training {name} HMMs")
+    return ActionHMMs(features=features, emission=setup.emission, seed=setup.seed).fit(
+        training_segments(rec, setup.actions), background_segments(rec))
+
+
+def window_level(bank: ActionHMMs, rec: Recording) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(scores, likelihoods P(ψ_a | λ_j), detected) of every window; columns in
+    ``bank.actions`` order."""
+    S = bank.score_windows(rec.X)
+    return S, bank.likelihoods(S), bank.detected(S)
+
+
+def _align(bank_actions: tuple[str, ...], actions: tuple[str, ...]) -> list[int]:
+    return [bank_actions.index(a) for a in actions]
+
+
+def _score_segments(recs: list[Recording], actions, per_rec: Callable[[Recording], tuple],
+                    W: int) -> tuple[dict, dict[str, float]]:
+    """Confusion over all test executions + per-subject accuracy, for one level.
+    ``per_rec(rec)`` → (decision (N,), detected (N,)) with decisions indexing ``actions``."""
+    truth, dec, by_subject = [], [], {}
+    for rec in recs:
+        d, det = per_rec(rec)
+        t_s, d_s = [], []
+        for s in rec.segments:
+            t_s.append(actions.index(s.action))
+            d_s.append(segment_vote(d, det, s, W))
+        truth += t_s
+        dec += d_s
+        ok = np.mean(np.asarray(t_s) == np.asarray(d_s)) if t_s else np.nan
+        by_subject.setdefault(rec.subject, []).append(ok)
+    table = report.summary(report.confusion(truth, dec, len(actions)), actions)
+    return table, {s: round(float(np.mean(v)), 3) for s, v in by_subject.items()}
+
+
+# --- ch. 3: breakfast --------------------------------------------------------------------------
+
+def evaluate_breakfast(object_context: ObjectContext, train_repeats: int = 6,
+                       test_repeats: int = 3, test_subjects: str = "breakfast:2,3,4",
+                       seed: int = 0, emission: str = "categorical",
+                       progress: Callable[[str], None] = lambda s: None) -> dict:
+    """Tables 3.3–3.5 and Fig. 3.14: low-level HMMs on the arm → Bayesian object/action model
+    → high-level sequence HMM; right arm only (3.4.1)."""
+    setup = Setup("breakfast", tuple(A.BREAKFAST_ACTIONS), subject_set("breakfast:1")[0],
+                  subject_set(test_subjects), train_repeats, test_repeats, seed, emission,
+                  progress)
+    train, held, tests = _record(setup)
+    acts = setup.actions
+    objects = [o for o, c in catalog.CATALOG.items() if c.kind == "breakfast"]
+    bank = fit_bank(train, setup, feature_indices(("arm",)), "arm")
+    W = bank.window
+    cols = _align(bank.actions, acts)
+    om = bayes.ObjectActionModel(acts, tuple(objects)).fit(
+        (s.action, s.target) for s in train.segments)
+    pairs = [(a, o) for o in objects for a in acts if om.p_a_given_o[objects.index(o),
+                                                                     acts.index(a)] > 0.05]
+    rng = np.random.default_rng([seed, 3])
+
+    def levels(rec: Recording):
+        _, L, det = window_level(bank, rec)
+        L = L[:, cols]
+        p_o = _context_per_window(rec, "breakfast", object_context, objects, rng, W)
+        post = om.posterior(L, p_o)
+        near = nearest(rec, "breakfast")
+        obj_dec = np.array([near[n + W - 1] for n in range(len(L))])
+        return L, post, det, obj_dec
+
+    def mid_pairs(rec, post, det, obj_dec):
+        """The mid level's (action, object) decision for each execution, −1 = not detected."""
+        out = []
+        for s in rec.segments:
+            a = segment_vote(post.argmax(1), det, s, W)
+            if a < 0:
+                out.append(-1)
+                continue
+            sl = _window_range(s, W)
+            o = rec.objects[int(np.bincount(obj_dec[sl][obj_dec[sl] >= 0]).argmax())]
+            pair = (acts[a], o)
+            out.append(pairs.index(pair) if pair in pairs else -1)
+        return out
+
+    # high-level HMM: transitions from the training routine, emissions from held-out data
+    hh = SequenceHMM(pairs, list(range(len(pairs))) + [-1])
+    hh.fit_transitions([[(s.action, s.target) for s in train.segments
+                         if (s.action, s.target) in pairs]])
+    L, post, det, od = levels(held)
+    obs = mid_pairs(held, post, det, od)
+    hh.fit_emissions([((s.action, s.target), o) for s, o in zip(held.segments, obs)
+                      if (s.action, s.target) in pairs])
+
+    cache = {id(r): levels(r) for r in tests}
+    progress("scoring the test sessions")
+    low, low_s = _score_segments(tests, acts, lambda r: (cache[id(r)][0].argmax(1),
+                                                         cache[id(r)][2]), W)
+    mid, mid_s = _score_segments(tests, acts, lambda r: (cache[id(r)][1].argmax(1),
+                                                         cache[id(r)][2]), W)
+    truth, dec, high_s = [], [], {}
+    for r in tests:
+        _, post, det, od = cache[id(r)]
+        obs = mid_pairs(r, post, det, od)
+        filt = hh.filter([hh.observations.index(o) for o in obs])
+        d = [acts.index(pairs[int(p.argmax())][0]) if o != -1 else -1
+             for p, o in zip(filt, obs)]
+        t = [acts.index(s.action) for s in r.segments]
+        truth += t
+        dec += d
+        high_s.setdefault(r.subject, []).append(np.mean(np.asarray(t) == np.asarray(d)))
+    high = report.summary(report.confusion(truth, dec, len(acts)), acts)
+    per_subject = {s: {"low-level HMMs": low_s[s], "Bayesian model": mid_s[s],
+                       "high-level HMM": round(float(np.mean(high_s[s])), 3)} for s in low_s}
+    return {"evaluation": "breakfast", "train_subject": setup.train_subject.id,
+            "test_subjects": [s.id for s in setup.test_subjects], "seed": seed,
+            "emission": emission, "window": W,
+            "levels": {"low-level HMMs (Table 3.3)": low, "Bayesian model (Table 3.4)": mid,
+                       "high-level HMM (Table 3.5)": high},
+            "p_action_given_object (Table 3.1)": {
+                o: {a: round(float(om.p_a_given_o[i, j]), 3) for j, a in enumerate(acts)}
+                for i, o in enumerate(objects)},
+            "per_subject (Fig. 3.14)": per_subject}
+
+
+# --- ch. 4 and 5.4.2: fine and PAD actions ------------------------------------------------------
+
+def select(train: Recording, actions) -> tuple[dict[str, list[str]], tuple[int, ...], np.ndarray]:
+    """Feature-level fusion's selection (Eq. 4.3, Table 4.3): per action, the candidate features
+    with ρ over :data:`FEATURE_THRESHOLD`; the HMMs use the union (4.4.2: "they are all
+    considered for each HMM model")."""
+    cand = feature_indices(CANDIDATES)
+    segs = {a: [x[:, cand] for x in v] for a, v in training_segments(train, actions).items()}
+    acts, rho = fusion.variance_ratio(segs)
+    chosen = fusion.select_features(rho, FEATURE_THRESHOLD)
+    per_action = {a: [FEATURES[cand[i]] for i in c] for a, c in zip(acts, chosen)}
+    union = tuple(sorted({cand[i] for c in chosen for i in c}))
+    return per_action, union, rho
+
+
+def evaluate_assembly(scenario: str, object_context: ObjectContext, train_repeats: int = 8,
+                      test_repeats: int = 4, test_subjects: str = "fine:2,3,4,5",
+                      seed: int = 0, emission: str = "categorical",
+                      progress: Callable[[str], None] = lambda s: None) -> dict:
+    """``fine`` (ch. 4: Tables 4.3, 4.5–4.7, Fig. 4.17) or ``pad-actions`` (5.4.2: Tables 5.2,
+    5.3): the HMM types of Table 4.4, decision- and feature-level fusion, and the part + tool
+    Bayesian model on top of each."""
+    acts = tuple(A.FINE_ACTIONS if scenario == "fine" else A.PAD_ACTIONS)
+    setup = Setup(scenario, acts, subject_set("fine:1")[0], subject_set(test_subjects),
+                  train_repeats, test_repeats, seed, emission, progress)
+    train, _held, tests = _record(setup)
+    per_action, union, rho = select(train, acts)
+    banks = {g: fit_bank(train, setup, GROUPS[g], g) for g in ("arm", "fingers", "force")}
+    banks["selected"] = fit_bank(train, setup, union, "selected-feature")
+    W = banks["arm"].window
+    parts = [o for o, c in catalog.CATALOG.items() if c.kind == "part"]
+    tools = [o for o, c in catalog.CATALOG.items() if c.kind == "tool"]
+    ptm = bayes.PartToolActionModel(acts, tuple(parts), tuple(tools) + (None,)).fit(
+        (s.action, s.target, s.tool) for s in train.segments)
+    rng = np.random.default_rng([seed, 4])
+
+    def levels(rec: Recording):
+        out = {}
+        for g, bank in banks.items():
+            _, L, det = window_level(bank, rec)
+            out[g] = (L[:, _align(bank.actions, acts)], det)
+        p_part = _context_per_window(rec, "part", object_context, parts, rng, W)
+        p_tool = _context_per_window(rec, "tool", object_context, tools, rng, W,
+                                     reach=TOOL_REACH_M, moved=TOOL_MOVED_M)
+        prior = ptm.prior(p_part, p_tool)
+        G = np.stack([out[g][0] for g in ("arm", "fingers", "force")], 1)     # (N, 3, I)
+        dec_fused, chosen = fusion.decision_fusion(G)
+        det_any = np.any([out[g][1] for g in ("arm", "fingers", "force")], 0)
+        L_dec = G[np.arange(len(G)), chosen]
+        out["decision"] = (L_dec, det_any)
+        out["decision+bayes"] = (bayes.normalise(L_dec * prior), det_any)
+        out["selected+bayes"] = (bayes.normalise(out["selected"][0] * prior),
+                                 out["selected"][1])
+        return out
+
+    progress("scoring the test sessions")
+    cache = {id(r): levels(r) for r in tests}
+    names = {"arm": "Type 1: arm motion HMMs", "fingers": "Type 2: finger motion HMMs",
+             "force": "Type 3: force HMMs", "selected": "Type 4: selected-feature HMMs",
+             "decision": "decision-level fusion", "decision+bayes":
+             "Type 5: decision-level fusion + Bayesian model", "selected+bayes":
+             "Type 6: feature-level fusion + Bayesian model"}
+    tables, per_subject = {}, {}
+    for key, name in names.items():
+        t, s = _score_segments(tests, acts, lambda r: (cache[id(r)][key][0].argmax(1),
+                                                       cache[id(r)][key][1]), W)
+        tables[name] = t
+        for sub, v in s.items():
+            per_subject.setdefault(sub, {})[name] = v
+    return {"evaluation": scenario, "train_subject": "1",
+            "test_subjects": [s.id for s in setup.test_subjects], "seed": seed,
+            "emission": emission, "window": W,
+            "feature_selection (Table 4.3)": {"threshold": FEATURE_THRESHOLD,
+                                              "per_action": per_action,
+                                              "union": [FEATURES[i] for i in union]},
+            "levels": tables, "per_subject": per_subject}

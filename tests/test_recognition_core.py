@@ -1,0 +1,218 @@
+"""The recognition core on arrays: HMM bank, fusion, Bayesian models, high-level HMM, context."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hmmlearn import hmm
+
+from pad.core import bayes, fusion
+from pad.core.context import manipulated_objects
+from pad.core.features import FEATURES, GROUPS, FeatureAssembler, feature_indices, feature_stream
+from pad.core.hmm import ActionHMMs, ModelFileError, windowed_forward
+from pad.core.sequence import SequenceHMM
+
+
+def _toy(rng, n=12, T=40):
+    """Two 'actions' in 3-D: a slow sine in x vs a fast sine in y; background = still noise."""
+    t = np.arange(T) / 20.0
+    def ex(kind):
+        ph = rng.uniform(0, 2 * np.pi)
+        x = np.zeros((T, 3))
+        if kind == "a":
+            x[:, 0] = np.sin(2 * np.pi * 0.7 * t + ph)
+        else:
+            x[:, 1] = np.sin(2 * np.pi * 2.0 * t + ph)
+        return x + rng.normal(0, 0.05, x.shape)
+    segs = {"a": [ex("a") for _ in range(n)], "b": [ex("b") for _ in range(n)]}
+    bg = [rng.normal(0, 0.05, (T, 3)) for _ in range(n)]
+    return segs, bg, ex
+
+
+@pytest.fixture(scope="module")
+def toy_bank():
+    rng = np.random.default_rng(0)
+    segs, bg, ex = _toy(rng)
+    bank = ActionHMMs(n_states=4, n_symbols=6, seed=1).fit(segs, bg)
+    return bank, ex, rng
+
+
+def test_windowed_forward_equals_hmmlearn_score(toy_bank):
+    bank, ex, _ = toy_bank
+    x = ex("a")
+    S = bank.score_windows(x)
+    for j, m in enumerate(bank.models):
+        h = hmm.CategoricalHMM(m.transmat.shape[0], n_features=bank.n_symbols)
+        h.startprob_, h.transmat_, h.emissionprob_ = m.window_start, m.transmat, m.emissionprob
+        sym = m.symbols(x).reshape(-1, 1)
+        for n in (0, 7, len(S) - 1):
+            assert S[n, j] == pytest.approx(h.score(sym[n:n + bank.window]), abs=1e-9)
+
+
+def test_gaussian_windowed_forward_equals_hmmlearn():
+    rng = np.random.default_rng(2)
+    segs, bg, ex = _toy(rng)
+    bank = ActionHMMs(n_states=3, emission="gaussian", seed=0).fit(segs, bg)
+    x = ex("b")
+    S = bank.score_windows(x)
+    m = bank.models[0]
+    h = hmm.GaussianHMM(3, covariance_type="diag")
+    h.startprob_, h.transmat_, h.means_ = m.window_start, m.transmat, m.means
+    h.covars_ = m.variances
+    assert S[3, 0] == pytest.approx(h.score(m.standardise(x)[3:3 + bank.window]), abs=1e-6)
+
+
+def test_bank_recognises_and_spots(toy_bank):
+    bank, ex, rng = toy_bank
+    assert bank.actions == ("a", "b")
+    for kind, j in (("a", 0), ("b", 1)):
+        d = bank.decide(bank.score_windows(ex(kind)))
+        assert np.mean(d == j) > 0.9
+    still = rng.normal(0, 0.05, (40, 3))
+    assert np.mean(bank.decide(bank.score_windows(still)) == -1) > 0.9   # threshold model
+    L = bank.likelihoods(bank.score_windows(ex("a")))
+    assert np.allclose(L.sum(1), 1.0) and L.shape[1] == 2
+
+
+def test_online_scorer_matches_batch(toy_bank):
+    bank, ex, _ = toy_bank
+    x = np.vstack([ex("a"), ex("b")])
+    S = bank.score_windows(x)
+    on = bank.online()
+    got = [on.push(f) for f in x]
+    assert all(g is None for g in got[:bank.window - 1])
+    assert np.allclose(np.array(got[bank.window - 1:]), S, atol=1e-9)
+
+
+def test_same_seed_same_model_and_file_round_trip(toy_bank, tmp_path):
+    bank, ex, _ = toy_bank
+    rng = np.random.default_rng(0)
+    segs, bg, _ = _toy(rng)
+    again = ActionHMMs(n_states=4, n_symbols=6, seed=1).fit(segs, bg)
+    x = ex("b")
+    assert np.array_equal(bank.score_windows(x), again.score_windows(x))
+    path = tmp_path / "hmms.npz"
+    bank.save(path, trained_on="toy")
+    loaded = ActionHMMs.load(path)
+    assert loaded.actions == bank.actions and loaded.meta["trained_on"] == "toy"
+    assert np.allclose(loaded.score_windows(x), bank.score_windows(x))
+
+
+def test_model_file_errors_name_the_file(tmp_path, toy_bank):
+    bank, _, _ = toy_bank
+    with pytest.raises(ModelFileError, match="no such model file"):
+        ActionHMMs.load(tmp_path / "missing.npz")
+    junk = tmp_path / "junk.npz"
+    junk.write_bytes(b"not a zip")
+    with pytest.raises(ModelFileError, match="junk.npz: not a PAD action-HMM file"):
+        ActionHMMs.load(junk)
+    good = tmp_path / "m.npz"
+    bank.save(good)
+    with pytest.raises(ModelFileError, match="uses feature 2 but frames have 2 features"):
+        ActionHMMs.load(good, expect_features=2)
+
+
+def test_bank_input_errors():
+    with pytest.raises(ValueError, match="emission"):
+        ActionHMMs(emission="poisson")
+    with pytest.raises(ValueError, match="at least 15 frames"):
+        ActionHMMs().fit({"a": [np.zeros((5, 3))]})
+    with pytest.raises(RuntimeError, match="not fitted"):
+        ActionHMMs().score_windows(np.zeros((20, 3)))
+
+
+def test_variance_ratio_selects_the_moving_feature():
+    rng = np.random.default_rng(0)
+    a = [np.c_[np.sin(np.linspace(0, 6, 50)), rng.normal(0, 0.01, 50), np.zeros(50)]]
+    b = [np.c_[rng.normal(0, 0.01, 50), np.cos(np.linspace(0, 9, 50)), np.zeros(50)]]
+    acts, rho = fusion.variance_ratio({"a": a, "b": b})
+    assert np.allclose(rho.sum(0), 1.0)          # Eq. 4.3 normalises over features
+    sel = fusion.select_features(rho, 0.3)
+    assert [list(s) for s in sel] == [[0], [1]]
+
+
+def test_confidence_index_and_decision_fusion():
+    L = np.array([[[0.4, 0.3, 0.3],     # arm: unsure
+                   [0.1, 0.8, 0.1],     # fingers: confident in action 1
+                   [0.5, 0.25, 0.25]]])
+    assert np.allclose(fusion.confidence_index(L), [[0.4, 0.8, 0.5]])
+    d, g = fusion.decision_fusion(L)
+    assert d.tolist() == [1] and g.tolist() == [1]
+
+
+def test_object_action_model_eq_3_3_3_4():
+    om = bayes.ObjectActionModel(("pour", "stir", "fill"), ("milk box", "coffee can"), alpha=0.0)
+    om.fit([("pour", "milk box")] * 3 + [("stir", "milk box")] + [("fill", "coffee can")] * 2)
+    assert np.allclose(om.p_a_given_o[0], [0.75, 0.25, 0.0])
+    # motion alone cannot tell pour from fill; the coffee can makes it fill
+    post = om.posterior(np.array([0.5, 0.0, 0.5]), np.array([0.0, 1.0]))
+    assert post.argmax() == 2
+    # an uncertain object is summed over (Eq. 3.4)
+    assert np.allclose(om.prior(np.array([0.5, 0.5])), [0.375, 0.125, 0.5])
+
+
+def test_part_tool_model_backs_off_to_the_tool_first():
+    m = bayes.PartToolActionModel(("hammering", "inserting"), ("bolt", "red board"),
+                                  ("hammer", None), alpha=0.0)
+    m.fit([("hammering", "bolt", "hammer"), ("inserting", "bolt", None)])
+    # (red board, hammer) never seen: the hammer decides (5.4.2), not the red board
+    assert m.table[1, 0].argmax() == 0
+    prior = m.prior(np.array([1.0, 0.0]), np.array([0.0, 1.0]))
+    assert prior.argmax() == 1
+
+
+def test_class_posterior_from_confusion():
+    conf = np.array([[9, 1], [3, 7]])
+    p = bayes.class_posterior(0, bayes.confusion_to_likelihood(conf, alpha=0.0))
+    assert np.allclose(p, [0.9 / 1.2, 0.3 / 1.2])
+
+
+def test_sequence_hmm_corrects_with_the_habitual_order():
+    states = ["pour(cup)", "stir(cup)", "drink(cup)"]
+    hh = SequenceHMM(states, [0, 1, 2], alpha=0.01)
+    hh.fit_transitions([["pour(cup)", "stir(cup)", "drink(cup)"]] * 10)
+    # the mid level confuses pour and stir half of the time
+    hh.fit_emissions([("pour(cup)", 0)] * 5 + [("pour(cup)", 1)] * 5 + [("stir(cup)", 1)] * 5
+                     + [("stir(cup)", 0)] * 5 + [("drink(cup)", 2)] * 10, alpha=0.01)
+    obs = [1, 1, 2]   # stir stir drink: the first must be pour
+    assert hh.viterbi(obs) == [0, 1, 2]
+    f = hh.filter(obs)
+    assert np.allclose(f.sum(1), 1.0) and f[0].argmax() in (0, 1) and f[1].argmax() == 1
+
+
+def test_feature_assembler_matches_feature_stream():
+    rng = np.random.default_rng(0)
+    T = 30
+    joints = rng.normal(size=(T, 20, 3))
+    a = rng.normal(size=(T, 8))
+    g = rng.normal(size=(T * 5, 3, 3))
+    f = rng.random((T * 5, 4))
+    v = rng.random((T * 5, 4)) > 0.2
+    X = feature_stream(joints, a, g, f, v, side=-1)
+    fa = FeatureAssembler(side=-1)
+    rows = []
+    for k in range(T):
+        for i in range(max((k - 1) * 5 + 1, 0), k * 5 + 1):
+            fa.add_glove(g[i])
+            fa.add_force(f[i], v[i])
+        rows.append(fa.frame(joints[k], a[k]))
+    assert X.shape == (T, len(FEATURES))
+    assert np.allclose(np.array(rows), X)
+    assert feature_indices(("arm", "force")) == GROUPS["arm"] + GROUPS["force"]
+    with pytest.raises(ValueError, match="unknown feature 'elbow'"):
+        feature_indices(("elbow",))
+
+
+def test_manipulated_object_under_the_hand_and_held_while_away():
+    T = 40
+    objects = np.tile(np.array([[0.3, 0.0, 0.9], [0.3, 0.15, 0.9]]), (T, 1, 1))
+    hand = np.zeros((T, 3))
+    hand[:20] = [0.3, 0.14, 1.0]     # at object 1 ...
+    hand[20:] = [0.0, 0.0, 1.4]      # ... then up at the mouth, nearer object 0 in the plane
+    k = manipulated_objects(hand, objects)
+    assert (k[10:] == 1).all()
+    tools = objects.copy()
+    tools[25:, 0] = hand[25:] + [0.05, 0, 0]   # object 0 picked up and held from frame 25
+    k = manipulated_objects(hand, tools, reach=0.15, moved=0.05)
+    assert (k[:25] == -1).all() and (k[25:] == 0).all()
+    with pytest.raises(ValueError, match="objects must be"):
+        manipulated_objects(hand, objects[:, :, :2])
