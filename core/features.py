@@ -19,6 +19,8 @@ motion.
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from .kinect import hand_in_torso
@@ -107,6 +109,29 @@ def feature_stream(joints: np.ndarray, arm_angles: np.ndarray, glove: np.ndarray
     return out
 
 
+def _hand_in_torso_one(joints: np.ndarray, side: int) -> np.ndarray:
+    """:func:`pad.core.kinect.hand_in_torso` for one frame in plain float arithmetic (the
+    vectorised version costs ~80 µs of numpy call overhead on a single (20, 3) frame)."""
+    J = np.asarray(joints, float)
+    if J.shape != (20, 3):
+        raise ValueError(f"skeleton joints must have shape (20, 3), got {J.shape}")
+    hip, shc, shl, shr = J[0].tolist(), J[2].tolist(), J[4].tolist(), J[8].tolist()
+    sh, hand = (shr, J[11].tolist()) if side == 1 else (shl, J[7].tolist())
+    up = [shc[i] - hip[i] for i in range(3)]
+    n = math.sqrt(sum(v * v for v in up)) or 1.0
+    up = [v / n for v in up]
+    lat = [shl[i] - shr[i] for i in range(3)]
+    d = sum(lat[i] * up[i] for i in range(3))
+    lat = [lat[i] - d * up[i] for i in range(3)]
+    n = math.sqrt(sum(v * v for v in lat)) or 1.0
+    lat = [v / n for v in lat]
+    fwd = [lat[1] * up[2] - lat[2] * up[1], lat[2] * up[0] - lat[0] * up[2],
+           lat[0] * up[1] - lat[1] * up[0]]
+    r = [hand[i] - sh[i] for i in range(3)]
+    return np.array([sum(r[i] * fwd[i] for i in range(3)), sum(r[i] * lat[i] for i in range(3)),
+                     sum(r[i] * up[i] for i in range(3))])
+
+
 class FeatureAssembler:
     """Online counterpart of :func:`feature_stream`: glove and force samples are accumulated as
     they arrive, and a skeleton frame closes a feature frame.
@@ -142,7 +167,7 @@ class FeatureAssembler:
         """Close a feature frame at a skeleton frame (joints (20, 3), arm_angles (8,))."""
         x = np.empty(len(FEATURES))
         x[0:4] = np.asarray(arm_angles, float)[arm_slice(self.side)]
-        h = hand_in_torso(joints, self.side)
+        h = _hand_in_torso_one(joints, self.side)
         if self._posture is None:
             self._posture = h.copy()
         self._posture += _ALPHA * (h - self._posture)

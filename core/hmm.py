@@ -164,7 +164,14 @@ class ActionHMMs:
         idling), for the threshold model."""
         from hmmlearn import hmm
         from sklearn.cluster import KMeans
+        from threadpoolctl import threadpool_limits
 
+        # k-means on a few thousand frames: one thread. OpenMP's team on this 2-core machine
+        # made it 60× slower (0.08 s → 4.8 s) whenever another process was busy.
+        with threadpool_limits(1):
+            return self._fit(segments, background, progress, hmm, KMeans)
+
+    def _fit(self, segments, background, progress, hmm, KMeans) -> "ActionHMMs":
         logging.getLogger("hmmlearn").setLevel(logging.ERROR)
         self.models = []
         segments = {a: [np.asarray(s, float) for s in segs if len(s) >= self.window]
@@ -230,6 +237,7 @@ class ActionHMMs:
                 h = hmm.GaussianHMM(self.n_states, covariance_type="diag", n_iter=self.n_iter,
                                     random_state=rs, init_params="stmc", min_covar=1e-3)
                 h.fit(Z, lengths)
+                _repair_dead_states(h, Z)
                 post = h.predict_proba(Z, lengths)
                 var = np.stack([np.diag(c) for c in h.covars_])
                 m = ActionModel(action, feats, mu, sd, _floor(h.startprob_, 1e-6),
@@ -392,10 +400,16 @@ class ModelFileError(ValueError):
 class OnlineScorer:
     """Sliding-window scoring of a live stream, one feature frame at a time (window 15, step 1).
 
-    Keeps the last ``window`` frames' emission probabilities; each :meth:`push` returns the
-    log-likelihoods (as :meth:`ActionHMMs.score_windows`) of the window ending at that frame,
-    ``None`` until the window is full. With a shared codebook a frame is quantised once for all
-    models.
+    Each :meth:`push` returns the log-likelihoods (as :meth:`ActionHMMs.score_windows`) of the
+    window ending at that frame, ``None`` until the window is full.
+
+    With discrete emissions and a shared codebook, a window's likelihood is a product of matrices,
+    L = (π ∘ b(o_1))ᵀ · G(o_2) ⋯ G(o_W) · 1 with G(o) = A · diag(b(o)), and matrix products are
+    associative, so the product over a sliding window is kept with the two-stack queue of
+    sliding-window aggregation: one batched 10×10 product per frame (plus one per frame amortised
+    when the queue turns over) instead of a 15-step forward pass. Fifteen frames of probabilities
+    ≥ 10⁻⁴ stay far from float64's underflow, so no rescaling is needed. Other models (Gaussian,
+    per-action codebooks) run the scaled forward pass over the kept window.
     """
 
     def __init__(self, bank: ActionHMMs):
@@ -407,48 +421,100 @@ class OnlineScorer:
         self.S = ms[0].transmat.shape[0]
         self._start = bank._start
         self._trans = np.ascontiguousarray(bank._trans)
-        self._E = np.ones((self.W, self.M, self.S))
-        self._off = np.zeros((self.W, self.M))
-        self._n = 0
         self._shared = (all(m.discrete and m.distortion is None for m in ms)
                         and all(m.features == ms[0].features and
                                 np.array_equal(m.codebook, ms[0].codebook) for m in ms))
         if self._shared:
             m0 = ms[0]
-            self._feat, self._mu, self._sd, self._cb = (list(m0.features), m0.mu, m0.sd,
+            self._feat, self._mu, self._sd, self._cb = (np.array(m0.features), m0.mu, m0.sd,
                                                         m0.codebook)
-            self._BT = np.stack([m.emissionprob.T for m in ms], 1)   # (K, M, S)
+            B = np.stack([m.emissionprob for m in ms])                 # (M, S, K)
+            self._u = np.moveaxis(self._start[:, :, None] * B, 2, 0)   # (K, M, S) π ∘ b(o)
+            self._G = np.moveaxis(self._trans[:, :, :, None] * B[:, None, :, :], 3, 0)
+            self._G = np.ascontiguousarray(self._G)                   # (K, M, S, S)
+        self.reset()
+
+    def reset(self) -> None:
+        self._n = 0
+        self._syms: list[int] = []
+        self._back: list[int] = []                 # symbols pushed since the last turn-over
+        self._back_agg = None                      # product of their G matrices
+        self._front: list[np.ndarray] = []         # suffix products, oldest first (stack top = -1)
+        self._E = np.ones((self.W, self.M, self.S))
+        self._off = np.zeros((self.W, self.M))
 
     def push(self, x: np.ndarray) -> np.ndarray | None:
-        i = self._n % self.W
         x = np.asarray(x, float)
-        if self._shared:
-            z = (x[self._feat] - self._mu) / self._sd
-            self._E[i] = self._BT[((self._cb - z) ** 2).sum(1).argmin()]
-        else:
-            el = np.stack([m.emission_log(x[None])[0] for m in self.bank.models])
-            o = el.max(-1)
-            self._E[i] = np.exp(el - o[:, None])
-            self._off[i] = o
+        if not self._shared:
+            return self._push_forward(x)
+        z = (x[self._feat] - self._mu) / self._sd
+        o = int(((self._cb - z) ** 2).sum(1).argmin())
+        self._syms.append(o)
+        if len(self._syms) > self.W:
+            self._syms.pop(0)
+            self._pop()
+        n = len(self._syms)
+        if n >= 2:   # the window's G factors are those of its 2nd … last frames
+            g = self._G[o]
+            self._back.append(o)
+            self._back_agg = g if self._back_agg is None else np.matmul(self._back_agg, g)
+        if n < self.W:
+            return None
+        v = self._u[self._syms[0]]                                   # (M, S)
+        if self._front:
+            v = np.matmul(v[:, None, :], self._front[-1])[:, 0, :]
+        if self._back_agg is not None:
+            v = np.matmul(v[:, None, :], self._back_agg)[:, 0, :]
+        return np.log(v.sum(1))
+
+    def _pop(self) -> None:
+        """Drop the oldest G factor of the queue (the new window's first frame enters as u)."""
+        if not self._front:   # turn over: the back stack becomes suffix products
+            acc = None
+            for o in reversed(self._back):
+                acc = self._G[o] if acc is None else np.matmul(self._G[o], acc)
+                self._front.append(acc)
+            self._back, self._back_agg = [], None
+        self._front.pop()
+
+    def _push_forward(self, x: np.ndarray) -> np.ndarray | None:
+        i = self._n % self.W
+        el = np.stack([m.emission_log(x[None])[0] for m in self.bank.models])
+        o = el.max(-1)
+        self._E[i] = np.exp(el - o[:, None])
+        self._off[i] = o
         self._n += 1
         if self._n < self.W:
             return None
         first = self._n % self.W
-        E = self._E
-        alpha = self._start * E[first]
+        alpha = self._start * self._E[first]
         c = alpha.sum(1)
         ll = np.log(c) + self._off.sum(0)
         alpha /= c[:, None]
         for k in range(1, self.W):
-            alpha = np.matmul(alpha[:, None, :], self._trans)[:, 0, :] * E[(first + k) % self.W]
+            alpha = np.matmul(alpha[:, None, :], self._trans)[:, 0, :] * self._E[(first + k) % self.W]
             c = alpha.sum(1)
             ll += np.log(c)
             alpha /= c[:, None]
         return ll
 
-    def reset(self) -> None:
-        self._n = 0
-        self._off[:] = 0.0
+
+def _repair_dead_states(h, Z: np.ndarray) -> None:
+    """A state that EM left with no data has NaN parameters in hmmlearn (0/0); give it the data's
+    mean and spread and make it nearly unreachable, so that the model stays usable."""
+    bad = ~np.isfinite(h.means_).all(1)
+    if not bad.any() and np.isfinite(h.transmat_).all() and np.isfinite(h.startprob_).all():
+        return
+    means = h.means_.copy()
+    means[bad] = Z.mean(0)
+    cov = np.stack([np.diag(c) for c in h.covars_])
+    cov[bad] = Z.var(0) + 1e-3
+    cov = np.where(np.isfinite(cov), cov, 1.0)
+    A = np.where(np.isfinite(h.transmat_), h.transmat_, 0.0)
+    A[:, bad] = 0.0
+    A = _floor(A, 1e-6)
+    pi = _floor(np.where(np.isfinite(h.startprob_) & ~bad, h.startprob_, 0.0), 1e-6)
+    h.means_, h.covars_, h.transmat_, h.startprob_ = means, cov, A, pi
 
 
 def _floor(p: np.ndarray, eps: float) -> np.ndarray:

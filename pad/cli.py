@@ -463,6 +463,27 @@ def cmd_dataset(args) -> int:
     return 0
 
 
+def cmd_eval(args) -> int:
+    from rich.console import Console
+
+    from pad.evals.cli import run
+
+    err = Console(stderr=True)
+    with err.status("evaluating") as status:
+        def progress(text: str) -> None:
+            status.update(f"[bold]pad eval {args.eval_cmd}[/]: {text}")
+            err.log(text)
+        try:
+            res = run(args, progress, print_md=lambda md: print(md + "\n"))
+        except (ValueError, OSError) as e:
+            raise UserError(str(e)) from None
+    for png in res.get("png", []):
+        print(f"picture: {png}")
+    if args.json:
+        _print_json_last(res)
+    return 0
+
+
 def cmd_actors(args) -> int:
     from pad import actors
 
@@ -482,6 +503,10 @@ def cmd_bench(args) -> int:
         from pad.bench.sim import main as bench_sim
 
         return bench_sim(args)
+    if args.bench_cmd == "recognition":
+        from pad.bench.recognition import main as bench_recognition
+
+        return bench_recognition(args)
     raise UserError(f"unknown benchmark {args.bench_cmd!r}")
 
 
@@ -605,6 +630,10 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--json", action="store_true")
     q.set_defaults(fn=cmd_dataset)
 
+    from pad.evals.cli import add_parsers as add_eval_parsers
+
+    add_eval_parsers(sub, cmd_eval)
+
     p = sub.add_parser("schemas", help="print the key and schema reference")
     p.add_argument("--markdown", action="store_true")
     p.set_defaults(fn=cmd_schemas)
@@ -615,6 +644,13 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--count", type=int, default=100_000, help="messages per throughput run")
     q.add_argument("--pings", type=int, default=2000, help="round trips per latency run")
     q.add_argument("--repeats", type=int, default=5, help="alternating rounds (median)")
+    q.add_argument("--json", action="store_true")
+    q.set_defaults(fn=cmd_bench)
+    q = bs.add_parser("recognition", help="the online recognition stack against hmmlearn score()")
+    q.add_argument("--seed", type=int, default=0)
+    q.add_argument("--repeats", type=int, default=3, help="training session repeats")
+    q.add_argument("--frames", type=int, default=4000, help="frames through the stack")
+    q.add_argument("--baseline-frames", type=int, default=600, help="frames through hmmlearn")
     q.add_argument("--json", action="store_true")
     q.set_defaults(fn=cmd_bench)
     q = bs.add_parser("sim", help="the simulated demonstrator and body sensors against real time")

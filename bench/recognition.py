@@ -1,0 +1,105 @@
+"""``pad bench recognition``: per-frame cost of the online recognition stack against hmmlearn.
+
+The stack, per 20 Hz skeleton frame: close a feature frame (FeatureAssembler), score the window
+ending there under the 9 PAD action HMMs and the threshold model (OnlineScorer: one quantisation,
+one vectorised scaled forward pass), turn the scores into P(ψ_a | λ_j), apply the part + tool
+Bayesian model (Eq. 4.6-4.9) and one step of the high-level filter. The baseline, in the same run,
+is what one would write with hmmlearn directly: quantise the frame and call
+``CategoricalHMM.score()`` on the 15-frame window for each of the 10 models. Models are trained on
+a simulated pad-actions session of subject 1; both sides score the same frames and must agree.
+"""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+
+def main(args) -> int:
+    from hmmlearn import hmm
+    from rich.table import Table
+
+    from pad.cli import _console, _print_json_last
+    from pad.core import bayes
+    from pad.core.anthropometry import subject_set
+    from pad.core.features import FeatureAssembler
+    from pad.core.hmm import ActionHMMs
+    from pad.core.sequence import SequenceHMM
+    from pad.evals import actions as EA
+    from pad.evals.recordings import record
+    from pad.sims import actions as A
+    from pad.sims import catalog
+
+    rec = record("pad-actions", subject_set("fine:1")[0], args.repeats, args.seed)
+    _, union, _ = EA.select(rec, A.PAD_ACTIONS)
+    bank = ActionHMMs(features=union, seed=args.seed).fit(
+        EA.training_segments(rec, A.PAD_ACTIONS), EA.background_segments(rec))
+    parts = [o for o, c in catalog.CATALOG.items() if c.kind == "part"]
+    tools = [o for o, c in catalog.CATALOG.items() if c.kind == "tool"] + [None]
+    ptm = bayes.PartToolActionModel(A.PAD_ACTIONS, tuple(parts), tuple(tools)).fit(
+        (s.action, s.target, s.tool) for s in rec.segments)
+    states = [(s.action, s.target) for s in rec.segments]
+    states = list(dict.fromkeys(states))
+    hh = SequenceHMM(states, list(range(len(states)))).fit_transitions([states])
+    cols = [bank.actions.index(a) for a in A.PAD_ACTIONS]
+    p_part = np.full(len(parts), 1.0 / len(parts))
+    p_tool = np.full(len(tools), 1.0 / len(tools))
+    X = rec.X[: args.frames]
+    joints, angles = np.zeros((20, 3)), np.zeros(8)
+
+    # --- PAD's online stack ---------------------------------------------------------------------
+    fa, on = FeatureAssembler(side=-1), bank.online()
+    hp, ours = None, []
+    t0 = time.perf_counter()
+    for x in X:
+        fa.add_glove(np.zeros((3, 3)))
+        fa.add_force(np.zeros(4), np.ones(4, bool))
+        fa.frame(joints, angles)            # the assembler's own cost (its output is unused)
+        s = on.push(x)
+        if s is None:
+            continue
+        L = bank.likelihoods(s)[cols]
+        post = ptm.posterior(L, p_part, p_tool)
+        hp = hh.step(hp, int(post.argmax()) % len(states))
+        ours.append(s)
+    t_ours = (time.perf_counter() - t0) / len(X)
+
+    # --- baseline: hmmlearn score() per window per model -----------------------------------------
+    models = []
+    for m in bank.models:
+        h = hmm.CategoricalHMM(m.transmat.shape[0], n_features=bank.n_symbols)
+        h.startprob_, h.transmat_, h.emissionprob_ = m.window_start, m.transmat, m.emissionprob
+        models.append((m, h))
+    W = bank.window
+    n_base = min(len(X), args.baseline_frames)
+    base = []
+    t0 = time.perf_counter()
+    sym_hist: list[int] = []
+    for x in X[:n_base]:
+        m0 = models[0][0]
+        z = (x[list(m0.features)] - m0.mu) / m0.sd
+        sym_hist.append(int(((m0.codebook - z) ** 2).sum(1).argmin()))
+        if len(sym_hist) < W:
+            continue
+        win = np.array(sym_hist[-W:]).reshape(-1, 1)
+        base.append([h.score(win) for _, h in models])
+    t_base = (time.perf_counter() - t0) / n_base
+    agree = float(np.max(np.abs(np.array(base) - np.array(ours[:len(base)]))))
+
+    res = {"frames": len(X), "baseline_frames": n_base, "models": len(bank.models),
+           "window": W, "stack_ms_per_frame": round(t_ours * 1000, 4),
+           "hmmlearn_ms_per_frame": round(t_base * 1000, 4),
+           "speedup_vs_hmmlearn": round(t_base / t_ours, 1),
+           "max_abs_loglik_difference": agree}
+    t = Table(title="online recognition, per 20 Hz frame (same frames, same models)")
+    for c in ("", "ms / frame", "frames"):
+        t.add_column(c)
+    t.add_row("PAD stack: features + 10 HMMs + Bayes + high-level", f"{t_ours * 1000:.3f}",
+              str(len(X)))
+    t.add_row("hmmlearn score() per window per model", f"{t_base * 1000:.3f}", str(n_base))
+    t.add_row("speed-up", f"{t_base / t_ours:.1f}×", "")
+    _console().print(t)
+    print(f"largest log-likelihood difference between the two: {agree:.2e}")
+    if args.json:
+        _print_json_last(res)
+    return 0

@@ -1,0 +1,156 @@
+"""``pad eval ...``: each evaluation prints its tables as markdown, draws them as PNGs into
+``--out``, and with ``--json`` ends with one JSON object holding every figure."""
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import numpy as np
+
+#: the object recognizer's measured confusion, written by ``pad eval objects --save-confusion``
+OBJECT_CONFUSION = Path(__file__).with_name("object_confusion.json")
+
+
+def add_parsers(sub, fn) -> None:
+    p = sub.add_parser("eval", help="reproduce the dissertation's result tables")
+    es = p.add_subparsers(dest="eval_cmd", required=True)
+
+    def common(q, subjects: str, train: int, test: int):
+        q.add_argument("--test-subjects", default=subjects,
+                       help=f"test subjects: a table with ids ({subjects}) or random:N "
+                            "(new subjects drawn from --seed)")
+        q.add_argument("--train-repeats", type=int, default=train,
+                       help="repeats of the session by the training subject (subject 1)")
+        q.add_argument("--test-repeats", type=int, default=test,
+                       help="repeats of the session by each test subject")
+        q.add_argument("--emission", choices=("categorical", "gaussian"), default="categorical",
+                       help="low-level HMM emissions (the dissertation's: categorical)")
+        q.add_argument("--objects", default=str(OBJECT_CONFUSION),
+                       help="the object recognizer's measured confusion (JSON from "
+                            "`pad eval objects --json`)")
+        q.add_argument("--seed", type=int, default=0)
+        q.add_argument("--out", default="pad-out/eval", help="folder for the PNG pictures")
+        q.add_argument("--json", action="store_true")
+        q.set_defaults(fn=fn)
+
+    common(es.add_parser("breakfast", help="ch. 3: Tables 3.3-3.5, Fig. 3.14"),
+           "breakfast:2,3,4", 10, 4)
+    common(es.add_parser("fine", help="ch. 4: Tables 4.3, 4.5-4.7, Fig. 4.17"),
+           "fine:2,3,4,5", 10, 4)
+    common(es.add_parser("pad-actions", help="5.4.2: Tables 5.2, 5.3"), "fine:2,3,4,5", 10, 4)
+    q = es.add_parser("skeleton-real", help="low-level HMMs on real Kinect skeletons (Table 3.7)")
+    q.add_argument("--dataset", choices=("utkinect",), default="utkinect")
+    q.add_argument("--path", required=True, help="the dataset's folder")
+    q.add_argument("--seed", type=int, default=0)
+    q.add_argument("--out", default="pad-out/eval")
+    q.add_argument("--json", action="store_true")
+    q.set_defaults(fn=fn)
+    q = es.add_parser("objects", help="object recognition in clutter and occlusion "
+                                      "(Tables 3.2, 4.2, 5.1; Figs. 3.11, 4.9, 5.7)")
+    q.add_argument("--scenes", type=int, default=10, help="scenes per object and condition")
+    q.add_argument("--seed", type=int, default=0)
+    q.add_argument("--out", default="pad-out/eval")
+    q.add_argument("--save-confusion", action="store_true",
+                   help=f"also write the confusion the action evaluations use ({OBJECT_CONFUSION.name})")
+    q.add_argument("--json", action="store_true")
+    q.set_defaults(fn=fn)
+    q = es.add_parser("registration", help="assembly-state registration (Figs. 5.8, 5.9, "
+                                           "Table 5.5)")
+    q.add_argument("--seed", type=int, default=0)
+    q.add_argument("--out", default="pad-out/eval")
+    q.add_argument("--json", action="store_true")
+    q.set_defaults(fn=fn)
+
+
+def load_object_context(path: str):
+    from .actions import ObjectContext
+
+    p = Path(path)
+    if not p.is_file():
+        raise ValueError(f"{p}: no object confusion file (run `pad eval objects "
+                         "--save-confusion`, or pass --objects FILE)")
+    try:
+        d = json.loads(p.read_text())
+        table = d["confusion_all"] if "confusion_all" in d else d
+        classes, conf = table["classes"], np.asarray(table["confusion"], float)
+    except (ValueError, KeyError, TypeError) as e:
+        raise ValueError(f"{p}: not an object confusion file ({e})") from None
+    if conf.shape[0] != len(classes) or conf.shape[1] < len(classes):
+        raise ValueError(f"{p}: confusion is {conf.shape} for {len(classes)} classes")
+    return ObjectContext(classes, conf), str(p)
+
+
+def subjects_spec(spec: str, seed: int) -> str:
+    """``random:N`` takes its seed from ``--seed`` (+ 7919, so test subjects never coincide
+    with a session seed's draws)."""
+    parts = spec.split(":")
+    if parts[0] == "random" and len(parts) == 2:
+        return f"random:{parts[1]}:{seed + 7919}"
+    return spec
+
+
+def run(args, progress, print_md) -> dict:
+    """Run the evaluation ``args.eval_cmd``; returns its JSON-able result."""
+    from . import report
+
+    out = Path(args.out)
+    cmd = args.eval_cmd
+    if cmd in ("breakfast", "fine", "pad-actions"):
+        from . import actions as EA
+
+        for name in ("train_repeats", "test_repeats"):
+            if getattr(args, name) < 1:
+                raise ValueError(f"--{name.replace('_', '-')} must be ≥ 1")
+        ctx, ctx_file = load_object_context(args.objects)
+        subjects = subjects_spec(args.test_subjects, args.seed)
+        if cmd == "breakfast":
+            res = EA.evaluate_breakfast(ctx, args.train_repeats, args.test_repeats, subjects,
+                                        args.seed, args.emission, progress)
+        else:
+            res = EA.evaluate_assembly(cmd, ctx, args.train_repeats, args.test_repeats, subjects,
+                                       args.seed, args.emission, progress)
+        res["object_confusion_file"] = ctx_file
+        pngs = []
+        for name, table in res["levels"].items():
+            print_md(report.markdown(table, name))
+        from pad.plots import confusion_grid
+
+        panels = [(name, table["classes"] + [report.NOT_DETECTED],
+                   np.asarray(table["confusion"])) for name, table in res["levels"].items()]
+        pngs.append(str(confusion_grid(out / f"{cmd}-confusion.png", panels,
+                                       title=f"{cmd}: trained on subject 1, tested on "
+                                             f"{', '.join(res['test_subjects'])}")))
+        per_subject = res.get("per_subject") or res.get("per_subject (Fig. 3.14)")
+        pngs.append(str(report.subject_bars(per_subject, f"{cmd}: accuracy per subject",
+                                            out / f"{cmd}-subjects.png")))
+        res["png"] = pngs
+        return res
+    if cmd == "skeleton-real":
+        from .skeleton_real import evaluate
+
+        res = evaluate(args.path, args.dataset, args.seed, progress)
+        for name, table in res["results"].items():
+            print_md(report.markdown(table, name))
+        from pad.plots import confusion_grid
+
+        best = res["results"][res["best"]]
+        res["png"] = [str(confusion_grid(out / "skeleton-real-confusion.png",
+                                         [(res["best"], best["classes"] + [report.NOT_DETECTED],
+                                           np.asarray(best["confusion"]))]))]
+        return res
+    if cmd == "objects":
+        from .objects import evaluate_objects
+
+        res = evaluate_objects(args.seed, args.scenes, progress=progress)
+        if args.save_confusion:
+            OBJECT_CONFUSION.write_text(json.dumps(
+                {"confusion_all": res["confusion_all"], "seed": args.seed,
+                 "scenes": args.scenes, "written_by": "pad eval objects --save-confusion"},
+                indent=1))
+        return res
+    if cmd == "registration":
+        from .registration import evaluate_registration
+
+        return evaluate_registration(args.seed, progress=progress)
+    raise ValueError(f"unknown evaluation {cmd!r}")
