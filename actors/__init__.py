@@ -24,6 +24,7 @@ ACTORS: dict[str, str] = {   # kind → "module" (its run) or "module:function"
     "rgbd": "pad.actors.sensors:run_rgbd",
     "mocap": "pad.actors.sensors:run_mocap",
     "skeleton_file": "pad.actors.skeleton_file",
+    "actions": "pad.actors.recognizers:run_actions",
 }
 
 

@@ -36,20 +36,39 @@ def manipulated_objects(hand: np.ndarray, objects: np.ndarray, reach: float | No
         d = np.where(ok & (d <= reach), d, np.inf)
         k = d.argmin(1)
         return np.where(np.isfinite(d[np.arange(T), k]), k, -1)
-    d = np.linalg.norm(objects[..., :2] - hand[:, None, :2], axis=-1)
-    d = np.where(ok, d, np.inf)
-    k = d.argmin(1)
-    above = hand[:, 2] - objects[np.arange(T), k, 2]
-    near = (d[np.arange(T), k] <= hold_radius) & (above <= HOLD_HEIGHT_M)
+    tracker = DwellTracker(hold_radius)
     out = np.full(T, -1)
-    last, run, run_k = -1, 0, -1
-    for t in range(T):   # hold the last object dwelt at while the hand is away
-        if near[t]:
-            run = run + 1 if k[t] == run_k else 1
-            run_k = int(k[t])
-            if run >= DWELL_FRAMES:
-                last = run_k
-        else:
-            run, run_k = 0, -1
-        out[t] = last if last >= 0 else int(k[t]) if np.isfinite(d[t, k[t]]) else -1
+    for t in range(T):
+        out[t] = tracker.update(hand[t], objects[t], ok[t])
     return out
+
+
+class DwellTracker:
+    """The online form of :func:`manipulated_objects` (default mode), one frame at a time: the
+    object the hand last dwelt at (within ``hold_radius`` in the plane, :data:`HOLD_HEIGHT_M`
+    above, :data:`DWELL_FRAMES` frames in a row), else the one nearest in the plane."""
+
+    def __init__(self, hold_radius: float = HOLD_RADIUS_M):
+        self.hold_radius = hold_radius
+        self.last, self.run, self.run_k = -1, 0, -1
+
+    def reset(self, k: int = -1) -> None:
+        self.last, self.run, self.run_k = k, 0, -1
+
+    def update(self, hand: np.ndarray, objects: np.ndarray, ok: np.ndarray | None = None) -> int:
+        if len(objects) == 0:
+            return -1
+        d = np.linalg.norm(objects[:, :2] - hand[None, :2], axis=-1)
+        if ok is not None:
+            d = np.where(ok, d, np.inf)
+        k = int(d.argmin())
+        if not np.isfinite(d[k]):
+            return self.last
+        if d[k] <= self.hold_radius and hand[2] - objects[k, 2] <= HOLD_HEIGHT_M:
+            self.run = self.run + 1 if k == self.run_k else 1
+            self.run_k = k
+            if self.run >= DWELL_FRAMES:
+                self.last = k
+        else:
+            self.run, self.run_k = 0, -1
+        return self.last if self.last >= 0 else k

@@ -294,15 +294,17 @@ class ActionHMMs:
         return windowed_forward(self.emission_log(X), self._start, self._trans, self.window)
 
     def detected(self, scores: np.ndarray) -> np.ndarray:
-        """(N,) whether an action is under way: some action model scores above its threshold
-        (3.3.2: "not detected" when all are very small) and, with a threshold model, the best
-        action model beats it (Lee & Kim's threshold model for spotting)."""
+        """(N,) whether an action is under way. With a threshold model (Lee & Kim's spotting):
+        the best action model beats it. Without one: some action model scores above its own
+        threshold (3.3.2: "not detected" when all are very small). The per-model thresholds are
+        not used when there is a threshold model: calibrated on the training subject, they
+        rejected most windows of a test subject's screwing whose best action model beat the
+        threshold model by 80 nats (measured, PAD actions, subject 2)."""
         S = np.asarray(scores)
         A = self.n_actions
-        det = (S[..., :A] >= self._thr).any(-1)
         if self.has_background:
-            det &= S[..., :A].max(-1) > S[..., A]
-        return det
+            return S[..., :A].max(-1) > S[..., A]
+        return (S[..., :A] >= self._thr).any(-1)
 
     def likelihoods(self, scores: np.ndarray) -> np.ndarray:
         """P(ψ_a | λ_j) normalised over the actions (softmax with the calibrated temperature)."""

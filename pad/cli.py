@@ -484,6 +484,27 @@ def cmd_eval(args) -> int:
     return 0
 
 
+def cmd_train(args) -> int:
+    from rich.console import Console
+
+    from pad.training import train_pad_model
+
+    err = Console(stderr=True)
+    with err.status("training") as status:
+        def progress(text: str) -> None:
+            status.update(f"[bold]pad train[/]: {text}")
+            err.log(text)
+        try:
+            model = train_pad_model(args.out, args.objects, args.repeats, args.seed, progress)
+        except (ValueError, OSError) as e:
+            raise UserError(str(e)) from None
+    print(f"recognizer model for {len(model.actions)} actions written to {args.out}")
+    if args.json:
+        _print_json_last({"out": args.out, "actions": list(model.actions),
+                          "temperature": model.bank.temperature})
+    return 0
+
+
 def cmd_actors(args) -> int:
     from pad import actors
 
@@ -630,7 +651,16 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--json", action="store_true")
     q.set_defaults(fn=cmd_dataset)
 
-    from pad.evals.cli import add_parsers as add_eval_parsers
+    from pad.evals.cli import OBJECT_CONFUSION, add_parsers as add_eval_parsers
+
+    p = sub.add_parser("train", help="train the PAD action recognizer (subject 1, simulated)")
+    p.add_argument("--out", default="pad-out/models/pad-actions")
+    p.add_argument("--repeats", type=int, default=6, help="training sessions of the 9 actions")
+    p.add_argument("--objects", default=str(OBJECT_CONFUSION),
+                   help="the object recognizer's measured confusion (JSON)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(fn=cmd_train)
 
     add_eval_parsers(sub, cmd_eval)
 

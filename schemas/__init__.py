@@ -8,6 +8,7 @@ from ._model import (F, FieldSpec, Header, HEADER_KEYS, Message, SchemaError, de
                      read_header, registered)
 from .runtime import Rejection, Status, Tick
 from .truth import ActionSegment, BodyState, ObjectPoses
+from .recognition import ActionLikelihoods, ActionPosterior, ObjectDetections, RecognizedStep
 from .sensors import (ARM_ANGLES, FORCE_FINGERS, GLOVE_JOINTS, KINECT_JOINTS, ForceFrame,
                       GloveFrame, MarkerPoses, MocapFrame, PointCloud, SkeletonFrame)
 
@@ -15,6 +16,7 @@ __all__ = [
     "F", "FieldSpec", "Header", "HEADER_KEYS", "Message", "SchemaError", "decode", "encode",
     "encode_with", "header_prefix", "encode_array", "latest", "lookup", "message", "read_header", "registered",
     "Rejection", "Status", "Tick", "ActionSegment", "BodyState", "ObjectPoses",
+    "ActionLikelihoods", "ActionPosterior", "ObjectDetections", "RecognizedStep",
     "ARM_ANGLES", "FORCE_FINGERS", "GLOVE_JOINTS", "KINECT_JOINTS",
     "ForceFrame", "GloveFrame", "MarkerPoses", "MocapFrame", "PointCloud", "SkeletonFrame",
 ]

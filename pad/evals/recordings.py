@@ -43,6 +43,10 @@ class Recording:
     objects: tuple[str, ...]
     obj_pos: np.ndarray           # (T, N, 3) objects at the feature frames [m]
     segments: list[TruthSegment]
+    arm_angles: np.ndarray | None = None     # (T, 8) as the Kinect sent them
+    glove: np.ndarray | None = None          # (5T, 3, 3) at 100 Hz
+    force: np.ndarray | None = None          # (5T, 4) at 100 Hz
+    force_valid: np.ndarray | None = None    # (5T, 4)
 
     def labels(self, actions: tuple[str, ...]) -> np.ndarray:
         """(T,) index into ``actions`` of the action at each frame, −1 outside actions."""
@@ -70,7 +74,7 @@ def record(scenario: str, subject: Subject, repeats: int, seed: int) -> Recordin
                          int(np.ceil(s.t0 * kin.rate_hz)), int(np.floor(s.t1 * kin.rate_hz)))
             for s in tl.segments]
     return Recording(subject.id, scenario, seed, tl.side, X, skel, hand, tl.objects,
-                     tl.obj_pos[::ratio][:len(X)], segs)
+                     tl.obj_pos[::ratio][:len(X)], segs, angles, g, f, valid)
 
 
 def _job(args):

@@ -1,0 +1,282 @@
+"""The online action recognizer: the levels of Fig. 3.2 / 4.5 as one pure state machine.
+
+Per skeleton frame (20 Hz): a feature frame (glove and force accumulated since the previous one),
+the low-level window scores of every action HMM and the threshold model, P(ψ_a | λ_j), the
+manipulated part and the tool in use from the hand and the object detections, the Bayesian
+posterior (Eq. 4.6-4.9, or 3.3-3.4 with one object), and the step segmentation of 5.4.2: an
+action starts when the HMMs detect one for ``min_on`` windows in a row and has finished when
+they have all been "very small" for ``min_off`` windows in a row. A finished step carries its
+decision (the most frequent posterior decision over its windows), part, tool, time span and the
+confidences behind them. With a high-level sequence HMM in the model, the step decision is also
+filtered through it (3.3.4).
+
+No bus, no clock: the actor feeds frames in and publishes what comes out.
+"""
+from __future__ import annotations
+
+import json
+from collections import Counter
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .bayes import PartToolActionModel, class_posterior, normalise
+from .context import DwellTracker, manipulated_objects
+from .features import FEATURES, FeatureAssembler
+from .hmm import ActionHMMs, ModelFileError
+
+MODEL_FORMAT = "pad.RecognizerModel"
+MODEL_VERSION = 1
+TOOL_REACH_M = 0.15
+TOOL_MOVED_M = 0.05
+PART_MOVED_M = 0.03
+
+
+@dataclass
+class RecognizerModel:
+    """Everything the online recognizer needs, trained offline (``pad train``)."""
+
+    bank: ActionHMMs
+    actions: tuple[str, ...]
+    parts: tuple[str, ...]
+    tools: tuple[str | None, ...]           # None = no tool (N/A)
+    p_a_given_pt: np.ndarray                # (P, T, A) P(A | P, T)
+    object_classes: tuple[str, ...]         # the object recognizer's classes
+    p_decided: np.ndarray                   # (C, C) P(decided | true) of the object recognizer
+    side: int = -1
+    meta: dict = field(default_factory=dict)
+
+    def save(self, folder: str | Path) -> Path:
+        folder = Path(folder)
+        folder.mkdir(parents=True, exist_ok=True)
+        self.bank.save(folder / "action_hmms.npz")
+        np.savez(folder / "priors.npz", p_a_given_pt=self.p_a_given_pt, p_decided=self.p_decided)
+        (folder / "model.json").write_text(json.dumps({
+            "format": MODEL_FORMAT, "version": MODEL_VERSION, "actions": list(self.actions),
+            "parts": list(self.parts), "tools": list(self.tools),
+            "object_classes": list(self.object_classes), "side": self.side,
+            "features": list(FEATURES), "meta": self.meta}, indent=1))
+        return folder
+
+    @classmethod
+    def load(cls, folder: str | Path) -> "RecognizerModel":
+        folder = Path(folder)
+        head = folder / "model.json"
+        if not head.is_file():
+            raise ModelFileError(f"{head}: no such model file (train one with `pad train`)")
+        try:
+            h = json.loads(head.read_text())
+        except ValueError as e:
+            raise ModelFileError(f"{head}: not JSON ({e})") from None
+        if h.get("format") != MODEL_FORMAT or h.get("version") != MODEL_VERSION:
+            raise ModelFileError(f"{head}: format {h.get('format')!r} version "
+                                 f"{h.get('version')!r}, expected {MODEL_FORMAT!r} "
+                                 f"{MODEL_VERSION}")
+        if h.get("features") != list(FEATURES):
+            raise ModelFileError(f"{head}: trained on features {h.get('features')} but this PAD "
+                                 f"computes {list(FEATURES)}: retrain")
+        bank = ActionHMMs.load(folder / "action_hmms.npz", expect_features=len(FEATURES))
+        if set(bank.actions) != set(h["actions"]):
+            raise ModelFileError(f"{folder / 'action_hmms.npz'}: actions {bank.actions} do not "
+                                 f"match model.json's {h['actions']}")
+        try:
+            with np.load(folder / "priors.npz") as z:
+                p_apt, p_dec = z["p_a_given_pt"], z["p_decided"]
+        except (OSError, KeyError, ValueError) as e:
+            raise ModelFileError(f"{folder / 'priors.npz'}: {e}") from None
+        want = (len(h["parts"]), len(h["tools"]), len(h["actions"]))
+        if p_apt.shape != want:
+            raise ModelFileError(f"{folder / 'priors.npz'}: P(A | P, T) has shape "
+                                 f"{p_apt.shape}, model.json says {want}")
+        return cls(bank, tuple(h["actions"]), tuple(h["parts"]), tuple(h["tools"]), p_apt,
+                   tuple(h["object_classes"]), p_dec, int(h["side"]), h.get("meta", {}))
+
+
+@dataclass
+class FrameOutput:
+    """What one skeleton frame produced (``None`` fields before the first full window)."""
+
+    t_ns: int
+    loglik: np.ndarray | None = None          # (M,) action HMMs, then the threshold model
+    likelihood: np.ndarray | None = None      # (A,) P(ψ_a | λ_j) in model.actions order
+    detected: bool = False
+    posterior: np.ndarray | None = None       # (A,) Bayesian P(A | ψ_a, ψ_p, ψ_t)
+    part: str = ""
+    tool: str = ""
+    step: "Step | None" = None                # a step that has just finished
+
+
+@dataclass(frozen=True)
+class Step:
+    """A recognized step: the action with its part and tool, and what the decision rests on."""
+
+    index: int
+    action: str                 # "" when the level below could not decide
+    part: str
+    tool: str                   # "" = N/A
+    t_start_ns: int
+    t_end_ns: int
+    windows: int
+    low_level: str              # the HMMs' own most frequent decision
+    confidence: float           # share of the step's windows that voted for ``action``
+    posterior: tuple[float, ...]  # mean Bayesian posterior over the step, model.actions order
+
+
+class OnlineActionRecognizer:
+    """Feed sensor frames in time order; :meth:`skeleton` returns a :class:`FrameOutput`."""
+
+    def __init__(self, model: RecognizerModel, T_world_kinect: np.ndarray, min_on: int = 5,
+                 min_off: int = 10):
+        self.model = model
+        self.T = np.asarray(T_world_kinect, float)
+        if self.T.shape != (4, 4):
+            raise ValueError(f"T_world_kinect must be 4×4, got {self.T.shape}")
+        self.features = FeatureAssembler(model.side)
+        self.scorer = model.bank.online()
+        self.cols = [model.bank.actions.index(a) for a in model.actions]
+        self.prior = PartToolActionModel(model.actions, model.parts, model.tools)
+        self.prior.table = model.p_a_given_pt
+        self.min_on, self.min_off = min_on, min_off
+        self._objects: dict[str, tuple] = {}   # label → (previous, now, class, first seen)
+        self._part_tracker = DwellTracker()
+        self._on = self._off = 0
+        self._current: list[tuple[int, np.ndarray, str, str, int]] | None = None
+        self._t_hist: list[int] = []
+        self._steps = 0
+        self._last_t = -1
+
+    # --- inputs ----------------------------------------------------------------------------------
+    def glove(self, angles: np.ndarray) -> None:
+        self.features.add_glove(angles)
+
+    def force(self, force: np.ndarray, valid: np.ndarray) -> None:
+        self.features.add_force(force, valid)
+
+    def objects(self, labels: list[str], classes: list[str], positions: np.ndarray) -> None:
+        """Object detections (world frame): ``labels`` identify instances across scans (the
+        recognizer's track ids), ``classes`` what each was recognized as."""
+        for lab, cls, p in zip(labels, classes, np.asarray(positions, float)):
+            seen = self._objects.get(lab)
+            origin = seen[3] if seen else p.copy()
+            prev = seen[1] if seen else p.copy()
+            # (previous scan, this scan, class, where it was first seen)
+            self._objects[lab] = (prev, p.copy(), cls, origin)
+
+    def skeleton(self, joints_cam: np.ndarray, arm_angles: np.ndarray, t_ns: int) -> FrameOutput:
+        if t_ns <= self._last_t:
+            raise ValueError(f"skeleton frame at t={t_ns} ns is not after the previous one "
+                             f"({self._last_t} ns)")
+        joints_cam = np.asarray(joints_cam, float)
+        if joints_cam.shape != (20, 3) or not np.isfinite(joints_cam).all():
+            raise ValueError("skeleton joints must be a finite (20, 3) array")
+        self._last_t = t_ns
+        x = self.features.frame(joints_cam, arm_angles)
+        hand_cam = joints_cam[7 if self.model.side == -1 else 11]
+        hand = self.T[:3, :3] @ hand_cam + self.T[:3, 3]
+        self._t_hist.append(t_ns)
+        if len(self._t_hist) > self.model.bank.window:
+            self._t_hist.pop(0)
+        out = FrameOutput(t_ns)
+        s = self.scorer.push(x)
+        if s is None:
+            return out
+        bank = self.model.bank
+        out.loglik = s
+        out.likelihood = bank.likelihoods(s)[self.cols]
+        out.detected = bool(bank.detected(s))
+        p_part, p_tool, out.part, out.tool = self._context(hand)
+        out.posterior = normalise(out.likelihood * self.prior.prior(p_part, p_tool))
+        low = self.model.actions[int(out.likelihood.argmax())]
+        out.step = self._segment(out, low)
+        return out
+
+    # --- context ---------------------------------------------------------------------------------
+    def _context(self, hand: np.ndarray):
+        m = self.model
+        p_part = np.full(len(m.parts), 1.0 / len(m.parts))
+        p_tool = np.zeros(len(m.tools))
+        p_tool[m.tools.index(None)] = 1.0
+        part = tool = ""
+        if not self._objects:
+            return p_part, p_tool, part, tool
+        labels = list(self._objects)
+        kinds = {"part": [k for k, lab in enumerate(labels)
+                          if self._objects[lab][2] in m.parts],
+                 "tool": [k for k, lab in enumerate(labels)
+                          if self._objects[lab][2] in m.tools]}
+        now = np.stack([self._objects[lab][1] for lab in labels])
+        first = np.stack([self._objects[lab][0] for lab in labels])
+        origin = np.stack([self._objects[lab][3] for lab in labels])
+        if kinds["part"]:
+            idx = kinds["part"]
+            # a part that moved between the last two scans and is at the hand is being carried;
+            # otherwise the part under the hand (held through the step by the dwell rule)
+            objs, hands = np.stack([first[idx], now[idx]]), np.stack([hand, hand])
+            k = manipulated_objects(hands, objs, reach=TOOL_REACH_M, moved=PART_MOVED_M)[1]
+            if k < 0:
+                k = self._part_tracker.update(hand, now[idx])
+            else:
+                self._part_tracker.reset(k)
+            if k >= 0:
+                part = self._objects[labels[idx[k]]][2]
+                p_part = self._class_posterior(part, m.parts)
+        if kinds["tool"]:   # a tool within reach of the hand that has left its place
+            idx = kinds["tool"]
+            objs = np.stack([origin[idx], now[idx]])
+            hands = np.stack([hand, hand])
+            k = manipulated_objects(hands, objs, reach=TOOL_REACH_M, moved=TOOL_MOVED_M)[1]
+            if k >= 0:
+                tool = self._objects[labels[idx[k]]][2]
+                p_tool = np.zeros(len(m.tools))
+                p_tool[:-1] = self._class_posterior(tool, m.tools[:-1])
+        return p_part, p_tool, part, tool
+
+    def _class_posterior(self, decided: str, among) -> np.ndarray:
+        m = self.model
+        if decided not in m.object_classes:
+            return np.full(len(among), 1.0 / len(among))
+        p = class_posterior(m.object_classes.index(decided), m.p_decided)
+        idx = [m.object_classes.index(c) if c in m.object_classes else None for c in among]
+        return normalise(np.array([p[i] if i is not None else 0.0 for i in idx]) + 1e-9)
+
+    # --- segmentation (5.4.2) --------------------------------------------------------------------
+    def _segment(self, out: FrameOutput, low: str) -> Step | None:
+        t_window_start = self._t_hist[0]
+        if out.detected:
+            self._on += 1
+            self._off = 0
+            if self._current is None and self._on >= self.min_on:
+                self._current = []
+            if self._current is not None:
+                self._current.append((t_window_start, out.posterior, out.part, out.tool,
+                                      out.t_ns, low))
+            return None
+        self._on = 0
+        if self._current is None:
+            return None
+        self._off += 1
+        if self._off < self.min_off:
+            return None
+        return self._close()
+
+    def flush(self) -> Step | None:
+        """End of the demonstration: close a step that is still open."""
+        return self._close() if self._current else None
+
+    def _close(self) -> Step | None:
+        cur, self._current, self._off = self._current, None, 0
+        if not cur:
+            return None
+        A = self.model.actions
+        votes = Counter(A[int(p.argmax())] for _, p, _, _, _, _ in cur)
+        action, n = votes.most_common(1)[0]
+        part = Counter(c[2] for c in cur if c[2]).most_common(1)
+        tool = Counter(c[3] for c in cur).most_common(1)[0][0]
+        low = Counter(c[5] for c in cur).most_common(1)[0][0]
+        mean_post = np.mean([c[1] for c in cur], 0)
+        step = Step(self._steps, action, part[0][0] if part else "", tool, cur[0][0], cur[-1][4],
+                    len(cur), low, round(n / len(cur), 3),
+                    tuple(round(float(v), 4) for v in mean_post))
+        self._steps += 1
+        return step

@@ -1,0 +1,44 @@
+"""``pad train``: the recognizer's models from simulated training sessions of subject 1.
+
+The action HMMs (feature-level fusion: the union of each action's selected features, Eq. 4.3),
+the threshold model from the stretches between actions, P(A | P, T) counted from the session, and
+the object recognizer's measured confusion, bundled as a :class:`pad.core.recognizer.
+RecognizerModel` folder (``model.json`` + ``action_hmms.npz`` + ``priors.npz``).
+"""
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Callable
+
+from pad.core.anthropometry import subject_set
+from pad.core.hmm import ActionHMMs
+from pad.core.recognizer import RecognizerModel
+from pad.sims import actions as A
+from pad.sims import catalog
+
+
+def train_pad_model(out: str | Path, object_confusion: str, repeats: int = 6, seed: int = 0,
+                    progress: Callable[[str], None] = lambda s: None) -> RecognizerModel:
+    from pad.core import bayes
+    from pad.evals import actions as EA
+    from pad.evals.cli import load_object_context
+    from pad.evals.recordings import record
+
+    ctx, ctx_file = load_object_context(object_confusion)
+    progress(f"simulating {repeats} training sessions of the 9 PAD actions (subject 1)")
+    rec = record("pad-actions", subject_set("fine:1")[0], repeats, seed * 1000 + 1)
+    per_action, union, _ = EA.select(rec, A.PAD_ACTIONS)
+    bank = ActionHMMs(features=union, seed=seed).fit(
+        EA.training_segments(rec, A.PAD_ACTIONS), EA.background_segments(rec),
+        progress=progress)
+    parts = tuple(o for o, c in catalog.CATALOG.items() if c.kind == "part")
+    tools = tuple(o for o, c in catalog.CATALOG.items() if c.kind == "tool") + (None,)
+    ptm = bayes.PartToolActionModel(A.PAD_ACTIONS, parts, tools).fit(
+        (s.action, s.target, s.tool) for s in rec.segments)
+    model = RecognizerModel(bank, tuple(A.PAD_ACTIONS), parts, tools, ptm.table,
+                            tuple(ctx.classes), ctx.p_decided, side=rec.side,
+                            meta={"trained_on": "pad-actions, subject 1", "repeats": repeats,
+                                  "seed": seed, "object_confusion": ctx_file,
+                                  "selected_features": per_action})
+    model.save(out)
+    return model

@@ -1,0 +1,122 @@
+"""The online recognizer and its actor on a simulated session: steps found, bad frames rejected."""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from pad import schemas as S
+from pad.core.anthropometry import subject_set
+from pad.core.hmm import ModelFileError
+from pad.core.recognizer import OnlineActionRecognizer, RecognizerModel
+from pad.evals.recordings import record
+from pad.sims import catalog
+from pad.sims.sensors import camera_pose
+
+
+@pytest.fixture(scope="module")
+def model_dir(tmp_path_factory):
+    from pad.training import train_pad_model
+
+    d = tmp_path_factory.mktemp("model")
+    names = list(catalog.CATALOG)
+    # a stand-in object recognizer that is right 19 times in 20 (the real one is measured by
+    # `pad eval objects`; here only the action side is under test)
+    conf = np.eye(len(names)) * 19 + (1 - np.eye(len(names))) * (1 / (len(names) - 1))
+    f = d / "objects.json"
+    f.write_text(json.dumps({"classes": names, "confusion": conf.tolist()}))
+    train_pad_model(d / "m", str(f), repeats=3, seed=0)
+    return d / "m"
+
+
+def feed(rec_model, rec, T_wk):
+    """Run a recording through the online recognizer as the actor would, objects from truth."""
+    r = OnlineActionRecognizer(rec_model, T_wk)
+    steps = []
+    labels = [f"o{k}" for k in range(len(rec.objects))]
+    for k in range(len(rec.X)):
+        for i in range(max((k - 1) * 5 + 1, 0), k * 5 + 1):
+            r.glove(rec.glove[i])
+            r.force(rec.force[i], rec.force_valid[i])
+        if k % 20 == 0:   # detections at 1 Hz
+            r.objects(labels, list(rec.objects), rec.obj_pos[k])
+        out = r.skeleton(rec.joints[k], rec.arm_angles[k], (k + 1) * 50_000_000)
+        if out.step is not None:
+            steps.append(out.step)
+    last = r.flush()
+    return steps + ([last] if last else [])
+
+
+def test_online_recognizer_segments_and_names_the_steps(model_dir):
+    model = RecognizerModel.load(model_dir)
+    rec = record("pad", subject_set("fine:2")[0], 1, 5)
+    steps = feed(model, rec, camera_pose())
+    truth = [(s.action, s.tool or "") for s in rec.segments]
+    got = [(s.action, s.tool) for s in steps]
+    # every true step is matched, in order, by a recognized one (extra short detections allowed)
+    it = iter(got)
+    matched = sum(any(g == t for g in it) for t in truth)
+    assert matched >= len(truth) - 1, (truth, got)
+    for s in steps:
+        assert s.t_end_ns > s.t_start_ns and 0 < s.confidence <= 1
+        assert abs(sum(s.posterior) - 1) < 1e-3
+
+
+def test_bad_frames_are_errors_not_crashes(model_dir):
+    r = OnlineActionRecognizer(RecognizerModel.load(model_dir), camera_pose())
+    j = np.zeros((20, 3))
+    r.skeleton(j + 1.0, np.zeros(8), 100)
+    with pytest.raises(ValueError, match="not after the previous one"):
+        r.skeleton(j + 1.0, np.zeros(8), 50)
+    bad = j.copy()
+    bad[3, 1] = np.nan
+    with pytest.raises(ValueError, match="finite"):
+        r.skeleton(bad, np.zeros(8), 200)
+    with pytest.raises(ValueError, match=r"\(20, 3\)"):
+        r.skeleton(np.zeros((19, 3)), np.zeros(8), 300)
+
+
+def test_model_folder_errors(model_dir, tmp_path):
+    with pytest.raises(ModelFileError, match="no such model file"):
+        RecognizerModel.load(tmp_path)
+    import shutil
+
+    broken = tmp_path / "m"
+    shutil.copytree(model_dir, broken)
+    h = json.loads((broken / "model.json").read_text())
+    h["features"] = h["features"][:-1]
+    (broken / "model.json").write_text(json.dumps(h))
+    with pytest.raises(ModelFileError, match="trained on features"):
+        RecognizerModel.load(broken)
+    h["features"] = json.loads((model_dir / "model.json").read_text())["features"]
+    h["parts"] = h["parts"][:-1]
+    (broken / "model.json").write_text(json.dumps(h))
+    with pytest.raises(ModelFileError, match="P\\(A \\| P, T\\) has shape"):
+        RecognizerModel.load(broken)
+
+
+def test_actions_actor_rejects_bad_frames_and_publishes_levels(model_dir):
+    from pad.actors.recognizers import ActionsConfig, run_actions
+    from pad.testing import run_actor
+
+    rec = record("pad", subject_set("fine:1")[0], 1, 3)
+    inputs = []
+    for k in range(200):
+        for i in range(max((k - 1) * 5 + 1, 0), k * 5 + 1):
+            inputs.append(("pad/sensor/glove", S.GloveFrame(angles=rec.glove[i])))
+        joints = rec.joints[k].astype(np.float32)
+        inputs.append(("pad/sensor/skeleton",
+                       S.SkeletonFrame(joints=joints, tracked=np.ones(20, bool),
+                                       arm_angles=rec.arm_angles[k].astype(np.float32)),
+                       (k + 1) * 50_000_000))
+    # time going backwards: rejected, with the reason
+    inputs.append(("pad/sensor/skeleton", S.SkeletonFrame(
+        joints=rec.joints[0].astype(np.float32), tracked=np.ones(20, bool), arm_angles=None),
+        1_000))
+    node = run_actor(run_actions, ActionsConfig(model=str(model_dir)), inputs)
+    low = [m for _, m in node.outputs["pad/recog/low"]]
+    mid = [m for _, m in node.outputs["pad/recog/mid"]]
+    assert len(low) == 200 - 14 and len(mid) == len(low)
+    assert all(m.actions == low[0].actions for m in low)
+    assert node.rejections and "not after the previous one" in node.rejections[0].problem
