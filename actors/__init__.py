@@ -11,7 +11,7 @@ import typing
 from types import SimpleNamespace
 from typing import Any
 
-ACTORS: dict[str, str] = {   # kind → "module" (its run) or "module:function"
+ACTORS: dict[str, str] = {   # kind → "module" (run, Config) or "module:function[:ConfigClass]"
     "ticker": "pad.actors.ticker",
     "relay": "pad.actors.relay",
     "counter": "pad.actors.counter",
@@ -24,7 +24,11 @@ ACTORS: dict[str, str] = {   # kind → "module" (its run) or "module:function"
     "rgbd": "pad.actors.sensors:run_rgbd",
     "mocap": "pad.actors.sensors:run_mocap",
     "skeleton_file": "pad.actors.skeleton_file",
-    "actions": "pad.actors.recognizers:run_actions",
+    "actions": "pad.actors.recognizers:run_actions:ActionsConfig",
+    "objects": "pad.actors.recognizers:run_objects:ObjectsConfig",
+    "scanner": "pad.actors.assembly:run_scanner:ScannerConfig",
+    "registrar": "pad.actors.assembly:run_registrar:RegistrarConfig",
+    "compiler": "pad.actors.assembly:run_compiler:CompilerConfig",
 }
 
 
@@ -38,9 +42,11 @@ def load(kind: str) -> SimpleNamespace:
         target = ACTORS[kind]
     except KeyError:
         raise ActorError(f"unknown actor {kind!r} (known: {', '.join(sorted(ACTORS))})") from None
-    module, _, fn = target.partition(":")
+    module, _, rest = target.partition(":")
+    fn, _, config = rest.partition(":")
     mod = importlib.import_module(module)
-    return SimpleNamespace(Config=mod.Config, run=getattr(mod, fn or "run"), module=mod)
+    return SimpleNamespace(Config=getattr(mod, config or "Config"), run=getattr(mod, fn or "run"),
+                           module=mod)
 
 
 def _convert(kind: str, name: str, tp: Any, value: Any) -> Any:
@@ -84,12 +90,12 @@ def make_config(kind: str, params: dict[str, Any]) -> Any:
 
 def describe(kind: str) -> list[tuple[str, str, Any, str]]:
     """(name, type, default, comment) of each parameter of actor ``kind``, for help texts."""
-    mod = load(kind)
-    hints = typing.get_type_hints(mod.Config)
+    cls = load(kind).Config
+    hints = typing.get_type_hints(cls)
     import inspect
-    src = inspect.getsource(mod.Config)
+    src = inspect.getsource(cls)
     out = []
-    for f in dataclasses.fields(mod.Config):
+    for f in dataclasses.fields(cls):
         line = next((ln for ln in src.splitlines() if ln.strip().startswith(f"{f.name}:")), "")
         comment = line.split("#", 1)[1].strip() if "#" in line else ""
         out.append((f.name, hints[f.name].__name__, f.default, comment))

@@ -27,6 +27,9 @@ class ActionsConfig:
     min_on: int = 5             # windows detected in a row to start a step
     min_off: int = 10           # windows not detected in a row to end it
 
+    def __post_init__(self):
+        self.pose()
+
     def pose(self) -> np.ndarray:
         if self.kinect_pose == "sim":
             from pad.sims.sensors import camera_pose
@@ -47,16 +50,16 @@ def _reject(node: Node, key: str, hdr, msg, problem: str) -> None:
 async def run_actions(node: Node, cfg: ActionsConfig) -> None:
     from pad.core.recognizer import OnlineActionRecognizer, RecognizerModel
 
+    node.subscribe("pad/sensor/skeleton", S.SkeletonFrame)
+    node.subscribe("pad/sensor/glove", S.GloveFrame)
+    node.subscribe("pad/sensor/force", S.ForceFrame)
+    node.subscribe("pad/recog/objects", S.ObjectDetections)
     rec = OnlineActionRecognizer(RecognizerModel.load(cfg.model), cfg.pose(), cfg.min_on,
                                  cfg.min_off)
     actions = list(rec.model.actions)
     low = node.publisher("pad/recog/low", S.ActionLikelihoods)
     mid = node.publisher("pad/recog/mid", S.ActionPosterior)
     steps = node.publisher("pad/recog/step", S.RecognizedStep)
-    node.subscribe("pad/sensor/skeleton", S.SkeletonFrame)
-    node.subscribe("pad/sensor/glove", S.GloveFrame)
-    node.subscribe("pad/sensor/force", S.ForceFrame)
-    node.subscribe("pad/recog/objects", S.ObjectDetections)
     await node.ready()
 
     def put_step(step, t_src):
@@ -105,3 +108,80 @@ async def run_actions(node: Node, cfg: ActionsConfig) -> None:
                                       if out.detected and n else ""), t_src=hdr.t_src)
             put_step(out.step, hdr.t_src)
     put_step(rec.flush(), last_t)
+
+
+@dataclass(frozen=True)
+class ObjectsConfig:
+    confusion: str = ""        # the recognizer's measured confusion (JSON); "" = the packaged one
+    track_radius_m: float = 0.12   # a detection this close to one of the same class is that one
+    seed: int = 0
+
+
+class _Tracks:
+    """Stable instance labels across scans: a detection keeps the label of the nearest earlier
+    detection of its class within ``radius`` (objects move between scans while carried)."""
+
+    def __init__(self, radius: float):
+        self.radius = radius
+        self.last: dict[str, tuple[str, np.ndarray]] = {}
+        self.count: dict[str, int] = {}
+
+    def label(self, cls: str, p: np.ndarray, taken: set[str]) -> str:
+        best, dist = None, self.radius
+        for lab, (c, q) in self.last.items():
+            d = float(np.linalg.norm(q - p))
+            if c == cls and lab not in taken and d <= dist:
+                best, dist = lab, d
+        if best is None:
+            self.count[cls] = self.count.get(cls, 0) + 1
+            best = f"{cls}#{self.count[cls]}"
+        self.last[best] = (cls, p.copy())
+        return best
+
+
+async def run_objects(node: Node, cfg: ObjectsConfig) -> None:
+    from pad.core.bayes import class_posterior
+    from pad.core.objects import TemplateLibrary, recognize
+    from pad.evals.cli import OBJECT_CONFUSION, load_object_context
+    from pad.sims import rgbd, scans
+
+    node.subscribe("pad/sensor/cloud", S.PointCloud)
+    ctx, _ = load_object_context(cfg.confusion or str(OBJECT_CONFUSION))
+    lib = TemplateLibrary(seed=cfg.seed)
+    tracks = _Tracks(cfg.track_radius_m)
+    pub = node.publisher("pad/recog/objects", S.ObjectDetections)
+    await node.ready()
+    async for key, hdr, msg in node.messages():
+        if msg.mode == "template":
+            # the Lazy Susan protocol of 4.3.1: views at equal turns, 2 or 4 by symmetry
+            try:
+                n = rgbd.template_views(msg.label)
+                T_wo = scans.turntable_pose(2 * np.pi * msg.view / n)
+                lib.add_view(msg.label, msg.xyz, msg.rgb, msg.T_world_camera, T_wo)
+            except ValueError as e:
+                node.reject(S.SchemaError(str(e), key=key, schema=msg.SCHEMA, field="label"))
+            continue
+        if len(lib) == 0:
+            node.reject(S.SchemaError("a scene cloud arrived before any template",
+                                      key=key, schema=msg.SCHEMA, field="mode"))
+            continue
+        try:
+            dets = recognize(msg.xyz, msg.rgb, msg.T_world_camera, lib, seed=cfg.seed)
+        except ValueError as e:
+            node.reject(S.SchemaError(str(e), key=key, schema=msg.SCHEMA))
+            continue
+        taken: set[str] = set()
+        labels = []
+        for d in dets:
+            labels.append(tracks.label(d.name, d.position, taken))
+            taken.add(labels[-1])
+        post = np.array([class_posterior(ctx.classes.index(d.name), ctx.p_decided)
+                         if d.name in ctx.classes else np.full(len(ctx.classes),
+                                                               1 / len(ctx.classes))
+                         for d in dets]).reshape(len(dets), len(ctx.classes))
+        pub.put(S.ObjectDetections(
+            labels=labels, classes=[d.name for d in dets],
+            T_world_object=np.array([d.T_world_object for d in dets]).reshape(-1, 4, 4),
+            fitness=np.clip(np.array([d.fitness for d in dets], float), 0, 1),
+            rmse=np.array([d.rmse for d in dets], float), vocabulary=list(ctx.classes),
+            posterior=post), t_src=hdr.t_src)

@@ -8,7 +8,8 @@ from ._model import (F, FieldSpec, Header, HEADER_KEYS, Message, SchemaError, de
                      read_header, registered)
 from .runtime import Rejection, Status, Tick
 from .truth import ActionSegment, BodyState, ObjectPoses
-from .recognition import ActionLikelihoods, ActionPosterior, ObjectDetections, RecognizedStep
+from .recognition import (ActionLikelihoods, ActionPosterior, AssemblyStateEstimate, ModelCloud,
+                          ObjectDetections, RecognizedStep, ScanRequest, ScriptStep)
 from .sensors import (ARM_ANGLES, FORCE_FINGERS, GLOVE_JOINTS, KINECT_JOINTS, ForceFrame,
                       GloveFrame, MarkerPoses, MocapFrame, PointCloud, SkeletonFrame)
 
@@ -17,6 +18,7 @@ __all__ = [
     "encode_with", "header_prefix", "encode_array", "latest", "lookup", "message", "read_header", "registered",
     "Rejection", "Status", "Tick", "ActionSegment", "BodyState", "ObjectPoses",
     "ActionLikelihoods", "ActionPosterior", "ObjectDetections", "RecognizedStep",
+    "AssemblyStateEstimate", "ModelCloud", "ScanRequest", "ScriptStep",
     "ARM_ANGLES", "FORCE_FINGERS", "GLOVE_JOINTS", "KINECT_JOINTS",
     "ForceFrame", "GloveFrame", "MarkerPoses", "MocapFrame", "PointCloud", "SkeletonFrame",
 ]

@@ -70,3 +70,53 @@ class RecognizedStep:
     actions: Annotated[list[str], F(doc="order of posterior")]
     posterior: Annotated[np.ndarray, F(dtype="float64", shape=(None,), ge=0.0, le=1.0,
                                        doc="mean Bayesian posterior over the step")]
+
+
+@message("pad.ModelCloud", 1)
+class ModelCloud:
+    """A 3D model made on the Lazy Susan (5.3.1): a part before the task, or the assembled part
+    after a step — views merged by the turntable's known angles, in the model's own frame."""
+
+    kind: Annotated[str, F(doc="'part': one part before the task; 'assembly': after a step",
+                           choices=("part", "assembly"))]
+    name: Annotated[str, F(doc="the part's name (part) or the reference part's (assembly)")]
+    step: Annotated[int, F(doc="the step it was scanned after; -1 for a part model", ge=-1)]
+    xyz: Annotated[np.ndarray, F(unit="m", frame="model", dtype="float32", shape=(None, 3),
+                                 finite=True, doc="the model's points")]
+
+
+@message("pad.ScanRequest", 1)
+class ScanRequest:
+    """The registrar asks for the assembled part to be scanned after step ``step``."""
+
+    step: Annotated[int, F(doc="recognized step index", ge=0)]
+    reference: Annotated[str, F(doc="the reference part the assembly is built on (P2)")]
+
+
+@message("pad.AssemblyStateEstimate", 1)
+class AssemblyStateEstimate:
+    """The assembly state S_i after step i (Eq. 5.8-5.11), or why there is none."""
+
+    step: Annotated[int, F(doc="recognized step index", ge=0)]
+    part1: Annotated[str, F(doc="the part acted on")]
+    part2: Annotated[str, F(doc="the reference part")]
+    ok: Annotated[bool, F(doc="False: no state, see reason")]
+    reason: Annotated[str, F(doc="why it failed ('' when ok)")]
+    S: Annotated[np.ndarray, F(unit="m", frame="part2", dtype="float64", shape=(4, 4),
+                               finite=True, doc="pose of part1 in part2's frame (identity "
+                                                "when not ok)")]
+    fitness: Annotated[float, F(doc="part registration: share of points matched", ge=0.0,
+                                le=1.0)]
+    rmse: Annotated[float, F(unit="m", doc="part registration inlier RMS", ge=0.0)]
+    ambiguous: Annotated[list[str], F(doc="angles a symmetric part leaves undetermined")]
+    equation: Annotated[str, F(doc="'5.10' (same models as the step before) or '5.11'")]
+    time_s: Annotated[float, F(unit="s", doc="registration time", ge=0.0)]
+
+
+@message("pad.ScriptStep", 1)
+class ScriptStep:
+    """One compiled Σ_i = ⟨A, T, P1, P2, S⟩ (Eq. 5.7) as JSON text of the script file's step."""
+
+    index: Annotated[int, F(doc="step index", ge=0)]
+    step_json: Annotated[str, F(doc="the step exactly as in the script file (pad.SkillScript)")]
+    ok: Annotated[bool, F(doc="False: the step failed (the reason is in the JSON)")]

@@ -10,17 +10,26 @@ from pad.core.skeleton_io import SkeletonFileError, read, read_utkinect_labels
 from pad.testing import run_actor
 
 #: actors allowed to read ground truth: the simulated sensors observe it, the recorder stores it
-TRUTH_READERS = {"kinect", "glove", "force", "markers", "rgbd", "mocap", "recorder"}
+TRUTH_READERS = {"kinect", "glove", "force", "markers", "rgbd", "mocap", "recorder", "scanner"}
 
 
 def _subscriptions(kind: str, params: dict) -> list[str]:
+    import asyncio
+
+    from pad.testing import FakeNode
+
     a = actors.load(kind)
-    node = run_actor(a.run, actors.make_config(kind, params), [])
+    node = FakeNode([])
+    try:
+        asyncio.run(a.run(node, actors.make_config(kind, params)))
+    except ValueError:   # recognizers subscribe before they load their (absent) models
+        pass
     return [k for k, _, _ in node._subs]
 
 
 def test_no_actor_but_sensors_and_recorder_subscribes_to_truth(shared_data):
     params = {"demonstrator": {"speed": 0, "scenario": "four-step"}, "ticker": {"count": 1},
+              "scanner": {"parts": "nut"},
               "rgbd": {"rgbd_mode": "scene"},
               "skeleton_file": {"path": str(shared_data / "utkinect" / "joints_s01_e01.txt"),
                                 "speed": 0}}

@@ -1,0 +1,49 @@
+"""The registrar's bookkeeping around :mod:`pad.core.registration` (5.3.1, Table 5.4): which
+models exist, which equation applies, and a clear reason whenever there is no state."""
+from __future__ import annotations
+
+import numpy as np
+
+from .registration import estimate_state
+
+
+class StateEstimator:
+    """Part models scanned before the task; one state per step from the assembled model.
+
+    Eq. 5.10 applies when a step acts on the same pair of models as the step before (the
+    previous estimate is then the starting state), Eq. 5.11 otherwise.
+    """
+
+    def __init__(self, seed: int = 0, min_points: int = 30):
+        self.seed, self.min_points = seed, min_points
+        self.models: dict[str, np.ndarray] = {}
+        self._previous: tuple[str, str, object] | None = None
+
+    def add_model(self, name: str, xyz: np.ndarray) -> None:
+        self.models[name] = np.asarray(xyz, float)
+
+    def estimate(self, step: int, part1: str, part2: str, assembled: np.ndarray) -> dict:
+        """{ok, reason, S, fitness, rmse, ambiguous, equation, time_s} for one step."""
+        fail = lambda why: {"ok": False, "reason": why, "S": np.eye(4), "fitness": 0.0,  # noqa
+                            "rmse": 0.0, "ambiguous": [], "equation": "", "time_s": 0.0}
+        if not part1:
+            return fail("no part was recognized for this step")
+        for name in (part1, part2):
+            if name not in self.models:
+                return fail(f"part {name!r} was never scanned on the Lazy Susan")
+        assembled = np.asarray(assembled, float)
+        if assembled.ndim != 2 or assembled.shape[1:] != (3,) or len(assembled) < self.min_points:
+            return fail(f"the assembled part's scan has {len(assembled)} points "
+                        f"(at least {self.min_points} needed)")
+        prev = None
+        if self._previous and self._previous[:2] == (part1, part2):
+            prev = self._previous[2]
+        r = estimate_state(self.models[part2], self.models[part1], assembled, previous=prev,
+                           seed=self.seed + step)
+        if not r.ok:
+            return {**fail(f"registration failed ({r.stage}): {r.reason}"), "time_s": r.time_s}
+        self._previous = (part1, part2, r)
+        return {"ok": True, "reason": "", "S": r.S, "fitness": float(r.part.fitness),
+                "rmse": float(r.part.rmse), "ambiguous": [r.ambiguous_angle]
+                if r.symmetry_ambiguous and r.ambiguous_angle else [],
+                "equation": "5.10" if r.case == 1 else "5.11", "time_s": float(r.time_s)}
