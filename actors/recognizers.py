@@ -6,8 +6,9 @@
 when it has finished). A bad frame (NaN joints, wrong shape, time going backwards) is rejected
 with the reason on ``pad/error/<actor>`` and the actor carries on.
 
-``objects``: keys in ``pad/sensor/cloud`` (Lazy Susan templates, then scene clouds); key out
-``pad/recog/objects``.
+``objects``: keys in ``pad/sensor/templates`` (Lazy Susan views) and ``pad/sensor/cloud`` (scene
+clouds; one per ``scan_every_s`` of sensor time is recognized, the rest skipped — recognition
+takes ≈1.6 s a scene on this machine); key out ``pad/recog/objects``.
 """
 from __future__ import annotations
 
@@ -26,6 +27,9 @@ class ActionsConfig:
     kinect_pose: str = "sim"    # T_world_kinect: "sim" (the simulated Kinect's) or 16 numbers
     min_on: int = 5             # windows detected in a row to start a step
     min_off: int = 10           # windows not detected in a row to end it
+    sync_objects: bool = True   # body frames wait for the object scan of their time
+    sync_lead_s: float = 0.0    # [s] a frame waits for a scan at most this much older than it
+    max_wait_s: float = 6.0     # [s, wall] ... or a frame waits at most this long
 
     def __post_init__(self):
         self.pose()
@@ -70,87 +74,98 @@ async def run_actions(node: Node, cfg: ActionsConfig) -> None:
                 low_level=step.low_level, confidence=step.confidence, actions=actions,
                 posterior=np.array(step.posterior)), t_src=t_src)
 
-    last_t = 0
-    async for key, hdr, msg in node.messages():
+    import time
+    from collections import deque
+
+    # Object detections arrive seconds after the body frames of the same sensor time (a scene
+    # takes ≈1.6 s to recognize). Body frames wait until a scan at most ``sync_lead_s`` older
+    # than them (by default: a scan at or after their time) has been applied — or ``max_wait_s``
+    # of wall time — so that each frame meets the objects as they were then, give or take one
+    # scan interval (cf. ROS message_filters' approximate time).
+    pending: deque = deque()
+    det_t = -1 if cfg.sync_objects else 1 << 62
+    lead = int(cfg.sync_lead_s * 1e9)
+    state = {"last_t": 0}
+
+    def process(key, hdr, msg):
         if isinstance(msg, S.GloveFrame):
             rec.glove(msg.angles)
-        elif isinstance(msg, S.ForceFrame):
+            return
+        if isinstance(msg, S.ForceFrame):
             rec.force(msg.force, msg.valid)
-        elif isinstance(msg, S.ObjectDetections):
-            rec.objects(msg.labels, msg.classes, msg.T_world_object[:, :3, 3])
-        elif isinstance(msg, S.SkeletonFrame):
-            if msg.arm_angles is None:
-                from pad.core.kinect import arm_angles
+            return
+        if msg.arm_angles is None:
+            from pad.core.kinect import arm_angles
 
-                try:
-                    angles = arm_angles(msg.joints)
-                except ValueError as e:
-                    _reject(node, key, hdr, msg, str(e))
-                    continue
-            else:
-                angles = msg.arm_angles
             try:
-                out = rec.skeleton(msg.joints, angles, hdr.t_src)
+                angles = arm_angles(msg.joints)
             except ValueError as e:
                 _reject(node, key, hdr, msg, str(e))
-                continue
-            last_t = hdr.t_src
-            if out.loglik is None:
-                continue
-            n = len(actions)
-            low.put(S.ActionLikelihoods(actions=actions, loglik=out.loglik[rec.cols],
-                                        threshold_loglik=float(out.loglik[-1]),
-                                        likelihood=out.likelihood, detected=out.detected),
-                    t_src=hdr.t_src)
-            mid.put(S.ActionPosterior(actions=actions, posterior=out.posterior, part=out.part,
-                                      tool=out.tool,
-                                      decision=actions[int(out.posterior.argmax())]
-                                      if out.detected and n else ""), t_src=hdr.t_src)
-            put_step(out.step, hdr.t_src)
-    put_step(rec.flush(), last_t)
+                return
+        else:
+            angles = msg.arm_angles
+        try:
+            out = rec.skeleton(msg.joints, angles, hdr.t_src)
+        except ValueError as e:
+            _reject(node, key, hdr, msg, str(e))
+            return
+        state["last_t"] = hdr.t_src
+        if out.loglik is None:
+            return
+        low.put(S.ActionLikelihoods(actions=actions, loglik=out.loglik[rec.cols],
+                                    threshold_loglik=float(out.loglik[-1]),
+                                    likelihood=out.likelihood, detected=out.detected),
+                t_src=hdr.t_src)
+        mid.put(S.ActionPosterior(actions=actions, posterior=out.posterior, part=out.part,
+                                  tool=out.tool,
+                                  decision=actions[int(out.posterior.argmax())]
+                                  if out.detected else ""), t_src=hdr.t_src)
+        put_step(out.step, hdr.t_src)
+
+    def drain(force: bool = False):
+        now = time.monotonic()
+        while pending and (force or pending[0][1].t_src <= det_t + lead
+                           or now - pending[0][3] > cfg.max_wait_s):
+            k, h, m, _ = pending.popleft()
+            process(k, h, m)
+
+    async for key, hdr, msg in node.messages(idle_s=0.5):
+        if key is None:
+            drain()
+            continue
+        if isinstance(msg, S.ObjectDetections):
+            rec.objects(msg.labels, msg.classes, msg.T_world_object[:, :3, 3])
+            det_t = max(det_t, hdr.t_src)
+        else:
+            pending.append((key, hdr, msg, time.monotonic()))
+        drain()
+    drain(force=True)
+    put_step(rec.flush(), state["last_t"])
 
 
 @dataclass(frozen=True)
 class ObjectsConfig:
     confusion: str = ""        # the recognizer's measured confusion (JSON); "" = the packaged one
-    track_radius_m: float = 0.12   # a detection this close to one of the same class is that one
+    track_radius_m: float = 0.12   # a detection this close to a track of its class continues it
+    scan_every_s: float = 2.0  # [s, sensor clock] recognize a scene at most this often (≈1.6 s each)
     seed: int = 0
-
-
-class _Tracks:
-    """Stable instance labels across scans: a detection keeps the label of the nearest earlier
-    detection of its class within ``radius`` (objects move between scans while carried)."""
-
-    def __init__(self, radius: float):
-        self.radius = radius
-        self.last: dict[str, tuple[str, np.ndarray]] = {}
-        self.count: dict[str, int] = {}
-
-    def label(self, cls: str, p: np.ndarray, taken: set[str]) -> str:
-        best, dist = None, self.radius
-        for lab, (c, q) in self.last.items():
-            d = float(np.linalg.norm(q - p))
-            if c == cls and lab not in taken and d <= dist:
-                best, dist = lab, d
-        if best is None:
-            self.count[cls] = self.count.get(cls, 0) + 1
-            best = f"{cls}#{self.count[cls]}"
-        self.last[best] = (cls, p.copy())
-        return best
 
 
 async def run_objects(node: Node, cfg: ObjectsConfig) -> None:
     from pad.core.bayes import class_posterior
     from pad.core.objects import TemplateLibrary, recognize
+    from pad.core.tracking import ObjectTracks
     from pad.evals.cli import OBJECT_CONFUSION, load_object_context
     from pad.sims import rgbd, scans
 
     node.subscribe("pad/sensor/cloud", S.PointCloud)
+    node.subscribe("pad/sensor/templates", S.PointCloud)
     ctx, _ = load_object_context(cfg.confusion or str(OBJECT_CONFUSION))
     lib = TemplateLibrary(seed=cfg.seed)
-    tracks = _Tracks(cfg.track_radius_m)
+    tracks = ObjectTracks(cfg.track_radius_m)
     pub = node.publisher("pad/recog/objects", S.ObjectDetections)
     await node.ready()
+    next_t = 0
     async for key, hdr, msg in node.messages():
         if msg.mode == "template":
             # the Lazy Susan protocol of 4.3.1: views at equal turns, 2 or 4 by symmetry
@@ -161,27 +176,24 @@ async def run_objects(node: Node, cfg: ObjectsConfig) -> None:
             except ValueError as e:
                 node.reject(S.SchemaError(str(e), key=key, schema=msg.SCHEMA, field="label"))
             continue
-        if len(lib) == 0:
-            node.reject(S.SchemaError("a scene cloud arrived before any template",
-                                      key=key, schema=msg.SCHEMA, field="mode"))
+        if len(lib) == 0:   # the Lazy Susan views are still coming: nothing to match yet
             continue
+        if hdr.t_src < next_t:   # still busy with the last scan's time slot: skip this one
+            continue
+        next_t = hdr.t_src + int(cfg.scan_every_s * 1e9)
         try:
             dets = recognize(msg.xyz, msg.rgb, msg.T_world_camera, lib, seed=cfg.seed)
         except ValueError as e:
             node.reject(S.SchemaError(str(e), key=key, schema=msg.SCHEMA))
             continue
-        taken: set[str] = set()
-        labels = []
-        for d in dets:
-            labels.append(tracks.label(d.name, d.position, taken))
-            taken.add(labels[-1])
-        post = np.array([class_posterior(ctx.classes.index(d.name), ctx.p_decided)
-                         if d.name in ctx.classes else np.full(len(ctx.classes),
-                                                               1 / len(ctx.classes))
-                         for d in dets]).reshape(len(dets), len(ctx.classes))
+        live = tracks.update(dets, msg.xyz, msg.T_world_camera, lib)
+        post = np.array([class_posterior(ctx.classes.index(t.cls), ctx.p_decided)
+                         if t.cls in ctx.classes else np.full(len(ctx.classes),
+                                                              1 / len(ctx.classes))
+                         for t in live]).reshape(len(live), len(ctx.classes))
         pub.put(S.ObjectDetections(
-            labels=labels, classes=[d.name for d in dets],
-            T_world_object=np.array([d.T_world_object for d in dets]).reshape(-1, 4, 4),
-            fitness=np.clip(np.array([d.fitness for d in dets], float), 0, 1),
-            rmse=np.array([d.rmse for d in dets], float), vocabulary=list(ctx.classes),
+            labels=[t.label for t in live], classes=[t.cls for t in live],
+            T_world_object=np.array([t.T_world_object for t in live]).reshape(-1, 4, 4),
+            fitness=np.clip(np.array([t.fitness for t in live], float), 0, 1),
+            rmse=np.array([t.rmse for t in live], float), vocabulary=list(ctx.classes),
             posterior=post), t_src=hdr.t_src)

@@ -33,6 +33,7 @@ class Config:
     width: int = 320           # [px] rgbd image
     height: int = 240          # [px]
     distractors: int = 2       # rgbd scene mode: look-alike red blocks beside the red board
+    scene_center_y: float = 0.0  # [m] rgbd scene mode: the camera looks at this side of the table
     objects: str = ""          # rgbd template mode: comma-separated catalog names ("" = all parts/tools)
 
     def __post_init__(self):
@@ -160,7 +161,7 @@ async def _templates(node, cfg, cam, pub, rng) -> None:
 async def _scene(node, cfg, cam, pub, rng) -> None:
     from pad.sims import rgbd
 
-    T = rgbd.scene_camera()
+    T = rgbd.scene_camera(cfg.scene_center_y)
     node.subscribe(cfg.truth_key, S.BodyState)
     node.subscribe("pad/truth/objects", S.ObjectPoses)
     await node.ready()

@@ -44,6 +44,7 @@ KEYS: tuple[KeySpec, ...] = (
     KeySpec("pad/recog/low", S.ActionLikelihoods, 20, True, "low level: action HMM scores per window"),
     KeySpec("pad/recog/mid", S.ActionPosterior, 20, True, "mid level: Bayesian posterior with part and tool"),
     KeySpec("pad/recog/step", S.RecognizedStep, None, True, "a recognized step, when it has finished"),
+    KeySpec("pad/sensor/templates", S.PointCloud, None, True, "Lazy Susan template views for object recognition"),
     KeySpec("pad/sensor/model", S.ModelCloud, None, True, "3D models from the Lazy Susan: parts, assemblies"),
     KeySpec("pad/control/scan", S.ScanRequest, None, True, "registrar: scan the assembled part now"),
     KeySpec("pad/recog/state", S.AssemblyStateEstimate, None, True, "the assembly state after each step"),

@@ -140,6 +140,8 @@ class OnlineActionRecognizer:
         self.min_on, self.min_off = min_on, min_off
         self._objects: dict[str, tuple] = {}   # label → (previous, now, class, first seen)
         self._part_tracker = DwellTracker()
+        self._scan = 0
+        self._seen: dict[str, list[int]] = {}    # label → the scans it was detected in
         self._on = self._off = 0
         self._current: list[tuple[int, np.ndarray, str, str, int]] | None = None
         self._t_hist: list[int] = []
@@ -156,7 +158,9 @@ class OnlineActionRecognizer:
     def objects(self, labels: list[str], classes: list[str], positions: np.ndarray) -> None:
         """Object detections (world frame): ``labels`` identify instances across scans (the
         recognizer's track ids), ``classes`` what each was recognized as."""
+        self._scan += 1
         for lab, cls, p in zip(labels, classes, np.asarray(positions, float)):
+            self._seen.setdefault(lab, []).append(self._scan)
             seen = self._objects.get(lab)
             origin = seen[3] if seen else p.copy()
             prev = seen[1] if seen else p.copy()
@@ -208,12 +212,18 @@ class OnlineActionRecognizer:
         now = np.stack([self._objects[lab][1] for lab in labels])
         first = np.stack([self._objects[lab][0] for lab in labels])
         origin = np.stack([self._objects[lab][3] for lab in labels])
+        gone = self._vanished(labels)
         if kinds["part"]:
             idx = kinds["part"]
             # a part that moved between the last two scans and is at the hand is being carried;
             # otherwise the part under the hand (held through the step by the dwell rule)
             objs, hands = np.stack([first[idx], now[idx]]), np.stack([hand, hand])
             k = manipulated_objects(hands, objs, reach=TOOL_REACH_M, moved=PART_MOVED_M)[1]
+            if k < 0:   # or one that has just vanished from where it lay: picked up
+                v = [j for j, i in enumerate(idx) if gone.get(labels[i], 99) <= 2]
+                if v:
+                    k = min(v, key=lambda j: gone[labels[idx[j]]])
+                    self._part_tracker.reset(k)
             if k < 0:
                 k = self._part_tracker.update(hand, now[idx])
             else:
@@ -226,11 +236,28 @@ class OnlineActionRecognizer:
             objs = np.stack([origin[idx], now[idx]])
             hands = np.stack([hand, hand])
             k = manipulated_objects(hands, objs, reach=TOOL_REACH_M, moved=TOOL_MOVED_M)[1]
+            if k < 0:   # the recognizer sees objects on the table: a tool in the hand has vanished
+                v = [j for j, i in enumerate(idx) if labels[i] in gone]
+                if v:
+                    k = min(v, key=lambda j: (gone[labels[idx[j]]],
+                                              float(np.linalg.norm(now[idx[j]] - hand))))
             if k >= 0:
                 tool = self._objects[labels[idx[k]]][2]
                 p_tool = np.zeros(len(m.tools))
                 p_tool[:-1] = self._class_posterior(tool, m.tools[:-1])
         return p_part, p_tool, part, tool
+
+    def _vanished(self, labels) -> dict[str, int]:
+        """Objects seen on the table in at least two scans and missing from the latest: label →
+        scans since last seen (1 = missing from the latest scan only). The recognizer finds
+        objects resting on the table, so a tool in the hand or a part being carried vanishes
+        (3.4.2: "the objects are recognized when they are put on the table")."""
+        out = {}
+        for lab in labels:
+            s = self._seen.get(lab, [])
+            if len(s) >= 2 and s[-1] < self._scan:
+                out[lab] = self._scan - s[-1]
+        return out
 
     def _class_posterior(self, decided: str, among) -> np.ndarray:
         m = self.model
@@ -272,7 +299,11 @@ class OnlineActionRecognizer:
         votes = Counter(A[int(p.argmax())] for _, p, _, _, _, _ in cur)
         action, n = votes.most_common(1)[0]
         part = Counter(c[2] for c in cur if c[2]).most_common(1)
-        tool = Counter(c[3] for c in cur).most_common(1)[0][0]
+        # a tool seen in use through a quarter of the step is the step's tool (the context lags
+        # the motion by up to one object scan)
+        tools = Counter(c[3] for c in cur if c[3])
+        tool = tools.most_common(1)[0][0] if tools and tools.most_common(1)[0][1] >= 0.25 * len(
+            cur) else ""
         low = Counter(c[5] for c in cur).most_common(1)[0][0]
         mean_post = np.mean([c[1] for c in cur], 0)
         step = Step(self._steps, action, part[0][0] if part else "", tool, cur[0][0], cur[-1][4],

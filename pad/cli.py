@@ -505,6 +505,30 @@ def cmd_train(args) -> int:
     return 0
 
 
+def cmd_script(args) -> int:
+    from pad.core.script import ScriptError, read
+    from pad.sims import actions as A
+    from pad.sims import catalog
+
+    try:
+        script = read(args.file, actions=tuple(A.ACTIONS), objects=tuple(catalog.CATALOG))
+    except ScriptError as e:
+        raise UserError(str(e)) from None
+    if args.script_cmd == "check":
+        n_ok = sum(s.status == "ok" for s in script.steps)
+        print(f"{args.file}: valid skill script, {len(script.steps)} steps ({n_ok} with a state)")
+        return 0
+    from rich.table import Table
+
+    t = Table(title=f"skill script {args.file} (Eq. 5.19): Σ_i = ⟨A, T, P1, P2, S⟩")
+    for col in ("i", "A", "T", "P1", "P2", "S = {Dx, Dy, Dz, ψ, θ, φ}"):
+        t.add_column(col)
+    for row in script.table():
+        t.add_row(*row)
+    _console().print(t)
+    return 0
+
+
 def cmd_actors(args) -> int:
     from pad import actors
 
@@ -548,6 +572,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--speed", default="realtime", choices=("realtime", "max"),
                    help="real time, or as fast as possible")
     p.add_argument("--frames", type=int, default=2000, help="bus-check: frames the source sends")
+    p.add_argument("--model", default="pad-out/models/pad-actions",
+                   help="the action recognizer's model folder (trained first if missing)")
     p.add_argument("--json", action="store_true", help="print a JSON summary as the last line")
     p.set_defaults(fn=cmd_demo)
 
@@ -652,6 +678,14 @@ def build_parser() -> argparse.ArgumentParser:
     q.set_defaults(fn=cmd_dataset)
 
     from pad.evals.cli import OBJECT_CONFUSION, add_parsers as add_eval_parsers
+
+    p = sub.add_parser("script", help="skill-script files")
+    ss = p.add_subparsers(dest="script_cmd", required=True)
+    for name, text in (("show", "print a script as the table of Eq. 5.19"),
+                       ("check", "validate a (hand-edited) script")):
+        q = ss.add_parser(name, help=text)
+        q.add_argument("file")
+        q.set_defaults(fn=cmd_script)
 
     p = sub.add_parser("train", help="train the PAD action recognizer (subject 1, simulated)")
     p.add_argument("--out", default="pad-out/models/pad-actions")

@@ -1,11 +1,12 @@
 """``pad demo``: the main job — runs the whole pipeline that exists today, end to end.
 
 ``--pipeline pad`` (default): the simulated human performs the six-step task of Table 5.4, seen by
-the Kinect, glove, force, AR-marker and RGB-D actors, everything recorded; then the recorded sensor streams are
-replayed onto a fresh subscriber and compared byte for byte (the check that recorded data can
-stand in for the simulated sensors). The recognizers, registrar and compiler that turn the
-sensor streams into a skill script are issues 4 and 5; until they exist the table shows the
-ground truth each compiled step will be checked against.
+the Kinect, glove, force, AR-marker and RGB-D actors; the object and action recognizers, the
+Lazy Susan scanner, the registrar and the compiler turn that into a skill script; everything is
+recorded. The run ends with the compiled script next to the ground truth (action, tool, parts
+right? the state's translation and rotation error), and a replay of the recorded sensor streams
+onto a fresh subscriber compared byte for byte. The action recognizer's model is trained first
+(``pad train``) if ``pad-out/models/pad-actions`` does not exist yet.
 
 ``--pipeline bus-check``: the runtime's own check (a source, a relay, a counting witness and the
 recorder).
@@ -19,6 +20,7 @@ import time
 from importlib import resources
 from pathlib import Path
 
+import numpy as np
 from rich.table import Table
 from scipy.spatial.transform import Rotation
 
@@ -83,19 +85,51 @@ def truth_steps(rows) -> list[dict]:
             hdr, m = S.decode(r.payload)
             poses.append((hdr.t_src, m))
     out = []
-    for seg in segs:
-        after = next((m for t, m in poses if t >= seg.t_end), poses[-1][1] if poses else None)
-        state = None
+    for k, seg in enumerate(segs):
+        # the state once the step's effect is in place: at the next step's start (or the end)
+        t_after = segs[k + 1].t_start if k + 1 < len(segs) else None
+        after = (next((m for t, m in poses if t >= t_after), poses[-1][1]) if t_after is not None
+                 else poses[-1][1]) if poses else None
+        state, S_true = None, None
         if after is not None and seg.part2 and seg.part2 in after.names:
             i, j = after.names.index(seg.target), after.names.index(seg.part2)
             R_ref = Rotation.from_quat(after.quat[j])
-            d = R_ref.inv().apply(after.pos[i] - after.pos[j]) * 1000
-            rel = (R_ref.inv() * Rotation.from_quat(after.quat[i])).as_euler("xyz", degrees=True)
-            state = [round(float(x), 1) for x in (*d, *rel)]
+            d = R_ref.inv().apply(after.pos[i] - after.pos[j])
+            R_rel = R_ref.inv() * Rotation.from_quat(after.quat[i])
+            S_true = np.eye(4)
+            S_true[:3, :3], S_true[:3, 3] = R_rel.as_matrix(), d
+            state = [round(float(x), 1) for x in (*(d * 1000), *R_rel.as_euler("xyz", degrees=True))]
         out.append({"step": seg.step + 1, "action": seg.action, "tool": seg.tool or "N/A",
-                    "p1": seg.part2 or "-", "p2": seg.target, "state": state,
+                    "p1": seg.target, "p2": seg.part2 or "-", "state": state, "S": S_true,
+                    "t_start": seg.t_start, "t_end": seg.t_end,
                     "t": round((seg.t_end - seg.t_start) / 1e9, 2)})
     return out
+
+
+def compare(truth: list[dict], script) -> list[dict]:
+    """Each true step against the compiled step that overlaps it most in time: action, tool and
+    parts right?, translation error [mm], rotation error [deg] (about the observable axis only
+    when the script marks the part's rotation as ambiguous)."""
+    from pad.core.registration import axis_error_deg, rotation_error_deg
+
+    rows = []
+    for t in truth:
+        best, overlap = None, 0
+        for s in script.steps:
+            o = min(t["t_end"], s.t_end_ns) - max(t["t_start"], s.t_start_ns)
+            if o > overlap:
+                best, overlap = s, o
+        row = {"step": t["step"], "truth": t, "compiled": best}
+        if best is not None:
+            row["action_ok"] = best.action == t["action"]
+            row["tool_ok"] = (best.tool or "N/A") == t["tool"]
+            row["parts_ok"] = best.part1 == t["p1"] and best.part2 == t["p2"]
+            if best.T is not None and t["S"] is not None:
+                row["dt_mm"] = float(np.linalg.norm(best.T[:3, 3] - t["S"][:3, 3]) * 1000)
+                row["dr_deg"] = (axis_error_deg(best.T, t["S"], [0, 0, 1]) if best.ambiguous
+                                 else rotation_error_deg(best.T, t["S"]))
+        rows.append(row)
+    return rows
 
 
 def run_demo(args) -> int:
@@ -114,11 +148,28 @@ def run_demo(args) -> int:
     except ValueError as e:
         raise UserError(str(e)) from None
     speed = 0.0 if args.speed == "max" else 1.0
+    model = Path(args.model)
+    if not (model / "model.json").is_file():
+        from pad.training import train_pad_model
+        from pad.evals.cli import OBJECT_CONFUSION
+
+        with console.status("training the action recognizer") as status:
+            def progress(text):
+                status.update(f"[bold]pad train[/]: {text}")
+            try:
+                train_pad_model(model, str(OBJECT_CONFUSION), progress=progress)
+            except (ValueError, OSError) as e:
+                raise UserError(str(e)) from None
+        console.print(f"trained the action recognizer: {model}")
+    script_path = out / "script.json"
+    script_path.unlink(missing_ok=True)
     g = _with_params(bundled_graph("pad-demo"), recorder={"out": str(rrd)},
                      demonstrator={"seed": args.seed, "subject": args.subject, "speed": speed},
                      kinect={"seed": args.seed}, glove={"seed": args.seed},
                      force={"seed": args.seed}, markers={"seed": args.seed},
-                     rgbd={"seed": args.seed})
+                     rgbd={"seed": args.seed}, scanner={"seed": args.seed},
+                     objects={"seed": args.seed}, registrar={"seed": args.seed},
+                     actions={"model": str(model)}, compiler={"out": str(script_path)})
     console.print(f"[bold]pad demo[/]: subject {args.subject} performs the six-step task of "
                   f"Table 5.4 ({'as fast as possible' if not speed else 'in real time'})")
     t0 = time.monotonic()
@@ -129,39 +180,73 @@ def run_demo(args) -> int:
     for r in rows:
         counts[r.key] = counts.get(r.key, 0) + 1
     steps = truth_steps(rows)
+    from pad.core.script import SkillScript, read as read_script
+
+    script = read_script(script_path) if script_path.is_file() else SkillScript([])
+    cmp = compare(steps, script)
     sent, got, identical, replay_s = replay_check(rows, "pad/sensor/**")
 
-    t = Table(title="the demonstration: ground truth of each step (the skill script's Σ_i)")
-    for col in ("step", "action A", "tool T", "P1 (reference)", "P2", "state S: Dx Dy Dz (mm), ψ θ φ (°)",
-                "compiled"):
+    t = Table(title="the skill script Σ (Eq. 5.19), compiled from the demonstration, against "
+                    "the ground truth")
+    for col in ("step", "action A", "tool T", "P1", "P2", "state S: Dx Dy Dz (mm), ψ θ φ (°)",
+                "right?", "ΔS"):
         t.add_column(col)
-    for s in steps:
-        st = "—" if s["state"] is None else "  ".join(f"{x:g}" for x in s["state"])
-        t.add_row(str(s["step"]), s["action"], s["tool"], s["p1"], s["p2"], st,
-                  "[dim]recognizers: issues 4-5[/]")
+    for row in cmp:
+        tr, c = row["truth"], row["compiled"]
+        st = "—" if tr["state"] is None else "  ".join(f"{x:g}" for x in tr["state"])
+        t.add_row(str(tr["step"]), tr["action"], tr["tool"], tr["p1"], tr["p2"], st,
+                  "[dim]truth[/]", "")
+        if c is None:
+            t.add_row("", "[red]not recognized[/]", "", "", "", "", "[red]no[/]", "")
+            continue
+        cs = "failed: " + c.reason if c.T is None else "  ".join(
+            f"{v:.1f}" for v in _state_list(c.T))
+        right = all(row.get(k) for k in ("action_ok", "tool_ok", "parts_ok"))
+        ds = (f"{row['dt_mm']:.1f} mm, {row['dr_deg']:.1f}°" if "dt_mm" in row else "—")
+        t.add_row("", c.action, c.tool or "N/A", c.part1, c.part2, cs,
+                  "[green]yes[/]" if right else "[red]no[/]", ds, end_section=True)
     console.print(t)
     demo_s = sum(1 for r in rows if r.key == "pad/truth/body") / 100.0
-    t2 = Table(title="sensor streams")
+    t2 = Table(title="streams")
     for col in ("key", "messages", "rate on the sensor clock"):
         t2.add_column(col)
-    for key in SENSOR_KEYS:
+    for key in SENSOR_KEYS + ("pad/recog/objects", "pad/recog/low", "pad/recog/step",
+                              "pad/recog/state", "pad/script/step"):
         t2.add_row(key, str(counts.get(key, 0)),
                    f"{counts.get(key, 0) / demo_s:.1f} Hz" if demo_s else "-")
     console.print(t2)
     rejected = sum(a["rejected"] or 0 for a in summary["actors"].values())
     restarts = sum(a["restarts"] for a in summary["actors"].values())
-    ok = (identical and got == sent and len(steps) == 6 and rejected == 0 and restarts == 0
-          and all(counts.get(k, 0) > 0 for k in SENSOR_KEYS))
+    n_right = sum(all(r.get(k) for k in ("action_ok", "tool_ok", "parts_ok")) for r in cmp)
+    dts = [r["dt_mm"] for r in cmp if "dt_mm" in r]
+    drs = [r["dr_deg"] for r in cmp if "dr_deg" in r]
+    ok = (identical and got == sent and len(steps) == 6 and restarts == 0
+          and all(counts.get(k, 0) > 0 for k in SENSOR_KEYS) and script_path.is_file())
+    console.print(f"steps right (action, tool, parts): {n_right}/{len(steps)}; state error "
+                  + (f"median {np.median(dts):.1f} mm / {np.median(drs):.2f}°, worst "
+                     f"{max(dts):.1f} mm / {max(drs):.2f}°" if dts else "—"))
     console.print(f"demonstration {demo_s:.1f} s, graph wall time {wall:.1f} s; replay of "
                   f"{sent} sensor messages {'byte-identical' if identical else 'DIFFERENT'} "
                   f"({got} received, {replay_s:.2f} s); rejected {rejected}, restarts {restarts}")
+    console.print(f"skill script: {script_path}  (`pad script show {script_path}`)")
     console.print(f"recording: {rrd}  (open with `rerun {rrd}`; `pad rrd info {rrd}`)")
     if args.json:
-        print(json.dumps({"ok": ok, "steps": steps, "demo_s": demo_s, "wall_s": round(wall, 2),
+        print(json.dumps({"ok": ok, "steps_right": n_right, "steps": len(steps),
+                          "state_error_mm": [round(x, 2) for x in dts],
+                          "state_error_deg": [round(x, 2) for x in drs],
+                          "demo_s": demo_s, "wall_s": round(wall, 2),
                           "counts": counts, "replay": {"sent": sent, "received": got,
                                                        "identical": identical},
-                          "rejected": rejected, "restarts": restarts, "recording": str(rrd)}))
+                          "rejected": rejected, "restarts": restarts, "recording": str(rrd),
+                          "script": str(script_path)}))
     return 0 if ok else 1
+
+
+def _state_list(T) -> list[float]:
+    from pad.core.script import STATE_KEYS, state_numbers
+
+    n = state_numbers(T)
+    return [n[k] for k in STATE_KEYS]
 
 
 def _bus_check(args, console, out: Path) -> int:

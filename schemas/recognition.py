@@ -17,12 +17,12 @@ class ObjectDetections:
     T_world_object: Annotated[np.ndarray, F(unit="m", frame="world", dtype="float64",
                                             shape=(None, 4, 4), finite=True,
                                             doc="pose of each object's base frame")]
-    fitness: Annotated[np.ndarray, F(dtype="float64", shape=(None,), ge=0.0, le=1.0,
+    fitness: Annotated[np.ndarray, F(unit="1", dtype="float64", shape=(None,), ge=0.0, le=1.0,
                                      doc="share of the template's points matched")]
     rmse: Annotated[np.ndarray, F(unit="m", dtype="float64", shape=(None,), ge=0.0,
                                   doc="inlier RMS distance of the template to the scene")]
     vocabulary: Annotated[list[str], F(doc="the classes P(O | ψ_o) is over")]
-    posterior: Annotated[np.ndarray, F(dtype="float64", shape=(None, None), ge=0.0, le=1.0,
+    posterior: Annotated[np.ndarray, F(unit="1", dtype="float64", shape=(None, None), ge=0.0, le=1.0,
                                        doc="P(O | ψ_o) of each detection over the vocabulary, "
                                            "from the recognizer's measured confusion")]
 
@@ -32,10 +32,10 @@ class ActionLikelihoods:
     """Low level (3.3.2): every action HMM's score of the window ending at this frame."""
 
     actions: Annotated[list[str], F(doc="action names, the order of the arrays")]
-    loglik: Annotated[np.ndarray, F(dtype="float64", shape=(None,), finite=True,
+    loglik: Annotated[np.ndarray, F(unit="nat", dtype="float64", shape=(None,), finite=True,
                                     doc="log P(ψ_a | λ_j) of the 15-frame window")]
-    threshold_loglik: Annotated[float, F(doc="the threshold model's log-likelihood")]
-    likelihood: Annotated[np.ndarray, F(dtype="float64", shape=(None,), ge=0.0, le=1.0,
+    threshold_loglik: Annotated[float, F(unit="nat", doc="the threshold model's log-likelihood")]
+    likelihood: Annotated[np.ndarray, F(unit="1", dtype="float64", shape=(None,), ge=0.0, le=1.0,
                                         doc="P(ψ_a | λ_j) normalised over the actions")]
     detected: Annotated[bool, F(doc="an action is under way (some model beats its threshold "
                                     "and the threshold model)")]
@@ -46,7 +46,7 @@ class ActionPosterior:
     """Mid level (Eq. 3.3 / 4.6): the Bayesian posterior with the object context."""
 
     actions: Annotated[list[str], F(doc="action names, the order of posterior")]
-    posterior: Annotated[np.ndarray, F(dtype="float64", shape=(None,), ge=0.0, le=1.0,
+    posterior: Annotated[np.ndarray, F(unit="1", dtype="float64", shape=(None,), ge=0.0, le=1.0,
                                        doc="P(A | ψ_a, ψ_p, ψ_t)")]
     part: Annotated[str, F(doc="the manipulated part ('' if none seen)")]
     tool: Annotated[str, F(doc="the tool in use ('' = N/A)")]
@@ -65,10 +65,10 @@ class RecognizedStep:
     t_end: Annotated[int, F(unit="ns", doc="last frame of the step, sensor clock", ge=0)]
     windows: Annotated[int, F(doc="sliding windows the decision is over", ge=0)]
     low_level: Annotated[str, F(doc="what the HMMs alone decided")]
-    confidence: Annotated[float, F(doc="share of the windows that voted for the action",
+    confidence: Annotated[float, F(unit="1", doc="share of the windows that voted for the action",
                                    ge=0.0, le=1.0)]
     actions: Annotated[list[str], F(doc="order of posterior")]
-    posterior: Annotated[np.ndarray, F(dtype="float64", shape=(None,), ge=0.0, le=1.0,
+    posterior: Annotated[np.ndarray, F(unit="1", dtype="float64", shape=(None,), ge=0.0, le=1.0,
                                        doc="mean Bayesian posterior over the step")]
 
 
@@ -105,7 +105,7 @@ class AssemblyStateEstimate:
     S: Annotated[np.ndarray, F(unit="m", frame="part2", dtype="float64", shape=(4, 4),
                                finite=True, doc="pose of part1 in part2's frame (identity "
                                                 "when not ok)")]
-    fitness: Annotated[float, F(doc="part registration: share of points matched", ge=0.0,
+    fitness: Annotated[float, F(unit="1", doc="part registration: share of points matched", ge=0.0,
                                 le=1.0)]
     rmse: Annotated[float, F(unit="m", doc="part registration inlier RMS", ge=0.0)]
     ambiguous: Annotated[list[str], F(doc="angles a symmetric part leaves undetermined")]

@@ -162,9 +162,10 @@ class RGBDCamera:
         return xyz.astype(np.float32), rgb.copy()
 
 
-def scene_camera() -> np.ndarray:
-    """The Kinect facing the table from the far side, 45° down (4.2.1: object recognition mode)."""
-    return look_at([1.1, 0.0, TABLE_HEIGHT + 0.6], [0.45, 0.0, TABLE_HEIGHT])
+def scene_camera(center_y: float = 0.0) -> np.ndarray:
+    """The Kinect facing the table from the far side, 45° down (4.2.1: object recognition mode),
+    centred on the work area at ``center_y`` [m] (the acting hand's side of the table)."""
+    return look_at([1.1, center_y, TABLE_HEIGHT + 0.6], [0.45, center_y, TABLE_HEIGHT])
 
 
 def lazy_susan_camera(distance: float = 0.6) -> np.ndarray:

@@ -101,7 +101,10 @@ class ObjectContext:
 
     def __init__(self, classes: list[str], confusion: np.ndarray):
         self.classes = list(classes)
-        self.p_decided = bayes.confusion_to_likelihood(np.asarray(confusion)[:, :len(classes)])
+        # half a pseudo-count per row, spread over the classes: with a few scenes per object a
+        # fixed 0.5 per cell would swamp the measured counts (6 right of 6 would read as 0.43)
+        self.p_decided = bayes.confusion_to_likelihood(np.asarray(confusion)[:, :len(classes)],
+                                                       alpha=0.5 / len(classes))
 
     def decide(self, true: str, rng: np.random.Generator) -> int:
         if true not in self.classes:

@@ -55,6 +55,15 @@ def add_parsers(sub, fn) -> None:
                    help=f"also write the confusion the action evaluations use ({OBJECT_CONFUSION.name})")
     q.add_argument("--json", action="store_true")
     q.set_defaults(fn=fn)
+    q = es.add_parser("script", help="the six-step task N times, demonstration to script "
+                                     "(5.4.3: states within 10 mm / 10°)")
+    q.add_argument("--repeats", type=int, default=10)
+    q.add_argument("--model", default="pad-out/models/pad-actions",
+                   help="the action recognizer (`pad train`)")
+    q.add_argument("--seed", type=int, default=0)
+    q.add_argument("--out", default="pad-out/eval")
+    q.add_argument("--json", action="store_true")
+    q.set_defaults(fn=fn)
     q = es.add_parser("registration", help="assembly-state registration (Figs. 5.8, 5.9, "
                                            "Table 5.5)")
     q.add_argument("--seed", type=int, default=0)
@@ -79,6 +88,24 @@ def load_object_context(path: str):
     if conf.shape[0] != len(classes) or conf.shape[1] < len(classes):
         raise ValueError(f"{p}: confusion is {conf.shape} for {len(classes)} classes")
     return ObjectContext(classes, conf), str(p)
+
+
+def combined_confusion(res: dict) -> dict:
+    """One confusion over every class the recognizer was tested on: the parts-and-tools and the
+    breakfast sets are tested in separate scenes, so the matrix is block-diagonal; the last
+    column is "not detected"."""
+    sets = [res["parts_tools"]] + ([res["breakfast"]] if "breakfast" in res else [])
+    classes = [c for s in sets for c in s["classes"]]
+    n = len(classes)
+    conf = np.zeros((n, n + 1))
+    k = 0
+    for s in sets:
+        c = np.asarray(s["overall"]["confusion"], float)
+        m = len(s["classes"])
+        conf[k:k + m, k:k + m] = c[:, :m]
+        conf[k:k + m, n] = c[:, m:].sum(1)
+        k += m
+    return {"classes": classes, "confusion": conf.tolist()}
 
 
 def subjects_spec(spec: str, seed: int) -> str:
@@ -143,11 +170,44 @@ def run(args, progress, print_md) -> dict:
         from .objects import evaluate_objects
 
         res = evaluate_objects(args.seed, args.scenes, progress=progress)
+        from pad.plots import confusion_grid
+
+        panels = []
+        for set_name, table in (("parts and tools (Tables 4.2, 5.1)", res["parts_tools"]),
+                                ("breakfast objects (Table 3.2)", res.get("breakfast"))):
+            if table is None:
+                continue
+            print_md(report.markdown({**table["overall"], "classes": table["classes"]},
+                                     f"{set_name}: all conditions"))
+            for cond, t in table["conditions"].items():
+                print_md(report.markdown({**t, "classes": table["classes"]},
+                                         f"{set_name}: {cond}"))
+            panels.append((set_name, table["classes"] + [report.NOT_DETECTED],
+                           np.asarray(table["overall"]["confusion"])))
+        res["png"] = [str(confusion_grid(out / "objects-confusion.png", panels))]
+        res["confusion_all"] = combined_confusion(res)
         if args.save_confusion:
             OBJECT_CONFUSION.write_text(json.dumps(
                 {"confusion_all": res["confusion_all"], "seed": args.seed,
-                 "scenes": args.scenes, "written_by": "pad eval objects --save-confusion"},
-                indent=1))
+                 "scenes_per_object": args.scenes,
+                 "written_by": "pad eval objects --save-confusion"}, indent=1) + "\n")
+            print(f"object confusion written to {OBJECT_CONFUSION}")
+        return res
+    if cmd == "script":
+        from .script import evaluate_script
+
+        if args.repeats < 1:
+            raise ValueError("--repeats must be ≥ 1")
+        res = evaluate_script(args.model, args.repeats, args.seed, progress)
+        print_md("| figure | value | target |\n|---|---|---|\n"
+                 f"| steps with action, tool and parts right | {res['steps_right']}/"
+                 f"{res['steps']} ({res['share_right']:.2f}) | ≥ 0.95 |\n"
+                 f"| state error median / worst (mm) | {res['state_error_mm']['median']} / "
+                 f"{res['state_error_mm']['worst']} | ≤ 2 / ≤ 5 |\n"
+                 f"| state error median / worst (°) | {res['state_error_deg']['median']} / "
+                 f"{res['state_error_deg']['worst']} | ≤ 1 / ≤ 3 |\n"
+                 f"| registration per step median / worst (s) | "
+                 f"{res['registration_s']['median']} / {res['registration_s']['worst']} | ≤ 0.3 |")
         return res
     if cmd == "registration":
         from .registration import evaluate_registration

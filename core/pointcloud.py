@@ -1,0 +1,295 @@
+"""Point-cloud helpers on numpy arrays, over Open3D: the steps shared by 3D object recognition
+(3.3.1, 4.3.1, 5.4.1) and assembly-state registration (5.3.1).
+
+The recognition pipeline of 4.3.1 is: cut the distant points, find the top surface of the table /
+Lazy Susan and keep only the points above it, compute normals from the 10 nearest neighbours,
+downsample with a density scaled to the object's size, describe keypoints by a colour 3D
+descriptor, match, and group correspondences into poses. This module gives each step as a pure
+function on ``(N, 3)`` float arrays (metres) and ``(N, 3)`` uint8 colours.
+
+Descriptor. The dissertation used SHOTCOLOR (CSHOT, Tombari et al. 2011) from PCL. Open3D has no
+SHOT, and PCL has no maintained Python binding, so :func:`color_fpfh` uses Open3D's FPFH (Rusu et
+al. 2009, the descriptor 5.3.1 itself uses for registration) and concatenates a per-keypoint
+colour histogram over the same support radius — the same construction as CSHOT, which appends a
+colour histogram to the shape histogram of each support region.
+
+Every random step (plane RANSAC, and, downstream, feature RANSAC) is seeded, so the same input
+gives the same output.
+"""
+from __future__ import annotations
+
+import itertools
+from dataclasses import dataclass
+
+import numpy as np
+import open3d as o3d
+from scipy.spatial import cKDTree
+
+__all__ = [
+    "Plane", "to_o3d", "from_o3d", "transform", "crop_distant", "find_plane", "above_plane",
+    "extract_above_plane", "cluster", "estimate_normals", "voxel_for", "downsample", "fpfh",
+    "color_histograms", "color_fpfh", "color_bins", "rgb_to_hsv", "settle",
+]
+
+# Open3D warns on stdout (e.g. "too few correspondences after mutual filter, fall back"): the
+# results say what went wrong, so keep it to errors
+o3d.utility.set_verbosity_level(o3d.utility.VerbosityLevel.Error)
+
+#: normals from the 10 nearest neighbours (4.3.1)
+NORMAL_NEIGHBOURS = 10
+
+
+# --- conversion ---------------------------------------------------------------------------------
+
+def to_o3d(xyz: np.ndarray, rgb: np.ndarray | None = None,
+           normals: np.ndarray | None = None) -> o3d.geometry.PointCloud:
+    """An Open3D cloud from ``xyz`` (N, 3) [m], optional ``rgb`` (N, 3) uint8 and normals."""
+    xyz = np.asarray(xyz, dtype=np.float64)
+    if xyz.ndim != 2 or xyz.shape[1] != 3:
+        raise ValueError(f"xyz must have shape (N, 3), got {xyz.shape}")
+    pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(xyz))
+    if rgb is not None:
+        rgb = np.asarray(rgb)
+        if rgb.shape != xyz.shape:
+            raise ValueError(f"rgb shape {rgb.shape} does not match xyz shape {xyz.shape}")
+        pcd.colors = o3d.utility.Vector3dVector(rgb.astype(np.float64) / 255.0)
+    if normals is not None:
+        pcd.normals = o3d.utility.Vector3dVector(np.asarray(normals, dtype=np.float64))
+    return pcd
+
+
+def from_o3d(pcd: o3d.geometry.PointCloud) -> tuple[np.ndarray, np.ndarray | None]:
+    """(xyz (N, 3) float64, rgb (N, 3) uint8 or None) of an Open3D cloud."""
+    xyz = np.asarray(pcd.points, dtype=np.float64).copy()
+    rgb = (np.clip(np.asarray(pcd.colors) * 255.0 + 0.5, 0, 255).astype(np.uint8)
+           if pcd.has_colors() else None)
+    return xyz, rgb
+
+
+def transform(T: np.ndarray, xyz: np.ndarray) -> np.ndarray:
+    """Points ``xyz`` (N, 3) mapped by the 4×4 rigid transform ``T``."""
+    T = np.asarray(T, float)
+    return np.asarray(xyz, float) @ T[:3, :3].T + T[:3, 3]
+
+
+def settle(T: np.ndarray) -> np.ndarray:
+    """``T`` rounded to 1e-10 (m, and rotation entries) and its rotation re-orthonormalised:
+    Open3D's multi-threaded ICP sums in a varying order, so repeated runs differ by ~1e-17;
+    rounding makes the same seed give the identical matrix."""
+    T = np.round(np.asarray(T, float), 10)
+    U, _, Vt = np.linalg.svd(T[:3, :3])
+    out = np.eye(4)
+    out[:3, :3] = U @ Vt
+    out[:3, 3] = T[:3, 3]
+    return out
+
+
+# --- extraction (4.3.1: distant points cut, plane found, points above kept) ---------------------
+
+def crop_distant(xyz: np.ndarray, max_range: float, min_range: float = 0.0) -> np.ndarray:
+    """Boolean mask of the points (camera frame) whose distance from the sensor is within range."""
+    if max_range <= min_range:
+        raise ValueError(f"max_range {max_range} must exceed min_range {min_range}")
+    r = np.linalg.norm(np.asarray(xyz, float), axis=1)
+    return (r >= min_range) & (r <= max_range)
+
+
+@dataclass(frozen=True)
+class Plane:
+    """``n · p + d = 0`` with the unit normal ``n`` pointing to the sensor's side of the plane."""
+
+    normal: np.ndarray   # (3,)
+    d: float
+    inliers: int         # points within the RANSAC threshold
+
+    def height(self, xyz: np.ndarray) -> np.ndarray:
+        """Signed distance [m] of each point above the plane (positive on the sensor's side)."""
+        return np.asarray(xyz, float) @ self.normal + self.d
+
+
+def find_plane(xyz: np.ndarray, distance: float = 0.004, seed: int = 0, iterations: int = 500,
+               voxel: float = 0.005, viewpoint=(0.0, 0.0, 0.0)) -> Plane:
+    """The dominant plane (the table or Lazy Susan top) by RANSAC (``segment_plane``), seeded.
+
+    The cloud is voxel-downsampled to ``voxel`` first (the plane fit does not need every pixel);
+    the normal is oriented toward ``viewpoint`` (the sensor, at the camera-frame origin).
+    """
+    xyz = np.asarray(xyz, float)
+    if len(xyz) < 3:
+        raise ValueError(f"a plane needs at least 3 points, got {len(xyz)}")
+    pcd = to_o3d(xyz)
+    if voxel > 0:
+        pcd = pcd.voxel_down_sample(voxel)
+    if len(pcd.points) < 3:
+        raise ValueError(f"only {len(pcd.points)} points left after {voxel} m downsampling")
+    o3d.utility.random.seed(int(seed))
+    coeffs, inl = pcd.segment_plane(distance_threshold=distance, ransac_n=3,
+                                    num_iterations=iterations, probability=0.99999999)
+    n, d = np.asarray(coeffs[:3], float), float(coeffs[3])
+    scale = np.linalg.norm(n)
+    n, d = n / scale, d / scale
+    if np.dot(n, np.asarray(viewpoint, float)) + d < 0:
+        n, d = -n, -d
+    return Plane(n, d, len(inl))
+
+
+def above_plane(xyz: np.ndarray, plane: Plane, min_height: float = 0.005,
+                max_height: float = 0.5) -> np.ndarray:
+    """Boolean mask of the points between ``min_height`` and ``max_height`` above ``plane``."""
+    h = plane.height(xyz)
+    return (h > min_height) & (h < max_height)
+
+
+def extract_above_plane(xyz: np.ndarray, rgb: np.ndarray | None = None, *, max_range: float = 1.5,
+                        plane_distance: float = 0.004, min_height: float = 0.005,
+                        max_height: float = 0.5, seed: int = 0
+                        ) -> tuple[np.ndarray, np.ndarray | None, Plane]:
+    """4.3.1's extraction: cut points beyond ``max_range``, find the supporting plane, keep what
+    is above it. Returns (xyz, rgb, plane) in the input (camera) frame."""
+    xyz = np.asarray(xyz, float)
+    if len(xyz) == 0:
+        raise ValueError("the cloud is empty")
+    near = crop_distant(xyz, max_range)
+    if near.sum() < 3:
+        raise ValueError(f"only {int(near.sum())} points within {max_range} m of the sensor")
+    plane = find_plane(xyz[near], plane_distance, seed=seed)
+    keep = near & above_plane(xyz, plane, min_height, max_height)
+    return xyz[keep], (None if rgb is None else np.asarray(rgb)[keep]), plane
+
+
+def cluster(xyz: np.ndarray, eps: float = 0.008, min_points: int = 15) -> np.ndarray:
+    """Euclidean clustering (Open3D DBSCAN, deterministic): a label per point, -1 for noise,
+    clusters numbered by decreasing size."""
+    xyz = np.asarray(xyz, float)
+    if len(xyz) == 0:
+        return np.zeros(0, int)
+    labels = np.asarray(to_o3d(xyz).cluster_dbscan(eps=eps, min_points=min_points,
+                                                   print_progress=False), int)
+    if labels.max(initial=-1) < 0:
+        return labels
+    counts = np.bincount(labels[labels >= 0])
+    order = np.argsort(-counts, kind="stable")
+    remap = np.full(len(counts), -1)
+    remap[order] = np.arange(len(counts))
+    return np.where(labels >= 0, remap[np.maximum(labels, 0)], -1)
+
+
+# --- normals, density, descriptors --------------------------------------------------------------
+
+def estimate_normals(pcd: o3d.geometry.PointCloud, k: int = NORMAL_NEIGHBOURS,
+                     viewpoint=None) -> o3d.geometry.PointCloud:
+    """Normals from the ``k`` nearest neighbours (4.3.1 uses 10), oriented toward ``viewpoint``
+    (a sensor position) if given, else toward +z (up, for a cloud in a table-aligned frame)."""
+    if len(pcd.points) < 3:
+        raise ValueError(f"normals need at least 3 points, got {len(pcd.points)}")
+    pcd.estimate_normals(o3d.geometry.KDTreeSearchParamKNN(knn=int(k)))
+    if viewpoint is not None:
+        pcd.orient_normals_towards_camera_location(np.asarray(viewpoint, float))
+    else:
+        pcd.orient_normals_to_align_with_direction(np.array([0.0, 0.0, 1.0]))
+    return pcd
+
+
+def voxel_for(size: float | np.ndarray, per_object: float = 25.0, lo: float = 0.0015,
+              hi: float = 0.008) -> float:
+    """Downsampling voxel [m] scaled to an object of extent ``size`` (its bounding-box diagonal,
+    or the box itself): about ``per_object`` voxels across it, clamped to [``lo``, ``hi``].
+    4.3.1 / 5.4.1: small objects need a denser sampling to keep enough keypoints."""
+    s = float(np.linalg.norm(size)) if np.ndim(size) else float(size)
+    if s <= 0:
+        raise ValueError(f"object size must be > 0, got {s}")
+    return float(np.clip(s / per_object, lo, hi))
+
+
+def downsample(pcd: o3d.geometry.PointCloud, voxel: float) -> o3d.geometry.PointCloud:
+    """Voxel-grid downsampling (points, colours and normals averaged per voxel)."""
+    if voxel <= 0:
+        raise ValueError(f"voxel must be > 0, got {voxel}")
+    return pcd.voxel_down_sample(float(voxel))
+
+
+def fpfh(pcd: o3d.geometry.PointCloud, radius: float, max_nn: int = 100) -> np.ndarray:
+    """FPFH (33 bins, each of the three sub-histograms summing to 100) per point: (N, 33)."""
+    if not pcd.has_normals():
+        raise ValueError("FPFH needs normals: call estimate_normals first")
+    f = o3d.pipelines.registration.compute_fpfh_feature(
+        pcd, o3d.geometry.KDTreeSearchParamHybrid(radius=float(radius), max_nn=int(max_nn)))
+    return np.asarray(f.data).T.copy()
+
+
+def rgb_to_hsv(rgb: np.ndarray) -> np.ndarray:
+    """(N, 3) uint8 RGB → (N, 3) float HSV in [0, 1]."""
+    c = np.asarray(rgb, float) / 255.0
+    mx, mn = c.max(1), c.min(1)
+    delta = mx - mn
+    h = np.zeros(len(c))
+    nz = delta > 1e-9
+    r, g, b = c[:, 0], c[:, 1], c[:, 2]
+    i = nz & (mx == r)
+    h[i] = ((g[i] - b[i]) / delta[i]) % 6.0
+    i = nz & (mx == g) & ~(mx == r)
+    h[i] = (b[i] - r[i]) / delta[i] + 2.0
+    i = nz & (mx == b) & ~(mx == r) & ~(mx == g)
+    h[i] = (r[i] - g[i]) / delta[i] + 4.0
+    s = np.where(mx > 1e-9, delta / np.maximum(mx, 1e-9), 0.0)
+    return np.stack([h / 6.0, s, mx], 1)
+
+
+#: colour histogram layout: HUE_BINS hue bins at two saturation levels for coloured points
+#: (saturation above GREY_SAT; the levels split at SAT_SPLIT: a hand's skin and a wooden handle
+#: share a hue, not a saturation), then GREY_BINS brightness bins for grey ones (steel, black)
+HUE_BINS, GREY_BINS, GREY_SAT, SAT_SPLIT = 16, 4, 0.25, 0.45
+COLOR_DIM = 2 * HUE_BINS + GREY_BINS
+
+
+def color_bins(rgb: np.ndarray) -> np.ndarray:
+    """The colour-histogram bin (0 … COLOR_DIM − 1) of each colour: hue and saturation level for
+    saturated colours (0 … 2·HUE_BINS − 1), brightness for greys (2·HUE_BINS …)."""
+    hsv = rgb_to_hsv(rgb)
+    hue = np.minimum((hsv[:, 0] * HUE_BINS + 0.5).astype(int) % HUE_BINS, HUE_BINS - 1)
+    hue = hue + HUE_BINS * (hsv[:, 1] > SAT_SPLIT)
+    grey = 2 * HUE_BINS + np.minimum((hsv[:, 2] * GREY_BINS).astype(int), GREY_BINS - 1)
+    return np.where(hsv[:, 1] > GREY_SAT, hue, grey)
+
+
+def color_histograms(keypoints: np.ndarray, xyz: np.ndarray, rgb: np.ndarray,
+                     radius: float, max_points: int = 20000) -> np.ndarray:
+    """Per keypoint, the normalised colour histogram (COLOR_DIM bins, summing to 1) of the points
+    of (``xyz``, ``rgb``) within ``radius`` — the colour half of a SHOTCOLOR-like descriptor.
+    A cloud of more than ``max_points`` is thinned evenly first (the histogram is a ratio)."""
+    keypoints, xyz = np.asarray(keypoints, float), np.asarray(xyz, float)
+    out = np.zeros((len(keypoints), COLOR_DIM))
+    if len(keypoints) == 0 or len(xyz) == 0:
+        return out
+    step = max(1, len(xyz) // max_points)
+    xyz, bins = xyz[::step], color_bins(np.asarray(rgb)[::step])
+    nb = cKDTree(xyz).query_ball_point(keypoints, radius, return_sorted=False)
+    lengths = np.fromiter((len(n) for n in nb), int, len(nb))
+    if lengths.sum() == 0:
+        return out
+    flat = np.fromiter(itertools.chain.from_iterable(nb), int, int(lengths.sum()))
+    rows = np.repeat(np.arange(len(nb)), lengths)
+    out = np.bincount(rows * COLOR_DIM + bins[flat],
+                      minlength=len(nb) * COLOR_DIM).reshape(len(nb), COLOR_DIM).astype(float)
+    s = out.sum(1, keepdims=True)
+    return np.divide(out, s, out=np.zeros_like(out), where=s > 0)
+
+
+def color_fpfh(down: o3d.geometry.PointCloud, full_xyz: np.ndarray, full_rgb: np.ndarray | None,
+               radius: float, color_weight: float = 1.0) -> o3d.pipelines.registration.Feature:
+    """The keypoint descriptor: FPFH of ``down`` over ``radius`` (33 dims, each sub-histogram
+    summing to 100) concatenated with a colour histogram over the same radius scaled to sum to
+    ``100 · color_weight`` (so colour weighs like one FPFH sub-histogram when the weight is 1).
+    Without colours (``full_rgb`` None or ``color_weight`` 0) it is plain FPFH.
+
+    Why not SHOTCOLOR: Open3D has no SHOT family descriptor and PCL has no maintained Python
+    binding; FPFH plus a support-region colour histogram is the same recipe as CSHOT.
+    """
+    shape = fpfh(down, radius)
+    feats = [shape]
+    if full_rgb is not None and color_weight > 0:
+        hist = color_histograms(np.asarray(down.points), full_xyz, full_rgb, radius)
+        feats.append(hist * (100.0 * color_weight))
+    f = o3d.pipelines.registration.Feature()
+    f.data = np.ascontiguousarray(np.hstack(feats).T)
+    return f

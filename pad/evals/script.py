@@ -1,0 +1,148 @@
+"""``pad eval script --repeats N``: the six-step task of Table 5.4, N times with different seeds
+and subjects, from demonstration to skill script, scored against the ground truth (5.4.3: the
+dissertation's states were within 10 mm and 10°).
+
+Each repeat runs the same cores as the actors of ``pad demo``, without the bus: the simulated
+session observed by the Kinect, glove and force models → the online action recognizer (object
+context: the objects' positions at 1 Hz, each instance's class drawn from the object recognizer's
+measured confusion, as in the recognition evaluations) → for each recognized step, a Lazy Susan
+scan of the assembled part (its true configuration after the step) → the registrar's state
+estimate → the compiler. A step is right when action, tool and both parts match the true step it
+overlaps most.
+"""
+from __future__ import annotations
+
+import time
+from typing import Callable
+
+import numpy as np
+
+from pad.core.anthropometry import FINE_SUBJECTS, subject_set
+from pad.core.assembly import StateEstimator
+from pad.core.recognizer import OnlineActionRecognizer, RecognizerModel
+from pad.core.registration import axis_error_deg, rotation_error_deg
+from pad.core.script import ScriptCompiler
+from pad.sims import scans
+from pad.sims import scenario as sc
+from pad.sims.sensors import camera_pose
+
+from .recordings import record
+
+REFERENCE = "red board"
+PARTS = ("red board", "bolt", "nut", "screw")
+
+
+def _truth(seed: int, subject) -> tuple:
+    steps = sc.pad_task()
+    tl = sc.render(steps, subject, seed, side=-1)
+    return tl, scans.step_truths(tl, steps)
+
+
+def run_once(model: RecognizerModel, subject, seed: int, models: dict, rng, camera) -> dict:
+    rec = record("pad", subject, 1, seed)
+    tl, truths = _truth(seed, subject)
+    ctx_rng = np.random.default_rng([seed, 5])
+    r = OnlineActionRecognizer(model, camera_pose())
+    decided = {o: (o if o not in model.object_classes else model.object_classes[int(
+        ctx_rng.choice(len(model.object_classes),
+                       p=model.p_decided[model.object_classes.index(o)]))])
+        for o in rec.objects}
+    labels = list(rec.objects)
+    steps = []
+    for k in range(len(rec.X)):
+        for i in range(max((k - 1) * 5 + 1, 0), k * 5 + 1):
+            r.glove(rec.glove[i])
+            r.force(rec.force[i], rec.force_valid[i])
+        if k % 20 == 0:
+            r.objects(labels, [decided[o] for o in labels], rec.obj_pos[k])
+        out = r.skeleton(rec.joints[k], rec.arm_angles[k], (k + 1) * 50_000_000)
+        if out.step is not None:
+            steps.append((k, out.step))
+    last = r.flush()
+    if last is not None:
+        steps.append((len(rec.X) - 1, last))
+    est = StateEstimator(seed)
+    for name, xyz in models.items():
+        est.add_model(name, xyz)
+    comp = ScriptCompiler()
+    reg_times = []
+    for k, st in steps:
+        comp.step(st.index, st.action, st.tool, st.part, REFERENCE, st.t_start_ns, st.t_end_ns,
+                  st.confidence)
+        # the assembled part as it is when the step has ended (truth frame k·5 at 100 Hz)
+        f = min(int(k * 5), tl.n - 1)
+        T_wr = scans.pose(tl.obj_pos[f, tl.objects.index(REFERENCE)],
+                          float(tl.obj_yaw[f, tl.objects.index(REFERENCE)]))
+        attached = {}
+        for n in PARTS[1:]:
+            j = tl.objects.index(n)
+            rel = np.linalg.inv(T_wr) @ scans.pose(tl.obj_pos[f, j], float(tl.obj_yaw[f, j]))
+            if abs(rel[0, 3]) < 0.07 and abs(rel[1, 3]) < 0.05 and -0.06 < rel[2, 3] < 0.12:
+                attached[n] = rel
+        cm = scans.scan_assembly(REFERENCE, attached, rng, camera).xyz
+        part = st.part if st.part != REFERENCE else ""
+        e = est.estimate(st.index, part, REFERENCE, cm)
+        reg_times.append(e["time_s"])
+        comp.state(st.index, e["ok"], e["reason"], e["S"], e["fitness"], e["rmse"],
+                   e["ambiguous"], REFERENCE)
+    rows = []
+    for t, seg in zip(truths, tl.segments):
+        t0, t1 = int(seg.t0 * 1e9), int(seg.t1 * 1e9)
+        best, overlap = None, 0
+        for s in comp.script.steps:
+            o = min(t1, s.t_end_ns) - max(t0, s.t_start_ns)
+            if o > overlap:
+                best, overlap = s, o
+        row = {"action": seg.action, "right": False}
+        if best is not None:
+            row["right"] = (best.action == seg.action and (best.tool or None) == seg.tool
+                            and best.part1 == seg.target and best.part2 == seg.part2)
+            if best.T is not None:
+                row["dt_mm"] = float(np.linalg.norm(best.T[:3, 3] - t.S[:3, 3]) * 1000)
+                row["dr_deg"] = (axis_error_deg(best.T, t.S, [0, 0, 1]) if best.ambiguous
+                                 else rotation_error_deg(best.T, t.S))
+        rows.append(row)
+    return {"subject": subject.id, "seed": seed, "steps": rows,
+            "recognized_steps": len(steps), "registration_s": reg_times}
+
+
+def evaluate_script(model_dir: str, repeats: int = 10, seed: int = 0,
+                    progress: Callable[[str], None] = lambda s: None) -> dict:
+    from pad.sims import rgbd
+
+    model = RecognizerModel.load(model_dir)
+    rng = np.random.default_rng([seed, 21])
+    camera = scans.scanner_camera()
+    try:
+        progress("scanning the parts on the Lazy Susan")
+        models = {n: scans.scan_part(n, rng, camera).xyz for n in PARTS}
+        runs = []
+        subjects = FINE_SUBJECTS[1:] + subject_set(f"random:{max(repeats, 1)}:{seed + 99}")
+        for i in range(repeats):
+            subj = subjects[i % len(subjects)]
+            progress(f"repeat {i + 1}/{repeats}: subject {subj.id}, seed {seed + i}")
+            t0 = time.perf_counter()
+            runs.append(run_once(model, subj, seed + 100 + i, models, rng, camera))
+            runs[-1]["wall_s"] = round(time.perf_counter() - t0, 1)
+    finally:
+        camera.close()
+        del rgbd
+    allrows = [r for run in runs for r in run["steps"]]
+    dts = [r["dt_mm"] for r in allrows if "dt_mm" in r]
+    drs = [r["dr_deg"] for r in allrows if "dr_deg" in r]
+    regs = [t for run in runs for t in run["registration_s"]]
+    per_action = {}
+    for r in allrows:
+        per_action.setdefault(r["action"], []).append(r["right"])
+    return {"evaluation": "script", "repeats": repeats, "seed": seed,
+            "steps": len(allrows), "steps_right": int(sum(r["right"] for r in allrows)),
+            "share_right": round(float(np.mean([r["right"] for r in allrows])), 3),
+            "per_action_right": {a: round(float(np.mean(v)), 3) for a, v in per_action.items()},
+            "states": len(dts),
+            "state_error_mm": {"median": round(float(np.median(dts)), 2) if dts else None,
+                               "worst": round(float(np.max(dts)), 2) if dts else None},
+            "state_error_deg": {"median": round(float(np.median(drs)), 2) if drs else None,
+                                "worst": round(float(np.max(drs)), 2) if drs else None},
+            "registration_s": {"median": round(float(np.median(regs)), 3) if regs else None,
+                               "worst": round(float(np.max(regs)), 3) if regs else None},
+            "runs": runs}

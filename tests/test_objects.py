@@ -1,0 +1,166 @@
+"""3D object recognition (4.3.1, 5.4.1) and its calibration into P(O | ψ_o) (Eq. 3.4, 4.9)."""
+import numpy as np
+import pytest
+
+from pad.core import objects as OB
+from pad.core import pointcloud as pc
+from pad.evals import objects as EO
+from pad.sims import rgbd, scans
+
+NAMES = ("red board", "bolt", "hammer", "screwdriver")
+
+
+@pytest.fixture(scope="module")
+def world():
+    cam = rgbd.RGBDCamera(EO.WIDTH, EO.HEIGHT)
+    lib = EO.build_library(cam, NAMES, np.random.default_rng(0))
+    yield cam, lib
+    cam.close()
+
+
+def _near(det: OB.Detection, pos, tol=0.01) -> bool:
+    return np.linalg.norm(det.position[:2] - np.asarray(pos)[:2]) < tol
+
+
+def test_templates_follow_the_view_protocol(world):
+    _, lib = world
+    assert lib.names == list(NAMES)
+    assert lib.template("bolt").views == 2 and lib.template("bolt").symmetric
+    assert lib.template("red board").views == 4 and not lib.template("red board").symmetric
+    board = lib.template("red board")
+    assert board.size[:2] == pytest.approx([0.12, 0.08], abs=0.01)   # in the object's frame
+    top = board.xyz[board.xyz[:, 2] > 0.015, 2]
+    assert np.median(top) == pytest.approx(0.02, abs=0.0015)                # its top face
+    with pytest.raises(ValueError, match="no template for 'saw'"):
+        lib.template("saw")
+
+
+def test_recognizes_the_object_in_a_clean_scene(world):
+    cam, lib = world
+    T_wc = rgbd.scene_camera()
+    pos, yaw = [0.52, 0.06, rgbd.TABLE_HEIGHT], 0.7
+    cam.place("red board", pos, [0, 0, np.sin(yaw / 2), np.cos(yaw / 2)])
+    try:
+        xyz, rgb = cam.capture(T_wc, np.random.default_rng(1))
+    finally:
+        cam.hide("red board")
+    dets = OB.recognize(xyz, rgb, T_wc, lib, seed=0)
+    assert [d.name for d in dets] == ["red board"]
+    d = dets[0]
+    assert _near(d, pos, 0.005) and d.visible > 0.9 and d.fitness > 0.8
+    # the board looks the same turned by 180°: compare the yaw modulo π
+    est = np.arctan2(d.T_world_object[1, 0], d.T_world_object[0, 0])
+    assert abs((est - yaw + np.pi / 2) % np.pi - np.pi / 2) < np.radians(3)
+    assert abs(d.T_world_object[2, 3] - rgbd.TABLE_HEIGHT) < 0.005
+
+
+def test_recognizes_the_board_among_look_alikes_and_clutter(world):
+    """Fig. 5.7 (c, d): red blocks of other sizes are not taken for the red board."""
+    cam, lib = world
+    for k in range(2):
+        scene = EO.make_scene(cam, "red board", "clutter", np.random.default_rng([3, k]), NAMES)
+        dets = OB.recognize(scene.xyz, scene.rgb, scene.T_world_camera, lib, seed=0)
+        decision, _ = EO._decide(scene, dets)
+        assert decision == "red board"
+        boards = [d for d in dets if d.name == "red board"]
+        target = scene.objects[0]
+        assert len(boards) == 1 and _near(boards[0], target.T[:3, 3], 0.01)
+        for look in (p for p in scene.objects if p.role == "lookalike"):
+            assert not any(_near(d, look.T[:3, 3], 0.04) for d in boards)
+
+
+def test_recognizes_a_partly_hidden_object(world):
+    cam, lib = world
+    scene = EO.make_scene(cam, "hammer", "occlusion", np.random.default_rng([4, 0]), NAMES)
+    assert 0.05 < scene.occluded < 0.5
+    dets = OB.recognize(scene.xyz, scene.rgb, scene.T_world_camera, lib, seed=0)
+    assert EO._decide(scene, dets)[0] == "hammer"
+
+
+def test_recognition_is_deterministic_and_can_come_up_empty(world):
+    cam, lib = world
+    T_wc = rgbd.scene_camera()
+    cam.place("bolt", [0.45, -0.1, rgbd.TABLE_HEIGHT])
+    try:
+        xyz, rgb = cam.capture(T_wc, np.random.default_rng(2))
+    finally:
+        cam.hide("bolt")
+    a = OB.recognize(xyz, rgb, T_wc, lib, seed=5)
+    b = OB.recognize(xyz, rgb, T_wc, lib, seed=5)
+    assert [d.name for d in a] == [d.name for d in b] == ["bolt"]
+    assert all(np.array_equal(x.T_world_object, y.T_world_object) for x, y in zip(a, b))
+    empty_xyz, empty_rgb = cam.capture(T_wc, np.random.default_rng(3))   # the bare table
+    assert OB.recognize(empty_xyz, empty_rgb, T_wc, lib) == []
+    # an object the library does not know is not forced into a known class
+    cam.add_object("drill")
+    cam.place("drill", [0.5, 0.0, rgbd.TABLE_HEIGHT])
+    try:
+        xyz, rgb = cam.capture(T_wc, np.random.default_rng(4))
+    finally:
+        cam.hide("drill")
+    assert OB.recognize(xyz, rgb, T_wc, lib) == []
+
+
+def test_recognize_validates_its_input(world):
+    _, lib = world
+    with pytest.raises(ValueError, match="does not match"):
+        OB.recognize(np.zeros((10, 3)), np.zeros((9, 3), np.uint8), np.eye(4), lib)
+    with pytest.raises(ValueError, match="4×4"):
+        OB.recognize(np.zeros((10, 3)), np.zeros((10, 3), np.uint8), np.eye(3), lib)
+    with pytest.raises(ValueError, match="library is empty"):
+        OB.recognize(np.zeros((10, 3)), np.zeros((10, 3), np.uint8), np.eye(4),
+                     OB.TemplateLibrary())
+
+
+def test_template_view_with_nothing_on_the_turntable_is_refused():
+    cam = rgbd.RGBDCamera(160, 120)
+    try:
+        T = rgbd.lazy_susan_camera()
+        xyz, rgb = cam.capture(T, np.random.default_rng(0))
+    finally:
+        cam.close()
+    with pytest.raises(ValueError, match="above the turntable"):
+        OB.TemplateLibrary().add_view("bolt", xyz, rgb, T, scans.turntable_pose(0.0))
+
+
+# --- P(O | ψ_o) ---------------------------------------------------------------------------------
+
+def test_calibrate_gives_row_stochastic_posteriors():
+    classes = ("milk box", "cup", "bowl")
+    conf = np.array([[19, 1, 0, 0], [1, 48, 0, 1], [0, 0, 20, 0]])   # with "not detected"
+    post = OB.calibrate(conf, classes)
+    assert post.decisions == classes + (OB.NOT_DETECTED,)
+    assert post.P.shape == (4, 3)
+    assert np.allclose(post.P.sum(1), 1.0)
+    # Bayes with Laplace smoothing: P(O = milk box | ψ = milk box) = (19 + 1) / (20 + 3)
+    assert post.posterior("milk box")[0] == pytest.approx(20 / 23)
+    assert post.posterior(None) == pytest.approx(post.posterior(OB.NOT_DETECTED))
+    assert np.argmax(post.posterior("cup")) == 1
+    square = OB.calibrate(conf[:, :3], classes, alpha=0.0)
+    assert square.decisions == classes and np.allclose(square.P.sum(1), 1.0)
+    assert square.posterior("bowl") == pytest.approx([0, 0, 1])
+    with pytest.raises(ValueError, match="decision 'spoon'"):
+        post.posterior("spoon")
+    with pytest.raises(ValueError, match="one row per class"):
+        OB.calibrate(conf[:2], classes)
+    with pytest.raises(ValueError, match="columns"):
+        OB.calibrate(np.ones((3, 6)), classes)
+
+
+def test_manipulated_object_is_the_one_nearest_the_hand():
+    def det(name, c):
+        return OB.Detection(name, np.eye(4), 1.0, 1.0, 0.001, np.asarray(c, float), 100, 1.0,
+                            1.0, 0)
+
+    dets = [det("bolt", [0.5, 0.1, 0.92]), det("hammer", [0.4, -0.2, 0.92])]
+    assert OB.manipulated_object(dets, [0.42, -0.18, 1.0]).name == "hammer"
+    assert OB.manipulated_object(dets, [0.5, 0.1, 1.0], max_distance=0.1).name == "bolt"
+    assert OB.manipulated_object(dets, [0.0, 0.0, 1.5], max_distance=0.2) is None
+    assert OB.manipulated_object([], [0, 0, 0]) is None
+
+
+def test_colour_descriptor_separates_hand_and_handle_saturation():
+    skin, wood = np.array([[230, 190, 160]], np.uint8), np.array([[150, 100, 55]], np.uint8)
+    assert pc.color_bins(skin)[0] != pc.color_bins(wood)[0]
+    hist = pc.color_histograms(np.zeros((1, 3)), np.zeros((5, 3)), np.repeat(wood, 5, 0), 0.01)
+    assert hist.sum() == pytest.approx(1.0) and hist.shape == (1, pc.COLOR_DIM)

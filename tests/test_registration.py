@@ -1,0 +1,197 @@
+"""Assembly-state estimation (5.3.1): registration, Eq. 5.9–5.11, symmetry, typed failures."""
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from pad.core import registration as R
+from pad.sims import scans
+
+
+def _T(rot: Rotation, t) -> np.ndarray:
+    T = np.eye(4)
+    T[:3, :3] = rot.as_matrix()
+    T[:3, 3] = t
+    return T
+
+
+def _random_T(rng, max_t=0.1) -> np.ndarray:
+    rot = Rotation.random(random_state=int(rng.integers(1 << 31)))
+    return _T(rot, rng.uniform(-max_t, max_t, 3))
+
+
+# --- Eq. 5.9 ------------------------------------------------------------------------------------
+
+def test_eq_5_9_is_scipy_extrinsic_xyz_and_round_trips():
+    rng = np.random.default_rng(0)
+    for _ in range(50):
+        psi, phi = rng.uniform(-np.pi, np.pi, 2)
+        theta = rng.uniform(-np.pi / 2 + 0.01, np.pi / 2 - 0.01)
+        rot = Rotation.from_euler("xyz", [psi, theta, phi])        # extrinsic x, then y, then z
+        T = _T(rot, [0.043, -0.002, 0.020])
+        s = R.state_from_transform(T)
+        assert [s["psi"], s["theta"], s["phi"]] == pytest.approx([psi, theta, phi], abs=1e-9)
+        assert (s["D_x"], s["D_y"], s["D_z"]) == pytest.approx((0.043, -0.002, 0.020))
+        # the same as intrinsic Z-Y-X (yaw, pitch, roll) with the order reversed ...
+        assert np.allclose(Rotation.from_euler("ZYX", [phi, theta, psi]).as_matrix(),
+                           rot.as_matrix())
+        assert np.allclose(R.transform_from_state(s), T)
+    # ... and not intrinsic X-Y-Z
+    rot = Rotation.from_euler("XYZ", [0.3, 0.4, 0.5])
+    s = R.state_from_transform(_T(rot, [0, 0, 0]))
+    assert [s["psi"], s["theta"], s["phi"]] != pytest.approx([0.3, 0.4, 0.5], abs=1e-3)
+
+
+def test_state_validation():
+    with pytest.raises(ValueError, match="4×4"):
+        R.state_from_transform(np.eye(3))
+    with pytest.raises(ValueError, match="missing phi"):
+        R.transform_from_state({"D_x": 0, "D_y": 0, "D_z": 0, "psi": 0, "theta": 0})
+
+
+# --- Eq. 5.10 / 5.11 ----------------------------------------------------------------------------
+
+def test_eq_5_11_and_5_10_on_synthetic_transforms():
+    rng = np.random.default_rng(1)
+    P_r0, P_p0 = _random_T(rng), _random_T(rng)       # the models registered into CM_{i-1}
+    S_prev = R.assembly_state(P_r0, P_p0)              # Eq. 5.11
+    assert np.allclose(S_prev, np.linalg.inv(P_r0) @ P_p0)
+    # action i moves both parts (in their own frames), and the assembly is rescanned elsewhere
+    dr, dp, W = _random_T(rng, 0.02), _random_T(rng, 0.02), _random_T(rng)
+    P_r1, P_p1 = W @ P_r0 @ dr, W @ P_p0 @ dp
+    S_5_11 = R.assembly_state(P_r1, P_p1)
+    # Eq. 5.10 with T_ri, T_pi the pose changes of each part in its own frame
+    T_ri, T_pi = R.pose_change(W @ P_r0, P_r1), R.pose_change(W @ P_p0, P_p1)
+    assert np.allclose(T_ri, dr) and np.allclose(T_pi, dp)
+    S_5_10 = R.assembly_state(T_ri, T_pi, S_prev)
+    assert np.allclose(S_5_10, S_5_11)
+    assert np.allclose(S_5_10, np.linalg.inv(dr) @ S_prev @ dp)
+    # S_0 = I (both models made in one frame): Eq. 5.10 reduces to Eq. 5.11
+    assert np.allclose(R.assembly_state(P_r1, P_p1, np.eye(4)), S_5_11)
+    with pytest.raises(ValueError, match="T_ref must be 4×4"):
+        R.assembly_state(np.eye(3), np.eye(4))
+
+
+def test_carry_forward_expresses_the_scan_in_the_reference_frame():
+    rng = np.random.default_rng(2)
+    pts = rng.uniform(-0.05, 0.05, (500, 3))
+    T = _random_T(rng)
+    back = R.carry_forward(pts @ T[:3, :3].T + T[:3, 3], T, voxel=None)
+    assert np.allclose(back, pts)
+
+
+# --- registration on scans ----------------------------------------------------------------------
+
+@pytest.fixture(scope="module")
+def scanned():
+    cam = scans.scanner_camera()
+    rng = np.random.default_rng(7)
+    try:
+        bolt = scans.scan_part("bolt", rng, cam).xyz
+        board = scans.scan_part("red board", rng, cam).xyz
+        asm = {"bolt": scans.pose([0.043, 0.0, 0.020])}
+        a = scans.scan_assembly("red board", asm, rng, cam, points=3000)
+        b = scans.scan_assembly("red board", asm, rng, cam, points=3000)
+    finally:
+        cam.close()
+    inv = np.linalg.inv(a.T_frame_reference)
+    model = a.xyz @ inv[:3, :3].T + inv[:3, 3]        # board + bolt, in the board's frame
+    return dict(bolt=bolt, board=board, model=model, target=b)
+
+
+def test_scans_are_about_3000_points_in_the_part_frame(scanned):
+    for name in ("bolt", "board"):
+        assert 2700 <= len(scanned[name]) <= 3300
+    lo, hi = np.percentile(scanned["board"], [1, 99], axis=0)
+    assert np.allclose((lo + hi)[:2] / 2, 0.0, atol=0.002)     # centred on the part's origin
+    assert hi[2] == pytest.approx(0.020, abs=0.002)            # the board's top, 20 mm up
+
+
+def test_register_recovers_a_rescan_at_a_random_pose(scanned):
+    """The assembly (asymmetric) scanned twice; the second scan's random placement is found
+    to < 2 mm and < 1°, at ~3,000 points, in well under a second."""
+    truth = scanned["target"].T_frame_reference
+    r = R.register(scanned["model"], scanned["target"].xyz, seed=0)
+    assert r.ok, r
+    assert np.linalg.norm(r.T[:3, 3] - truth[:3, 3]) < 0.002
+    assert R.rotation_error_deg(r.T, truth) < 1.0
+    assert r.fitness > 0.8 and r.rmse < 0.002
+    assert r.time_s < 1.5
+
+
+def test_same_seed_gives_the_identical_transform(scanned):
+    a = R.register(scanned["model"], scanned["target"].xyz, seed=3)
+    b = R.register(scanned["model"], scanned["target"].xyz, seed=3)
+    assert np.array_equal(a.T, b.T) and a.fitness == b.fitness
+
+
+def test_icp_alone_fails_on_a_flipped_bolt_where_ransac_plus_icp_does_not(scanned):
+    """Fig. 5.9: the bolt turned upside down about its centre."""
+    bolt = scanned["bolt"]
+    c = bolt.mean(0)
+    Rx = Rotation.from_euler("x", 180, degrees=True).as_matrix()
+    T = np.eye(4)
+    T[:3, :3], T[:3, 3] = Rx, c - Rx @ c
+    target = bolt @ Rx.T + T[:3, 3]
+    both = R.register(bolt, target, method="both", seed=0)
+    icp = R.register(bolt, target, method="icp", min_fitness=0.0)
+    assert both.ok and R.axis_error_deg(both.T, T, [0, 0, 1]) < 2.0
+    assert R.axis_error_deg(icp.T, T, [0, 0, 1]) > 20.0
+
+
+def test_symmetry_of_the_models(scanned):
+    bolt = R.rotational_symmetry(scanned["bolt"])
+    assert bolt.continuous and abs(bolt.axis[2]) > 0.99
+    board = R.rotational_symmetry(scanned["board"])
+    assert board.order == 2 and abs(board.axis[2]) > 0.99
+    assert R.ambiguous_angle(np.eye(4), bolt.axis) == "phi"
+    assert not R.rotational_symmetry(scanned["model"]).any     # the bolt breaks the board's
+
+
+def test_estimate_state_of_an_inserted_bolt(scanned):
+    """Step 1 of Table 5.4 on synthetic scans: S within 2 mm of the truth (modulo the plain
+    board's 180° twin), the bolt's turn reported ambiguous (ψ/θ/φ: φ)."""
+    cam = scans.scanner_camera()
+    try:
+        truth = scans.pose([0.043, 0.0, 0.054])
+        cm = scans.scan_assembly("red board", {"bolt": truth}, np.random.default_rng(11), cam)
+    finally:
+        cam.close()
+    st = R.estimate_state(scanned["board"], scanned["bolt"], cm.xyz, seed=0)
+    assert st.ok, st
+    twin = scans.pose([0, 0, 0], np.pi) @ truth
+    err = min(np.linalg.norm(st.S[:3, 3] - t[:3, 3]) for t in (truth, twin))
+    assert err < 0.002
+    assert R.axis_error_deg(st.S, truth, [0, 0, 1]) < 1.5
+    assert st.case == 2 and st.symmetry_ambiguous and st.ambiguous_angle == "phi"
+    assert st.reference_symmetry == 2
+    assert set(st.state) == {"D_x", "D_y", "D_z", "psi", "theta", "phi"}
+
+
+# --- typed failures -----------------------------------------------------------------------------
+
+def test_failures_are_typed_with_a_reason(scanned):
+    board = scanned["board"]
+    empty = R.register(np.zeros((0, 3)), board)
+    assert not empty.ok and isinstance(empty, R.RegistrationFailure)
+    assert "source cloud is empty" in empty.reason and empty.T is None
+    tiny = R.register(board[:10], board)
+    assert not tiny.ok and "10 points" in tiny.reason and f"minimum {R.MIN_POINTS}" in tiny.reason
+    # a flat patch far away: registration "succeeds" numerically but the clouds do not overlap
+    rng = np.random.default_rng(5)
+    patch = np.c_[rng.uniform(0, 0.3, (3000, 2)), rng.normal(0, 0.0005, 3000)] + [1.0, 1.0, 0]
+    far = R.register(scanned["bolt"], patch, seed=0)
+    assert not far.ok and "do not overlap" in far.reason and far.fitness < R.MIN_FITNESS
+    st = R.estimate_state(board, scanned["bolt"], np.zeros((0, 3)))
+    assert not st.ok and st.stage == "reference" and "empty" in st.reason
+    st = R.estimate_state(board, scanned["bolt"][:5], scanned["target"].xyz)
+    assert not st.ok and st.stage == "part" and "minimum" in st.reason
+
+
+def test_bad_arguments_raise():
+    pts = np.zeros((50, 3))
+    with pytest.raises(ValueError, match="shape"):
+        R.register(np.zeros((50, 2)), pts)
+    with pytest.raises(ValueError, match="method 'sac'"):
+        R.register(pts, pts, method="sac")
+    with pytest.raises(ValueError, match="hypotheses"):
+        R.register(pts, pts, hypotheses=0)

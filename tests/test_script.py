@@ -1,0 +1,80 @@
+"""Skill-script files (Eq. 5.7, 5.19): round trip, validation naming the field, the compiler."""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from pad.core.script import ScriptCompiler, ScriptError, parse, state_numbers
+from tests.conftest import run_pad
+
+ACTIONS = ("inserting", "hammering")
+OBJECTS = ("bolt", "red board", "hammer")
+
+
+def _T(d_mm=(43.0, 0.0, 20.0), euler_deg=(0.0, 0.0, 30.0)):
+    T = np.eye(4)
+    T[:3, :3] = Rotation.from_euler("xyz", euler_deg, degrees=True).as_matrix()
+    T[:3, 3] = np.asarray(d_mm) / 1000
+    return T
+
+
+def _compiled():
+    c = ScriptCompiler({"seed": 0})
+    assert c.step(0, "inserting", "", "bolt", "", 10, 20, 0.9) is None   # waits for its state
+    s0 = c.state(0, True, "", _T(), 0.8, 0.0015, [], "red board")
+    assert s0.status == "ok" and s0.part2 == "red board" and s0.tool is None
+    c.state(1, False, "registration failed (part): clouds do not overlap", np.eye(4), 0, 0, [],
+            "red board")
+    s1 = c.step(1, "hammering", "hammer", "bolt", "", 30, 40, 0.7)
+    assert s1.status == "failed" and s1.T is None and "do not overlap" in s1.reason
+    return c.script
+
+
+def test_eq_5_9_numbers_of_a_state():
+    n = state_numbers(_T((1.0, 2.0, 3.0), (5.0, -4.0, 30.0)))
+    assert n["D_x_mm"] == pytest.approx(1.0) and n["D_z_mm"] == pytest.approx(3.0)
+    assert (n["psi_deg"], n["theta_deg"], n["phi_deg"]) == pytest.approx((5.0, -4.0, 30.0),
+                                                                         abs=1e-3)
+
+
+def test_round_trip_and_table():
+    script = _compiled()
+    again = parse(script.to_json(), actions=ACTIONS, objects=OBJECTS)
+    assert [s.status for s in again.steps] == ["ok", "failed"]
+    assert np.allclose(again.steps[0].T, script.steps[0].T, atol=1e-6)
+    rows = script.table()
+    assert rows[0][:5] == ("1", "inserting", "N/A", "bolt", "red board")
+    assert "43.0 mm" in rows[0][5] and rows[1][5].startswith("failed:")
+
+
+@pytest.mark.parametrize("edit, field", [
+    (lambda s: s["steps"][0]["state"].update(T=[[1, 0, 0], [0, 1, 0], [0, 0, 1]]),
+     r"steps\[0\]\.state\.T: expected a 4×4 matrix"),
+    (lambda s: s["steps"][0].update(action="juggling"), r"steps\[0\]\.action: unknown action"),
+    (lambda s: s["steps"][0]["state"]["T"][0].__setitem__(0, 2.0),
+     r"steps\[0\]\.state\.T: not a rigid transform"),
+    (lambda s: s["steps"][0]["state"].update(D_x_mm=99.0), r"steps\[0\]\.state\.D_x_mm: 99.0 does not match T"),
+    (lambda s: s["steps"][1].update(state=s["steps"][0]["state"]), r"steps\[1\]\.state: a failed step"),
+    (lambda s: s.update(version=7), "version 7 is not 1"),
+    (lambda s: s["steps"][0].update(part1=3), r"steps\[0\]\.part1: expected a string"),
+])
+def test_check_rejects_hand_edits_naming_the_field(edit, field):
+    d = json.loads(_compiled().to_json())
+    edit(d)
+    with pytest.raises(ScriptError, match=field):
+        parse(json.dumps(d), actions=ACTIONS, objects=OBJECTS)
+
+
+def test_pad_script_check_and_show_cli(tmp_path):
+    f = _compiled().write(tmp_path / "s.json")
+    r = run_pad("script", "show", str(f))
+    assert r.returncode == 0 and "inserting" in r.stdout and "failed" in r.stdout
+    d = json.loads(f.read_text())
+    d["steps"][0]["state"]["T"][3] = [0, 0, 1, 1]
+    f.write_text(json.dumps(d))
+    r = run_pad("script", "check", str(f))
+    assert r.returncode == 2 and "state.T: the last row must be 0 0 0 1" in r.stderr
+    assert "Traceback" not in r.stderr
