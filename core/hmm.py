@@ -271,7 +271,30 @@ class ActionHMMs:
         truth = np.asarray(truth)
         for j, m in enumerate(self.models[:self.n_actions]):
             m.threshold = float(np.quantile(S[truth == j, j], self.quantile))
-        R = S[:, :self.n_actions]
+        self.temperature = self._fit_temperature(S[:, :self.n_actions], truth)
+
+    def calibrate_temperature(self, segments: dict[str, list[np.ndarray]]) -> float:
+        """Refit the softmax temperature on held-out executions (``segments``: action → feature
+        arrays). Fitted on the training windows themselves it is overconfident: there the true
+        model wins by many nats, which it does not on data it was not trained on."""
+        scores, truth = [], []
+        for action, segs in segments.items():
+            if action not in self.actions:
+                continue
+            j = self.actions.index(action)
+            for s in segs:
+                if len(s) >= self.window:
+                    ll = self.score_windows(np.asarray(s, float))
+                    scores.append(ll)
+                    truth.extend([j] * len(ll))
+        if not scores:
+            raise ValueError("no held-out execution is at least one window long")
+        self.temperature = self._fit_temperature(np.concatenate(scores)[:, :self.n_actions],
+                                                 np.asarray(truth))
+        return self.temperature
+
+    @staticmethod
+    def _fit_temperature(R: np.ndarray, truth: np.ndarray) -> float:
         best, best_nll = 1.0, np.inf
         for tau in np.geomspace(0.05, 50, 61):
             z = R / tau
@@ -279,7 +302,7 @@ class ActionHMMs:
             nll = -(z[np.arange(len(z)), truth] - np.log(np.exp(z).sum(1))).mean()
             if nll < best_nll:
                 best, best_nll = float(tau), nll
-        self.temperature = best
+        return best
 
     # --- scoring ---------------------------------------------------------------------------------
     def emission_log(self, X: np.ndarray) -> np.ndarray:

@@ -409,8 +409,8 @@ def _verify(T: np.ndarray, t: Template, cl_xyz: np.ndarray, cl_bins: np.ndarray,
 def _upright_starts(t: Template, cl_xyz: np.ndarray, plane: pc.Plane,
                     yaws: int) -> list[np.ndarray]:
     """Poses with the template's z along the table normal, its centroid over the cluster's
-    centroid (both dropped onto the table), turned by ``yaws`` steps (one for a symmetric
-    template)."""
+    centroid (both dropped onto the table), turned by ``yaws`` steps (a quarter as many, at
+    least one, for a template of a symmetric object: a cup's handle still needs a turn)."""
     z = plane.normal
     c = cl_xyz.mean(0)
     base = c - (plane.height(c[None])[0]) * z          # the centroid dropped onto the table
@@ -421,8 +421,9 @@ def _upright_starts(t: Template, cl_xyz: np.ndarray, plane: pc.Plane,
     y0 = np.cross(z, x0)
     mid = np.array([*t.xyz[:, :2].mean(0), 0.0])
     out = []
-    for k in range(1 if t.symmetric else yaws):
-        a = 2 * np.pi * k / yaws
+    n = max(1, yaws // 4) if t.symmetric else yaws
+    for k in range(n):
+        a = 2 * np.pi * k / n
         x = np.cos(a) * x0 + np.sin(a) * y0
         y = np.cross(z, x)
         T = np.eye(4)
@@ -436,11 +437,12 @@ def _icp(t: Template, target: o3d.geometry.PointCloud, T: np.ndarray) -> tuple[n
     """Point-to-point ICP within 3 voxels, then point-to-plane with a Tukey loss within 1.2:
     plain point-to-plane slides off a part a few voxels thin, whose normals are noise."""
     crit = _REG.ICPConvergenceCriteria(1e-6, 1e-6, 30)
-    T = _REG.registration_icp(t.down, target, 3 * t.voxel, T,
-                              _REG.TransformationEstimationPointToPoint(), crit).transformation
+    T = pc.settle(_REG.registration_icp(t.down, target, 3 * t.voxel, T,
+                                        _REG.TransformationEstimationPointToPoint(),
+                                        crit).transformation)
     est = _REG.TransformationEstimationPointToPlane(_REG.TukeyLoss(k=t.voxel))
     res = _REG.registration_icp(t.down, target, 1.2 * t.voxel, T, est, crit)
-    return np.asarray(res.transformation).copy(), float(res.fitness)
+    return pc.settle(res.transformation), round(float(res.fitness), 9)
 
 
 def _hypotheses(t: Template, cl_xyz: np.ndarray, cl_rgb: np.ndarray, cl_bins: np.ndarray,
@@ -480,7 +482,7 @@ def _hypotheses(t: Template, cl_xyz: np.ndarray, cl_rgb: np.ndarray, cl_bins: np
              _REG.CorrespondenceCheckerBasedOnDistance(dist)],
             _REG.RANSACConvergenceCriteria(cfg.ransac_iterations, 0.999))
         if res.fitness > 0:
-            ransac_T = np.asarray(res.transformation).copy()
+            ransac_T = pc.settle(res.transformation)
     if len(starts) > 3:
         # a partly hidden object's visible part is not centred on the object: also try the
         # template shifted along its own axes, and keep the three starts the scene's depth

@@ -253,9 +253,12 @@ class OnlineActionRecognizer:
         objects resting on the table, so a tool in the hand or a part being carried vanishes
         (3.4.2: "the objects are recognized when they are put on the table")."""
         out = {}
+        present = {self._objects[lab][2] for lab in labels
+                   if self._seen.get(lab, [0])[-1] == self._scan}
         for lab in labels:
             s = self._seen.get(lab, [])
-            if len(s) >= 2 and s[-1] < self._scan:
+            # back on the table (seen again, perhaps as a new track): no longer in the hand
+            if len(s) >= 2 and s[-1] < self._scan and self._objects[lab][2] not in present:
                 out[lab] = self._scan - s[-1]
         return out
 

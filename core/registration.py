@@ -196,7 +196,7 @@ def register_hypotheses(source: np.ndarray, target: np.ndarray, voxel: float | N
                 [_REG.CorrespondenceCheckerBasedOnEdgeLength(0.9),
                  _REG.CorrespondenceCheckerBasedOnDistance(dist)],
                 _REG.RANSACConvergenceCriteria(int(ransac_iterations), 0.999))
-            starts.append(np.asarray(res.transformation).copy())
+            starts.append(pc.settle(res.transformation))
     starts = starts + [T @ np.asarray(A, float) for T in starts for A in alternatives]
     s_fine = _prepare(src, voxel / 2, "source", check=False)
     t_fine = _prepare(tgt, voxel / 2, "target", check=False)
@@ -233,9 +233,9 @@ def _icp(s_down, t_down, s_fine, t_fine, T0: np.ndarray, voxel: float, iteration
     stages = ([(s_down, t_down, 4.0)] if coarse else []) + [(s_down, t_down, 2.0),
                                                             (s_fine, t_fine, 0.8)]
     for s, t, r in stages:
-        T = np.asarray(_REG.registration_icp(
+        T = pc.settle(_REG.registration_icp(
             s, t, r * voxel, T, _REG.TransformationEstimationPointToPlane(),
-            crit).transformation).copy()
+            crit).transformation)
     return T
 
 
@@ -417,9 +417,9 @@ def _refine_symmetry(xyz: np.ndarray, sym: Symmetry, voxel: float) -> Symmetry:
     g0 = sym.rotation(2 * np.pi / sym.order)
     fine = _prepare(xyz, voxel / 2, "model", check=False)
     crit = _REG.ICPConvergenceCriteria(1e-8, 1e-8, 50)
-    g = np.asarray(_REG.registration_icp(fine, fine, voxel, g0,
-                                         _REG.TransformationEstimationPointToPlane(),
-                                         crit).transformation)
+    g = pc.settle(_REG.registration_icp(fine, fine, voxel, g0,
+                                        _REG.TransformationEstimationPointToPlane(),
+                                        crit).transformation)
     R, t = g[:3, :3], g[:3, 3]
     w, V = np.linalg.eig(R)
     axis = np.real(V[:, np.argmin(np.abs(w - 1.0))])
@@ -448,6 +448,24 @@ def _closest_about_axis(S: np.ndarray, S_prev: np.ndarray, sym: Symmetry) -> np.
     A = np.trace(M) - a @ M @ a
     B = np.trace(M @ K)
     return sym.rotation(float(np.arctan2(B, A)))
+
+
+def _trimmed_icp(source: np.ndarray, target: np.ndarray, T: np.ndarray, voxel: float,
+                 keep_within: float = 1.5) -> np.ndarray:
+    """Point-to-point ICP (within 0.8 voxel, on half-voxel clouds) of only those source points
+    that have a target point within ``keep_within`` voxels at ``T``: a trimmed ICP, which lets
+    the visible ends of a part pin it rather than its hidden faces."""
+    tgt = pc.downsample(pc.to_o3d(target), voxel / 2)
+    placed = pc.transform(T, source)
+    d, _ = cKDTree(np.asarray(tgt.points)).query(placed, distance_upper_bound=keep_within * voxel)
+    kept = source[np.isfinite(d)]
+    if len(kept) < MIN_POINTS:
+        return T
+    src = pc.downsample(pc.to_o3d(kept), voxel / 2)
+    res = _REG.registration_icp(src, tgt, 0.8 * voxel, T,
+                                _REG.TransformationEstimationPointToPoint(),
+                                _REG.ICPConvergenceCriteria(1e-8, 1e-8, 60))
+    return pc.settle(np.asarray(res.transformation))
 
 
 def _resolve_branches(P_r, P_p, sym_r: Symmetry, sym_p: Symmetry, S_prior: np.ndarray):
@@ -534,9 +552,10 @@ def estimate_state(reference_model: np.ndarray, part_model: np.ndarray, assemble
 
     1. Register the reference model into the assembled model CM_i (FPFH + RANSAC + ICP) → P_r.
     2. Cut the points of CM_i the registered reference explains (within ``residual``, 1.5 part
-       voxels by default); register the part model into the rest → P_p. (The dissertation
-       registers both models to the whole CM_i; cutting the reference first keeps a small part
-       from sliding onto the large one.)
+       voxels by default); register the part model into the rest → P_p, then refine it by a
+       trimmed ICP on the model points the assembly shows. (The dissertation registers both
+       models to the whole CM_i; cutting the reference first keeps a small part from sliding
+       onto the large one.)
     3. If ``previous`` is given (same models as step i − 1: Eq. 5.10) the pose changes
        T_ri = pose_change(previous.T_ref, P_r), T_pi likewise give S_i = T_ri⁻¹ · S_{i−1} · T_pi;
        otherwise (Eq. 5.11) S_i = P_r⁻¹ · P_p.
@@ -582,6 +601,12 @@ def estimate_state(reference_model: np.ndarray, part_model: np.ndarray, assemble
         if best is None or d < best[0] - 1e-6:
             best = (d, P_r, P_p, r_part)
     _, P_r, P_p, r_part = best
+    # the part's faces the assembly hides (a nut's top under the bolt head) pull ICP along a
+    # featureless side; refine once more with only the model points the assembly shows
+    t1 = time.perf_counter()
+    T_trim = _trimmed_icp(part, rest, r_part.T, v_part)
+    P_r, P_p = _resolve_branches(r_ref.T, T_trim, sym_r, sym_p, S_prior)
+    r_part = replace(r_part, time_s=r_part.time_s + time.perf_counter() - t1)
     if previous is not None:
         S = assembly_state(pose_change(previous.T_ref, P_r), pose_change(previous.T_part, P_p),
                            previous.S)

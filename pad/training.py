@@ -31,6 +31,9 @@ def train_pad_model(out: str | Path, object_confusion: str, repeats: int = 6, se
     bank = ActionHMMs(features=union, seed=seed).fit(
         EA.training_segments(rec, A.PAD_ACTIONS), EA.background_segments(rec),
         progress=progress)
+    progress("simulating a held-out session to calibrate P(ψ_a | λ_j)")
+    held = record("pad-actions", subject_set("fine:1")[0], max(2, repeats // 2), seed * 1000 + 2)
+    bank.calibrate_temperature(EA.training_segments(held, A.PAD_ACTIONS))
     parts = tuple(o for o, c in catalog.CATALOG.items() if c.kind == "part")
     tools = tuple(o for o, c in catalog.CATALOG.items() if c.kind == "tool") + (None,)
     ptm = bayes.PartToolActionModel(A.PAD_ACTIONS, parts, tools).fit(

@@ -251,11 +251,13 @@ def template_captures(names, rng: np.random.Generator, camera: rgbd.RGBDCamera):
     rotationally symmetric object, 4 of any other (:func:`pad.sims.rgbd.template_views`), seen by
     ``camera`` from 45° above as the RGB-D actor's template mode does. Yields
     (name, xyz camera frame, rgb, T_world_camera, T_world_object) — the input of
-    :meth:`pad.core.objects.TemplateLibrary.add_view`."""
-    T_wc = rgbd.lazy_susan_camera()
+    :meth:`pad.core.objects.TemplateLibrary.add_view`. The sensor stands back for an object
+    taller than 20 cm (a cereal box), whose top would otherwise leave the view."""
     for name in names:
         _ensure(camera, name)
         n = rgbd.template_views(name)
+        height = catalog.get(name).size[2]
+        T_wc = rgbd.lazy_susan_camera(0.6 + 2.0 * max(0.0, height - 0.2))
         try:
             for k in range(n):
                 T_wo = turntable_pose(2 * np.pi * k / n)

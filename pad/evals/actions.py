@@ -217,6 +217,7 @@ def evaluate_breakfast(object_context: ObjectContext, train_repeats: int = 6,
     acts = setup.actions
     objects = [o for o, c in catalog.CATALOG.items() if c.kind == "breakfast"]
     bank = fit_bank(train, setup, feature_indices(("arm",)), "arm")
+    bank.calibrate_temperature(training_segments(held, acts))
     W = bank.window
     cols = _align(bank.actions, acts)
     om = bayes.ObjectActionModel(acts, tuple(objects)).fit(
@@ -313,10 +314,12 @@ def evaluate_assembly(scenario: str, object_context: ObjectContext, train_repeat
     acts = tuple(A.FINE_ACTIONS if scenario == "fine" else A.PAD_ACTIONS)
     setup = Setup(scenario, acts, subject_set("fine:1")[0], subject_set(test_subjects),
                   train_repeats, test_repeats, seed, emission, progress)
-    train, _held, tests = _record(setup)
+    train, held, tests = _record(setup)
     per_action, union, rho = select(train, acts)
     banks = {g: fit_bank(train, setup, GROUPS[g], g) for g in ("arm", "fingers", "force")}
     banks["selected"] = fit_bank(train, setup, union, "selected-feature")
+    for bank in banks.values():   # P(ψ_a | λ_j)'s temperature from the held-out session
+        bank.calibrate_temperature(training_segments(held, acts))
     W = banks["arm"].window
     parts = [o for o, c in catalog.CATALOG.items() if c.kind == "part"]
     tools = [o for o, c in catalog.CATALOG.items() if c.kind == "tool"]

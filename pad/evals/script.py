@@ -98,9 +98,9 @@ def run_once(model: RecognizerModel, subject, seed: int, models: dict, rng, came
             row["right"] = (best.action == seg.action and (best.tool or None) == seg.tool
                             and best.part1 == seg.target and best.part2 == seg.part2)
             if best.T is not None:
-                row["dt_mm"] = float(np.linalg.norm(best.T[:3, 3] - t.S[:3, 3]) * 1000)
-                row["dr_deg"] = (axis_error_deg(best.T, t.S, [0, 0, 1]) if best.ambiguous
-                                 else rotation_error_deg(best.T, t.S))
+                row["dt_mm"] = float(np.linalg.norm(best.T[:3, 3] - t.T_ref_part[:3, 3]) * 1000)
+                row["dr_deg"] = (axis_error_deg(best.T, t.T_ref_part, [0, 0, 1]) if best.ambiguous
+                                 else rotation_error_deg(best.T, t.T_ref_part))
         rows.append(row)
     return {"subject": subject.id, "seed": seed, "steps": rows,
             "recognized_steps": len(steps), "registration_s": reg_times}
