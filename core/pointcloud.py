@@ -107,12 +107,16 @@ class Plane:
         return np.asarray(xyz, float) @ self.normal + self.d
 
 
-def find_plane(xyz: np.ndarray, distance: float = 0.004, seed: int = 0, iterations: int = 500,
-               voxel: float = 0.005, viewpoint=(0.0, 0.0, 0.0)) -> Plane:
-    """The dominant plane (the table or Lazy Susan top) by RANSAC (``segment_plane``), seeded.
+def find_plane(xyz: np.ndarray, distance: float = 0.004, seed: int = 0, iterations: int = 200,
+               voxel: float = 0.005, viewpoint=(0.0, 0.0, 0.0), method: str = "numpy") -> Plane:
+    """The dominant plane (the table or Lazy Susan top) by RANSAC, seeded, then refitted by least
+    squares to its inliers.
 
     The cloud is voxel-downsampled to ``voxel`` first (the plane fit does not need every pixel);
     the normal is oriented toward ``viewpoint`` (the sensor, at the camera-frame origin).
+    ``method="open3d"`` uses ``PointCloud.segment_plane``; its multi-threaded RANSAC lets threads
+    race for the best model, so a seed does not make it repeatable — the default is the same
+    RANSAC in numpy, which a seed does.
     """
     xyz = np.asarray(xyz, float)
     if len(xyz) < 3:
@@ -120,17 +124,51 @@ def find_plane(xyz: np.ndarray, distance: float = 0.004, seed: int = 0, iteratio
     pcd = to_o3d(xyz)
     if voxel > 0:
         pcd = pcd.voxel_down_sample(voxel)
-    if len(pcd.points) < 3:
-        raise ValueError(f"only {len(pcd.points)} points left after {voxel} m downsampling")
-    o3d.utility.random.seed(int(seed))
-    coeffs, inl = pcd.segment_plane(distance_threshold=distance, ransac_n=3,
-                                    num_iterations=iterations, probability=0.99999999)
-    n, d = np.asarray(coeffs[:3], float), float(coeffs[3])
+    pts = np.asarray(pcd.points)
+    if len(pts) < 3:
+        raise ValueError(f"only {len(pts)} points left after {voxel} m downsampling")
+    if method == "open3d":
+        o3d.utility.random.seed(int(seed))
+        coeffs, _ = pcd.segment_plane(distance_threshold=distance, ransac_n=3,
+                                      num_iterations=iterations)
+        n, d = np.asarray(coeffs[:3], float), float(coeffs[3])
+    elif method == "numpy":
+        rng = np.random.default_rng(seed)
+        score_on = pts if len(pts) <= 5000 else pts[rng.choice(len(pts), 5000, replace=False)]
+        n, d = _ransac_plane(score_on, distance, rng, iterations)
+    else:
+        raise ValueError(f"method {method!r} is not 'numpy' or 'open3d'")
     scale = np.linalg.norm(n)
     n, d = n / scale, d / scale
+    inl = np.abs(pts @ n + d) < distance
+    if inl.sum() >= 3:                       # least-squares refit to the inliers
+        c = pts[inl].mean(0)
+        _, _, Vt = np.linalg.svd(pts[inl] - c, full_matrices=False)
+        n_ls = Vt[2] * (1 if Vt[2] @ n >= 0 else -1)
+        n, d = n_ls, float(-n_ls @ c)
+        inl = np.abs(pts @ n + d) < distance
     if np.dot(n, np.asarray(viewpoint, float)) + d < 0:
         n, d = -n, -d
-    return Plane(n, d, len(inl))
+    return Plane(n, float(d), int(inl.sum()))
+
+
+def _ransac_plane(pts: np.ndarray, distance: float, rng: np.random.Generator,
+                  iterations: int, chunk: int = 50) -> tuple[np.ndarray, float]:
+    """Plain RANSAC: the plane through 3 random points with the most inliers."""
+    best_n, best_d, best = np.array([0.0, 0.0, 1.0]), 0.0, -1
+    sample = rng.integers(0, len(pts), (iterations, 3))
+    for s in range(0, iterations, chunk):
+        a, b, c = (pts[sample[s:s + chunk, k]] for k in range(3))
+        n = np.cross(b - a, c - a)
+        norm = np.linalg.norm(n, axis=1)
+        ok = norm > 1e-12
+        n = n[ok] / norm[ok, None]
+        d = -np.einsum("ij,ij->i", n, a[ok])
+        counts = (np.abs(pts @ n.T + d) < distance).sum(0)
+        if len(counts) and counts.max() > best:
+            k = int(np.argmax(counts))
+            best, best_n, best_d = int(counts[k]), n[k], float(d[k])
+    return best_n, best_d
 
 
 def above_plane(xyz: np.ndarray, plane: Plane, min_height: float = 0.005,

@@ -141,6 +141,7 @@ class OnlineActionRecognizer:
         self._objects: dict[str, tuple] = {}   # label → (previous, now, class, first seen)
         self._part_tracker = DwellTracker()
         self._scan = 0
+        self._home: dict[str, np.ndarray] = {}   # class → where it was first seen
         self._seen: dict[str, list[int]] = {}    # label → the scans it was detected in
         self._on = self._off = 0
         self._current: list[tuple[int, np.ndarray, str, str, int]] | None = None
@@ -162,7 +163,10 @@ class OnlineActionRecognizer:
         for lab, cls, p in zip(labels, classes, np.asarray(positions, float)):
             self._seen.setdefault(lab, []).append(self._scan)
             seen = self._objects.get(lab)
-            origin = seen[3] if seen else p.copy()
+            # an object's place is where its class was first seen (a tool detected in the hand
+            # starts a new track, but it has still left its place)
+            home = self._home.setdefault(cls, p.copy())
+            origin = seen[3] if seen else home
             prev = seen[1] if seen else p.copy()
             # (previous scan, this scan, class, where it was first seen)
             self._objects[lab] = (prev, p.copy(), cls, origin)
