@@ -11,9 +11,11 @@ Recognition (4.3.1, 5.4.1), on one scene cloud: (1) cut distant points, find the
 keep the points above it; (2) split them into Euclidean clusters; (3) normals from 10 nearest
 neighbours, voxel downsampling scaled to each candidate object's size; (4) correspondences between
 colour-FPFH descriptors of template and scene keypoints (Open3D has no SHOTCOLOR; see
-:mod:`pad.core.pointcloud`), grouped into a pose by RANSAC (``registration_ransac_based_on_
-feature_matching``) — plus, since objects rest on the table, upright poses at a few turns — each
-refined by point-to-plane ICP; (5) hypothesis verification against the scene's depth: a template
+:mod:`pad.core.pointcloud`), grouped into a pose by RANSAC over the correspondences
+(:func:`pad.core.pointcloud.ransac_matching`: Open3D's ``registration_ransac_based_on_feature_
+matching`` scheme, in numpy because Open3D's threads make it unrepeatable) — plus, since objects
+rest on the table, upright poses at a few turns and shifts, refined in the table's plane — each
+refined by ICP; (5) hypothesis verification against the scene's depth: a template
 point hidden behind something nearer is occluded, not missing, while one with the table visible
 *behind* it contradicts the hypothesis. That is what tells a red board from a red block of another
 size, and keeps a partly covered board recognisable. Each cluster is explained greedily by its best
@@ -35,7 +37,6 @@ from . import pointcloud as pc
 __all__ = ["Template", "TemplateLibrary", "Detection", "RecognizerConfig", "recognize",
            "segment_scene", "ObjectPosterior", "calibrate", "manipulated_object", "NOT_DETECTED"]
 
-_REG = o3d.pipelines.registration
 NOT_DETECTED = "not detected"
 
 
@@ -148,6 +149,10 @@ class TemplateLibrary:
         nrm = np.vstack([v[2] for v in views])
         voxel = pc.voxel_for(np.ptp(xyz, axis=0), self.voxel_per_object, self.voxel_lo,
                              self.voxel_hi)
+        # 4.3.1's protocol: 2 views for a symmetric object, 4 for any other
+        sym = self._symmetric.get(name, len(views) <= 2)
+        if sym:
+            xyz, rgb, nrm = _complete_symmetric(xyz, rgb, nrm, voxel)
         cloud = pc.to_o3d(xyz, rgb, nrm).voxel_down_sample(voxel / 2)
         n = np.asarray(cloud.normals)
         n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)
@@ -158,8 +163,6 @@ class TemplateLibrary:
         feats = pc.color_fpfh(down, fx, frgb, 5 * voxel, COLOR_WEIGHT)
         hist = np.bincount(pc.color_bins(frgb), minlength=pc.COLOR_DIM).astype(float)
         hist /= hist.sum()
-        # 4.3.1's protocol: 2 views for a symmetric object, 4 for any other
-        sym = self._symmetric.get(name, len(views) <= 2)
         return Template(name, fx, frgb, n, voxel, len(views), hist, sym, down, feats)
 
     @classmethod
@@ -173,6 +176,28 @@ class TemplateLibrary:
 
 #: weight of the colour histogram in the descriptor: as much as one FPFH sub-histogram
 COLOR_WEIGHT = 1.0
+
+
+def _complete_symmetric(xyz: np.ndarray, rgb: np.ndarray, nrm: np.ndarray, voxel: float,
+                        turns: int = 12) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Two views are enough for a rotationally symmetric object (4.3.1) because every other
+    view looks the same: complete its template by turning the body — the points within its
+    main radius (80th percentile of the distance from the axis, + half a voxel) — about the
+    vertical axis. What sticks out (a cup's handle) stays where it was seen."""
+    c = np.median(xyz[:, :2], axis=0)
+    r = np.linalg.norm(xyz[:, :2] - c, axis=1)
+    body = r <= np.percentile(r, 80) + voxel / 2
+    out_x, out_c, out_n = [xyz], [rgb], [nrm]
+    p, col, n = xyz[body], rgb[body], nrm[body]
+    for k in range(1, turns):
+        a = 2 * np.pi * k / turns
+        R = np.array([[np.cos(a), -np.sin(a), 0.0], [np.sin(a), np.cos(a), 0.0], [0, 0, 1.0]])
+        q = p.copy()
+        q[:, :2] -= c
+        out_x.append(q @ R.T + [c[0], c[1], 0.0])
+        out_c.append(col)
+        out_n.append(n @ R.T)
+    return np.vstack(out_x), np.vstack(out_c), np.vstack(out_n)
 
 
 def _orient_outward(down: o3d.geometry.PointCloud, ref: o3d.geometry.PointCloud) -> None:
@@ -433,16 +458,16 @@ def _upright_starts(t: Template, cl_xyz: np.ndarray, plane: pc.Plane,
     return out
 
 
-def _icp(t: Template, target: o3d.geometry.PointCloud, T: np.ndarray) -> tuple[np.ndarray, float]:
+def _icp(t: Template, target: o3d.geometry.PointCloud,
+         T: np.ndarray) -> tuple[np.ndarray, float]:
     """Point-to-point ICP within 3 voxels, then point-to-plane with a Tukey loss within 1.2:
     plain point-to-plane slides off a part a few voxels thin, whose normals are noise."""
-    crit = _REG.ICPConvergenceCriteria(1e-6, 1e-6, 30)
-    T = pc.settle(_REG.registration_icp(t.down, target, 3 * t.voxel, T,
-                                        _REG.TransformationEstimationPointToPoint(),
-                                        crit).transformation)
-    est = _REG.TransformationEstimationPointToPlane(_REG.TukeyLoss(k=t.voxel))
-    res = _REG.registration_icp(t.down, target, 1.2 * t.voxel, T, est, crit)
-    return pc.settle(res.transformation), round(float(res.fitness), 9)
+    src, tgt = np.asarray(t.down.points), np.asarray(target.points)
+    tree = cKDTree(tgt)
+    T, _, _ = pc.icp(src, tgt, T, 3 * t.voxel, tree=tree)
+    T, fit, _ = pc.icp(src, tgt, T, 1.2 * t.voxel, tree=tree,
+                       target_normals=np.asarray(target.normals), tukey=t.voxel)
+    return T, fit
 
 
 def _hypotheses(t: Template, cl_xyz: np.ndarray, cl_rgb: np.ndarray, cl_bins: np.ndarray,
@@ -473,16 +498,12 @@ def _hypotheses(t: Template, cl_xyz: np.ndarray, cl_rgb: np.ndarray, cl_bins: np
         starts += _upright_starts(t, pts, plane, cfg.upright_yaws)
     ransac_T = None
     if feats is not None:
-        o3d.utility.random.seed(int(seed))
-        dist = 1.5 * t.voxel
-        res = _REG.registration_ransac_based_on_feature_matching(
-            t.down, target, t.features, feats, False, dist,
-            _REG.TransformationEstimationPointToPoint(False), 3,
-            [_REG.CorrespondenceCheckerBasedOnEdgeLength(0.9),
-             _REG.CorrespondenceCheckerBasedOnDistance(dist)],
-            _REG.RANSACConvergenceCriteria(cfg.ransac_iterations, 0.999))
-        if res.fitness > 0:
-            ransac_T = pc.settle(res.transformation)
+        T_r, fit = pc.ransac_matching(np.asarray(t.down.points), np.asarray(target.points),
+                                      np.asarray(t.features.data).T, np.asarray(feats.data).T,
+                                      1.5 * t.voxel, seed=int(seed), mutual=False,
+                                      iterations=cfg.ransac_iterations)
+        if fit > 0:
+            ransac_T = T_r
     if len(starts) > 3:
         # a partly hidden object's visible part is not centred on the object: also try the
         # template shifted along its own axes, and keep the three starts the scene's depth

@@ -13,8 +13,13 @@ al. 2009, the descriptor 5.3.1 itself uses for registration) and concatenates a 
 colour histogram over the same support radius — the same construction as CSHOT, which appends a
 colour histogram to the shape histogram of each support region.
 
-Every random step (plane RANSAC, and, downstream, feature RANSAC) is seeded, so the same input
-gives the same output.
+Repeatability. Open3D's multi-threaded ``segment_plane``, ``registration_icp`` and
+``registration_ransac_based_on_feature_matching`` let threads race or sum in a varying order, so
+a seed does not make them repeat (measured: 2 runs in 8 of the same RANSAC call differed). The
+plane RANSAC (:func:`find_plane`), ICP (:func:`icp`) and feature RANSAC (:func:`ransac_matching`)
+here are numpy, seeded, and their poses rounded below float noise (:func:`settle`): the same
+input and seed give the same output. Open3D still does the deterministic per-point work
+(voxel grids, normals, FPFH, DBSCAN).
 """
 from __future__ import annotations
 
@@ -28,7 +33,8 @@ from scipy.spatial import cKDTree
 __all__ = [
     "Plane", "to_o3d", "from_o3d", "transform", "crop_distant", "find_plane", "above_plane",
     "extract_above_plane", "cluster", "estimate_normals", "voxel_for", "downsample", "fpfh",
-    "color_histograms", "color_fpfh", "color_bins", "rgb_to_hsv", "settle",
+    "color_histograms", "color_fpfh", "color_bins", "rgb_to_hsv", "settle", "icp",
+    "ransac_matching",
 ]
 
 # Open3D warns on stdout (e.g. "too few correspondences after mutual filter, fall back"): the
@@ -253,6 +259,151 @@ def fpfh(pcd: o3d.geometry.PointCloud, radius: float, max_nn: int = 100) -> np.n
     f = o3d.pipelines.registration.compute_fpfh_feature(
         pcd, o3d.geometry.KDTreeSearchParamHybrid(radius=float(radius), max_nn=int(max_nn)))
     return np.asarray(f.data).T.copy()
+
+
+# --- ICP (numpy: Open3D's multi-threaded ICP can take a different path on the same input) ------
+
+def _rodrigues(w: np.ndarray) -> np.ndarray:
+    a = float(np.linalg.norm(w))
+    if a < 1e-15:
+        return np.eye(3)
+    k = w / a
+    K = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
+    return np.eye(3) + np.sin(a) * K + (1 - np.cos(a)) * K @ K
+
+
+def icp(source: np.ndarray, target: np.ndarray, T: np.ndarray, max_distance: float, *,
+        target_normals: np.ndarray | None = None, tree: cKDTree | None = None,
+        iterations: int = 30, tukey: float | None = None, tol: float = 1e-5
+        ) -> tuple[np.ndarray, float, float]:
+    """Rigid ICP of ``source`` (N, 3) onto ``target`` (M, 3) from the 4×4 ``T``: nearest
+    neighbours within ``max_distance``; point-to-plane (Gauss–Newton on the linearised
+    rotation) when ``target_normals`` are given, else point-to-point (Kabsch); an optional
+    Tukey loss of width ``tukey`` [m]. Deterministic. Returns (T, fitness = share of source
+    points with a correspondence, inlier RMSE [m])."""
+    src = np.asarray(source, float)
+    tgt = np.asarray(target, float)
+    tree = tree or cKDTree(tgt)
+    T = np.asarray(T, float).copy()
+    fit, rmse = 0.0, 0.0
+    last = (-1.0, -1.0)
+    for _ in range(int(iterations)):
+        p = src @ T[:3, :3].T + T[:3, 3]
+        d, j = tree.query(p, distance_upper_bound=max_distance)
+        ok = np.isfinite(d)
+        if ok.sum() < 6:
+            break
+        # Open3D's criterion: stop once the inlier share and RMSE have settled
+        now = (float(ok.mean()), float(np.sqrt(np.mean(d[ok] ** 2))))
+        if abs(now[0] - last[0]) < 1e-6 and abs(now[1] - last[1]) < 1e-3 * max(now[1], 1e-9):
+            break
+        last = now
+        p, q = p[ok], tgt[j[ok]]
+        if target_normals is None:
+            w = np.ones(len(p)) if tukey is None else np.clip(1 - (d[ok] / tukey) ** 2, 0, 1) ** 2
+            cp, cq = (w[:, None] * p).sum(0) / w.sum(), (w[:, None] * q).sum(0) / w.sum()
+            H = np.einsum("i,ij,ik->jk", w, p - cp, q - cq)
+            U, _, Vt = np.linalg.svd(H)
+            D = np.diag([1.0, 1.0, np.sign(np.linalg.det(Vt.T @ U.T))])
+            R = Vt.T @ D @ U.T
+            step = np.eye(4)
+            step[:3, :3], step[:3, 3] = R, cq - R @ cp
+        else:
+            n = np.asarray(target_normals, float)[j[ok]]
+            r = np.einsum("ij,ij->i", n, p - q)
+            w = np.ones(len(r)) if tukey is None else np.clip(1 - (r / tukey) ** 2, 0, 1) ** 2
+            J = np.hstack([np.cross(p, n), n])
+            A = np.einsum("i,ij,ik->jk", w, J, J) + 1e-12 * np.eye(6)
+            x = np.linalg.solve(A, -np.einsum("i,ij,i->j", w, J, r))
+            step = np.eye(4)
+            step[:3, :3] = _rodrigues(x[:3])
+            step[:3, 3] = x[3:]
+        T = step @ T
+        if np.abs(step[:3, 3]).max() < tol and np.abs(step[:3, :3] - np.eye(3)).max() < tol:
+            break
+    p = src @ T[:3, :3].T + T[:3, 3]
+    d, _ = tree.query(p, distance_upper_bound=max_distance)
+    ok = np.isfinite(d)
+    if ok.any():
+        fit, rmse = float(ok.mean()), float(np.sqrt(np.mean(d[ok] ** 2)))
+    return settle(T), round(fit, 9), round(rmse, 12)
+
+
+def _kabsch_batch(P: np.ndarray, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Rigid (R, t) batches mapping P (B, k, 3) onto Q (B, k, 3) in the least-squares sense."""
+    cp, cq = P.mean(1, keepdims=True), Q.mean(1, keepdims=True)
+    H = np.einsum("bki,bkj->bij", P - cp, Q - cq)
+    U, _, Vt = np.linalg.svd(H)
+    d = np.sign(np.linalg.det(np.einsum("bji,bkj->bik", Vt, U)))
+    D = np.tile(np.eye(3), (len(P), 1, 1))
+    D[:, 2, 2] = d
+    R = np.einsum("bji,bjk,bkl->bil", Vt, D, np.transpose(U, (0, 2, 1)))
+    t = cq[:, 0] - np.einsum("bij,bj->bi", R, cp[:, 0])
+    return R, t
+
+
+def ransac_matching(source: np.ndarray, target: np.ndarray, source_features: np.ndarray,
+                    target_features: np.ndarray, max_distance: float, *, seed: int = 0,
+                    iterations: int = 20000, edge_ratio: float = 0.9, mutual: bool = True,
+                    batch: int = 500, confidence: float = 0.999, verify: int = 5
+                    ) -> tuple[np.ndarray, float]:
+    """RANSAC pose from descriptor correspondences (the SAC-IA / Open3D
+    ``registration_ransac_based_on_feature_matching`` scheme), in numpy and seeded: each
+    source keypoint is matched to its nearest target descriptor (kept if mutual, unless fewer
+    than a fifth are), three correspondences give a pose (Kabsch) if their edge lengths agree
+    within ``edge_ratio`` and they land within ``max_distance``; of each batch the ``verify``
+    poses that bring most correspondences within ``max_distance`` are scored by their fitness
+    (share of source points with a target point within ``max_distance``) and the fittest wins;
+    it stops once ``confidence`` says a better pose is unlikely. Open3D's own multi-threaded
+    version lets threads race, so the same seed can give another pose. Returns (4×4, fitness).
+    """
+    src, tgt = np.asarray(source, float), np.asarray(target, float)
+    fs, ft = np.asarray(source_features, float), np.asarray(target_features, float)
+    T = np.eye(4)
+    if len(src) < 3 or len(tgt) < 3:
+        return T, 0.0
+    _, j = cKDTree(ft).query(fs)
+    pairs = np.stack([np.arange(len(src)), j], 1)
+    if mutual:
+        _, back = cKDTree(fs).query(ft)
+        m = pairs[back[pairs[:, 1]] == pairs[:, 0]]
+        if len(m) >= max(30, 0.2 * len(pairs)):
+            pairs = m
+    if len(pairs) < 3:
+        return T, 0.0
+    S, Q = src[pairs[:, 0]], tgt[pairs[:, 1]]
+    tree = cKDTree(tgt)
+    rng = np.random.default_rng(seed)
+    best, best_fit, best_w = None, -1.0, 0.0
+    for start in range(0, int(iterations), batch):
+        k = min(batch, int(iterations) - start)
+        idx = rng.integers(0, len(pairs), (k, 3))
+        ok = (idx[:, 0] != idx[:, 1]) & (idx[:, 1] != idx[:, 2]) & (idx[:, 0] != idx[:, 2])
+        P3, Q3 = S[idx], Q[idx]
+        for a, b in ((0, 1), (1, 2), (0, 2)):
+            ls = np.linalg.norm(P3[:, a] - P3[:, b], axis=1)
+            lt = np.linalg.norm(Q3[:, a] - Q3[:, b], axis=1)
+            ok &= (np.minimum(ls, lt) >= edge_ratio * np.maximum(ls, lt)) & (ls > 1e-9)
+        if ok.any():
+            R, t = _kabsch_batch(P3[ok], Q3[ok])
+            land = np.linalg.norm(np.einsum("bij,bkj->bki", R, P3[ok]) + t[:, None] - Q3[ok],
+                                  axis=2).max(1) < max_distance
+            if land.any():
+                R, t = R[land], t[land]
+                moved = np.einsum("bij,nj->bni", R, S) + t[:, None]
+                counts = (np.linalg.norm(moved - Q[None], axis=2) < max_distance).sum(1)
+                for i in np.argsort(-counts, kind="stable")[:verify]:
+                    d, _ = tree.query(src @ R[i].T + t[i], distance_upper_bound=max_distance)
+                    fit = float(np.isfinite(d).mean())
+                    if fit > best_fit:
+                        best_fit, best, best_w = fit, (R[i], t[i]), counts[i] / len(pairs)
+        if best_w >= 1 or (best_w > 0 and start + k >= np.log(1 - confidence)
+                           / np.log(1 - best_w ** 3)):
+            break
+    if best is None:
+        return T, 0.0
+    T[:3, :3], T[:3, 3] = best
+    return settle(T), round(best_fit, 9)
 
 
 def rgb_to_hsv(rgb: np.ndarray) -> np.ndarray:

@@ -1,9 +1,11 @@
 """Assembly-state estimation by point-cloud registration (dissertation 5.3.1, Eq. 5.8–5.11).
 
-Two-step registration (5.3.1): FPFH features (Rusu et al. 2009) matched by RANSAC — Open3D's
-``registration_ransac_based_on_feature_matching``, the equivalent of PCL's Sample Consensus
-Initial Alignment (SAC-IA) — give an initial alignment that does not depend on where the source
-starts; point-to-plane ICP then refines it. Voxel sizes scale with the part (small parts need a
+Two-step registration (5.3.1): FPFH features (Rusu et al. 2009) matched by RANSAC — the scheme
+of PCL's Sample Consensus Initial Alignment (SAC-IA) and Open3D's
+``registration_ransac_based_on_feature_matching``, here in numpy
+(:func:`pad.core.pointcloud.ransac_matching`) because Open3D's multi-threaded RANSAC and ICP can
+return a different pose for the same seed — give an initial alignment that does not depend on
+where the source starts; point-to-plane ICP (:func:`pad.core.pointcloud.icp`) then refines it. Voxel sizes scale with the part (small parts need a
 denser sampling, 5.4.1). :func:`register` also runs ICP alone or RANSAC alone, for the robustness
 comparison of Fig. 5.9.
 
@@ -134,7 +136,7 @@ def _prepare(xyz: np.ndarray, voxel: float, role: str, check: bool = True):
 def register(source: np.ndarray, target: np.ndarray, voxel: float | None = None, *,
              method: str = "both", seed: int = 0, init: np.ndarray | None = None,
              min_fitness: float = MIN_FITNESS, ransac_iterations: int = 50_000,
-             icp_iterations: int = 40, hypotheses: int = 1) -> Registration | RegistrationFailure:
+             icp_iterations: int = 25, hypotheses: int = 1) -> Registration | RegistrationFailure:
     """Register ``source`` (N, 3) onto ``target`` (M, 3) [m] (5.3.1).
 
     ``method``: ``"both"`` — FPFH + RANSAC initial alignment (SAC-IA) then point-to-plane ICP
@@ -155,7 +157,7 @@ def register(source: np.ndarray, target: np.ndarray, voxel: float | None = None,
 def register_hypotheses(source: np.ndarray, target: np.ndarray, voxel: float | None = None, *,
                         method: str = "both", seed: int = 0, init: np.ndarray | None = None,
                         min_fitness: float = MIN_FITNESS, ransac_iterations: int = 50_000,
-                        icp_iterations: int = 40, hypotheses: int = 1,
+                        icp_iterations: int = 25, hypotheses: int = 1,
                         alternatives: tuple[np.ndarray, ...] = ()
                         ) -> list[Registration] | RegistrationFailure:
     """:func:`register` from ``hypotheses`` RANSAC seeds (features computed once): every
@@ -184,27 +186,31 @@ def register_hypotheses(source: np.ndarray, target: np.ndarray, voxel: float | N
     starts = [T0]
     if method in ("both", "ransac"):
         radius = 5.0 * voxel
-        f_s, f_t = _REG.Feature(), _REG.Feature()
-        f_s.data, f_t.data = pc.fpfh(s_down, radius).T.copy(), pc.fpfh(t_down, radius).T.copy()
-        dist = 1.5 * voxel
-        starts = []
-        for h in range(hypotheses):
-            o3d.utility.random.seed(int(seed) + 7919 * h)
-            res = _REG.registration_ransac_based_on_feature_matching(
-                s_down, t_down, f_s, f_t, True, dist,
-                _REG.TransformationEstimationPointToPoint(False), 3,
-                [_REG.CorrespondenceCheckerBasedOnEdgeLength(0.9),
-                 _REG.CorrespondenceCheckerBasedOnDistance(dist)],
-                _REG.RANSACConvergenceCriteria(int(ransac_iterations), 0.999))
-            starts.append(pc.settle(res.transformation))
+        f_s, f_t = pc.fpfh(s_down, radius), pc.fpfh(t_down, radius)
+        starts = [pc.ransac_matching(np.asarray(s_down.points), np.asarray(t_down.points), f_s,
+                                     f_t, 1.5 * voxel, seed=int(seed) + 7919 * h,
+                                     iterations=ransac_iterations)[0]
+                  for h in range(hypotheses)]
     starts = starts + [T @ np.asarray(A, float) for T in starts for A in alternatives]
     s_fine = _prepare(src, voxel / 2, "source", check=False)
     t_fine = _prepare(tgt, voxel / 2, "target", check=False)
+    if method in ("both", "icp"):
+        trees = _Trees(t_down, t_fine)
+        # the coarse stage for every start; only distinct, promising ones go on to the fine one
+        coarse = [_icp(s_down, t_down, s_fine, t_fine, T, voxel,
+                       icp_iterations if len(starts) == 1 else min(icp_iterations, 15),
+                       coarse=(method == "icp"), fine=False, trees=trees) for T in starts]
+        coarse.sort(key=lambda r: -r[1])
+        kept: list[np.ndarray] = []
+        for T, f in coarse:
+            if len(kept) < MAX_REFINED and f >= 0.7 * coarse[0][1] and not any(
+                    np.linalg.norm(T[:3, 3] - K[:3, 3]) < 0.5 * voxel
+                    and rotation_error_deg(T, K) < 2.0 for K in kept):
+                kept.append(T)
+        starts = [_icp(s_down, t_down, s_fine, t_fine, T, voxel, icp_iterations, coarse=False,
+                       fine=True, trees=trees) for T in kept]
     results, best_fit = [], 0.0
     for T in starts:
-        if method in ("both", "icp"):
-            T = _icp(s_down, t_down, s_fine, t_fine, T, voxel, icp_iterations,
-                     coarse=(method == "icp"))
         ev = _REG.evaluate_registration(s_fine, t_fine, voxel, T)
         best_fit = max(best_fit, ev.fitness)
         if ev.fitness < min_fitness:
@@ -222,20 +228,42 @@ def register_hypotheses(source: np.ndarray, target: np.ndarray, voxel: float | N
                          len(s_down.points), len(t_down.points)) for T, f, e in results]
 
 
+FINE_POINTS = 800   # source points in the fine ICP stage
+MAX_REFINED = 8     # coarse results refined further (two starts and their flipped variants)
+
+
+class _Trees:
+    """KD-trees of the target clouds, built once per registration."""
+
+    def __init__(self, t_down, t_fine):
+        self.down = (np.asarray(t_down.points), np.asarray(t_down.normals))
+        self.fine = (np.asarray(t_fine.points), np.asarray(t_fine.normals))
+        self.down_tree, self.fine_tree = cKDTree(self.down[0]), cKDTree(self.fine[0])
+
+
 def _icp(s_down, t_down, s_fine, t_fine, T0: np.ndarray, voxel: float, iterations: int,
-         coarse: bool):
-    """Point-to-plane ICP, coarse to fine: correspondences within 2 voxels on the voxel clouds,
-    then within 0.8 voxel on the half-voxel clouds (ICP alone first searches within 4 voxels, as a
-    plain ICP with a generous radius would)."""
-    crit = _REG.ICPConvergenceCriteria(relative_fitness=1e-7, relative_rmse=1e-7,
-                                       max_iteration=int(iterations))
+         coarse: bool, fine: bool = True, trees: _Trees | None = None
+         ) -> tuple[np.ndarray, float] | np.ndarray:
+    """Point-to-plane ICP, coarse to fine: correspondences within 2 voxels on the voxel clouds
+    (``fine=False``: this stage only, returning (T, fitness)), then within 0.8 voxel on the
+    half-voxel clouds (``coarse``: first within 4 voxels, as a plain ICP with a generous radius
+    would). Numpy (:func:`pad.core.pointcloud.icp`), so a seed gives the same path every time."""
+    trees = trees or _Trees(t_down, t_fine)
+    src_down = np.asarray(s_down.points)
     T = T0
-    stages = ([(s_down, t_down, 4.0)] if coarse else []) + [(s_down, t_down, 2.0),
-                                                            (s_fine, t_fine, 0.8)]
-    for s, t, r in stages:
-        T = pc.settle(_REG.registration_icp(
-            s, t, r * voxel, T, _REG.TransformationEstimationPointToPlane(),
-            crit).transformation)
+    if not fine:
+        fit = 0.0
+        for r in ((4.0, 2.0) if coarse else (2.0,)):
+            T, fit, _ = pc.icp(src_down, trees.down[0], T, r * voxel, tree=trees.down_tree,
+                               target_normals=trees.down[1], iterations=iterations)
+        return T, fit
+    # the half-voxel source (evenly thinned to FINE_POINTS: voxel centroids bias edges, so not
+    # the keypoints) against the dense target
+    src_fine = np.asarray(s_fine.points)
+    if len(src_fine) > FINE_POINTS:
+        src_fine = src_fine[np.linspace(0, len(src_fine) - 1, FINE_POINTS).astype(int)]
+    T, _, _ = pc.icp(src_fine, trees.fine[0], T, 0.8 * voxel, tree=trees.fine_tree,
+                     target_normals=trees.fine[1], iterations=iterations)
     return T
 
 
@@ -416,10 +444,8 @@ def _refine_symmetry(xyz: np.ndarray, sym: Symmetry, voxel: float) -> Symmetry:
     refined transform g: R_g's rotation axis, and (I − R_g)·c = t_g solved nearest the centroid."""
     g0 = sym.rotation(2 * np.pi / sym.order)
     fine = _prepare(xyz, voxel / 2, "model", check=False)
-    crit = _REG.ICPConvergenceCriteria(1e-8, 1e-8, 50)
-    g = pc.settle(_REG.registration_icp(fine, fine, voxel, g0,
-                                        _REG.TransformationEstimationPointToPlane(),
-                                        crit).transformation)
+    pts = np.asarray(fine.points)
+    g, _, _ = pc.icp(pts, pts, g0, voxel, target_normals=np.asarray(fine.normals), iterations=50)
     R, t = g[:3, :3], g[:3, 3]
     w, V = np.linalg.eig(R)
     axis = np.real(V[:, np.argmin(np.abs(w - 1.0))])
@@ -461,11 +487,8 @@ def _trimmed_icp(source: np.ndarray, target: np.ndarray, T: np.ndarray, voxel: f
     kept = source[np.isfinite(d)]
     if len(kept) < MIN_POINTS:
         return T
-    src = pc.downsample(pc.to_o3d(kept), voxel / 2)
-    res = _REG.registration_icp(src, tgt, 0.8 * voxel, T,
-                                _REG.TransformationEstimationPointToPoint(),
-                                _REG.ICPConvergenceCriteria(1e-8, 1e-8, 60))
-    return pc.settle(np.asarray(res.transformation))
+    src = np.asarray(pc.downsample(pc.to_o3d(kept), voxel / 2).points)
+    return pc.icp(src, np.asarray(tgt.points), T, 0.8 * voxel, iterations=60)[0]
 
 
 def _resolve_branches(P_r, P_p, sym_r: Symmetry, sym_p: Symmetry, S_prior: np.ndarray):
