@@ -14,12 +14,9 @@ usually offers more clue about the action than the part does" (5.4.2). ``None`` 
 """
 from __future__ import annotations
 
-from collections import Counter
 from typing import Hashable, Iterable
 
 import numpy as np
-
-NO_TOOL = None
 
 
 def normalise(p: np.ndarray, axis: int = -1) -> np.ndarray:
@@ -110,6 +107,3 @@ def class_posterior(decided: int, p_decided_given_true: np.ndarray,
     prior = np.ones(len(lik)) if prior is None else np.asarray(prior, float)
     return normalise(lik * prior)
 
-
-def counts(items: Iterable[Hashable]) -> Counter:
-    return Counter(items)

@@ -37,7 +37,7 @@ from . import pointcloud as pc
 __all__ = ["Template", "TemplateLibrary", "Detection", "RecognizerConfig", "recognize",
            "segment_scene", "ObjectPosterior", "calibrate", "manipulated_object", "NOT_DETECTED"]
 
-NOT_DETECTED = "not detected"
+from .hmm import NOT_DETECTED  # noqa: E402  the one spelling of "not detected"
 
 
 # --- templates ----------------------------------------------------------------------------------

@@ -144,7 +144,8 @@ class OnlineActionRecognizer:
         self._home: dict[str, np.ndarray] = {}   # class → where it was first seen
         self._seen: dict[str, list[int]] = {}    # label → the scans it was detected in
         self._on = self._off = 0
-        self._current: list[tuple[int, np.ndarray, str, str, int]] | None = None
+        # (window start [ns], posterior, part, tool, frame time [ns], low-level decision)
+        self._current: list[tuple[int, np.ndarray, str, str, int, str]] | None = None
         self._t_hist: list[int] = []
         self._steps = 0
         self._last_t = -1

@@ -10,7 +10,8 @@ from ._model import F, message
 
 @message("pad.ObjectDetections", 1)
 class ObjectDetections:
-    """The objects recognized in one scene cloud (3.3.1, 4.3.1, 5.4.1)."""
+    """The objects on the table after one scene cloud (3.3.1, 4.3.1, 5.4.1): those recognized in
+    it, and tracks it did not contradict (kept at their last pose)."""
 
     labels: Annotated[list[str], F(doc="instance labels, stable across scans (track ids)")]
     classes: Annotated[list[str], F(doc="recognized class of each instance (sims.catalog names)")]

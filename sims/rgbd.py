@@ -99,9 +99,12 @@ class RGBDCamera:
     def add_object(self, name: str, label: str | None = None) -> None:
         """Add catalog object ``name`` (as ``label``, for a second copy or a distractor), built
         from its primitives as one body whose base frame is the object's."""
-        label = label or name
+        self.add_primitives(label or name, catalog.shapes(name))
+
+    def add_primitives(self, label: str, primitives) -> None:
+        """Add a body made of ``primitives`` (catalog Primitive, in its base frame), hidden."""
         visuals, offsets, orients = [], [], []
-        for prim in catalog.shapes(name):
+        for prim in primitives:
             color = [c / 255 for c in prim.color] + [1]
             if prim.kind == "box":
                 vis = pybullet.createVisualShape(pybullet.GEOM_BOX,

@@ -116,35 +116,6 @@ def _lookalikes(name: str, rng: np.random.Generator) -> list[list[catalog.Primit
     return out
 
 
-def _add_body(cam: rgbd.RGBDCamera, label: str, prims: list[catalog.Primitive]) -> None:
-    """A body made of ``prims`` (catalog Primitive) in the camera's world, hidden."""
-    visuals, offsets, orients = [], [], []
-    for prim in prims:
-        color = [c / 255 for c in prim.color] + [1]
-        if prim.kind == "box":
-            vis = pybullet.createVisualShape(pybullet.GEOM_BOX,
-                                             halfExtents=[d / 2 for d in prim.dims],
-                                             rgbaColor=color, physicsClientId=cam.client)
-            q = [0, 0, 0, 1]
-        else:
-            radius, length, axis = prim.dims
-            vis = pybullet.createVisualShape(pybullet.GEOM_CYLINDER, radius=radius, length=length,
-                                             rgbaColor=color, physicsClientId=cam.client)
-            q = [0, np.sin(np.pi / 4), 0, np.cos(np.pi / 4)] if axis == "x" else [0, 0, 0, 1]
-        visuals.append(vis)
-        offsets.append(list(prim.at))
-        orients.append(q)
-    k = len(visuals)
-    cam.bodies[label] = pybullet.createMultiBody(
-        0, -1, -1, linkMasses=[0] * k, linkCollisionShapeIndices=[-1] * k,
-        linkVisualShapeIndices=visuals, linkPositions=offsets, linkOrientations=orients,
-        linkInertialFramePositions=[[0, 0, 0]] * k,
-        linkInertialFrameOrientations=[[0, 0, 0, 1]] * k, linkParentIndices=[0] * k,
-        linkJointTypes=[pybullet.JOINT_FIXED] * k, linkJointAxis=[[0, 0, 1]] * k,
-        physicsClientId=cam.client)
-    cam.hide(label)
-
-
 def _remove_body(cam: rgbd.RGBDCamera, label: str) -> None:
     body = cam.bodies.pop(label, None)
     if body is not None:
@@ -204,7 +175,7 @@ def make_scene(cam: rgbd.RGBDCamera, target: str, condition: str, rng: np.random
         if condition in ("clutter", "occlusion"):
             for k, prims in enumerate(_lookalikes(target, rng)):
                 label = f"lookalike{k}"
-                _add_body(cam, label, prims)
+                cam.add_primitives(label, prims)
                 temp.append(label)
                 ext = np.array([_prim_extent(p) for p in prims]).max(0)
                 put(label, None, ext[:2], ext[2], "lookalike")

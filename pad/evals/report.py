@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-NOT_DETECTED = "not detected"
+from pad.core.hmm import NOT_DETECTED  # noqa: F401  (the one spelling of the column)
 
 
 def confusion(truth: list[int], decided: list[int], n: int) -> np.ndarray:
