@@ -24,6 +24,7 @@ ACTORS: dict[str, str] = {   # kind → "module" (run, Config) or "module:functi
     "rgbd": "pad.actors.sensors:run_rgbd",
     "mocap": "pad.actors.sensors:run_mocap",
     "skeleton_file": "pad.actors.skeleton_file",
+    "replay": "pad.actors.replayer",
     "actions": "pad.actors.recognizers:run_actions:ActionsConfig",
     "objects": "pad.actors.recognizers:run_objects:ObjectsConfig",
     "scanner": "pad.actors.assembly:run_scanner:ScannerConfig",

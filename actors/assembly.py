@@ -114,17 +114,22 @@ async def run_registrar(node: Node, cfg: RegistrarConfig) -> None:
     node.subscribe("pad/recog/step", S.RecognizedStep)
     node.subscribe("pad/sensor/model", S.ModelCloud)
     await node.ready()
-    pending: dict[int, S.RecognizedStep] = {}
+    # a step and its scan meet here in either order (a replayed scan may come before the step
+    # is recognized again); steps are estimated in order (Eq. 5.1-5.3 carry CP_i forward)
+    steps: dict[int, tuple[S.RecognizedStep, int]] = {}
+    scans: dict[int, np.ndarray] = {}
     async for _key, hdr, msg in node.messages():
         if isinstance(msg, S.RecognizedStep):
-            pending[msg.index] = msg
+            steps[msg.index] = (msg, hdr.t_src)
             scan.put(S.ScanRequest(step=msg.index, reference=cfg.reference), t_src=hdr.t_src)
         elif msg.kind == "part":
             est.add_model(msg.name, msg.xyz)
-        elif msg.step in pending:
-            step = pending.pop(msg.step)
-            r = est.estimate(step.index, step.part if step.part != cfg.reference else "",
-                             cfg.reference, msg.xyz)
+        else:
+            scans[msg.step] = msg.xyz
+        for k in sorted(set(steps) & set(scans)):
+            (step, t_src), xyz = steps.pop(k), scans.pop(k)
+            part1 = step.part if step.part != cfg.reference else ""
+            r = est.estimate(step.index, part1, cfg.reference, xyz)
             if step.part == cfg.reference:
                 r["reason"] = (f"the recognized part is the reference part {cfg.reference!r} "
                                "itself: nothing was assembled to it")
@@ -132,7 +137,7 @@ async def run_registrar(node: Node, cfg: RegistrarConfig) -> None:
                 step=step.index, part1=step.part, part2=cfg.reference, ok=r["ok"],
                 reason=r["reason"], S=np.asarray(r["S"], float), fitness=r["fitness"],
                 rmse=r["rmse"], ambiguous=r["ambiguous"], equation=r["equation"],
-                time_s=r["time_s"]), t_src=hdr.t_src)
+                time_s=r["time_s"]), t_src=t_src)
 
 
 async def run_compiler(node: Node, cfg: CompilerConfig) -> None:

@@ -21,18 +21,32 @@ from pad import schemas as S
 from .runtime import Node
 
 
+SYNC_STREAMS = ("objects", "glove", "force", "skeleton")
+_STREAM_OF = {"pad.SkeletonFrame": "skeleton", "pad.GloveFrame": "glove",
+              "pad.ForceFrame": "force", "pad.ObjectDetections": "objects"}
+
+
 @dataclass(frozen=True)
 class ActionsConfig:
     model: str = "pad-out/models/pad-actions"   # folder written by `pad train`
     kinect_pose: str = "sim"    # T_world_kinect: "sim" (the simulated Kinect's) or 16 numbers
     min_on: int = 5             # windows detected in a row to start a step
     min_off: int = 10           # windows not detected in a row to end it
-    sync_objects: bool = True   # body frames wait for the object scan of their time
-    sync_lead_s: float = 0.0    # [s] a frame waits for a scan at most this much older than it
-    max_wait_s: float = 6.0     # [s, wall] ... or a frame waits at most this long
+    sync: str = "objects,glove,force,skeleton"   # streams merged in sensor time (leave out
+    #                             the ones the graph does not have; their order breaks ties)
+    max_wait_s: float = 30.0    # [s, wall] a message waits at most this long for the others
 
     def __post_init__(self):
         self.pose()
+        self.streams()
+
+    def streams(self) -> tuple[str, ...]:
+        got = tuple(s.strip() for s in self.sync.split(",") if s.strip())
+        bad = sorted(set(got) - set(SYNC_STREAMS))
+        if bad or "skeleton" not in got:
+            raise ValueError(f"sync: streams from {', '.join(SYNC_STREAMS)} with skeleton among "
+                             f"them, got {self.sync!r}")
+        return got
 
     def pose(self) -> np.ndarray:
         if self.kinect_pose == "sim":
@@ -75,19 +89,21 @@ async def run_actions(node: Node, cfg: ActionsConfig) -> None:
                 posterior=np.array(step.posterior)), t_src=t_src)
 
     import time
-    from collections import deque
 
-    # Object detections arrive seconds after the body frames of the same sensor time (a scene
-    # takes ≈1.6 s to recognize). Body frames wait until a scan at most ``sync_lead_s`` older
-    # than them (by default: a scan at or after their time) has been applied — or ``max_wait_s``
-    # of wall time — so that each frame meets the objects as they were then, give or take one
-    # scan interval (cf. ROS message_filters' approximate time).
-    pending: deque = deque()
-    det_t = -1 if cfg.sync_objects else 1 << 62
-    lead = int(cfg.sync_lead_s * 1e9)
-    state = {"last_t": 0}
+    from pad.core.sync import SensorTimeMerge
+
+    # Every stream is taken in sensor-time order, whatever order the bus interleaved them in
+    # (core.sync): a frame meets the glove, force and objects of its time — object detections
+    # come seconds after the body frames of the same time (a scene takes ≈1.6 s to recognize),
+    # so body frames wait for the scan at or after their time. The same recording always gives
+    # the same script.
+    merge = SensorTimeMerge(cfg.streams(), cfg.max_wait_s)
+    state = {"last_t": 0, "last_det": -(1 << 62)}
 
     def process(key, hdr, msg):
+        if isinstance(msg, S.ObjectDetections):
+            rec.objects(msg.labels, msg.classes, msg.T_world_object[:, :3, 3])
+            return
         if isinstance(msg, S.GloveFrame):
             rec.glove(msg.angles)
             return
@@ -122,24 +138,33 @@ async def run_actions(node: Node, cfg: ActionsConfig) -> None:
                                   if out.detected else ""), t_src=hdr.t_src)
         put_step(out.step, hdr.t_src)
 
-    def drain(force: bool = False):
-        now = time.monotonic()
-        while pending and (force or pending[0][1].t_src <= det_t + lead
-                           or now - pending[0][3] > cfg.max_wait_s):
-            k, h, m, _ = pending.popleft()
+    def release(items):
+        for k, h, m in items:
             process(k, h, m)
 
     async for key, hdr, msg in node.messages(idle_s=0.5):
+        now = time.monotonic()
         if key is None:
-            drain()
+            release(merge.ready(now))
+            if node.sources_finished:   # upstream is done and idle: release all, close the step
+                release(merge.flush())
+                put_step(rec.flush(), state["last_t"])
             continue
-        if isinstance(msg, S.ObjectDetections):
-            rec.objects(msg.labels, msg.classes, msg.T_world_object[:, :3, 3])
-            det_t = max(det_t, hdr.t_src)
-        else:
-            pending.append((key, hdr, msg, time.monotonic()))
-        drain()
-    drain(force=True)
+        stream = _STREAM_OF[msg.SCHEMA]
+        if stream not in merge.streams:   # not merged: applied as it comes
+            process(key, hdr, msg)
+            continue
+        try:
+            if stream == "objects":   # scene at T: the objects of the frames in (T_prev, T]
+                merge.push(stream, hdr.t_src, (key, hdr, msg), state["last_det"] + 1, now)
+                state["last_det"] = hdr.t_src
+            else:
+                merge.push(stream, hdr.t_src, (key, hdr, msg), now=now)
+        except ValueError as e:
+            _reject(node, key, hdr, msg, str(e))
+            continue
+        release(merge.ready(now))
+    release(merge.flush())
     put_step(rec.flush(), state["last_t"])
 
 
@@ -148,6 +173,18 @@ class ObjectsConfig:
     confusion: str = ""        # the recognizer's measured confusion (JSON); "" = the packaged one
     track_radius_m: float = 0.12   # a detection this close to a track of its class continues it
     scan_every_s: float = 2.0  # [s, sensor clock] recognize a scene at most this often (≈1.6 s each)
+    templates: str = "red board,bolt,nut,screw,hammer,wrench,screwdriver"  # the objects whose
+    #                            Lazy Susan views must all be in before a scene is recognized
+
+    def __post_init__(self):
+        from pad.sims import catalog
+
+        for n in (n.strip() for n in self.templates.split(",")):
+            if n:
+                try:
+                    catalog.get(n)
+                except ValueError as e:
+                    raise ValueError(f"templates: {e}") from None
     seed: int = 0
 
 
@@ -165,28 +202,28 @@ async def run_objects(node: Node, cfg: ObjectsConfig) -> None:
     tracks = ObjectTracks(cfg.track_radius_m)
     pub = node.publisher("pad/recog/objects", S.ObjectDetections)
     await node.ready()
-    next_t = 0
-    async for key, hdr, msg in node.messages():
-        if msg.mode == "template":
-            # the Lazy Susan protocol of 4.3.1: views at equal turns, 2 or 4 by symmetry
+    wanted = {n.strip(): rgbd.template_views(n.strip()) for n in cfg.templates.split(",")
+              if n.strip()}
+    views: dict[str, set[int]] = {}
+    waiting: list = []          # scene clouds that came before the templates were all in
+    state = {"next_t": 0, "live": []}
+
+    def complete() -> bool:
+        return all(len(views.get(n, ())) >= k for n, k in wanted.items())
+
+    def scene(key, hdr, msg):
+        # one detection message per scene cloud, so the action recognizer's sensor-time merge
+        # advances at the cloud rate: recognized in this cloud, or (skipped: the last scan's
+        # slot is still running) the tracks as they stand
+        if hdr.t_src >= state["next_t"]:
+            state["next_t"] = hdr.t_src + int(cfg.scan_every_s * 1e9)
             try:
-                n = rgbd.template_views(msg.label)
-                T_wo = scans.turntable_pose(2 * np.pi * msg.view / n)
-                lib.add_view(msg.label, msg.xyz, msg.rgb, msg.T_world_camera, T_wo)
+                dets = recognize(msg.xyz, msg.rgb, msg.T_world_camera, lib, seed=cfg.seed)
             except ValueError as e:
-                node.reject(S.SchemaError(str(e), key=key, schema=msg.SCHEMA, field="label"))
-            continue
-        if len(lib) == 0:   # the Lazy Susan views are still coming: nothing to match yet
-            continue
-        if hdr.t_src < next_t:   # still busy with the last scan's time slot: skip this one
-            continue
-        next_t = hdr.t_src + int(cfg.scan_every_s * 1e9)
-        try:
-            dets = recognize(msg.xyz, msg.rgb, msg.T_world_camera, lib, seed=cfg.seed)
-        except ValueError as e:
-            node.reject(S.SchemaError(str(e), key=key, schema=msg.SCHEMA))
-            continue
-        live = tracks.update(dets, msg.xyz, msg.T_world_camera, lib)
+                node.reject(S.SchemaError(str(e), key=key, schema=msg.SCHEMA))
+                return
+            state["live"] = tracks.update(dets, msg.xyz, msg.T_world_camera, lib)
+        live = state["live"]
         post = np.array([class_posterior(ctx.classes.index(t.cls), ctx.p_decided)
                          if t.cls in ctx.classes else np.full(len(ctx.classes),
                                                               1 / len(ctx.classes))
@@ -197,3 +234,24 @@ async def run_objects(node: Node, cfg: ObjectsConfig) -> None:
             fitness=np.clip(np.array([t.fitness for t in live], float), 0, 1),
             rmse=np.array([t.rmse for t in live], float), vocabulary=list(ctx.classes),
             posterior=post), t_src=hdr.t_src)
+
+    async for key, hdr, msg in node.messages():
+        if msg.mode == "template":
+            # the Lazy Susan protocol of 4.3.1: views at equal turns, 2 or 4 by symmetry
+            try:
+                n = rgbd.template_views(msg.label)
+                T_wo = scans.turntable_pose(2 * np.pi * msg.view / n)
+                lib.add_view(msg.label, msg.xyz, msg.rgb, msg.T_world_camera, T_wo)
+            except ValueError as e:
+                node.reject(S.SchemaError(str(e), key=key, schema=msg.SCHEMA, field="label"))
+                continue
+            views.setdefault(msg.label, set()).add(msg.view)
+            if complete():
+                for item in waiting:
+                    scene(*item)
+                waiting.clear()
+            continue
+        if not complete():   # the Lazy Susan views are still coming: scenes wait for them
+            waiting.append((key, hdr, msg))
+            continue
+        scene(key, hdr, msg)

@@ -10,6 +10,10 @@ A :class:`Node` is the actor's handle on the bus:
 - ``await node.ready()`` declares the liveliness token ``pad/alive/<actor>`` (call it once every
   subscription is declared: the launcher starts sources only when all tokens are up);
   ``await node.started()`` waits for the launcher's go (``pad/control/started``). Sources call both.
+- ``node.sources_finished`` turns true once the launcher declares ``pad/control/finished`` (the
+  graph's ``stop_when`` sources are done and the rest is idle): an actor holding work back
+  (messages waiting for another stream, an open step) releases it then, while the graph still
+  runs, instead of at stop.
 - ``node.stopping`` turns true on SIGINT/SIGTERM; ``messages()`` then ends after the samples
   already queued, and ``await node.sleep(dt)`` returns False.
 
@@ -59,6 +63,8 @@ class Node:
         self._pubs: list[Publisher] = []
         self._decoders: dict[str, tuple[type, ...] | None] = {}
         self._token: Any = None
+        self._finished_sub: Any = None
+        self.sources_finished = False
         self._replaced = replaced_keys(session)
         self._stop = asyncio.Event()
         self._wait_for_start = wait_for_start
@@ -152,6 +158,14 @@ class Node:
     async def ready(self) -> None:
         """Announce that every subscription is declared (liveliness token ``pad/alive/<name>``)."""
         if self._token is None:
+            loop = asyncio.get_running_loop()
+
+            def on_finished(sample: zenoh.Sample) -> None:
+                if sample.kind == zenoh.SampleKind.PUT:
+                    loop.call_soon_threadsafe(setattr, self, "sources_finished", True)
+
+            self._finished_sub = self.session.liveliness().declare_subscriber(
+                keys.FINISHED, on_finished, history=True)
             self._token = self.session.liveliness().declare_token(keys.ALIVE.format(actor=self.name))
             self.state = "ready"
 
@@ -221,6 +235,8 @@ class Node:
             p.undeclare()
         if self._token is not None:
             self._token.undeclare()
+        if self._finished_sub is not None:
+            self._finished_sub.undeclare()
         self._replaced.undeclare()
 
 

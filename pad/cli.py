@@ -463,20 +463,28 @@ def cmd_dataset(args) -> int:
     return 0
 
 
-def cmd_eval(args) -> int:
+def run_with_status(title: str, work):
+    """Run ``work(progress)`` under a rich status line on stderr; each progress text is shown
+    and logged. A ValueError/OSError (a user's bad input or file) becomes a UserError."""
     from rich.console import Console
 
-    from pad.evals.cli import run
-
     err = Console(stderr=True)
-    with err.status("evaluating") as status:
+    with err.status(title) as status:
         def progress(text: str) -> None:
-            status.update(f"[bold]pad eval {args.eval_cmd}[/]: {text}")
+            status.update(f"[bold]{title}[/]: {text}")
             err.log(text)
         try:
-            res = run(args, progress, print_md=lambda md: print(md + "\n"))
+            return work(progress)
         except (ValueError, OSError) as e:
             raise UserError(str(e)) from None
+
+
+def cmd_eval(args) -> int:
+    from pad.evals.cli import run
+
+    res = run_with_status(f"pad eval {args.eval_cmd}",
+                          lambda progress: run(args, progress,
+                                               print_md=lambda md: print(md + "\n")))
     for png in res.get("png", []):
         print(f"picture: {png}")
     if args.json:
@@ -485,19 +493,10 @@ def cmd_eval(args) -> int:
 
 
 def cmd_train(args) -> int:
-    from rich.console import Console
-
     from pad.training import train_pad_model
 
-    err = Console(stderr=True)
-    with err.status("training") as status:
-        def progress(text: str) -> None:
-            status.update(f"[bold]pad train[/]: {text}")
-            err.log(text)
-        try:
-            model = train_pad_model(args.out, args.objects, args.repeats, args.seed, progress)
-        except (ValueError, OSError) as e:
-            raise UserError(str(e)) from None
+    model = run_with_status("pad train", lambda progress: train_pad_model(
+        args.out, args.objects, args.repeats, args.seed, progress))
     print(f"recognizer model for {len(model.actions)} actions written to {args.out}")
     if args.json:
         _print_json_last({"out": args.out, "actions": list(model.actions),
@@ -574,6 +573,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--frames", type=int, default=2000, help="bus-check: frames the source sends")
     p.add_argument("--model", default="pad-out/models/pad-actions",
                    help="the action recognizer's model folder (trained first if missing)")
+    p.add_argument("--replay", metavar="RECORDING",
+                   help="no simulator: replay this demo recording's pad/sensor/** streams into "
+                        "the recognizers, registrar and compiler and recompile its script")
     p.add_argument("--json", action="store_true", help="print a JSON summary as the last line")
     p.set_defaults(fn=cmd_demo)
 

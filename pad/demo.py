@@ -8,6 +8,11 @@ right? the state's translation and rotation error), and a replay of the recorded
 onto a fresh subscriber compared byte for byte. The action recognizer's model is trained first
 (``pad train``) if ``pad-out/models/pad-actions`` does not exist yet.
 
+``--replay RECORDING``: the replay regression — no simulator; the recording's ``pad/sensor/**``
+streams are replayed (``pad/graphs/pad-recompile.toml``) into the same recognizers, registrar and
+compiler; the recompiled script is compared with the truth of the recording and, byte for byte,
+with the script next to it (same seed → the same script).
+
 ``--pipeline bus-check``: the runtime's own check (a source, a relay, a counting witness and the
 recorder).
 """
@@ -150,28 +155,42 @@ def run_demo(args) -> int:
     speed = 0.0 if args.speed == "max" else 1.0
     model = Path(args.model)
     if not (model / "model.json").is_file():
-        from pad.training import train_pad_model
+        if args.replay:
+            raise UserError(f"--model {model}: no trained model there; the replay must use the "
+                            "model the recording was made with")
+        from pad.cli import run_with_status
         from pad.evals.cli import OBJECT_CONFUSION
+        from pad.training import train_pad_model
 
-        with console.status("training the action recognizer") as status:
-            def progress(text):
-                status.update(f"[bold]pad train[/]: {text}")
-            try:
-                train_pad_model(model, str(OBJECT_CONFUSION), progress=progress)
-            except (ValueError, OSError) as e:
-                raise UserError(str(e)) from None
+        run_with_status("pad train", lambda progress: train_pad_model(
+            model, str(OBJECT_CONFUSION), progress=progress))
         console.print(f"trained the action recognizer: {model}")
     script_path = out / "script.json"
     script_path.unlink(missing_ok=True)
-    g = _with_params(bundled_graph("pad-demo"), recorder={"out": str(rrd)},
-                     demonstrator={"seed": args.seed, "subject": args.subject, "speed": speed},
-                     kinect={"seed": args.seed}, glove={"seed": args.seed},
-                     force={"seed": args.seed}, markers={"seed": args.seed},
-                     rgbd={"seed": args.seed}, scanner={"seed": args.seed},
-                     objects={"seed": args.seed}, registrar={"seed": args.seed},
-                     actions={"model": str(model)}, compiler={"out": str(script_path)})
-    console.print(f"[bold]pad demo[/]: subject {args.subject} performs the six-step task of "
-                  f"Table 5.4 ({'as fast as possible' if not speed else 'in real time'})")
+    seeded = {k: {"seed": args.seed} for k in ("objects", "registrar")}
+    if args.replay:
+        source = Path(args.replay)
+        if not source.is_file():
+            raise UserError(f"--replay {source}: no such recording")
+        if source.resolve() == rrd.resolve():
+            raise UserError(f"--replay {source}: choose another --out, the replay would "
+                            "overwrite the recording it reads")
+        g = _with_params(bundled_graph("pad-recompile"), recorder={"out": str(rrd)},
+                         replay={"file": str(source), "speed": speed}, actions={"model": str(model)},
+                         compiler={"out": str(script_path)}, **seeded)
+        console.print(f"[bold]pad demo --replay[/]: {source}'s sensor streams into the "
+                      "recognizers, registrar and compiler (no simulator)")
+    else:
+        source = rrd
+        g = _with_params(bundled_graph("pad-demo"), recorder={"out": str(rrd)},
+                         demonstrator={"seed": args.seed, "subject": args.subject, "speed": speed},
+                         kinect={"seed": args.seed}, glove={"seed": args.seed},
+                         force={"seed": args.seed}, markers={"seed": args.seed},
+                         rgbd={"seed": args.seed}, scanner={"seed": args.seed},
+                         actions={"model": str(model)}, compiler={"out": str(script_path)},
+                         **seeded)
+        console.print(f"[bold]pad demo[/]: subject {args.subject} performs the six-step task of "
+                      f"Table 5.4 ({'as fast as possible' if not speed else 'in real time'})")
     t0 = time.monotonic()
     summary = run_graph(g, table=console.is_terminal)
     wall = time.monotonic() - t0
@@ -179,12 +198,22 @@ def run_demo(args) -> int:
     counts = {}
     for r in rows:
         counts[r.key] = counts.get(r.key, 0) + 1
-    steps = truth_steps(rows)
+    source_rows = rows if source == rrd else read_raw(source)
+    steps = truth_steps(source_rows)
     from pad.core.script import SkillScript, read as read_script
 
     script = read_script(script_path) if script_path.is_file() else SkillScript([])
     cmp = compare(steps, script)
-    sent, got, identical, replay_s = replay_check(rows, "pad/sensor/**")
+    if args.replay:
+        sent = sum(1 for r in source_rows if r.key.startswith("pad/sensor/"))
+        got = sum(v for k, v in counts.items() if k.startswith("pad/sensor/"))
+        identical, replay_s = got == sent, 0.0
+        original = source.parent / "script.json"
+        same_script = (original.is_file() and script_path.is_file()
+                       and original.read_bytes() == script_path.read_bytes())
+    else:
+        sent, got, identical, replay_s = replay_check(rows, "pad/sensor/**")
+        same_script = None
 
     t = Table(title="the skill script Σ (Eq. 5.19), compiled from the demonstration, against "
                     "the ground truth")
@@ -206,7 +235,7 @@ def run_demo(args) -> int:
         t.add_row("", c.action, c.tool or "N/A", c.part1, c.part2, cs,
                   "[green]yes[/]" if right else "[red]no[/]", ds, end_section=True)
     console.print(t)
-    demo_s = sum(1 for r in rows if r.key == "pad/truth/body") / 100.0
+    demo_s = sum(1 for r in source_rows if r.key == "pad/truth/body") / 100.0
     t2 = Table(title="streams")
     for col in ("key", "messages", "rate on the sensor clock"):
         t2.add_column(col)
@@ -221,13 +250,21 @@ def run_demo(args) -> int:
     dts = [r["dt_mm"] for r in cmp if "dt_mm" in r]
     drs = [r["dr_deg"] for r in cmp if "dr_deg" in r]
     ok = (identical and got == sent and len(steps) == 6 and restarts == 0
-          and all(counts.get(k, 0) > 0 for k in SENSOR_KEYS) and script_path.is_file())
+          and all(counts.get(k, 0) > 0 for k in SENSOR_KEYS) and script_path.is_file()
+          and same_script is not False)
     console.print(f"steps right (action, tool, parts): {n_right}/{len(steps)}; state error "
                   + (f"median {np.median(dts):.1f} mm / {np.median(drs):.2f}°, worst "
                      f"{max(dts):.1f} mm / {max(drs):.2f}°" if dts else "—"))
-    console.print(f"demonstration {demo_s:.1f} s, graph wall time {wall:.1f} s; replay of "
-                  f"{sent} sensor messages {'byte-identical' if identical else 'DIFFERENT'} "
-                  f"({got} received, {replay_s:.2f} s); rejected {rejected}, restarts {restarts}")
+    if args.replay:
+        console.print(f"replayed {sent} sensor messages, {got} recorded back; graph wall time "
+                      f"{wall:.1f} s; rejected {rejected}, restarts {restarts}")
+        console.print(f"recompiled script {'IDENTICAL to' if same_script else 'DIFFERS from'} "
+                      f"{source.parent / 'script.json'}")
+    else:
+        console.print(f"demonstration {demo_s:.1f} s, graph wall time {wall:.1f} s; replay of "
+                      f"{sent} sensor messages {'byte-identical' if identical else 'DIFFERENT'} "
+                      f"({got} received, {replay_s:.2f} s); rejected {rejected}, restarts "
+                      f"{restarts}")
     console.print(f"skill script: {script_path}  (`pad script show {script_path}`)")
     console.print(f"recording: {rrd}  (open with `rerun {rrd}`; `pad rrd info {rrd}`)")
     if args.json:
@@ -237,6 +274,7 @@ def run_demo(args) -> int:
                           "demo_s": demo_s, "wall_s": round(wall, 2),
                           "counts": counts, "replay": {"sent": sent, "received": got,
                                                        "identical": identical},
+                          "same_script": same_script,
                           "rejected": rejected, "restarts": restarts, "recording": str(rrd),
                           "script": str(script_path)}))
     return 0 if ok else 1

@@ -7,9 +7,9 @@
    misses the first messages.
 4. Watch: restart a crashed actor by its policy (exponential backoff), show a status table from the
    heartbeats, and end on Ctrl-C or when the ``stop_when`` actors are done and the rest of the
-   graph is quiescent (after ``drain_s``, two heartbeats in a row with unchanged message counts
-   and empty inboxes: nothing in flight is lost); stop every child with SIGTERM (SIGKILL after a
-   grace period).
+   graph is quiescent (:meth:`Launcher._supervise`, :meth:`Launcher._quiescent`: nothing in
+   flight, no actor busy, then ``pad/control/finished`` so held-back work is released, then
+   quiet again); stop every child with SIGTERM (SIGKILL after a grace period).
 
 An actor started by hand (``pad actor KIND --connect <endpoint>``) joins the same graph.
 """
@@ -40,6 +40,8 @@ STARTUP_TIMEOUT_S = 60.0
 STOP_GRACE_S = 10.0
 MAX_BACKOFF_S = 5.0
 QUIESCE_TIMEOUT_S = 60.0
+QUIET_WINDOW_S = 1.5   # [s] quiescent: every heartbeat of this window shows the same counts …
+FRESH_S = 0.8          # [s] … and the last one is this recent (a busy actor's loop sends none)
 STABLE_S = 10.0   # [s] an actor that ran this long before crashing restarts with the first backoff
 
 
@@ -96,7 +98,7 @@ class Launcher:
         child = self.children.get(hdr.src)
         if child is not None:
             child.status = st
-            child.beats = child.beats[-4:] + [(time.monotonic(), st.msgs_in, st.msgs_out,
+            child.beats = child.beats[-8:] + [(time.monotonic(), st.msgs_in, st.msgs_out,
                                                st.queue_depth)]
 
     def request_stop(self) -> None:
@@ -111,7 +113,7 @@ class Launcher:
                               "Use --endpoint or set PAD_ENDPOINT.") from None
         status_sub = self.session.declare_subscriber(keys.STATUS_ALL, self._on_status)
         alive = Tokens(self.session, keys.ALIVE.format(actor=""))
-        started_token = None
+        started_token = finished_token = None
         t0 = time.monotonic()
         try:
             for child in self.children.values():
@@ -134,19 +136,26 @@ class Launcher:
             started_token = self.session.liveliness().declare_token(keys.STARTED)
             log.info("graph %s ready in %.2f s: %d actors", self.graph.name, ready_s,
                      len(self.children))
-            self._supervise()
+            finished_token = self._supervise()
         finally:
             self._stop_all()
-            if started_token is not None:
-                started_token.undeclare()
+            for token in (started_token, finished_token):
+                if token is not None:
+                    token.undeclare()
             alive.undeclare()
             status_sub.undeclare()
             self.session.close()
         return self.summary(time.monotonic() - t0)
 
-    def _supervise(self) -> None:
+    def _supervise(self):
+        """Watch until the graph ends; returns the ``finished`` token if it was declared.
+
+        Ending takes two quiet phases: once the ``stop_when`` actors are done, wait ``drain_s``
+        and for quiescence; then declare ``pad/control/finished`` — every actor holding work
+        back (the action recognizer's frames waiting in its sensor-time merge, its open step)
+        releases it — and wait for quiescence again, on heartbeats sent after the token."""
         stop_when = set(self.graph.stop_when)
-        drain_deadline = None
+        drain_deadline = finished = None
         while not self._stop.is_set():
             now = time.monotonic()
             for child in self.children.values():
@@ -155,31 +164,37 @@ class Launcher:
                 self.on_update(self)
             if stop_when and all(self.children[n].done for n in stop_when):
                 if drain_deadline is None:
-                    drain_deadline = now + self.graph.drain_s
-                    done_at = now
-                elif now >= drain_deadline and self._quiescent(done_at):
-                    return
+                    drain_deadline, done_at = now + self.graph.drain_s, now
                 elif now > done_at + QUIESCE_TIMEOUT_S:
                     log.warning("graph not quiescent %.0f s after its sources finished; "
                                 "stopping anyway", QUIESCE_TIMEOUT_S)
-                    return
+                    return finished
+                elif finished is None:
+                    if now >= drain_deadline and self._quiescent(now):
+                        finished = self.session.liveliness().declare_token(keys.FINISHED)
+                        finished_at = now
+                elif now >= finished_at + QUIET_WINDOW_S and self._quiescent(now, finished_at):
+                    return finished
             if self.children and all(c.done for c in self.children.values()):
-                return
+                return finished
             self._stop.wait(0.05)
+        return finished
 
-    def _quiescent(self, since: float) -> bool:
-        """Every running actor has sent two heartbeats since ``since`` with the same message
-        counts and an empty inbox: nothing is in flight any more, so stopping loses nothing."""
+    def _quiescent(self, now: float, since: float = 0.0) -> bool:
+        """Nothing in flight and no actor busy, so stopping loses nothing: every running actor's
+        heartbeats of the last :data:`QUIET_WINDOW_S` (at least two) show the same message
+        counts and an empty inbox, and its last one is at most :data:`FRESH_S` old. The
+        freshness matters: an actor computing (a registration, a scan) blocks its own loop and
+        sends no heartbeat, so its older beats would look quiet."""
         for c in self.children.values():
             if c.done and (c.proc is None or c.proc.poll() is not None):
                 continue   # exited
             if c.status is not None and c.status.state == "done" and c.status.queue_depth == 0:
                 continue   # finished its work: a source that keeps its session open
-            recent = [b for b in c.beats if b[0] > since]
-            if len(recent) < 2:
+            recent = [b for b in c.beats if b[0] > max(now - QUIET_WINDOW_S, since)]
+            if len(recent) < 2 or now - recent[-1][0] > FRESH_S:
                 return False
-            (_, i1, o1, _), (_, i2, o2, q2) = recent[-2], recent[-1]
-            if (i1, o1) != (i2, o2) or q2 != 0:
+            if len({(i, o) for _, i, o, _ in recent}) != 1 or any(q for *_, q in recent):
                 return False
         return True
 

@@ -42,3 +42,23 @@ def test_mistakes_name_file_line_and_key(text, words):
     with pytest.raises(GraphError) as e:
         parse_graph(text, "g.toml")
     assert words in str(e.value)
+
+
+def test_quiescence_needs_fresh_equal_heartbeats():
+    """The launcher stops a graph only when nothing is in flight: an actor whose loop is blocked
+    (computing) sends no heartbeats, so its last, equal-looking beats must not count."""
+    from pad.launcher import Launcher
+
+    g = parse_graph('[graph]\nstop_when = ["ticker"]\n[actors.ticker]\n[actors.counter]\n', "q.toml")
+    la = Launcher(g, endpoint="tcp/127.0.0.1:1")
+    la.children["ticker"].done = True
+    c = la.children["counter"]
+    now = 100.0
+    c.beats = [(now - 1.2, 5, 5, 0), (now - 0.7, 5, 5, 0), (now - 0.2, 5, 5, 0)]
+    assert la._quiescent(now)
+    c.beats = [(now - 1.4, 5, 5, 0), (now - 0.9, 5, 5, 0)]          # stale: busy, no beats
+    assert not la._quiescent(now)
+    c.beats = [(now - 1.2, 5, 5, 0), (now - 0.7, 6, 5, 0), (now - 0.2, 6, 6, 0)]  # still moving
+    assert not la._quiescent(now)
+    c.beats = [(now - 0.7, 6, 6, 0), (now - 0.2, 6, 6, 3)]           # holds work back
+    assert not la._quiescent(now)

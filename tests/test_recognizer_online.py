@@ -114,9 +114,9 @@ def test_actions_actor_rejects_bad_frames_and_publishes_levels(model_dir):
     inputs.append(("pad/sensor/skeleton", S.SkeletonFrame(
         joints=rec.joints[0].astype(np.float32), tracked=np.ones(20, bool), arm_angles=None),
         1_000))
-    node = run_actor(run_actions, ActionsConfig(model=str(model_dir), sync_objects=False), inputs)
+    node = run_actor(run_actions, ActionsConfig(model=str(model_dir), sync="glove,force,skeleton"), inputs)
     low = [m for _, m in node.outputs["pad/recog/low"]]
     mid = [m for _, m in node.outputs["pad/recog/mid"]]
     assert len(low) == 200 - 14 and len(mid) == len(low)
     assert all(m.actions == low[0].actions for m in low)
-    assert node.rejections and "not after the previous one" in node.rejections[0].problem
+    assert node.rejections and "time went backwards" in node.rejections[0].problem

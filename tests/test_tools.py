@@ -63,6 +63,16 @@ def test_demo_runs_end_to_end(tmp_path, endpoint):
     check = run_pad("script", "check", res["script"])
     assert check.returncode == 0, check.stdout + check.stderr
 
+    # the replay regression: the recorded sensor streams, without the simulator, recompile the
+    # same script byte for byte (same seed)
+    r2 = run_pad("demo", "--replay", str(tmp_path / "recording.rrd"), "--out",
+                 str(tmp_path / "replay"), "--model", str(tmp_path / "model"), "--json",
+                 timeout=600)
+    assert r2.returncode == 0, r2.stdout + r2.stderr
+    res2 = json.loads(r2.stdout.strip().splitlines()[-1])
+    assert res2["same_script"] is True and res2["steps_right"] == res["steps_right"]
+    assert res2["counts"].get("pad/truth/body", 0) == 0   # no simulator in that graph
+
 
 def test_demo_bus_check_pipeline(tmp_path, endpoint):
     r = run_pad("demo", "--pipeline", "bus-check", "--speed", "max", "--frames", "500",
