@@ -4,7 +4,8 @@ skill-script compiler. Thin shells over :mod:`pad.sims.scans`, :mod:`pad.core.as
 
 ``scanner`` (simulated device) — keys in ``pad/control/scan``, ``pad/truth/objects``; key out
 ``pad/sensor/model``: first a 3D model of every part of ``parts``, then, on each request, the
-assembled part built on the requested reference (every part resting on it, at its true pose).
+assembled part built on the requested reference (every part resting on it, at its true pose at
+the request's source time: the step's end).
 
 ``registrar`` — keys in ``pad/recog/step``, ``pad/sensor/model``; keys out ``pad/control/scan``
 (after each recognized step) and ``pad/recog/state`` (the state, or why there is none).
@@ -16,6 +17,7 @@ stops).
 from __future__ import annotations
 
 import json
+from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
@@ -23,6 +25,9 @@ import numpy as np
 from pad import schemas as S
 
 from .runtime import Node
+
+
+HISTORY_S = 60.0   # [s] of scene poses (25 Hz) the scanner keeps to scan a step's end
 
 
 @dataclass(frozen=True)
@@ -85,15 +90,18 @@ async def run_scanner(node: Node, cfg: ScannerConfig) -> None:
             scan = scans.scan_part(name, rng, cam)
             pub.put(S.ModelCloud(kind="part", name=name, step=-1,
                                  xyz=scan.xyz.astype(np.float32)))
-        latest = None
+        # the scene's recent history: a request scans the assembly as it was at the step's end
+        # (the request's source time), not as it is when the request arrives seconds later
+        history: deque = deque(maxlen=int(HISTORY_S * 25))
         async for _key, hdr, msg in node.messages():
             if isinstance(msg, S.ObjectPoses):
-                latest = msg
+                history.append((hdr.t_src, msg))
                 continue
-            if latest is None:
+            if not history:
                 continue
+            then = next((m for t, m in history if t >= hdr.t_src), history[-1][1])
             try:
-                parts = _attached(msg.reference, latest.names, latest.pos, latest.quat)
+                parts = _attached(msg.reference, then.names, then.pos, then.quat)
             except ValueError as e:
                 node.reject(S.SchemaError(str(e), key="pad/control/scan", schema=msg.SCHEMA,
                                           field="reference"))
@@ -121,7 +129,7 @@ async def run_registrar(node: Node, cfg: RegistrarConfig) -> None:
     async for _key, hdr, msg in node.messages():
         if isinstance(msg, S.RecognizedStep):
             steps[msg.index] = (msg, hdr.t_src)
-            scan.put(S.ScanRequest(step=msg.index, reference=cfg.reference), t_src=hdr.t_src)
+            scan.put(S.ScanRequest(step=msg.index, reference=cfg.reference), t_src=msg.t_end)
         elif msg.kind == "part":
             est.add_model(msg.name, msg.xyz)
         else:

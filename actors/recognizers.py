@@ -32,6 +32,7 @@ class ActionsConfig:
     kinect_pose: str = "sim"    # T_world_kinect: "sim" (the simulated Kinect's) or 16 numbers
     min_on: int = 5             # windows detected in a row to start a step
     min_off: int = 10           # windows not detected in a row to end it
+    reference: str = ""         # the part the assembly is built on (P2): never a step's P1
     sync: str = "objects,glove,force,skeleton"   # streams merged in sensor time (leave out
     #                             the ones the graph does not have; their order breaks ties)
     max_wait_s: float = 30.0    # [s, wall] a message waits at most this long for the others
@@ -72,8 +73,11 @@ async def run_actions(node: Node, cfg: ActionsConfig) -> None:
     node.subscribe("pad/sensor/glove", S.GloveFrame)
     node.subscribe("pad/sensor/force", S.ForceFrame)
     node.subscribe("pad/recog/objects", S.ObjectDetections)
-    rec = OnlineActionRecognizer(RecognizerModel.load(cfg.model), cfg.pose(), cfg.min_on,
-                                 cfg.min_off)
+    model = RecognizerModel.load(cfg.model)
+    try:
+        rec = OnlineActionRecognizer(model, cfg.pose(), cfg.min_on, cfg.min_off, cfg.reference)
+    except ValueError as e:
+        raise ValueError(f"actions: parameter 'reference': {e}") from None
     actions = list(rec.model.actions)
     low = node.publisher("pad/recog/low", S.ActionLikelihoods)
     mid = node.publisher("pad/recog/mid", S.ActionPosterior)
@@ -102,7 +106,8 @@ async def run_actions(node: Node, cfg: ActionsConfig) -> None:
 
     def process(key, hdr, msg):
         if isinstance(msg, S.ObjectDetections):
-            rec.objects(msg.labels, msg.classes, msg.T_world_object[:, :3, 3])
+            if msg.fresh:   # a repeat only moves the merge's sensor time on
+                rec.objects(msg.labels, msg.classes, msg.T_world_object[:, :3, 3])
             return
         if isinstance(msg, S.GloveFrame):
             rec.glove(msg.angles)
@@ -215,7 +220,8 @@ async def run_objects(node: Node, cfg: ObjectsConfig) -> None:
         # one detection message per scene cloud, so the action recognizer's sensor-time merge
         # advances at the cloud rate: recognized in this cloud, or (skipped: the last scan's
         # slot is still running) the tracks as they stand
-        if hdr.t_src >= state["next_t"]:
+        fresh = hdr.t_src >= state["next_t"]
+        if fresh:
             state["next_t"] = hdr.t_src + int(cfg.scan_every_s * 1e9)
             try:
                 dets = recognize(msg.xyz, msg.rgb, msg.T_world_camera, lib, seed=cfg.seed)
@@ -233,7 +239,7 @@ async def run_objects(node: Node, cfg: ObjectsConfig) -> None:
             T_world_object=np.array([t.T_world_object for t in live]).reshape(-1, 4, 4),
             fitness=np.clip(np.array([t.fitness for t in live], float), 0, 1),
             rmse=np.array([t.rmse for t in live], float), vocabulary=list(ctx.classes),
-            posterior=post), t_src=hdr.t_src)
+            posterior=post, fresh=fresh), t_src=hdr.t_src)
 
     async for key, hdr, msg in node.messages():
         if msg.mode == "template":

@@ -127,8 +127,15 @@ class OnlineActionRecognizer:
     """Feed sensor frames in time order; :meth:`skeleton` returns a :class:`FrameOutput`."""
 
     def __init__(self, model: RecognizerModel, T_world_kinect: np.ndarray, min_on: int = 5,
-                 min_off: int = 10):
+                 min_off: int = 10, reference: str = ""):
+        """``reference``: the part the assembly is built on (P2 of Eq. 5.7, the red board of
+        Table 5.4), when known: a step's part P1 is the part put on it, never the reference
+        itself, so the reference is not a candidate for the manipulated part."""
         self.model = model
+        if reference and reference not in model.parts:
+            raise ValueError(f"reference {reference!r} is not one of the model's parts "
+                             f"({', '.join(model.parts)})")
+        self.reference = reference
         self.T = np.asarray(T_world_kinect, float)
         if self.T.shape != (4, 4):
             raise ValueError(f"T_world_kinect must be 4×4, got {self.T.shape}")
@@ -210,14 +217,23 @@ class OnlineActionRecognizer:
         if not self._objects:
             return p_part, p_tool, part, tool
         labels = list(self._objects)
+        # the reach and carry rules look at the objects of the latest scan only: an old track
+        # (a tool seen in the hand at the work area, then back home as a new track) is history,
+        # and the vanished rule below is what speaks for objects no longer seen
+        here = {lab for lab in labels if self._seen.get(lab, [0])[-1] == self._scan}
+        gone = self._vanished(labels)
         kinds = {"part": [k for k, lab in enumerate(labels)
-                          if self._objects[lab][2] in m.parts],
+                          if self._objects[lab][2] in m.parts
+                          and self._objects[lab][2] != self.reference],
                  "tool": [k for k, lab in enumerate(labels)
                           if self._objects[lab][2] in m.tools]}
-        now = np.stack([self._objects[lab][1] for lab in labels])
-        first = np.stack([self._objects[lab][0] for lab in labels])
+        # (the lists keep every track, so the dwell tracker's indices stay put; a stale one is
+        # moved out of reach)
+        far = np.full(3, 1e6)
+        stale = [lab not in here and lab not in gone for lab in labels]
+        now = np.stack([far if x else self._objects[lab][1] for lab, x in zip(labels, stale)])
+        first = np.stack([far if x else self._objects[lab][0] for lab, x in zip(labels, stale)])
         origin = np.stack([self._objects[lab][3] for lab in labels])
-        gone = self._vanished(labels)
         if kinds["part"]:
             idx = kinds["part"]
             # a part that moved between the last two scans and is at the hand is being carried;

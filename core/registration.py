@@ -491,6 +491,35 @@ def _trimmed_icp(source: np.ndarray, target: np.ndarray, T: np.ndarray, voxel: f
     return pc.icp(src, np.asarray(tgt.points), T, 0.8 * voxel, iterations=60)[0]
 
 
+BRANCH_MARGIN = 0.005   # share of the model's points: one branch fits this much better → it decides
+
+
+def decide_reference_branch(ref: np.ndarray, assembled: np.ndarray, T: np.ndarray,
+                            sym: Symmetry, voxel: float) -> tuple[np.ndarray, Symmetry]:
+    """A reference found symmetric at the registration's resolution may be only nearly so: the
+    red board is a box whose two holes are not centred (43 mm and −30 mm), so its 180° twin
+    differs in two hole-sized patches. Each branch T·g^k (g the turn by 360°/n), refined by ICP,
+    is scored by the share of the model's points within half a voxel of the assembled model; when
+    the best beats every other by :data:`BRANCH_MARGIN`, the geometry decides and the reference is
+    treated as asymmetric (``NO_SYMMETRY``); otherwise the branches stay for the continuity
+    prior of :func:`_resolve_branches` (measured on the red board with a bolt: 0.983 vs 0.967)."""
+    if sym.order < 2:
+        return T, sym
+    src = np.asarray(pc.downsample(pc.to_o3d(ref), voxel / 2).points)
+    tgt = np.asarray(pc.downsample(pc.to_o3d(assembled), voxel / 2).points)
+    tree = cKDTree(tgt)
+    scored = []
+    for k in range(sym.order):
+        Tk = pc.icp(src, tgt, T @ sym.rotation(2 * np.pi * k / sym.order), 0.8 * voxel,
+                    tree=tree)[0]
+        d, _ = tree.query(pc.transform(Tk, src))
+        scored.append((float(np.mean(d < voxel / 2)), k, Tk))
+    scored.sort(key=lambda x: (-x[0], x[1]))
+    if scored[0][0] - scored[1][0] >= BRANCH_MARGIN:
+        return scored[0][2], NO_SYMMETRY
+    return T, sym
+
+
 def _resolve_branches(P_r, P_p, sym_r: Symmetry, sym_p: Symmetry, S_prior: np.ndarray):
     """Among the poses equivalent under the models' symmetries — the reference turned by
     360°·k/n, the part turned about its axis — the pair whose state is nearest ``S_prior``
@@ -583,8 +612,9 @@ def estimate_state(reference_model: np.ndarray, part_model: np.ndarray, assemble
        T_ri = pose_change(previous.T_ref, P_r), T_pi likewise give S_i = T_ri⁻¹ · S_{i−1} · T_pi;
        otherwise (Eq. 5.11) S_i = P_r⁻¹ · P_p.
 
-    Symmetric branches — the turn of a symmetric reference by 360°/n, the turn of a symmetric part
-    about its axis — are resolved toward ``previous.S`` (or the identity S_0 of 5.3.1: both
+    A reference only nearly symmetric has its branch decided by the data
+    (:func:`decide_reference_branch`). Symmetric branches — the turn of a symmetric reference by
+    360°/n, the turn of a symmetric part about its axis — are resolved toward ``previous.S`` (or the identity S_0 of 5.3.1: both
     models made in one frame) and reported. The part is registered from ``part_hypotheses``
     RANSAC seeds; results fitting nearly as well as the best (fitness ≥ ``near_tie`` × best: a
     small nut upside down, whose faces the assembly hides) are near-ties, resolved the same way.
@@ -597,12 +627,14 @@ def estimate_state(reference_model: np.ndarray, part_model: np.ndarray, assemble
     r_ref = register(ref, cm, v_ref, seed=seed, min_fitness=min_fitness)
     if not r_ref.ok:
         return StateFailure(f"reference: {r_ref.reason}", "reference", time.perf_counter() - t0)
+    sym_r = reference_sym if reference_sym is not None else rotational_symmetry(ref, v_ref)
+    T_ref, sym_r = decide_reference_branch(ref, cm, r_ref.T, sym_r, v_ref)
+    r_ref = replace(r_ref, T=T_ref)
     v_part = voxel_part or (part_voxel(part) if len(part) else 0.002)
     cut = residual if residual is not None else max(1.5 * v_part, 0.003)
     placed = np.asarray(pc.downsample(pc.to_o3d(pc.transform(r_ref.T, ref)), cut / 3).points)
     d, _ = cKDTree(placed).query(cm, distance_upper_bound=cut + 1e-9)
     rest = cm[d > cut]
-    sym_r = reference_sym if reference_sym is not None else rotational_symmetry(ref, v_ref)
     sym_p = (part_sym if part_sym is not None else
              rotational_symmetry(part, v_part) if len(part) >= MIN_POINTS else NO_SYMMETRY)
     alternatives: tuple = ()

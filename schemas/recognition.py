@@ -26,6 +26,9 @@ class ObjectDetections:
     posterior: Annotated[np.ndarray, F(unit="1", dtype="float64", shape=(None, None), ge=0.0, le=1.0,
                                        doc="P(O | ψ_o) of each detection over the vocabulary, "
                                            "from the recognizer's measured confusion")]
+    fresh: Annotated[bool, F(doc="False when this cloud was not recognized anew (the recognizer "
+                                 "was still busy with an earlier one): the tracks as they "
+                                 "stand, sent so that consumers' sensor time advances")] = True
 
 
 @message("pad.ActionLikelihoods", 1)
@@ -88,7 +91,9 @@ class ModelCloud:
 
 @message("pad.ScanRequest", 1)
 class ScanRequest:
-    """The registrar asks for the assembled part to be scanned after step ``step``."""
+    """The registrar asks for the assembled part to be scanned after step ``step``; the header's
+    source time is the step's end (sensor clock): the assembly as it was then is scanned (the
+    dissertation's demonstrator puts it on the Lazy Susan when the step is done)."""
 
     step: Annotated[int, F(doc="recognized step index", ge=0)]
     reference: Annotated[str, F(doc="the reference part the assembly is built on (P2)")]

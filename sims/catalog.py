@@ -59,6 +59,29 @@ class Primitive:
 
 STEEL, WOOD, BLACK = (165, 165, 172), (150, 100, 55), (40, 40, 40)
 
+#: Square through-holes of the boards [m, board frame] (5.4.3: "inserts ... a square bolt into a
+#: hole on the base board"; Table 5.4 puts the bolt at D_x = 43 mm and the screw at −30 mm). The
+#: red board's two holes are not symmetric about its centre, so the board, like the real one,
+#: has no 180° twin; the blue board's are.
+HOLES = {"red board": ((0.043, 0.0), (-0.03, 0.0)), "blue board": ((0.04, 0.0), (-0.04, 0.0)),
+         "long board": ((0.1, 0.0), (-0.1, 0.0))}
+HOLE_SIZE = 0.012   # [m] side of a square hole
+
+
+def _board(size, holes, color) -> tuple[Primitive, ...]:
+    """A board of ``size`` with square through-holes at ``holes`` (x, y), made of boxes: full-width
+    slabs between the holes, and beside each hole the two strips that frame it."""
+    sx, sy, sz = size
+    h = HOLE_SIZE / 2
+    out, x0 = [], -sx / 2
+    for hx, hy in sorted(holes):
+        out.append(((x0, hx - h), (-sy / 2, sy / 2)))
+        out += [((hx - h, hx + h), (-sy / 2, hy - h)), ((hx - h, hx + h), (hy + h, sy / 2))]
+        x0 = hx + h
+    out.append(((x0, sx / 2), (-sy / 2, sy / 2)))
+    return tuple(Primitive("box", (xb - xa, yb - ya, sz), ((xa + xb) / 2, (ya + yb) / 2, sz / 2),
+                           color) for (xa, xb), (ya, yb) in out if xb - xa > 1e-6 and yb - ya > 1e-6)
+
 
 def shapes(name: str) -> tuple[Primitive, ...]:
     """The primitives that make up object ``name`` (a single box or cylinder by default)."""
@@ -93,6 +116,8 @@ def shapes(name: str) -> tuple[Primitive, ...]:
     }
     if name in custom:
         return custom[name]
+    if name in HOLES:
+        return _board(o.size, HOLES[name], c)
     sx, sy, sz = o.size
     if o.symmetric:
         return (Primitive("cyl", (sx / 2, sz, "z"), (0, 0, sz / 2), c),)

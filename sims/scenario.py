@@ -196,8 +196,7 @@ def _rz(a: float) -> np.ndarray:
 
 # --- what each step does to the objects (Table 5.4) ------------------------------------------------
 
-HOLES = {"red board": ((0.043, 0.0), (-0.03, 0.0)), "blue board": ((0.04, 0.0), (-0.04, 0.0)),
-         "long board": ((0.1, 0.0), (-0.1, 0.0))}
+HOLES = catalog.HOLES
 BOLT_STANDS_OUT = 0.034   # [m] an inserted bolt stands 34 mm proud until hammered (S_2)
 
 

@@ -148,8 +148,8 @@ def test_symmetry_of_the_models(scanned):
 
 
 def test_estimate_state_of_an_inserted_bolt(scanned):
-    """Step 1 of Table 5.4 on synthetic scans: S within 2 mm of the truth (modulo the plain
-    board's 180° twin), the bolt's turn reported ambiguous (ψ/θ/φ: φ)."""
+    """Step 1 of Table 5.4 on synthetic scans: S within 2 mm of the truth — not of its 180° twin:
+    the board's off-centre holes decide the branch — the bolt's turn reported ambiguous (φ)."""
     cam = scans.scanner_camera()
     try:
         truth = scans.pose([0.043, 0.0, 0.054])
@@ -158,12 +158,14 @@ def test_estimate_state_of_an_inserted_bolt(scanned):
         cam.close()
     st = R.estimate_state(scanned["board"], scanned["bolt"], cm.xyz, seed=0)
     assert st.ok, st
-    twin = scans.pose([0, 0, 0], np.pi) @ truth
-    err = min(np.linalg.norm(st.S[:3, 3] - t[:3, 3]) for t in (truth, twin))
-    assert err < 0.002
+    assert np.linalg.norm(st.S[:3, 3] - truth[:3, 3]) < 0.002
     assert R.axis_error_deg(st.S, truth, [0, 0, 1]) < 1.5
     assert st.case == 2 and st.symmetry_ambiguous and st.ambiguous_angle == "phi"
-    assert st.reference_symmetry == 2
+    assert st.reference_symmetry == 0   # nearly 2-fold, but the data decided the branch
+    board_twin = R.decide_reference_branch(
+        scanned["board"], cm.xyz, st.T_ref @ R.rotational_symmetry(scanned["board"]).rotation(np.pi),
+        R.rotational_symmetry(scanned["board"]), R.part_voxel(scanned["board"]))
+    assert R.rotation_error_deg(board_twin[0], st.T_ref) < 1.0   # from the twin back to it
     assert set(st.state) == {"D_x", "D_y", "D_z", "psi", "theta", "phi"}
 
 

@@ -14,11 +14,11 @@ Eq. 5.13–5.18).
   Errors: translation ‖D_est − D_true‖ [mm]; rotation — for a part symmetric about its axis
   (bolt, nut, screw) the angle between the estimated and true axes, the only observable part
   (its turn about the axis is reported ambiguous, Eq. 5.15's 30° wrench included); otherwise the
-  full rotation angle. The red board of the simulation is a plain box: turned 180° about its
-  vertical axis it is the same cloud, so a state and its 180°-turned twin cannot be told apart
-  from the scans ("for some symmetrical parts, the rotation angle cannot be uniquely determined",
-  5.4.3). Errors are therefore given modulo that symmetry (``error``) and, strictly, against the
-  timeline's board frame (``strict``) with the share of runs whose estimate took the twin.
+  full rotation angle. The red board's two holes are off centre (43 mm and −30 mm), so its 180°
+  turn is a different cloud in two hole-sized patches only; :func:`pad.core.registration.
+  decide_reference_branch` lets the data decide between the two. Errors are given strictly,
+  against the timeline's board frame (``strict``), and modulo that turn (``error``), with the
+  share of runs whose estimate took the twin.
 - **Table 5.5**: per step, the RMS distance [mm] of the part registration's inliers.
 - **Fig. 5.8**: a pure rotation — the assembly (board + hammered bolt) scanned twice, the second
   turned by 30° from several initial angles — registered with only a fraction of each cloud's
@@ -48,7 +48,7 @@ __all__ = ["evaluate_registration", "six_step", "points_kept", "flipped_bolt"]
 STEP_MODELS = {0: ("red board", "bolt"), 1: ("red board", "bolt"), 2: ("red board", "bolt"),
                3: ("CP3", "nut"), 4: ("CP4", "screw"), 5: ("CP4", "screw")}
 SYMMETRIC_PARTS = ("bolt", "nut", "screw")     # solids of revolution about their z axis
-BOARD_TWIN = scans.pose([0.0, 0.0, 0.0], np.pi)  # the plain red board's 180° symmetry
+BOARD_TWIN = scans.pose([0.0, 0.0, 0.0], np.pi)  # the red board turned 180° (nearly itself)
 FRACTIONS = (0.05, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.8, 1.0)
 INITIAL_ANGLES_DEG = (0.0, 90.0, 180.0, 270.0)
 FLIP_ANGLES_DEG = (30.0, 60.0, 90.0, 120.0, 150.0, 180.0)

@@ -42,7 +42,7 @@ def run_once(model: RecognizerModel, subject, seed: int, models: dict, rng, came
     rec = record("pad", subject, 1, seed)
     tl, truths = _truth(seed, subject)
     ctx_rng = np.random.default_rng([seed, 5])
-    r = OnlineActionRecognizer(model, camera_pose())
+    r = OnlineActionRecognizer(model, camera_pose(), reference="red board")
     decided = {o: (o if o not in model.object_classes else model.object_classes[int(
         ctx_rng.choice(len(model.object_classes),
                        p=model.p_decided[model.object_classes.index(o)]))])
