@@ -64,6 +64,17 @@ def add_parsers(sub, fn) -> None:
     q.add_argument("--out", default="pad-out/eval")
     q.add_argument("--json", action="store_true")
     q.set_defaults(fn=fn)
+    q = es.add_parser("gmr", help="GMM/GMR (Eq. 2.3-2.9) on reaching demonstrations and the "
+                                  "real handwritten letters, against the gmr package")
+    q.add_argument("--letters-path", default=None,
+                   help="the letters2d folder (e.g. ../shared/data/letters2d); without it, "
+                        "only the reaching demonstrations")
+    q.add_argument("--letters", default="A,S,W", help="comma-separated letters")
+    q.add_argument("--components", type=int, default=8, help="GMM components for the letters")
+    q.add_argument("--seed", type=int, default=0)
+    q.add_argument("--out", default="pad-out/eval")
+    q.add_argument("--json", action="store_true")
+    q.set_defaults(fn=fn)
     q = es.add_parser("registration", help="assembly-state registration (Figs. 5.8, 5.9, "
                                            "Table 5.5)")
     q.add_argument("--seed", type=int, default=0)
@@ -208,6 +219,22 @@ def run(args, progress, print_md) -> dict:
                  f"{res['state_error_deg']['worst']} | ≤ 1 / ≤ 3 |\n"
                  f"| registration per step median / worst (s) | "
                  f"{res['registration_s']['median']} / {res['registration_s']['worst']} | ≤ 0.3 |")
+        return res
+    if cmd == "gmr":
+        from .gmr import evaluate_gmr
+
+        if args.components < 1:
+            raise ValueError("--components must be ≥ 1")
+        res = evaluate_gmr(args.letters_path, [x.strip() for x in args.letters.split(",")
+                                               if x.strip()], args.components, args.seed, out,
+                           progress)
+        rows = "".join(f"| {n} | {f['demonstrations']} | {f['components']} | "
+                       f"{f['rms_to_demo_mean']} | {f['demo_spread_rms']} | "
+                       f"{' / '.join(map(str, f['sigma_start_mid_end']))} | "
+                       f"{f['max_diff_to_gmr_package']} |\n" for n, f in res["sets"].items())
+        print_md("| data | demos | K | GMR mean to demo mean (RMS) | demo spread (RMS) | "
+                 "σ start / mid / end | max diff to `gmr` |\n|---|---|---|---|---|---|---|\n"
+                 + rows)
         return res
     if cmd == "registration":
         from .registration import evaluate_registration
