@@ -30,6 +30,8 @@ ACTORS: dict[str, str] = {   # kind → "module" (run, Config) or "module:functi
     "scanner": "pad.actors.assembly:run_scanner:ScannerConfig",
     "registrar": "pad.actors.assembly:run_registrar:RegistrarConfig",
     "compiler": "pad.actors.assembly:run_compiler:CompilerConfig",
+    "executor": "pad.actors.executor",
+    "script_player": "pad.actors.script_player",
 }
 
 

@@ -35,7 +35,10 @@ class ActionsConfig:
     reference: str = ""         # the part the assembly is built on (P2): never a step's P1
     sync: str = "objects,glove,force,skeleton"   # streams merged in sensor time (leave out
     #                             the ones the graph does not have; their order breaks ties)
-    max_wait_s: float = 30.0    # [s, wall] a message waits at most this long for the others
+    max_wait_s: float = 0.0     # [s, wall] a message waits at most this long for the other
+    #                             streams; 0 = until they come (deterministic: the end of the
+    #                             sources releases the rest). Set it for a live sensor that
+    #                             may stall, at the price of a result that depends on timing.
 
     def __post_init__(self):
         self.pose()
@@ -101,7 +104,7 @@ async def run_actions(node: Node, cfg: ActionsConfig) -> None:
     # come seconds after the body frames of the same time (a scene takes ≈1.6 s to recognize),
     # so body frames wait for the scan at or after their time. The same recording always gives
     # the same script.
-    merge = SensorTimeMerge(cfg.streams(), cfg.max_wait_s)
+    merge = SensorTimeMerge(cfg.streams(), cfg.max_wait_s or float("inf"))
     state = {"last_t": 0, "last_det": -(1 << 62)}
 
     def process(key, hdr, msg):

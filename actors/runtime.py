@@ -99,6 +99,21 @@ class Node:
         inbox.bind(asyncio.get_running_loop())
         self._subs.append(self.session.declare_subscriber(key, on_sample))
 
+    def on_message(self, key: str, callback: Callable[[S.Header, Any], None],
+                   *schemas: type) -> None:
+        """``callback(hdr, msg)`` on Zenoh's own thread for each valid sample on ``key`` — for
+        what cannot wait for the actor's loop (an emergency stop while a step runs). Invalid
+        samples are ignored here; subscribe the key as well to have them counted and reported."""
+        def on_sample(sample: zenoh.Sample) -> None:
+            try:
+                hdr, msg = S.decode(sample.payload.to_bytes(), str(sample.key_expr),
+                                    schemas or None)
+            except S.SchemaError:
+                return
+            callback(hdr, msg)
+
+        self._subs.append(self.session.declare_subscriber(key, on_sample))
+
     async def messages(self, idle_s: float | None = None
                        ) -> AsyncIterator[tuple[str | None, S.Header | None, Any]]:
         """Decoded messages in arrival order, until stop (the queue is drained first).
@@ -238,6 +253,38 @@ class Node:
         if self._finished_sub is not None:
             self._finished_sub.undeclare()
         self._replaced.undeclare()
+
+
+async def in_sensor_time(node: Node, stream_of: dict[type, str], idle_s: float = 0.5
+                         ) -> AsyncIterator[tuple[str, S.Header, Any]]:
+    """``node.messages()`` with the messages of the schemas in ``stream_of`` (schema → stream
+    name, ties broken in that order) released in sensor-time order (:mod:`pad.core.sync`), so
+    an actor combining two streams — the body and the objects of the simulator's truth — sees
+    them in the same order however the bus interleaved them. Each stream's times must be
+    strictly increasing; a message whose time goes back is rejected. Other messages pass
+    through as they come."""
+    from pad.core.sync import SensorTimeMerge
+
+    merge = SensorTimeMerge(tuple(stream_of.values()), inclusive=True)
+    async for key, hdr, msg in node.messages(idle_s=idle_s):
+        if key is None:
+            if node.sources_finished:
+                for item in merge.flush():
+                    yield item
+            continue
+        stream = stream_of.get(type(msg))
+        if stream is None:
+            yield key, hdr, msg
+            continue
+        try:
+            merge.push(stream, hdr.t_src, (key, hdr, msg))
+        except ValueError as e:
+            node.reject(S.SchemaError(str(e), key=key, schema=msg.SCHEMA))
+            continue
+        for item in merge.ready():
+            yield item
+    for item in merge.flush():
+        yield item
 
 
 RunFn = Callable[[Node, Any], Any]

@@ -20,7 +20,11 @@ from pad.sims import catalog
 from pad.sims import markers as MK
 from pad.sims import sensors as M
 
-from .runtime import Node
+from .runtime import Node, in_sensor_time
+
+#: the simulator's two truth streams, taken in sensor-time order; at equal times the body first
+#: (the hand is placed, then the objects' frame is observed)
+TRUTH_STREAMS = {S.BodyState: "body", S.ObjectPoses: "objects"}
 
 
 @dataclass(frozen=True)
@@ -113,7 +117,7 @@ async def run_markers(node: Node, cfg: Config) -> None:
     node.subscribe("pad/truth/objects", S.ObjectPoses)
     await node.ready()
     hands, layout, names = np.zeros((0, 3)), None, None
-    async for key, hdr, msg in node.messages():
+    async for key, hdr, msg in in_sensor_time(node, TRUTH_STREAMS):
         if isinstance(msg, S.BodyState):
             hands = msg.joints[[7, 11]]     # Kinect hand joints: left, right
             continue
@@ -166,7 +170,7 @@ async def _scene(node, cfg, cam, pub, rng) -> None:
     node.subscribe("pad/truth/objects", S.ObjectPoses)
     await node.ready()
     every, known = _Every(cfg.rgbd_rate_hz), set()
-    async for _key, hdr, msg in node.messages():
+    async for _key, hdr, msg in in_sensor_time(node, TRUTH_STREAMS):
         if isinstance(msg, S.BodyState):
             cam.place_hand(msg.joints[7] if msg.side == -1 else msg.joints[11])
             continue
@@ -203,7 +207,9 @@ async def run_mocap(node: Node, cfg: Config) -> None:
     node.subscribe("pad/truth/objects", S.ObjectPoses)
     await node.ready()
     every, last, robot = _Every(model.rate_hz), None, ([], np.zeros((0, 3)))
-    async for _k, hdr, msg in node.messages():
+    # here the objects first: the robot's markers at t, then the body frame at t is observed
+    async for _k, hdr, msg in in_sensor_time(node, {S.ObjectPoses: "objects",
+                                                    S.BodyState: "body"}):
         if isinstance(msg, S.ObjectPoses):
             keep = [i for i, n in enumerate(msg.names) if n.startswith("robot")]
             robot = ([msg.names[i] for i in keep], msg.pos[keep])

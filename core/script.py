@@ -166,6 +166,16 @@ def parse(text: str, where: str = "script", actions: tuple[str, ...] | None = No
     return SkillScript(steps, dict(d.get("meta", {})))
 
 
+def parse_step(step_json: str, where: str = "step") -> SkillStep:
+    """One step as the compiler publishes it (``pad.ScriptStep.step_json``), validated like a
+    script file's."""
+    try:
+        d = json.loads(step_json)
+    except ValueError as e:
+        raise ScriptError(f"{where}: not JSON ({e})") from None
+    return parse(json.dumps({"format": FORMAT, "version": VERSION, "steps": [d]}), where).steps[0]
+
+
 def read(path: str | Path, **vocab) -> SkillScript:
     path = Path(path)
     if not path.is_file():

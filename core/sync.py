@@ -25,11 +25,12 @@ class SensorTimeMerge:
     ``push(stream, t_ns, item, order_t_ns=None, now=0.0)``: ``t_ns`` moves the stream's
     watermark; the item is ordered at ``order_t_ns`` (default ``t_ns``), ties broken by the
     stream's position in ``streams`` and then by arrival. ``ready(now)`` pops what every stream
-    has passed (strictly) — and, as a liveness fallback, items held longer than ``max_wait_s`` of wall time
+    has passed (strictly; or reached, with ``inclusive``) — and, as a liveness fallback, items held longer than ``max_wait_s`` of wall time
     (a stream that stopped). ``flush()`` pops everything (the streams have ended).
     """
 
-    def __init__(self, streams: Sequence[str], max_wait_s: float = float("inf")):
+    def __init__(self, streams: Sequence[str], max_wait_s: float = float("inf"),
+                 inclusive: bool = False):
         if not streams:
             raise ValueError("streams: at least one stream to merge")
         self.streams = tuple(streams)
@@ -38,6 +39,10 @@ class SensorTimeMerge:
         self._heap: list[tuple[int, int, int, float, Any]] = []
         self._n = 0
         self.max_wait_s = max_wait_s
+        # inclusive: release items *at* the watermark too — right when every stream's times
+        # are strictly increasing (no second item at the same time can come), and items are
+        # ordered at their own time
+        self.inclusive = inclusive
 
     def __len__(self) -> int:
         return len(self._heap)
@@ -61,7 +66,8 @@ class SensorTimeMerge:
     def ready(self, now: float = 0.0) -> list[Any]:
         w, out, h = self.watermark(), [], self._heap
         # strictly before the watermark: a stream may still send another item at exactly w
-        while h and (h[0][0] < w or now - h[0][3] > self.max_wait_s):
+        while h and (h[0][0] < w or (self.inclusive and h[0][0] == w)
+                     or now - h[0][3] > self.max_wait_s):
             out.append(heapq.heappop(h)[4])
         return out
 

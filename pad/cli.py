@@ -19,8 +19,7 @@ from pad import schemas as S
 EXIT_USAGE = 2
 
 
-class UserError(Exception):
-    """A mistake of the user's: printed as one line, exit code 2."""
+from pad.errors import UserError  # noqa: E402  (re-exported: pad.cli.UserError)
 
 
 def _console():
@@ -688,6 +687,15 @@ def build_parser() -> argparse.ArgumentParser:
         q = ss.add_parser(name, help=text)
         q.add_argument("file")
         q.set_defaults(fn=cmd_script)
+
+    p = sub.add_parser("execute", help="run a skill script on the simulated Baxter, through the "
+                                       "executor actor")
+    p.add_argument("file", help="a pad.SkillScript JSON file (`pad demo` writes one)")
+    p.add_argument("--seed", type=int, default=0, help="table layout, tracker noise, calibration")
+    p.add_argument("--out", default="pad-out/execute", help="output folder (the recording)")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(fn=lambda a: __import__("pad.execute_cmd", fromlist=["run_execute"])
+                   .run_execute(a))
 
     p = sub.add_parser("train", help="train the PAD action recognizer (subject 1, simulated)")
     p.add_argument("--out", default="pad-out/models/pad-actions")

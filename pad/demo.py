@@ -188,7 +188,7 @@ def run_demo(args) -> int:
                          force={"seed": args.seed}, markers={"seed": args.seed},
                          rgbd={"seed": args.seed}, scanner={"seed": args.seed},
                          actions={"model": str(model)}, compiler={"out": str(script_path)},
-                         **seeded)
+                         executor={"seed": args.seed}, **seeded)
         console.print(f"[bold]pad demo[/]: subject {args.subject} performs the six-step task of "
                       f"Table 5.4 ({'as fast as possible' if not speed else 'in real time'})")
     t0 = time.monotonic()
@@ -240,10 +240,16 @@ def run_demo(args) -> int:
     for col in ("key", "messages", "rate on the sensor clock"):
         t2.add_column(col)
     for key in SENSOR_KEYS + ("pad/recog/objects", "pad/recog/low", "pad/recog/step",
-                              "pad/recog/state", "pad/script/step"):
+                              "pad/recog/state", "pad/script/step", "pad/robot/progress"):
         t2.add_row(key, str(counts.get(key, 0)),
                    f"{counts.get(key, 0) / demo_s:.1f} Hz" if demo_s else "-")
     console.print(t2)
+    from pad.execute_cmd import execution_report, print_report
+
+    execution = execution_report(rows)
+    if execution:
+        print_report(console, execution, "the simulated Baxter executing the script as it was "
+                                         "compiled (ch. 6)")
     rejected = sum(a["rejected"] or 0 for a in summary["actors"].values())
     restarts = sum(a["restarts"] for a in summary["actors"].values())
     n_right = sum(all(r.get(k) for k in ("action_ok", "tool_ok", "parts_ok")) for r in cmp)
@@ -275,6 +281,8 @@ def run_demo(args) -> int:
                           "counts": counts, "replay": {"sent": sent, "received": got,
                                                        "identical": identical},
                           "same_script": same_script,
+                          "executed": {"done": sum(e["status"] == "done" for e in execution),
+                                       "steps": execution},
                           "rejected": rejected, "restarts": restarts, "recording": str(rrd),
                           "script": str(script_path)}))
     return 0 if ok else 1

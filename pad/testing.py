@@ -42,6 +42,11 @@ class FakeNode:
         self._subs: list[tuple[str, tuple[type, ...], bool]] = []
         self._stop = False
         self.is_ready = False
+        self.sources_finished = False
+        self._callbacks: list[tuple[str, tuple[type, ...], Any]] = []
+
+    def on_message(self, key: str, callback, *schemas: type) -> None:
+        self._callbacks.append((key, schemas, callback))
 
     def subscribe(self, key: str, *schemas: type, policy: str = "block", raw: bool = False) -> None:
         self._subs.append((key, schemas, raw))
@@ -75,10 +80,16 @@ class FakeNode:
         for seq, (key, item, *when) in enumerate(self.inputs):
             t_src = when[0] if when else seq
             sub = next((s for s in self._subs if keys.glob_match(key, s[0])), None)
-            if sub is None:
-                continue
             payload = item if isinstance(item, bytes) else S.encode(
                 item, src="script", seq=seq, t_src=t_src, t_pub=t_src)
+            for ck, cs, cb in self._callbacks:
+                if keys.glob_match(key, ck):
+                    try:
+                        cb(*S.decode(payload, key, cs or None))
+                    except S.SchemaError:
+                        pass
+            if sub is None:
+                continue
             if sub[2]:
                 self.counters.msgs_in += 1
                 self.last_arrival_ns = t_src

@@ -10,6 +10,7 @@ from .runtime import Rejection, Status, Tick
 from .truth import ActionSegment, BodyState, ObjectPoses
 from .recognition import (ActionLikelihoods, ActionPosterior, AssemblyStateEstimate, ModelCloud,
                           ObjectDetections, RecognizedStep, ScanRequest, ScriptStep)
+from .robot import EmergencyStop, ExecutionProgress, RobotState
 from .sensors import (ARM_ANGLES, FORCE_FINGERS, GLOVE_JOINTS, KINECT_JOINTS, ForceFrame,
                       GloveFrame, MarkerPoses, MocapFrame, PointCloud, SkeletonFrame)
 
@@ -19,6 +20,7 @@ __all__ = [
     "Rejection", "Status", "Tick", "ActionSegment", "BodyState", "ObjectPoses",
     "ActionLikelihoods", "ActionPosterior", "ObjectDetections", "RecognizedStep",
     "AssemblyStateEstimate", "ModelCloud", "ScanRequest", "ScriptStep",
+    "EmergencyStop", "ExecutionProgress", "RobotState",
     "ARM_ANGLES", "FORCE_FINGERS", "GLOVE_JOINTS", "KINECT_JOINTS",
     "ForceFrame", "GloveFrame", "MarkerPoses", "MocapFrame", "PointCloud", "SkeletonFrame",
 ]

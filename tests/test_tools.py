@@ -54,6 +54,10 @@ def test_demo_runs_end_to_end(tmp_path, endpoint):
     assert counts["pad/recog/objects"] > 0 and counts["pad/recog/low"] > 0
     assert counts["pad/recog/step"] >= 1
     assert counts["pad/recog/state"] == counts["pad/recog/step"] == counts["pad/script/step"]
+    # the simulated Baxter took every compiled step: done, or failed with the reason
+    executed = res["executed"]["steps"]
+    assert [e["step"] for e in executed] == list(range(counts["pad/script/step"]))
+    assert all(e["reason"] for e in executed if e["status"] == "failed")
     script = json.loads(open(res["script"]).read())
     assert len(script["steps"]) == counts["pad/recog/step"]
     assert all(s["reason"] for s in script["steps"] if s["status"] == "failed")
@@ -81,3 +85,19 @@ def test_demo_bus_check_pipeline(tmp_path, endpoint):
     res = json.loads(r.stdout.strip().splitlines()[-1])
     assert res["ok"] is True
     assert res["checks"]["replay byte-identical, same order"]["got"] is True
+
+
+def test_execute_runs_a_script_through_the_executor_actor(tmp_path, endpoint):
+    from pad.evals.execution import six_step_script
+
+    f = tmp_path / "six.json"
+    six_step_script().write(f)
+    r = run_pad("execute", str(f), "--out", str(tmp_path / "x"), "--json", timeout=600)
+    assert r.returncode in (0, 1), r.stdout + r.stderr
+    res = json.loads(r.stdout.strip().splitlines()[-1])
+    assert [s["step"] for s in res["steps"]] == list(range(6)) and res["done"] >= 1
+    assert all(s["reason"] for s in res["steps"] if s["status"] == "failed")
+    assert (r.returncode == 0) == (res["done"] == 6)
+    (tmp_path / "bad.json").write_text('{"format": "pad.SkillScript", "version": 1, "steps": [{}]}')
+    bad = run_pad("execute", str(tmp_path / "bad.json"))
+    assert bad.returncode == 2 and "steps[0].action" in bad.stderr and "Traceback" not in bad.stderr

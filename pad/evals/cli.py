@@ -64,6 +64,14 @@ def add_parsers(sub, fn) -> None:
     q.add_argument("--out", default="pad-out/eval")
     q.add_argument("--json", action="store_true")
     q.set_defaults(fn=fn)
+    q = es.add_parser("execution", help="ch. 6: the simulated Baxter runs the four-step task's "
+                                        "scripts N times each (Table 6.1)")
+    q.add_argument("--runs", type=int, default=20, help="runs of each script")
+    q.add_argument("--script", default=None, help="also run this script file (e.g. the demo's)")
+    q.add_argument("--seed", type=int, default=0)
+    q.add_argument("--out", default="pad-out/eval")
+    q.add_argument("--json", action="store_true")
+    q.set_defaults(fn=fn)
     q = es.add_parser("gmr", help="GMM/GMR (Eq. 2.3-2.9) on reaching demonstrations and the "
                                   "real handwritten letters, against the gmr package")
     q.add_argument("--letters-path", default=None,
@@ -219,6 +227,16 @@ def run(args, progress, print_md) -> dict:
                  f"{res['state_error_deg']['worst']} | ≤ 1 / ≤ 3 |\n"
                  f"| registration per step median / worst (s) | "
                  f"{res['registration_s']['median']} / {res['registration_s']['worst']} | ≤ 0.3 |")
+        return res
+    if cmd == "execution":
+        from .execution import evaluate_execution, markdown
+
+        if args.runs < 1:
+            raise ValueError("--runs must be ≥ 1")
+        if args.script and not Path(args.script).is_file():
+            raise ValueError(f"--script {args.script}: no such file")
+        res = evaluate_execution(args.runs, args.seed, args.script, progress, out)
+        print_md(markdown(res))
         return res
     if cmd == "gmr":
         from .gmr import evaluate_gmr

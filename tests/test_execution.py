@@ -1,0 +1,124 @@
+"""Ch. 6 on arrays and in the simulated Baxter: the S' mapping (Eq. 6.6, 6.7), basic actions
+reproduced relative to a part (Eq. 6.5), millimetre IK, a script step executed and repeated until
+its state, the failure reasons, and the executor actor's emergency stop."""
+import json
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from pad.core import execution as X
+from pad.sims import robot_tasks as RT
+
+
+def _G(rng):
+    return RT.T(rng.uniform(-0.3, 0.3, 3), Rotation.random(random_state=rng).as_matrix())
+
+
+def test_marker_state_maps_back_to_the_model_state():
+    rng = np.random.default_rng(0)
+    S, T_r2a, T_p2a, T_ref = _G(rng), _G(rng), _G(rng), _G(rng)
+    S_m = X.marker_state(S, T_r2a, T_p2a)
+    # the goal pose of P1 from P2's tracked marker pose is T_ref · S
+    assert np.allclose(X.goal_pose(T_ref @ T_r2a, S_m, T_p2a), T_ref @ S)
+    # Eq. 6.6 with no pose change is Eq. 6.7's state carried over
+    I = np.eye(4)
+    assert np.allclose(X.carried_marker_state(S_m, I, I, I, I), S_m)
+    turned = S @ RT.T([0, 0, 0], Rotation.from_euler("z", 40, degrees=True).as_matrix())
+    assert X.state_error(turned, S, axis_free=True)[1] < 1e-6
+    assert X.state_error(turned, S, axis_free=False)[1] == pytest.approx(40, abs=1e-6)
+
+
+def test_basic_action_reproduced_relative_to_a_new_part_pose():
+    rng = np.random.default_rng(1)
+    demos = RT.demonstrations("hammering", "bolt", 8, rng)
+    goal = RT.action_goal("hammering", "bolt")
+    skill = X.BasicAction.learn("hammering", demos, goal[:3, :3])
+    path, sigma = skill.path()
+    assert path.shape == (X.STEPS, 4, 4)
+    assert np.linalg.norm(path[-1][:3, 3] - goal[:3, 3]) < 0.003   # tight at the end …
+    assert sigma[-1, :2].max() < 0.003 and sigma[0, :3].mean() > 3 * sigma[-1, :3].mean()
+    T_part = RT.T([0.6, 0.1, -0.18], Rotation.from_euler("z", 0.7).as_matrix())
+    out = skill.reproduce(T_part)
+    assert np.allclose(out[-1], T_part @ path[-1])                # Eq. 6.5
+
+
+def test_ik_reaches_the_millimetre_where_pybullets_default_does_not():
+    import pybullet as pb
+
+    from pad.sims.baxter import BaxterWorld, TABLE_TOP_Z
+
+    rng = np.random.default_rng(2)
+    goals = [RT.T([rng.uniform(0.55, 0.85), rng.uniform(0.0, 0.4),
+                   TABLE_TOP_Z + rng.uniform(0.03, 0.3)],
+                  Rotation.from_euler("z", rng.uniform(-1, 1)).as_matrix() @ RT.R_DOWN)
+             for _ in range(8)]
+    with BaxterWorld({}) as w:
+        ours = [w.ik(G) for G in goals]
+        assert all(r.ok for r in ours)
+        assert max(r.pos_error_m for r in ours) < 0.001
+        default = []
+        for G in goals:   # one call with pybullet's defaults (20 iterations), from neutral
+            w.set_q(np.array([0.0, -0.55, 0.0, 0.75, 0.0, 1.26, 0.0]))
+            sol = pb.calculateInverseKinematics(
+                w.robot, w.ee, G[:3, 3].tolist(),
+                Rotation.from_matrix(G[:3, :3]).as_quat().tolist(), physicsClientId=w.client)
+            q = dict(zip(w.movable, sol))
+            w.set_q([q[j] for j in w.joints])
+            default.append(np.linalg.norm(w.gripper_pose()[:3, 3] - G[:3, 3]))
+        assert np.median(default) > 10 * np.median([r.pos_error_m for r in ours])
+
+
+@pytest.fixture(scope="module")
+def skills():
+    from pad.execution import learn_skills
+
+    return learn_skills(0)
+
+
+def test_a_script_step_runs_repeats_and_is_deterministic(skills):
+    from pad.evals.execution import four_step_scripts, true_state_ok
+    from pad.execution import run_script
+
+    name, script, done = four_step_scripts()[1]          # hammering the bolt
+    a = run_script(script, skills, 3, done)
+    b = run_script(script, skills, 3, done)
+    ra, rb = a["steps"][0], b["steps"][0]
+    assert (ra.ok, ra.repetitions, ra.state_error_mm) == (rb.ok, rb.repetitions, rb.state_error_mm)
+    assert ra.ok and ra.repetitions >= 3, ra               # 34 mm, 12 mm a strike
+    assert true_state_ok(a["final"], script.steps[0])[0]   # the world agrees, not just the robot
+    assert a["calibration"].error_m < 0.01
+
+
+def test_failures_say_why(skills):
+    from pad.core.script import SkillScript, SkillStep
+    from pad.execution import classify, run_script
+    from pad.sims.markers import MarkerModel
+
+    odd = SkillScript([SkillStep(0, "sawing", "saw", "long board", "red board", np.eye(4))])
+    r = run_script(odd, skills, 0)["steps"][0]
+    assert not r.ok and classify(r.reason) == "no basic action"
+    S = RT.seated_pose("bolt", "inserting")
+    blind = MarkerModel(mean_pos_error_m=0.08)             # a tracker 8 cm off per frame
+    fails = [run_script(SkillScript([SkillStep(0, "inserting", None, "bolt", "red board", S,
+                                               ambiguous=["phi"])]), skills, k,
+                        markers=blind)["steps"][0] for k in range(3)]
+    assert not any(f.ok for f in fails)
+    assert all(classify(f.reason) in X.FAILURES for f in fails), [f.reason for f in fails]
+
+
+def test_executor_actor_halts_on_the_emergency_stop():
+    from pad import schemas as S
+    from pad.actors.executor import Config, run
+    from pad.evals.execution import six_step_script
+    from pad.testing import run_actor
+
+    st = six_step_script().steps[0]
+    step = S.ScriptStep(index=0, step_json=json.dumps(st.to_dict()), ok=True)
+    node = run_actor(run, Config(demos=4), [
+        ("pad/control/estop", S.EmergencyStop(reason="test: operator pressed it")),
+        ("pad/script/step", step),
+        ("pad/script/step", S.ScriptStep(index=1, step_json="{not json", ok=True))])
+    prog = [m for _, m in node.outputs["pad/robot/progress"]]
+    assert prog and prog[-1].status == "failed" and prog[-1].reason == "emergency stop"
+    assert node.rejections and "step_json" in str(node.rejections[0])
