@@ -122,3 +122,28 @@ def test_executor_actor_halts_on_the_emergency_stop():
     prog = [m for _, m in node.outputs["pad/robot/progress"]]
     assert prog and prog[-1].status == "failed" and prog[-1].reason == "emergency stop"
     assert node.rejections and "step_json" in str(node.rejections[0])
+
+
+def test_bad_steps_are_refused_before_any_motion(skills):
+    from pad.core.script import SkillScript, SkillStep
+    from pad.execution import run_script
+
+    S = RT.seated_pose("bolt", "inserting")
+    far = S.copy()
+    far[:3, 3] = [1.2, 0.0, 0.0]                         # 1.2 m beyond the board: out of reach
+    stretched = S.copy()
+    stretched[:3, :3] *= 2.0
+    nan = S.copy()
+    nan[0, 3] = np.nan
+    cases = [(SkillStep(0, "hammering", "wrench", "bolt", "red board", S), "takes the hammer"),
+             (SkillStep(0, "inserting", "hammer", "bolt", "red board", S), "takes no tool"),
+             (SkillStep(0, "inserting", None, "bolt", "blue board", S), "no P2 'blue board'"),
+             (SkillStep(0, "inserting", None, "bolt", "red board", stretched), "not a rigid"),
+             (SkillStep(0, "inserting", None, "bolt", "red board", nan), "not a finite"),
+             (SkillStep(0, "inserting", None, "bolt", "red board", far),
+              "refused before any motion")]
+    for step, words in cases:
+        r = run_script(SkillScript([step]), skills, 0)
+        res = r["steps"][0]
+        assert not res.ok and words in res.reason, (words, res.reason)
+        assert r["paths"] == [] and r["motion_s"] == 0.0, words    # nothing moved

@@ -69,8 +69,10 @@ def run_once(model: RecognizerModel, subject, seed: int, models: dict, rng, came
     for k, st in steps:
         comp.step(st.index, st.action, st.tool, st.part, REFERENCE, st.t_start_ns, st.t_end_ns,
                   st.confidence)
-        # the assembled part as it is when the step has ended (truth frame k·5 at 100 Hz)
-        f = min(int(k * 5), tl.n - 1)
+        # the assembled part as it was when the step ended (the scanner actor does the same:
+        # the request's source time is the step's end, not when the step was recognized):
+        # skeleton frame j is at (j + 1)·50 ms, truth frame 5·j at 100 Hz
+        f = min(max(int(st.t_end_ns // 10_000_000) - 5, 0), tl.n - 1)
         T_wr = scans.pose(tl.obj_pos[f, tl.objects.index(REFERENCE)],
                           float(tl.obj_yaw[f, tl.objects.index(REFERENCE)]))
         attached = {}
