@@ -126,6 +126,7 @@ async def run_registrar(node: Node, cfg: RegistrarConfig) -> None:
     # is recognized again); steps are estimated in order (Eq. 5.1-5.3 carry CP_i forward)
     steps: dict[int, tuple[S.RecognizedStep, int]] = {}
     scans: dict[int, np.ndarray] = {}
+    following = 0   # the next step to estimate: strictly in order (a state builds on the last)
     async for _key, hdr, msg in node.messages():
         if isinstance(msg, S.RecognizedStep):
             steps[msg.index] = (msg, hdr.t_src)
@@ -134,8 +135,9 @@ async def run_registrar(node: Node, cfg: RegistrarConfig) -> None:
             est.add_model(msg.name, msg.xyz)
         else:
             scans[msg.step] = msg.xyz
-        for k in sorted(set(steps) & set(scans)):
-            (step, t_src), xyz = steps.pop(k), scans.pop(k)
+        while following in steps and following in scans:
+            (step, t_src), xyz = steps.pop(following), scans.pop(following)
+            following += 1
             part1 = step.part if step.part != cfg.reference else ""
             r = est.estimate(step.index, part1, cfg.reference, xyz)
             if step.part == cfg.reference:

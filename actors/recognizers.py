@@ -262,5 +262,10 @@ async def run_objects(node: Node, cfg: ObjectsConfig) -> None:
             continue
         if not complete():   # the Lazy Susan views are still coming: scenes wait for them
             waiting.append((key, hdr, msg))
+            if len(waiting) == 10:   # say so once, and what is missing
+                missing = [n for n, k in wanted.items() if len(views.get(n, ())) < k]
+                node.reject(S.SchemaError(
+                    f"10 scene clouds held: no Lazy Susan views yet of {', '.join(missing)} "
+                    "(parameter 'templates' lists them)", key=key, schema=msg.SCHEMA))
             continue
         scene(key, hdr, msg)

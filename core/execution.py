@@ -50,7 +50,9 @@ def marker_state(S: np.ndarray, T_r2a: np.ndarray, T_p2a: np.ndarray) -> np.ndar
 def carried_marker_state(S_prev_marker: np.ndarray, T_ri: np.ndarray, T_pi: np.ndarray,
                          T_r2a: np.ndarray, T_p2a: np.ndarray) -> np.ndarray:
     """Eq. 6.6 (same models as step i − 1): S'_i = (T_ri · T_r2a)⁻¹ · S'_{i−1} · T_pi · T_p2a,
-    with T_ri, T_pi the pose changes of the reference and the part models between the steps."""
+    with T_ri, T_pi the pose changes of the reference and the part models between the steps, as
+    the dissertation writes it. The executor does not need it: a script's S_i already carries the
+    chain (the registrar applied Eq. 5.10), so Eq. 6.7 maps each step's state on its own."""
     return _inv(T_ri @ T_r2a) @ S_prev_marker @ T_pi @ T_p2a
 
 
@@ -130,7 +132,7 @@ class Robot(Protocol):
     def grasp(self, name: str) -> bool: ...
     def release(self, action: str, reference: str) -> None: ...
     def use_tool(self, action: str, tool: str, part: str, reference: str) -> None: ...
-    def attach_tool(self, tool: str) -> bool: ...
+    def attach_tool(self, tool: str) -> str | None: ...           # None, or why not
     def stow_tool(self) -> None: ...
     def stopped(self) -> bool: ...
     def contact(self) -> dict | None: ...   # {"engaged", "at_stop"} of the last action
@@ -177,6 +179,8 @@ def check_step(robot: Robot, skills: dict[str, BasicAction], action: str, tool: 
         return (f"no basic action {key!r} learned (known: "
                 f"{', '.join(k for k in sorted(skills) if not k.startswith('grasping'))})")
     need = TOOL_OF.get(action)
+    if need and f"grasping:{need}" not in skills:
+        return f"no basic action 'grasping:{need}' learned: the robot cannot pick up the {need}"
     if (tool or None) != need:
         return (f"refused: {action} takes {'the ' + need if need else 'no tool'}, the script "
                 f"names {tool!r}")
@@ -254,8 +258,9 @@ def execute_step(robot: Robot, skills: dict[str, BasicAction], index: int, actio
         res.reason = plan
         return res
     if tool:
-        if not robot.attach_tool(tool):
-            res.reason = f"missed grasp: the {tool}"
+        why = robot.attach_tool(tool)
+        if why:
+            res.reason = why
             return res
         res.log.append(f"holding the {tool}")
 
@@ -343,6 +348,9 @@ def execute_step(robot: Robot, skills: dict[str, BasicAction], index: int, actio
             if (dt <= STATE_TOL_M or at_stop_ok) and dr <= STATE_TOL_DEG:
                 res.ok = True
                 return res
+        if res.state_error_mm is None:
+            res.reason = f"not tracked: {part1} or {part2} after {res.repetitions} {action}"
+            return res
         res.reason = ("missed slot" if ACTION_FRAME[action] == "target" else
                       "state not reached") + f" after {res.repetitions} {action}"
         return res

@@ -54,6 +54,8 @@ class SensorTimeMerge:
         if t_ns < self._mark[stream]:
             raise ValueError(f"stream {stream!r}: time went backwards ({t_ns} after "
                              f"{self._mark[stream]} ns)")
+        if self.inclusive and t_ns == self._mark[stream]:
+            raise ValueError(f"stream {stream!r}: time did not advance ({t_ns} ns twice)")
         self._mark[stream] = t_ns
         key = t_ns if order_t_ns is None else order_t_ns
         heapq.heappush(self._heap, (key, self._rank[stream], self._n, now, item))

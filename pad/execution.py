@@ -215,18 +215,20 @@ class SimRobot:
         self.held = None
         self._lift()
 
-    def attach_tool(self, tool: str) -> bool:
+    def attach_tool(self, tool: str) -> str | None:
+        """Pick the tool up and fix it to the gripper: None, or why not."""
         T_tool = self.track(tool)
         if T_tool is None:
-            return False
-        if self.follow(self.skills[f"grasping:{tool}"].reproduce(T_tool)) is not None:
-            return False
+            return f"not tracked: the {tool}"
+        fail = self.follow(self.skills[f"grasping:{tool}"].reproduce(T_tool))
+        if fail is not None:
+            return fail
         G = self.world.gripper_pose()
         if not RT.grasp_caught(G, self.world.object_pose(tool), tool):
-            return False
+            return f"missed grasp: the {tool}"
         self.tool = (tool, np.linalg.inv(G) @ self.world.object_pose(tool))
         self._lift()
-        return True
+        return None
 
     def use_tool(self, action: str, tool: str, part: str, reference: str) -> None:
         G = self.world.gripper_pose()

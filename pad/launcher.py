@@ -165,15 +165,20 @@ class Launcher:
             if stop_when and all(self.children[n].done for n in stop_when):
                 if drain_deadline is None:
                     drain_deadline, done_at = now + self.graph.drain_s, now
-                elif now > done_at + QUIESCE_TIMEOUT_S:
-                    log.warning("graph not quiescent %.0f s after its sources finished; "
-                                "stopping anyway", QUIESCE_TIMEOUT_S)
-                    return finished
                 elif finished is None:
                     if now >= drain_deadline and self._quiescent(now):
                         finished = self.session.liveliness().declare_token(keys.FINISHED)
                         finished_at = now
+                    elif now > done_at + QUIESCE_TIMEOUT_S:   # release the held work anyway
+                        log.warning("graph not quiescent %.0f s after its sources finished; "
+                                    "declaring finished anyway", QUIESCE_TIMEOUT_S)
+                        finished = self.session.liveliness().declare_token(keys.FINISHED)
+                        finished_at = now
                 elif now >= finished_at + QUIET_WINDOW_S and self._quiescent(now, finished_at):
+                    return finished
+                elif now > finished_at + QUIESCE_TIMEOUT_S:
+                    log.warning("graph not quiescent %.0f s after it was told to finish; "
+                                "stopping anyway", QUIESCE_TIMEOUT_S)
                     return finished
             if self.children and all(c.done for c in self.children.values()):
                 return finished

@@ -2,7 +2,7 @@
 ``example-robot-data`` package) in pybullet DIRECT, a table, and the catalog's parts and tools as
 collision bodies. The world frame is Baxter's base frame. Motion is kinematic (joint states are
 set, as a position-controlled arm follows its commands); what an action does to a part is
-:mod:`pad.sims.effects`' business, not the physics engine's.
+:mod:`pad.sims.robot_tasks`' business, not the physics engine's.
 
 IK: pybullet's ``calculateInverseKinematics`` with 200 iterations and a tight residual, repeated
 from the reached configuration until the gripper is within 0.1 mm (the default 20 iterations
@@ -244,10 +244,6 @@ class BaxterWorld:
         R_err = Rotation.from_matrix(T[:3, :3].T @ T_goal[:3, :3]).magnitude()
         return IKResult(self.q(), float(np.linalg.norm(T[:3, 3] - goal_p)),
                         float(np.degrees(R_err)))
-
-    def in_collision_with_table(self) -> bool:
-        pts = self.pb.getClosestPoints(self.robot, self.table, 0.0, physicsClientId=self.client)
-        return bool(pts)
 
     def close(self) -> None:
         try:

@@ -143,10 +143,10 @@ def demonstrations(action: str, obj: str, n: int, rng: np.random.Generator) -> l
     for _ in range(n):
         p0 = goal[:3, 3] + [rng.uniform(-0.08, 0.08), rng.uniform(-0.08, 0.08),
                             rng.uniform(0.12, 0.20)]
+        tilt_axis = rng.normal(0, 1, 2)
+        tilt_axis /= max(np.linalg.norm(tilt_axis), 1e-9)
         R0 = (Rotation.from_euler("z", rng.uniform(-20, 20), degrees=True)
-              * Rotation.from_rotvec(np.r_[rng.normal(0, 1, 2), 0.0] /
-                                     max(np.linalg.norm(rng.normal(0, 1, 2)), 1e-9)
-                                     * np.deg2rad(rng.uniform(0, 8)))
+              * Rotation.from_rotvec(np.r_[tilt_axis, 0.0] * np.deg2rad(rng.uniform(0, 8)))
               * Rotation.from_matrix(R_DOWN))
         R_goal = Rotation.from_matrix(goal[:3, :3])
         R_above = Rotation.from_matrix(R_DOWN if action in ("screwing", "wrenching")

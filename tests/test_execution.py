@@ -24,6 +24,10 @@ def test_marker_state_maps_back_to_the_model_state():
     # Eq. 6.6 with no pose change is Eq. 6.7's state carried over
     I = np.eye(4)
     assert np.allclose(X.carried_marker_state(S_m, I, I, I, I), S_m)
+    # with the markers on the models' origins Eq. 6.6 is Eq. 5.10: S_i = T_ri⁻¹ · S_{i−1} · T_pi
+    T_ri, T_pi = _G(rng), _G(rng)
+    assert np.allclose(X.carried_marker_state(S, T_ri, T_pi, I, I),
+                       np.linalg.inv(T_ri) @ S @ T_pi)
     turned = S @ RT.T([0, 0, 0], Rotation.from_euler("z", 40, degrees=True).as_matrix())
     assert X.state_error(turned, S, axis_free=True)[1] < 1e-6
     assert X.state_error(turned, S, axis_free=False)[1] == pytest.approx(40, abs=1e-6)
@@ -105,6 +109,35 @@ def test_failures_say_why(skills):
                         markers=blind)["steps"][0] for k in range(3)]
     assert not any(f.ok for f in fails)
     assert all(classify(f.reason) in X.FAILURES for f in fails), [f.reason for f in fails]
+
+
+def test_emergency_stop_halts_a_step_between_repetitions(skills):
+    """The stop pressed while the hammer is striking: no further point of any path is followed."""
+    import threading
+
+    from pad.evals.execution import four_step_scripts
+    from pad.execution import SimRobot, calibrate, layout, start_state, xtion_in_base
+    from pad.sims.baxter import BaxterWorld
+    from pad.sims.markers import MarkerModel
+
+    _, script, done = four_step_scripts()[1]
+    st = script.steps[0]
+    rng = np.random.default_rng([3, 67])
+    T_bx, mk = xtion_in_base(), MarkerModel()
+    with BaxterWorld(start_state(done, layout(rng))) as w:
+        robot = SimRobot(w, skills, calibrate(w, T_bx, mk, rng), T_bx, rng, mk)
+        robot.stop_event = threading.Event()
+        seen = []
+
+        def press(res):
+            seen.append(res.repetitions)
+            robot.stop_event.set()
+            robot.motion_at_stop = robot.motion_s
+
+        r = X.execute_step(robot, skills, 0, st.action, st.tool, st.part1, st.part2, st.T, True,
+                           progress=press)
+    assert seen == [1] and not r.ok and r.reason == "emergency stop"
+    assert robot.motion_s == robot.motion_at_stop      # not one more point after the stop
 
 
 def test_executor_actor_halts_on_the_emergency_stop():

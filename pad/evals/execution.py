@@ -5,7 +5,8 @@ whole script file (the demo's six steps) run ``runs`` times from the start.
 
 A run succeeds when the *true* state after it (the world's, not the robot's belief) is within
 5 mm / 10° of the script's (about the part's axis only where the script leaves that turn open).
-Also counted: runs the robot believed done but were not ("claimed"), repetitions per run, and
+Also counted: runs the robot believed done but were not ("claimed"), repetitions per run, the
+true state error of the worst part after the run, and
 each failure's class (missed grasp, missed slot, state not reached, IK failure, not tracked).
 """
 from __future__ import annotations
@@ -104,8 +105,8 @@ def _runs(script: SkillScript, done, skills, runs: int, seed: int, name: str,
         ok += success
         claimed += robot_ok and not success
         reps.append(sum(x.repetitions for x in results))
-        if truth:
-            errs.append((truth[-1][1] * 1000, truth[-1][2]))
+        if truth:   # the worst of the script's parts
+            errs.append((max(t[1] for t in truth) * 1000, max(t[2] for t in truth)))
         if not robot_ok:
             bad = next(x for x in results if not x.ok)
             fails[classify(bad.reason)] += 1
