@@ -287,6 +287,7 @@ def execute_step(robot: Robot, skills: dict[str, BasicAction], index: int, actio
                 frame = frame_now()
             return robot.follow((path if frame is None else make_path(frame))[VIA:])
 
+        untracked = False   # the last repetition's state could not be measured
         for rep in range(MAX_REPEATS[action]):
             if robot.stopped():
                 res.reason = "emergency stop"
@@ -325,6 +326,7 @@ def execute_step(robot: Robot, skills: dict[str, BasicAction], index: int, actio
             felt = robot.contact() if options.contact else None
             if felt is not None and ACTION_FRAME[action] == "target" and not felt["engaged"]:
                 res.log.append(f"{action} {rep + 1}: felt the part not drop in; again")
+                untracked = False
                 continue
             if felt is not None and felt["at_stop"] and action in ("hammering", "screwing"):
                 res.ok = True      # the bolt no longer gives, the screw's torque rises
@@ -334,7 +336,8 @@ def execute_step(robot: Robot, skills: dict[str, BasicAction], index: int, actio
                 return res
             with robot_tracking(robot, 3 if options.closed_loop else 1):
                 S_meas = measured()
-            if S_meas is None:
+            untracked = S_meas is None
+            if untracked:
                 continue
             # compared between the models' frames, where the part's symmetry axis is z
             dt, dr = state_error(T_r2a @ S_meas @ _inv(T_p2a), np.asarray(S, float), axis_free)
@@ -348,7 +351,7 @@ def execute_step(robot: Robot, skills: dict[str, BasicAction], index: int, actio
             if (dt <= STATE_TOL_M or at_stop_ok) and dr <= STATE_TOL_DEG:
                 res.ok = True
                 return res
-        if res.state_error_mm is None:
+        if untracked:
             res.reason = f"not tracked: {part1} or {part2} after {res.repetitions} {action}"
             return res
         res.reason = ("missed slot" if ACTION_FRAME[action] == "target" else
