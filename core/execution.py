@@ -15,6 +15,7 @@ from typing import Callable, Protocol
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from .calibration import invert as _inv
 from .gmr import TrajectoryGMR
 
 STEPS = 40                      # 6.2: each demonstration normalised to 40 steps
@@ -32,13 +33,6 @@ FAILURES = ("missed grasp", "missed slot", "state not reached", "IK failure", "n
 
 
 # --- frames (Eq. 6.5-6.7) ----------------------------------------------------------------------
-
-def _inv(T: np.ndarray) -> np.ndarray:
-    R, t = T[:3, :3], T[:3, 3]
-    out = np.eye(4)
-    out[:3, :3], out[:3, 3] = R.T, -R.T @ t
-    return out
-
 
 def marker_state(S: np.ndarray, T_r2a: np.ndarray, T_p2a: np.ndarray) -> np.ndarray:
     """Eq. 6.7 with the model frames as the registration's: S' = T_r2a⁻¹ · S · T_p2a — the

@@ -23,6 +23,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
 from . import catalog
+from .baxter import pose as T   # 4×4 from a position and a rotation
 from .scenario import BOLT_STANDS_OUT, HOLES
 
 R_DOWN = Rotation.from_euler("x", np.pi).as_matrix()   # gripper z pointing down
@@ -43,14 +44,6 @@ DEMO_RATE_HZ = 20.0           # kinesthetic demonstrations sampled at 20 Hz: 2.5
 #: a reproduced path's points are played at the demonstrations' mean pace (70 samples at 20 Hz
 #: over 40 points): the motion's real duration, against which execution speed is measured
 PATH_POINT_S = 70 / DEMO_RATE_HZ / 40
-
-
-def T(p, R=None) -> np.ndarray:
-    out = np.eye(4)
-    if R is not None:
-        out[:3, :3] = R
-    out[:3, 3] = p
-    return out
 
 
 def _yaw(a: float) -> np.ndarray:

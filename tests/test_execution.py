@@ -48,29 +48,11 @@ def test_basic_action_reproduced_relative_to_a_new_part_pose():
 
 
 def test_ik_reaches_the_millimetre_where_pybullets_default_does_not():
-    import pybullet as pb
+    from pad.evals.execution import ik_accuracy
 
-    from pad.sims.baxter import BaxterWorld, TABLE_TOP_Z
-
-    rng = np.random.default_rng(2)
-    goals = [RT.T([rng.uniform(0.55, 0.85), rng.uniform(0.0, 0.4),
-                   TABLE_TOP_Z + rng.uniform(0.03, 0.3)],
-                  Rotation.from_euler("z", rng.uniform(-1, 1)).as_matrix() @ RT.R_DOWN)
-             for _ in range(8)]
-    with BaxterWorld({}) as w:
-        ours = [w.ik(G) for G in goals]
-        assert all(r.ok for r in ours)
-        assert max(r.pos_error_m for r in ours) < 0.001
-        default = []
-        for G in goals:   # one call with pybullet's defaults (20 iterations), from neutral
-            w.set_q(np.array([0.0, -0.55, 0.0, 0.75, 0.0, 1.26, 0.0]))
-            sol = pb.calculateInverseKinematics(
-                w.robot, w.ee, G[:3, 3].tolist(),
-                Rotation.from_matrix(G[:3, :3]).as_quat().tolist(), physicsClientId=w.client)
-            q = dict(zip(w.movable, sol))
-            w.set_q([q[j] for j in w.joints])
-            default.append(np.linalg.norm(w.gripper_pose()[:3, 3] - G[:3, 3]))
-        assert np.median(default) > 10 * np.median([r.pos_error_m for r in ours])
+    ik = ik_accuracy(2, n=8)
+    assert ik["reached"] == ik["poses"] and ik["worst_mm"] < 1.0
+    assert ik["pybullet_default_median_mm"] > 10 * max(ik["worst_mm"], 0.01)
 
 
 @pytest.fixture(scope="module")

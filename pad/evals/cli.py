@@ -16,6 +16,13 @@ def add_parsers(sub, fn) -> None:
     p = sub.add_parser("eval", help="reproduce the dissertation's result tables")
     es = p.add_subparsers(dest="eval_cmd", required=True)
 
+    def finish(q):
+        """The options every evaluation ends with: --seed, --out (pictures), --json."""
+        q.add_argument("--seed", type=int, default=0)
+        q.add_argument("--out", default="pad-out/eval", help="folder for the PNG pictures")
+        q.add_argument("--json", action="store_true")
+        q.set_defaults(fn=fn)
+
     def common(q, subjects: str, train: int, test: int):
         q.add_argument("--test-subjects", default=subjects,
                        help=f"test subjects: a table with ids ({subjects}) or random:N "
@@ -29,10 +36,7 @@ def add_parsers(sub, fn) -> None:
         q.add_argument("--objects", default=str(OBJECT_CONFUSION),
                        help="the object recognizer's measured confusion (JSON from "
                             "`pad eval objects --json`)")
-        q.add_argument("--seed", type=int, default=0)
-        q.add_argument("--out", default="pad-out/eval", help="folder for the PNG pictures")
-        q.add_argument("--json", action="store_true")
-        q.set_defaults(fn=fn)
+        finish(q)
 
     common(es.add_parser("breakfast", help="ch. 3: Tables 3.3-3.5, Fig. 3.14"),
            "breakfast:2,3,4", 10, 4)
@@ -42,36 +46,24 @@ def add_parsers(sub, fn) -> None:
     q = es.add_parser("skeleton-real", help="low-level HMMs on real Kinect skeletons (Table 3.7)")
     q.add_argument("--dataset", choices=("utkinect",), default="utkinect")
     q.add_argument("--path", required=True, help="the dataset's folder")
-    q.add_argument("--seed", type=int, default=0)
-    q.add_argument("--out", default="pad-out/eval")
-    q.add_argument("--json", action="store_true")
-    q.set_defaults(fn=fn)
+    finish(q)
     q = es.add_parser("objects", help="object recognition in clutter and occlusion "
                                       "(Tables 3.2, 4.2, 5.1; Figs. 3.11, 4.9, 5.7)")
     q.add_argument("--scenes", type=int, default=10, help="scenes per object and condition")
-    q.add_argument("--seed", type=int, default=0)
-    q.add_argument("--out", default="pad-out/eval")
     q.add_argument("--save-confusion", action="store_true",
                    help=f"also write the confusion the action evaluations use ({OBJECT_CONFUSION.name})")
-    q.add_argument("--json", action="store_true")
-    q.set_defaults(fn=fn)
+    finish(q)
     q = es.add_parser("script", help="the six-step task N times, demonstration to script "
                                      "(5.4.3: states within 10 mm / 10°)")
     q.add_argument("--repeats", type=int, default=10)
     q.add_argument("--model", default="pad-out/models/pad-actions",
                    help="the action recognizer (`pad train`)")
-    q.add_argument("--seed", type=int, default=0)
-    q.add_argument("--out", default="pad-out/eval")
-    q.add_argument("--json", action="store_true")
-    q.set_defaults(fn=fn)
+    finish(q)
     q = es.add_parser("execution", help="ch. 6: the simulated Baxter runs the four-step task's "
                                         "scripts N times each (Table 6.1)")
     q.add_argument("--runs", type=int, default=20, help="runs of each script")
     q.add_argument("--script", default=None, help="also run this script file (e.g. the demo's)")
-    q.add_argument("--seed", type=int, default=0)
-    q.add_argument("--out", default="pad-out/eval")
-    q.add_argument("--json", action="store_true")
-    q.set_defaults(fn=fn)
+    finish(q)
     q = es.add_parser("gmr", help="GMM/GMR (Eq. 2.3-2.9) on reaching demonstrations and the "
                                   "real handwritten letters, against the gmr package")
     q.add_argument("--letters-path", default=None,
@@ -79,16 +71,10 @@ def add_parsers(sub, fn) -> None:
                         "only the reaching demonstrations")
     q.add_argument("--letters", default="A,S,W", help="comma-separated letters")
     q.add_argument("--components", type=int, default=8, help="GMM components for the letters")
-    q.add_argument("--seed", type=int, default=0)
-    q.add_argument("--out", default="pad-out/eval")
-    q.add_argument("--json", action="store_true")
-    q.set_defaults(fn=fn)
+    finish(q)
     q = es.add_parser("registration", help="assembly-state registration (Figs. 5.8, 5.9, "
                                            "Table 5.5)")
-    q.add_argument("--seed", type=int, default=0)
-    q.add_argument("--out", default="pad-out/eval")
-    q.add_argument("--json", action="store_true")
-    q.set_defaults(fn=fn)
+    finish(q)
 
 
 def load_object_context(path: str):

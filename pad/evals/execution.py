@@ -123,6 +123,42 @@ def _runs(script: SkillScript, done, skills, runs: int, seed: int, name: str,
             "real_time_factor": round(motion / wall, 1) if wall > 0 else None}
 
 
+def ik_accuracy(seed: int, n: int = 30) -> dict:
+    """The arm's IK (:meth:`pad.sims.baxter.BaxterWorld.ik`) on ``n`` random overhead poses over
+    the table, against one call of pybullet's IK with its defaults (20 iterations) from the
+    neutral pose: position error [mm], rotation error [deg], time per pose [ms]."""
+    import time
+
+    import pybullet as pb
+    from scipy.spatial.transform import Rotation
+
+    from pad.sims.baxter import NEUTRAL, TABLE_TOP_Z, BaxterWorld
+
+    rng = np.random.default_rng([seed, 71])
+    goals = [RT.T([rng.uniform(0.55, 0.85), rng.uniform(0.0, 0.4),
+                   TABLE_TOP_Z + rng.uniform(0.03, 0.3)],
+                  Rotation.from_euler("z", rng.uniform(-1, 1)).as_matrix() @ RT.R_DOWN)
+             for _ in range(n)]
+    with BaxterWorld({}) as w:
+        t0 = time.perf_counter()
+        ours = [w.ik(G) for G in goals]
+        ms = (time.perf_counter() - t0) / n * 1000
+        default = []
+        for G in goals:
+            w.set_q(np.array(NEUTRAL))
+            sol = pb.calculateInverseKinematics(
+                w.robot, w.ee, G[:3, 3].tolist(),
+                Rotation.from_matrix(G[:3, :3]).as_quat().tolist(), physicsClientId=w.client)
+            q = dict(zip(w.movable, sol))
+            w.set_q([q[j] for j in w.joints])
+            default.append(float(np.linalg.norm(w.gripper_pose()[:3, 3] - G[:3, 3]) * 1000))
+    return {"poses": n, "reached": int(sum(r.ok for r in ours)),
+            "worst_mm": round(max(r.pos_error_m for r in ours) * 1000, 3),
+            "worst_deg": round(max(r.rot_error_deg for r in ours), 2), "ms_per_pose": round(ms, 1),
+            "pybullet_default_median_mm": round(float(np.median(default)), 1),
+            "pybullet_default_worst_mm": round(max(default), 1)}
+
+
 def evaluate_execution(runs: int, seed: int, script_file: str | None = None,
                        progress: Progress | None = None, out: Path | None = None,
                        configs: tuple[str, ...] = tuple(CONFIGS)) -> dict:
@@ -136,7 +172,7 @@ def evaluate_execution(runs: int, seed: int, script_file: str | None = None,
         from pad.core.script import read
 
         script = read(script_file)
-    res = {"runs": runs, "seed": seed, "configs": {},
+    res = {"runs": runs, "seed": seed, "configs": {}, "ik": ik_accuracy(seed),
            "tolerance": {"mm": STATE_TOL_M * 1000, "deg": STATE_TOL_DEG}}
     for cname in configs:
         opt = CONFIGS[cname]
@@ -168,7 +204,13 @@ def _plot_skill(skill, path: Path) -> Path:
 
 
 def markdown(res: dict) -> str:
-    return "\n\n".join(f"**{name}**\n\n" + _markdown(c) for name, c in res["configs"].items())
+    ik = res["ik"]
+    head = (f"IK on {ik['poses']} random overhead poses: {ik['reached']} reached, worst "
+            f"{ik['worst_mm']} mm / {ik['worst_deg']}°, {ik['ms_per_pose']} ms a pose; pybullet's "
+            f"default IK: {ik['pybullet_default_median_mm']} mm median, "
+            f"{ik['pybullet_default_worst_mm']} mm worst")
+    return head + "\n\n" + "\n\n".join(f"**{name}**\n\n" + _markdown(c)
+                                         for name, c in res["configs"].items())
 
 
 def _markdown(res: dict) -> str:
