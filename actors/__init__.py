@@ -32,6 +32,9 @@ ACTORS: dict[str, str] = {   # kind → "module" (run, Config) or "module:functi
     "compiler": "pad.actors.assembly:run_compiler:CompilerConfig",
     "executor": "pad.actors.executor",
     "script_player": "pad.actors.script_player",
+    "lift_scene": "pad.actors.table_lift:run_scene:SceneConfig",
+    "lift_learner": "pad.actors.table_lift:run_learner:LearnerConfig",
+    "lift_controller": "pad.actors.table_lift:run_controller:ControllerConfig",
 }
 
 

@@ -39,10 +39,13 @@ class Config:
     distractors: int = 2       # rgbd scene mode: look-alike red blocks beside the red board
     scene_center_y: float = 0.0  # [m] rgbd scene mode: the camera looks at this side of the table
     objects: str = ""          # rgbd template mode: comma-separated catalog names ("" = all parts/tools)
+    mocap_markers: str = "assembly"  # mocap: assembly (wrists, table corners) | truth (every object of pad/truth/objects)
 
     def __post_init__(self):
         if self.rgbd_mode not in ("scene", "template"):
             raise ValueError(f"rgbd_mode {self.rgbd_mode!r} is not scene or template")
+        if self.mocap_markers not in ("assembly", "truth"):
+            raise ValueError(f"mocap_markers {self.mocap_markers!r} is not assembly or truth")
         if self.rgbd_rate_hz <= 0:
             raise ValueError(f"rgbd_rate_hz must be > 0, got {self.rgbd_rate_hz}")
         for name in filter(None, self.objects.split(",")):
@@ -203,6 +206,8 @@ async def run_mocap(node: Node, cfg: Config) -> None:
 
     model, rng = M.MocapModel(), _rng(cfg.seed, "mocap")
     pub = node.publisher(cfg.out_key or "pad/sensor/mocap", S.MocapFrame)
+    if cfg.mocap_markers == "truth":
+        return await _mocap_of_objects(node, model, rng, pub)
     node.subscribe(cfg.truth_key, S.BodyState)
     node.subscribe("pad/truth/objects", S.ObjectPoses)
     await node.ready()
@@ -223,3 +228,19 @@ async def run_mocap(node: Node, cfg: Config) -> None:
         pos, visible = model.observe(points, rng, last)
         last = pos
         pub.put(S.MocapFrame(names=names, pos=pos, visible=visible), t_src=hdr.t_src)
+
+
+async def _mocap_of_objects(node: Node, model, rng, pub) -> None:
+    """``mocap_markers = "truth"``: every object of ``pad/truth/objects`` is a marker (the
+    table-lifting scene publishes its markers there, ch. 2)."""
+    node.subscribe("pad/truth/objects", S.ObjectPoses)
+    await node.ready()
+    every, last = _Every(model.rate_hz), None
+    async for _k, hdr, msg in node.messages():
+        if not every.due(hdr.t_src):
+            continue
+        if last is not None and len(last) != len(msg.pos):
+            last = None   # the marker set changed
+        pos, visible = model.observe(msg.pos, rng, last)
+        last = pos
+        pub.put(S.MocapFrame(names=list(msg.names), pos=pos, visible=visible), t_src=hdr.t_src)

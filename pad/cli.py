@@ -562,8 +562,12 @@ def build_parser() -> argparse.ArgumentParser:
     sub = ap.add_subparsers(dest="cmd", required=True, metavar="COMMAND")
 
     p = sub.add_parser("demo", help="the main job: run the whole pipeline that exists and report")
-    p.add_argument("--pipeline", default="pad", choices=("pad", "bus-check"),
-                   help="pad: the demonstration of Table 5.4; bus-check: the runtime's own check")
+    p.add_argument("task", nargs="?", choices=("pad", "table-lift", "bus-check"), default=None,
+                   help="pad (default): the demonstration of Table 5.4 to script and execution; "
+                        "table-lift: ch. 2, table lifting with a human; bus-check: the "
+                        "runtime's own check")
+    p.add_argument("--pipeline", default="pad", choices=("pad", "table-lift", "bus-check"),
+                   help="the same as TASK")
     p.add_argument("--out", default="pad-out/demo", help="output folder (recording, reports)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--subject", default="fine:1", help="fine:ID, breakfast:ID or random:N:SEED")

@@ -143,11 +143,18 @@ def run_demo(args) -> int:
     from pad.recording import read_raw
 
     console = _console()
+    pipeline = args.task or args.pipeline
+    if pipeline == "table-lift" and args.out == "pad-out/demo":
+        args.out = "pad-out/table-lift"
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     rrd = out / "recording.rrd"
-    if args.pipeline == "bus-check":
+    if pipeline == "bus-check":
         return _bus_check(args, console, out)
+    if pipeline == "table-lift":
+        from pad.demo_lift import run_table_lift
+
+        return run_table_lift(args, console, out)
     try:
         subject_set(args.subject)
     except ValueError as e:

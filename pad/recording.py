@@ -118,6 +118,19 @@ class RrdWriter:
             case S.MocapFrame():
                 self.rec.set_time("sensor_time", timestamp=np.datetime64(t, "ns"))
                 self.rec.log("world/mocap", rr.Points3D(msg.pos, labels=msg.names))
+            case S.LiftStatus():
+                self._scalar_rows("plots/lift", ["tilt_m", "move_m"], t, [msg.tilt_m, msg.move_m])
+                if msg.held:
+                    texts = self._texts["log/lift"]
+                    texts[0].append(t)
+                    texts[1].append(f"{msg.phase}: held still: {msg.reason}")
+                    texts[2].append("INFO")
+            case S.LiftPhase():
+                if msg.index == 0:
+                    texts = self._texts["log/lift"]
+                    texts[0].append(t)
+                    texts[1].append(f"phase {msg.phase} {msg.detail}".strip())
+                    texts[2].append("INFO")
             case S.Tick():
                 self._scalar_rows(f"plots/{key}", ["values0"], t, msg.values[:1])
             case S.Status():

@@ -11,6 +11,7 @@ from .truth import ActionSegment, BodyState, ObjectPoses
 from .recognition import (ActionLikelihoods, ActionPosterior, AssemblyStateEstimate, ModelCloud,
                           ObjectDetections, RecognizedStep, ScanRequest, ScriptStep)
 from .robot import EmergencyStop, ExecutionProgress, RobotState
+from .lift import LiftCommand, LiftPhase, LiftPolicy, LiftStatus, ReachSkill
 from .sensors import (ARM_ANGLES, FORCE_FINGERS, GLOVE_JOINTS, KINECT_JOINTS, ForceFrame,
                       GloveFrame, MarkerPoses, MocapFrame, PointCloud, SkeletonFrame)
 
@@ -21,6 +22,7 @@ __all__ = [
     "ActionLikelihoods", "ActionPosterior", "ObjectDetections", "RecognizedStep",
     "AssemblyStateEstimate", "ModelCloud", "ScanRequest", "ScriptStep",
     "EmergencyStop", "ExecutionProgress", "RobotState",
+    "LiftCommand", "LiftPhase", "LiftPolicy", "LiftStatus", "ReachSkill",
     "ARM_ANGLES", "FORCE_FINGERS", "GLOVE_JOINTS", "KINECT_JOINTS",
     "ForceFrame", "GloveFrame", "MarkerPoses", "MocapFrame", "PointCloud", "SkeletonFrame",
 ]

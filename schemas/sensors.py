@@ -100,6 +100,6 @@ class MocapFrame:
 
     names: Annotated[list[str], F(doc="marker / rigid-body names, one per row of pos")]
     pos: Annotated[np.ndarray, F(unit="m", frame="world", dtype="float32", shape=(None, 3),
-                                 doc="positions")]
+                                 finite=False, doc="positions (NaN allowed for a lost marker)")]
     visible: Annotated[np.ndarray, F(dtype="bool", shape=(None,),
                                      doc="False where the marker was occluded")]

@@ -103,7 +103,7 @@ class IKResult:
 class BaxterWorld:
     """Baxter, a table and ``objects`` (name → 4×4 pose in the base frame) in pybullet DIRECT."""
 
-    def __init__(self, objects: dict[str, np.ndarray], arm: str = "left"):
+    def __init__(self, objects: dict[str, np.ndarray], arm: str = "left", work_table: bool = True):
         with _quiet_c_output():   # its import prints the build time
             import pybullet as pb
 
@@ -118,19 +118,20 @@ class BaxterWorld:
                  for j in range(pb.getNumJoints(self.robot, physicsClientId=self.client))}
         links = {pb.getJointInfo(self.robot, j, physicsClientId=self.client)[12].decode(): j
                  for j in range(pb.getNumJoints(self.robot, physicsClientId=self.client))}
-        self.joints = [names[n] for n in ARM_JOINTS[arm]]
-        self.ee = links[END_EFFECTOR[arm]]
+        self._names, self._links = names, links
         self.movable = [j for j in range(pb.getNumJoints(self.robot, physicsClientId=self.client))
                         if pb.getJointInfo(self.robot, j, physicsClientId=self.client)[2]
                         != pb.JOINT_FIXED]
-        info = [pb.getJointInfo(self.robot, j, physicsClientId=self.client) for j in self.joints]
-        self.lower = np.array([i[8] for i in info])
-        self.upper = np.array([i[9] for i in info])
+        self.select_arm(arm)
         self.set_q(np.array(NEUTRAL))
-        half = TABLE_HALF
-        col = pb.createCollisionShape(pb.GEOM_BOX, halfExtents=half, physicsClientId=self.client)
-        self.table = pb.createMultiBody(0, col, basePosition=(*TABLE_CENTER, TABLE_TOP_Z - half[2]),
-                                        physicsClientId=self.client)
+        self.table = None
+        if work_table:
+            half = TABLE_HALF
+            col = pb.createCollisionShape(pb.GEOM_BOX, halfExtents=half,
+                                          physicsClientId=self.client)
+            self.table = pb.createMultiBody(0, col,
+                                            basePosition=(*TABLE_CENTER, TABLE_TOP_Z - half[2]),
+                                            physicsClientId=self.client)
         self.bodies = {n: self._body(n, T) for n, T in objects.items()}
 
     # --- bodies ------------------------------------------------------------------------------------
@@ -161,6 +162,14 @@ class BaxterWorld:
         self._place(body, T)
         return body
 
+    def add_box(self, name: str, half_extents, T: np.ndarray) -> None:
+        """A box body ``name`` (half extents [m]) at pose ``T`` — e.g. ch. 2's dummy table."""
+        pb = self.pb
+        col = pb.createCollisionShape(pb.GEOM_BOX, halfExtents=list(half_extents),
+                                      physicsClientId=self.client)
+        self.bodies[name] = pb.createMultiBody(0, col, physicsClientId=self.client)
+        self._place(self.bodies[name], np.asarray(T, float))
+
     def _place(self, body: int, T: np.ndarray) -> None:
         self.pb.resetBasePositionAndOrientation(
             body, T[:3, 3].tolist(), Rotation.from_matrix(T[:3, :3]).as_quat().tolist(),
@@ -177,6 +186,19 @@ class BaxterWorld:
         return {n: self.object_pose(n) for n in self.bodies}
 
     # --- the arm -----------------------------------------------------------------------------------
+    def select_arm(self, arm: str) -> None:
+        """Make ``arm`` ("left" or "right") the one :meth:`set_q`, :meth:`q`,
+        :meth:`gripper_pose` and :meth:`ik` act on; the other keeps its joint angles."""
+        if arm not in ARM_JOINTS:
+            raise ValueError(f"arm {arm!r} is not 'left' or 'right'")
+        pb = self.pb
+        self.arm = arm
+        self.joints = [self._names[n] for n in ARM_JOINTS[arm]]
+        self.ee = self._links[END_EFFECTOR[arm]]
+        info = [pb.getJointInfo(self.robot, j, physicsClientId=self.client) for j in self.joints]
+        self.lower = np.array([i[8] for i in info])
+        self.upper = np.array([i[9] for i in info])
+
     def set_q(self, q: np.ndarray) -> None:
         for j, v in zip(self.joints, q):
             self.pb.resetJointState(self.robot, j, float(v), physicsClientId=self.client)

@@ -101,3 +101,38 @@ def test_execute_runs_a_script_through_the_executor_actor(tmp_path, endpoint):
     (tmp_path / "bad.json").write_text('{"format": "pad.SkillScript", "version": 1, "steps": [{}]}')
     bad = run_pad("execute", str(tmp_path / "bad.json"))
     assert bad.returncode == 2 and "steps[0].action" in bad.stderr and "Traceback" not in bad.stderr
+
+
+def test_demo_table_lift_runs_the_chapter_over_the_bus(tmp_path, endpoint):
+    """Ch. 2 as processes: calibration, size bias, demonstrations, reach, guided Q-learning,
+    lifting; the same seed gives the same learned policy and the same lift (lockstep)."""
+    runs = []
+    for k in range(2):
+        r = run_pad("demo", "table-lift", "--speed", "max", "--out", str(tmp_path / str(k)),
+                    "--json", timeout=600)
+        assert r.returncode == 0, r.stdout + r.stderr
+        runs.append(json.loads(r.stdout.strip().splitlines()[-1]))
+    res = runs[0]
+    assert res["ok"] is True and res["restarts"] == 0 and res["rejected"] == 0
+    assert max(res["reach_error_mm"].values()) < 10.0            # a table pose never seen
+    assert res["calibration_rms_mm"] < 2.0 and res["demonstrations"] == 10
+    assert res["trials"] >= 90 and len(res["policy_moves_m"]) == 5
+    assert res["lift_tilt_rms_mm"] < 40.0                        # holding still: ~100 mm
+    assert all("marker" in why for why in res["hold_reasons"])   # a held frame says which marker
+    for key in ("policy_moves_m", "visits_per_state", "lift_tilt_rms_mm", "reach_error_mm"):
+        assert runs[1][key] == res[key], key
+    assert (tmp_path / "0" / "recording.rrd").is_file()
+
+
+def test_eval_table_lift_small(tmp_path):
+    r = run_pad("eval", "table-lift", "--runs", "2", "--reach-poses", "1", "--lift-runs", "1",
+                "--model-runs", "10", "--fine-runs", "2", "--continuous-runs", "2",
+                "--out", str(tmp_path), "--json", timeout=600)
+    assert r.returncode == 0, r.stdout + r.stderr
+    res = json.loads(r.stdout.strip().splitlines()[-1])
+    assert res["optimal_policy"] == [0.05, 0.02, 0.0, -0.02, -0.05]
+    assert set(res["trials_to_optimal"]) == {"random", "guided"}
+    assert len(res["lifting"]) == 4 and len(res["png"]) == 3
+    assert all((tmp_path / p.split("/")[-1]).is_file() for p in res["png"])
+    bad = run_pad("eval", "table-lift", "--runs", "0")
+    assert bad.returncode == 2 and "--runs must be ≥ 1" in bad.stderr and "Traceback" not in bad.stderr

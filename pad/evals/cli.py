@@ -72,6 +72,20 @@ def add_parsers(sub, fn) -> None:
     q.add_argument("--letters", default="A,S,W", help="comma-separated letters")
     q.add_argument("--components", type=int, default=8, help="GMM components for the letters")
     finish(q)
+    q = es.add_parser("table-lift", help="ch. 2: reach by GMM/GMR on unseen table poses, "
+                                         "random vs guided Q-learning (Fig. 2.7), lifting "
+                                         "(Fig. 2.8)")
+    q.add_argument("--runs", type=int, default=100, help="learning experiments per exploration")
+    q.add_argument("--trials", type=int, default=100, help="trials per learning experiment")
+    q.add_argument("--reach-poses", type=int, default=20, help="unseen table poses to reach")
+    q.add_argument("--lift-runs", type=int, default=10, help="20 s lifts per controller")
+    q.add_argument("--model-runs", type=int, default=30,
+                   help="runs of 100 random trials the reference policy's MDP is estimated from")
+    q.add_argument("--fine-runs", type=int, default=10,
+                   help="runs of 100 trials training the 11-state variant")
+    q.add_argument("--continuous-runs", type=int, default=20,
+                   help="runs of 100 trials training the RBF variant")
+    finish(q)
     q = es.add_parser("registration", help="assembly-state registration (Figs. 5.8, 5.9, "
                                            "Table 5.5)")
     finish(q)
@@ -239,6 +253,18 @@ def run(args, progress, print_md) -> dict:
         print_md("| data | demos | K | GMR mean to demo mean (RMS) | demo spread (RMS) | "
                  "σ start / mid / end | max diff to `gmr` |\n|---|---|---|---|---|---|---|\n"
                  + rows)
+        return res
+    if cmd == "table-lift":
+        from .table_lift import evaluate_table_lift, markdown
+
+        for name in ("runs", "trials", "reach_poses", "lift_runs", "model_runs", "fine_runs",
+                     "continuous_runs"):
+            if getattr(args, name) < 1:
+                raise ValueError(f"--{name.replace('_', '-')} must be ≥ 1")
+        res = evaluate_table_lift(args.runs, args.trials, args.seed, out, progress,
+                                  args.reach_poses, args.lift_runs, args.model_runs,
+                                  args.fine_runs, args.continuous_runs)
+        print_md(markdown(res))
         return res
     if cmd == "registration":
         from .registration import evaluate_registration
