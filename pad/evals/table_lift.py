@@ -75,6 +75,7 @@ def evaluate_table_lift(runs: int = 100, trials: int = 100, seed: int = 0,
     optimal, Qstar, counts = P.estimate_optimal_policy(lifter, seed, model_runs, trials)
     res["optimal_policy"] = [float(TL.HAND_MOVES_M[a]) for a in optimal]
     res["model_transitions"] = int(counts.sum())
+    res["model_state_share"] = np.round(counts.sum(1) / counts.sum(), 3).tolist()
     res["gamma"], res["tilt_edges_m"] = P.GAMMA, list(TL.TILT_EDGES_M)
 
     learning: dict = {}
@@ -93,6 +94,8 @@ def evaluate_table_lift(runs: int = 100, trials: int = 100, seed: int = 0,
                 learned_policy = learner.policy()
         reached = np.array(reached)
         learning[exploration] = {**_spread(reached),
+                                 "optimal_share_last_trial": round(float(
+                                     np.mean([c[-1] for c in curve])), 3),
                                  "not_reached_share": round(float((reached > trials).mean()), 3),
                                  "runs": runs, "trials": trials,
                                  "per_run": reached.tolist()}
