@@ -1,8 +1,11 @@
 """executor: the simulated Baxter executes skill-script steps as they come (ch. 6).
 
-Keys in ``pad/script/step`` (each compiled Σ_i, in order) and ``pad/control/estop``; keys out
-``pad/robot/progress`` (every repetition, each step done or failed with the reason) and
-``pad/robot/state`` (the arm after each path). A thin shell over :mod:`pad.execution` and
+Keys in ``pad/script/step`` (each compiled Σ_i, in order), ``pad/control/estop`` and
+``pad/sensor/robot_markers``; keys out ``pad/robot/progress`` (every repetition, each step done or
+failed with the reason), ``pad/robot/state`` (the arm after each path) and
+``pad/truth/robot/objects`` (its simulated world, observed by the robot Xtion's ``markers``
+actor whenever the robot looks: parts are tracked through that actor, ``tracker = "bus"``).
+A thin shell over :mod:`pad.execution` and
 :mod:`pad.core.execution`: it learns the basic actions from scaffolding demonstrations, lays the
 table out (seeded), calibrates the Xtion against the base, then runs each step. A failed step
 stops the script (the later steps build on it). The emergency stop is taken on Zenoh's own
@@ -10,6 +13,7 @@ thread, so it halts the arm before its next IK point even while a step runs.
 """
 from __future__ import annotations
 
+import logging
 import threading
 from dataclasses import dataclass
 
@@ -19,11 +23,65 @@ from pad import schemas as S
 
 from .runtime import Node
 
+log = logging.getLogger("pad.actor.executor")
+
 
 @dataclass(frozen=True)
 class Config:
     seed: int = 0       # the table's layout, the tracker's noise, the calibration's poses
     demos: int = 8      # scaffolding demonstrations per basic action
+    tracker: str = "bus"   # bus: parts tracked through the robot Xtion's markers actor | internal: the marker model in this process
+    tracker_timeout_s: float = 10.0   # [s] waiting for the markers actor's frames of one look
+
+    def __post_init__(self):
+        if self.tracker not in ("bus", "internal"):
+            raise ValueError(f"tracker {self.tracker!r} is not bus or internal")
+
+
+class BusTracker:
+    """SimRobot's marker source over the bus: each look publishes the robot world's objects and
+    gripper (``pad/truth/robot/objects``, base frame, one frame per tracker frame on the
+    executor's own 25 Hz clock) and collects the ``markers`` actor's readings of exactly those
+    frames from ``pad/sensor/robot_markers`` — taken on Zenoh's thread, since the executor's loop
+    is busy with the step."""
+
+    def __init__(self, node, objects: tuple[str, ...], timeout_s: float):
+        import queue
+
+        self.objects, self.timeout_s, self.t = objects, timeout_s, 0
+        self.q: queue.Queue = queue.Queue()
+        self.truth = node.publisher("pad/truth/robot/objects", S.ObjectPoses)
+        node.on_message("pad/sensor/robot_markers",
+                        lambda hdr, msg: self.q.put((hdr.t_src, msg)), S.MarkerPoses)
+        self.missing = 0
+
+    def __call__(self, names, pos, quat, hand, n):
+        import queue
+        import time
+
+        index = {nm: i for i, nm in enumerate(names)}
+        order = [index[o] for o in self.objects]     # the markers' ids follow this order
+        msg = S.ObjectPoses(names=list(self.objects) + ["gripper"],
+                            pos=np.vstack([pos[order], hand[:1]]),
+                            quat=np.vstack([quat[order], [[0.0, 0, 0, 1]]]))
+        sent = set()
+        for _ in range(n):
+            self.t += 40_000_000                      # 25 Hz
+            sent.add(self.t)
+            self.truth.put(msg, t_src=self.t)
+        got, deadline = {}, time.monotonic() + self.timeout_s
+        while len(got) < n and time.monotonic() < deadline:
+            try:
+                t, m = self.q.get(timeout=0.1)
+            except queue.Empty:
+                continue
+            if t in sent:
+                got[t] = (m.ids, m.pos, m.quat)
+        if len(got) < n:
+            self.missing += n - len(got)
+            log.warning("robot markers: %d of %d frames came back in %.0f s (is the robot "
+                        "Xtion's markers actor running?)", len(got), n, self.timeout_s)
+        return [got[t] for t in sorted(got)]
 
 
 async def run(node: Node, cfg: Config) -> None:
@@ -46,6 +104,10 @@ async def run(node: Node, cfg: Config) -> None:
     world = BaxterWorld(layout(rng))
     try:
         robot = SimRobot(world, skills, calibrate(world, T_bx, markers, rng), T_bx, rng, markers)
+        if cfg.tracker == "bus":
+            from pad.execution import OBJECTS
+
+            robot.marker_source = BusTracker(node, OBJECTS, cfg.tracker_timeout_s)
         robot.on_path = lambda: arm.put(S.RobotState(
             joints=list(ARM_JOINTS[world.arm]), q=world.q(), T_base_gripper=world.gripper_pose()))
         await node.ready()

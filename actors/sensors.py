@@ -40,10 +40,13 @@ class Config:
     scene_center_y: float = 0.0  # [m] rgbd scene mode: the camera looks at this side of the table
     objects: str = ""          # rgbd template mode: comma-separated catalog names ("" = all parts/tools)
     mocap_markers: str = "assembly"  # mocap: assembly (wrists, table corners) | truth (every object of pad/truth/objects)
+    markers_camera: str = "assembly"  # markers: assembly (the demonstration's Xtion) | robot (the Xtion over Baxter's table, ch. 6)
 
     def __post_init__(self):
         if self.rgbd_mode not in ("scene", "template"):
             raise ValueError(f"rgbd_mode {self.rgbd_mode!r} is not scene or template")
+        if self.markers_camera not in ("assembly", "robot"):
+            raise ValueError(f"markers_camera {self.markers_camera!r} is not assembly or robot")
         if self.mocap_markers not in ("assembly", "truth"):
             raise ValueError(f"mocap_markers {self.mocap_markers!r} is not assembly or truth")
         if self.rgbd_rate_hz <= 0:
@@ -114,6 +117,8 @@ async def run_force(node: Node, cfg: Config) -> None:
 
 
 async def run_markers(node: Node, cfg: Config) -> None:
+    if cfg.markers_camera == "robot":
+        return await _robot_markers(node, cfg)
     model, T_wc, rng = MK.MarkerModel(), MK.xtion_pose(), _rng(cfg.seed, "markers")
     pub = node.publisher(cfg.out_key or "pad/sensor/markers", S.MarkerPoses)
     node.subscribe(cfg.truth_key, S.BodyState)
@@ -127,6 +132,31 @@ async def run_markers(node: Node, cfg: Config) -> None:
         if layout is None or msg.names != names:
             names, layout = msg.names, MK.marker_layout(tuple(msg.names))
         ids, pos, quat = model.observe(layout, msg.names, msg.pos, msg.quat, hands, T_wc, rng)
+        pub.put(S.MarkerPoses(ids=ids, pos=pos, quat=quat), t_src=hdr.t_src)
+
+
+ROBOT_HAND = "gripper"   # the robot world's truth names the gripper so: an occluder, not a part
+
+
+async def _robot_markers(node: Node, cfg: Config) -> None:
+    """``markers_camera = "robot"``: the Xtion over Baxter's table (ch. 6) — keys in
+    ``pad/truth/robot/objects`` (the robot world's objects and its gripper, base frame), out
+    ``pad/sensor/robot_markers`` (camera frame), one reading per truth frame."""
+    from pad.execution import xtion_in_base
+
+    model, T_bx, rng = MK.MarkerModel(), xtion_in_base(), _rng(cfg.seed, "robot markers")
+    pub = node.publisher(cfg.out_key or "pad/sensor/robot_markers", S.MarkerPoses)
+    node.subscribe("pad/truth/robot/objects", S.ObjectPoses)
+    await node.ready()
+    layout, names = None, None
+    async for _key, hdr, msg in node.messages():
+        keep = [i for i, n in enumerate(msg.names) if n != ROBOT_HAND]
+        objs = [msg.names[i] for i in keep]
+        if layout is None or objs != names:
+            names, layout = objs, MK.marker_layout(tuple(objs))
+        hands = msg.pos[[i for i, n in enumerate(msg.names) if n == ROBOT_HAND]]
+        ids, pos, quat = model.observe(layout, objs, msg.pos[keep], msg.quat[keep], hands, T_bx,
+                                       rng)
         pub.put(S.MarkerPoses(ids=ids, pos=pos, quat=quat), t_src=hdr.t_src)
 
 

@@ -128,14 +128,19 @@ class SimRobot:
         self.motion_s = 0.0         # [s] the real duration of the motions followed
         self.felt: dict | None = None   # the last action's contact, for the contact checks
         self.track_frames = TRACK_FRAMES
+        #: where marker frames come from: None — the marker model in this process; else
+        #: ``source(names, pos, quat, hand, n) → [(ids, pos, quat), …]`` (the executor actor's:
+        #: through the robot Xtion's ``markers`` actor on the bus)
+        self.marker_source = None
 
     # --- sensing -------------------------------------------------------------------------------
     def marker_offset(self, name: str) -> np.ndarray:
         return next(m.T_obj_marker for m in self.layout if m.obj == name)
 
     def track(self, name: str) -> np.ndarray | None:
-        """The object's pose from :data:`TRACK_FRAMES` frames of its markers, through the
-        calibrated G_BX; None when no marker of it was seen."""
+        """The object's pose from :data:`TRACK_FRAMES` frames of its markers (from
+        :attr:`marker_source`), through the calibrated G_BX; None when no marker of it was
+        seen."""
         poses = self.world.object_poses()
         names = list(poses)
         pos = np.array([poses[n][:3, 3] for n in names])
@@ -143,10 +148,16 @@ class SimRobot:
         hand = self.world.gripper_pose()[:3, 3][None]
         mine = [m for m in self.layout if m.obj == name]
         offs = {m.id: m.T_obj_marker for m in mine}
+        if self.marker_source is None:
+            frames = [self.markers.observe(mine, names, pos, quat, hand, self.T_bx, self.rng)
+                      for _ in range(self.track_frames)]
+        else:
+            frames = self.marker_source(names, pos, quat, hand, self.track_frames)
         ps, Rs = [], []
-        for _ in range(self.track_frames):
-            ids, p, q = self.markers.observe(mine, names, pos, quat, hand, self.T_bx, self.rng)
+        for ids, p, q in frames:
             for i, pi, qi in zip(ids, p, q):
+                if int(i) not in offs:
+                    continue
                 T_cm = RT.T(pi, Rotation.from_quat(qi).as_matrix())
                 T_bo = self.calib.G_BX @ T_cm @ np.linalg.inv(offs[int(i)])
                 ps.append(T_bo[:3, 3])
