@@ -130,3 +130,28 @@ def test_dataset_generation_is_byte_identical_for_a_seed(tmp_path):
         assert (tmp_path / "a" / f).read_bytes() == (tmp_path / "b" / f).read_bytes(), f
     bad = run_pad("dataset", "generate", "--scenario", "lunch", "--out", str(tmp_path / "c"))
     assert bad.returncode == 2 and "unknown scenario 'lunch'" in bad.stderr
+
+
+def test_robot_xtion_markers_see_the_robot_world_but_not_under_the_gripper():
+    from pad.actors import sensors
+    from pad.execution import OBJECTS, layout
+    from pad.sims.markers import marker_layout
+
+    poses = layout(np.random.default_rng(0))
+    names = list(OBJECTS)
+    pos = np.array([poses[n][:3, 3] for n in names])
+    quat = np.tile([0, 0, 0, 1.0], (len(names), 1))
+    far = S.ObjectPoses(names=names + ["gripper"], pos=np.vstack([pos, [[0.0, 0, 0.5]]]),
+                        quat=np.vstack([quat, [[0, 0, 0, 1.0]]]))
+    over_bolt = S.ObjectPoses(names=names + ["gripper"],
+                              pos=np.vstack([pos, pos[1] + [0, 0, 0.03]]),
+                              quat=np.vstack([quat, [[0, 0, 0, 1.0]]]))
+    cfg = sensors.Config(seed=0, markers_camera="robot")
+    out = run_actor(sensors.run_markers, cfg, [("pad/truth/robot/objects", far, 1)] * 20
+                    + [("pad/truth/robot/objects", over_bolt, 2)] * 20).outputs
+    frames = [m for _, m in out["pad/sensor/robot_markers"]]
+    assert len(frames) == 40
+    bolt_ids = {m.id for m in marker_layout(tuple(OBJECTS)) if m.obj == "bolt"}
+    seen_far = sum(bool(bolt_ids & set(f.ids.tolist())) for f in frames[:20])
+    seen_under = sum(bool(bolt_ids & set(f.ids.tolist())) for f in frames[20:])
+    assert seen_far >= 15 and seen_under == 0          # the gripper hides the bolt's marker

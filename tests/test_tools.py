@@ -98,6 +98,13 @@ def test_execute_runs_a_script_through_the_executor_actor(tmp_path, endpoint):
     assert [s["step"] for s in res["steps"]] == list(range(6)) and res["done"] >= 1
     assert all(s["reason"] for s in res["steps"] if s["status"] == "failed")
     assert (r.returncode == 0) == (res["done"] == 6)
+    # the parts were tracked through the robot Xtion's markers actor, frame for frame
+    from collections import Counter
+
+    from pad.recording import read_raw
+
+    keys = Counter(row.key for row in read_raw(res["recording"]))
+    assert keys["pad/sensor/robot_markers"] == keys["pad/truth/robot/objects"] > 100
     (tmp_path / "bad.json").write_text('{"format": "pad.SkillScript", "version": 1, "steps": [{}]}')
     bad = run_pad("execute", str(tmp_path / "bad.json"))
     assert bad.returncode == 2 and "steps[0].action" in bad.stderr and "Traceback" not in bad.stderr
