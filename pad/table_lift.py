@@ -345,14 +345,18 @@ def imitation_phase(seed: int, n_demos: int = 10, n_wave: int = 40) -> Imitation
     return Imitation(scene, vicon, H, rms, bias, demos, learn_reach(demos, bias, H, seed))
 
 
-def reach_from_rest(im: Imitation, table_RI: np.ndarray) -> dict[str, float]:
+def reach_from_rest(im: Imitation, table_RI: np.ndarray, plans: list | None = None
+                    ) -> dict[str, float]:
     """The table placed at ``table_RI``, the arms at rest: plan from 1 s of Vicon frames, reach;
-    → each hand's final distance [m] from its true handle."""
+    → each hand's final distance [m] from its true handle (``plans`` collects (plan, the true
+    handles) for pictures)."""
     im.scene.place_table(table_RI)
     for arm in ("left", "right"):
         im.scene.world.select_arm(arm)
         im.scene.world.set_q(np.array(scene_mod.NEUTRAL))
     plan = reach_plan(im.skill, [im.vicon.frame(im.scene) for _ in range(REACH_LOOK_FRAMES)])
+    if plans is not None:
+        plans.append((plan, {arm: im.scene.handle_RI(arm) for arm in plan}))
     return execute_reach(im.scene, plan)
 
 

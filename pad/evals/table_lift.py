@@ -56,11 +56,11 @@ def evaluate_table_lift(runs: int = 100, trials: int = 100, seed: int = 0,
     res["reach_sigma_mm_start_mid_end"] = [round(float(np.sqrt(var[i])) * 1000, 1)
                                            for i in (0, len(var) // 2, -1)]
 
-    errors = {"left": [], "right": []}
+    errors, plans = {"left": [], "right": []}, []
     rng = np.random.default_rng([seed, 26])
     for k in range(reach_poses):
         say(f"reach {k + 1}/{reach_poses} (a table pose not seen in training)")
-        for arm, e in P.reach_from_rest(im, scene_mod.table_pose(rng)).items():
+        for arm, e in P.reach_from_rest(im, scene_mod.table_pose(rng), plans).items():
             errors[arm].append(e * 1000)
     allerr = np.concatenate([errors["left"], errors["right"]])
     res["reach_error_mm"] = {arm: {"median": round(float(np.median(v)), 2),
@@ -130,7 +130,7 @@ def evaluate_table_lift(runs: int = 100, trials: int = 100, seed: int = 0,
     res["finer_smoother"] = lifts[FINE]["jerk_rms_m_s3"] < lifts[FIVE]["jerk_rms_m_s3"]
     if out is not None:
         res["png"] = [str(plot_learning(curves, learning, out / "table-lift-learning.png")),
-                      str(plot_reach(im, out / "table-lift-reach.png")),
+                      str(plot_reach(im, plans, out / "table-lift-reach.png")),
                       str(plot_lifting(logs, out / "table-lift-lifting.png"))]
     return res
 
@@ -197,15 +197,26 @@ def plot_learning(curves: dict, learning: dict, path: Path) -> Path:
     return path
 
 
-def plot_reach(im: P.Imitation, path: Path) -> Path:
+def plot_reach(im: P.Imitation, plans: list, path: Path) -> Path:
     """Fig. 2.5: the demonstrations in the table frame (normalised to 100 steps), the GMR mean
-    and its ±2σ band, per axis."""
+    and its ±2σ band, per axis; Fig. 2.6: the reaches reproduced for table poses never seen,
+    seen from above in the robot's frame, with the true handles."""
     from pad.core.gmr import normalise_length
 
     plt = _plt()
-    fig, axes = plt.subplots(1, 3, figsize=(12, 3.2))
+    fig, axes = plt.subplots(1, 4, figsize=(16, 3.4))
     t = np.linspace(0, 1, P.REACH_STEPS)
-    for j, ax in enumerate(axes):
+    ax = axes[3]
+    for plan, handles in plans[:8]:
+        for arm, (p, _x) in plan.items():
+            ax.plot(p[:, 1], p[:, 0], color="tab:blue" if arm == "left" else "tab:green", lw=0.8)
+            ax.plot(handles[arm][1], handles[arm][0], "k+")
+    ax.set_title("reproduced, unseen table poses (top, RI)")
+    ax.set_xlabel("y [m]")
+    ax.set_ylabel("x [m]")
+    ax.invert_xaxis()
+    ax.set_aspect("equal", adjustable="datalim")
+    for j, ax in enumerate(axes[:3]):
         for d in im.demos:
             ax.plot(t, normalise_length(d, P.REACH_STEPS)[:, j], color="0.6", lw=0.7)
         m, s = im.skill.mean_T[:, j], 2 * np.sqrt(im.skill.cov_T[:, j, j])
