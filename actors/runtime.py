@@ -124,28 +124,46 @@ class Node:
         inbox = self.inbox
         while True:
             try:
-                key, payload, expect = inbox.get_nowait()
+                item = inbox.get_nowait()
             except IndexError:
                 if self._stop.is_set():
                     return
                 if not await inbox.wait(idle_s or 0.2) and idle_s:
                     yield None, None, None
                 continue
-            if expect is _RAW:
-                # heartbeats are not counted, so counts say whether *data* is still flowing
-                if not key.startswith(_STATUS_PREFIX):
-                    self.counters.msgs_in += 1
-                payload, self.last_arrival_ns = payload
-                yield key, None, payload
-                continue
+            out = self._take(*item)
+            if out is not None:
+                yield out
+
+    def pending(self) -> list[tuple[str, S.Header | None, Any]]:
+        """Every message queued now, decoded (invalid ones rejected and counted), without
+        waiting — for an actor that publishes for a while without reading: its inbox keeps
+        moving, so Zenoh's thread never blocks on it for long."""
+        out = []
+        while True:
             try:
-                hdr, msg = S.decode(payload, key, expect or None)
-            except S.SchemaError as e:
-                self.reject(e)
-                continue
+                item = self.inbox.get_nowait()
+            except IndexError:
+                return out
+            got = self._take(*item)
+            if got is not None:
+                out.append(got)
+
+    def _take(self, key: str, payload: Any, expect: Any):
+        if expect is _RAW:
+            # heartbeats are not counted, so counts say whether *data* is still flowing
             if not key.startswith(_STATUS_PREFIX):
                 self.counters.msgs_in += 1
-            yield key, hdr, msg
+            payload, self.last_arrival_ns = payload
+            return key, None, payload
+        try:
+            hdr, msg = S.decode(payload, key, expect or None)
+        except S.SchemaError as e:
+            self.reject(e)
+            return None
+        if not key.startswith(_STATUS_PREFIX):
+            self.counters.msgs_in += 1
+        return key, hdr, msg
 
     def reject(self, e: S.SchemaError) -> None:
         """Count a bad message and report it on ``pad/error/<actor>``; never raises."""

@@ -66,6 +66,8 @@ async def run_scene(node: Node, cfg: SceneConfig) -> None:
         nonlocal k
         if cfg.realtime:
             await node.sleep(t0 + k * 0.1 - time.monotonic())
+        for _key, h, m in node.pending():   # keep the inbox moving between commands
+            got[type(m)] = (h, m)
         t = k * FRAME_NS
         names, pos = scene.markers()
         if extra is not None:

@@ -527,6 +527,24 @@ def cmd_script(args) -> int:
     return 0
 
 
+def cmd_chaos(args) -> int:
+    from pad.chaos import flood
+
+    if args.count < 1:
+        raise UserError("--count must be ≥ 1")
+    res = run_with_status("pad chaos flood", lambda progress: flood(
+        args.count, args.seed, Path(args.out), progress, args.speed == "realtime"))
+    c = _console()
+    c.print(f"{res['count']} hostile payloads over {len(res['sent_per_key'])} keys in "
+            f"{res['flood_s']} s; rejected per actor {res['rejected']} (expected "
+            f"{res['expected_rejections']}): {'all counted' if res['every_rejection_counted'] else 'NOT all counted'}; "
+            f"restarts {res['restarts']}, died {res['died'] or 'none'}; the run's figures "
+            f"{'unchanged' if res['figures_unchanged'] else 'CHANGED: ' + ', '.join(res['changed'])}")
+    if args.json:
+        _print_json_last(res)
+    return 0 if res["ok"] else 1
+
+
 def cmd_actors(args) -> int:
     from pad import actors
 
@@ -581,6 +599,19 @@ def build_parser() -> argparse.ArgumentParser:
                         "the recognizers, registrar and compiler and recompile its script")
     p.add_argument("--json", action="store_true", help="print a JSON summary as the last line")
     p.set_defaults(fn=cmd_demo)
+
+    p = sub.add_parser("chaos", help="fault injection on a running graph (issue 8)")
+    cs = p.add_subparsers(dest="chaos_cmd", required=True)
+    q = cs.add_parser("flood", help="malformed payloads over every key the table-lifting graph "
+                                    "reads, while it runs; compared with a clean run")
+    q.add_argument("--count", type=int, default=100_000, help="hostile payloads")
+    q.add_argument("--speed", default="realtime", choices=("realtime", "max"),
+                   help="realtime: the scene at 10 fps (78 s), the flood over its first 50 s; "
+                        "max: both as fast as they go (for small counts)")
+    q.add_argument("--seed", type=int, default=0)
+    q.add_argument("--out", default="pad-out/chaos", help="folder for the two recordings")
+    q.add_argument("--json", action="store_true")
+    q.set_defaults(fn=cmd_chaos)
 
     p = sub.add_parser("actor", help="run one actor as this process")
     p.add_argument("kind", help="actor kind (see `pad actors`)")

@@ -72,6 +72,9 @@ class FakeNode:
         await asyncio.sleep(0)
         return not self._stop
 
+    def pending(self) -> list:
+        return []   # scripted inputs arrive through messages() only
+
     def reject(self, e: S.SchemaError) -> None:
         self.counters.rejected += 1
         self.rejections.append(e)

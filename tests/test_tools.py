@@ -143,3 +143,30 @@ def test_eval_table_lift_small(tmp_path):
     assert all((tmp_path / p.split("/")[-1]).is_file() for p in res["png"])
     bad = run_pad("eval", "table-lift", "--runs", "0")
     assert bad.returncode == 2 and "--runs must be ≥ 1" in bad.stderr and "Traceback" not in bad.stderr
+
+
+def _chaos_flood(tmp_path, count: int, speed: str) -> dict:
+    r = run_pad("chaos", "flood", "--count", str(count), "--speed", speed, "--out",
+                str(tmp_path), "--json", timeout=1200)
+    res = json.loads(r.stdout.strip().splitlines()[-1])
+    assert r.returncode == (0 if res["ok"] else 1), r.stdout + r.stderr
+    return res
+
+
+def test_chaos_flood_rejects_and_counts_everything_and_changes_nothing(tmp_path):
+    """Issue 8's flood, a fast subset: malformed payloads on every key the table-lifting graph
+    reads, while it runs."""
+    res = _chaos_flood(tmp_path, 3000, "max")
+    assert res["flooder_error"] is None and sum(res["sent_per_key"].values()) == 3000
+    assert res["died"] == [] and res["restarts"] == 0
+    assert res["every_rejection_counted"], (res["rejected"], res["expected_rejections"])
+    assert sum(res["expected_rejections"].values()) > 3000     # most keys have 2+ readers
+    assert res["figures_unchanged"], res["changed"]
+    assert res["recorder_kept"] == 3000                         # nothing lost from the .rrd
+    assert res["ok"] is True
+
+
+@pytest.mark.slow
+def test_chaos_flood_100k(tmp_path):
+    res = _chaos_flood(tmp_path, 100_000, "realtime")
+    assert res["ok"] is True, res

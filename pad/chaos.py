@@ -1,0 +1,188 @@
+"""``pad chaos flood``: malformed messages across every key a graph's actors read, while the graph
+runs (issue 8's flood scenario, on the table-lifting graph: lockstep, so its result is exactly
+reproducible and any effect of the flood on it shows).
+
+The graph runs twice with the same seed — clean, then with a flooder publishing ``count`` hostile
+payloads, round robin over the keys the actors subscribe: random bytes, a message of another
+schema, a message whose array claims far more data than it carries, a 1 MB array of the wrong
+shape (one cycle in a hundred; random bytes otherwise), a map nested 50,000 deep, a message cut
+short. Passed when no actor died or
+restarted, every hostile payload was rejected and counted by every actor that reads its key
+(``pad/error/<actor>``, the launcher's summary), and the run's figures equal the clean run's.
+"""
+from __future__ import annotations
+
+import asyncio
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+
+from pad import schemas as S
+from pad.bus import keys
+
+KINDS = ("random bytes", "wrong schema", "array claims more than it carries", "1 MB wrong shape",
+         "nested 50,000 deep", "cut short")
+#: the figures of the table-lifting report that must not change
+COMPARED = ("calibration_rms_mm", "size_bias_error_mm", "reach_error_mm", "policy_moves_m",
+            "trials", "visits_per_state", "lift_tilt_rms_mm", "lift_tilt_worst_mm",
+            "lift_frames_held")
+
+
+def hostile_payloads(rng: np.random.Generator, key: str, schema: type):
+    """An endless cycle of invalid payloads for ``key`` (whose schema is ``schema``)."""
+    tick = S.encode(S.Tick(n=1, values=np.zeros(16)), src="chaos", seq=0, t_src=1, t_pub=1)
+    import msgpack
+
+    head = {"schema": schema.SCHEMA, "v": schema.VERSION, "src": "chaos", "seq": 0,
+            "t_src": 1, "t_pub": 1}
+    claim = msgpack.packb({**head, "pos": {"dtype": "<f8", "shape": [100_000_000, 3],
+                                           "data": b"\0" * 8}})
+    big = msgpack.packb({**head, "pos": {"dtype": "<f8", "shape": [7],
+                                         "data": b"\0" * 1_000_000}})
+    deep = b"\x81\xa6schema" + b"\x91" * 50_000 + b"\xc0"
+    cycle = 0
+    while True:
+        yield bytes(rng.integers(0, 256, int(rng.integers(1, 200)), dtype=np.uint8))
+        yield tick if schema is not S.Tick else tick[:-3]
+        yield claim
+        yield big if cycle % 100 == 0 else bytes(rng.integers(0, 256, 64, dtype=np.uint8))
+        yield deep
+        yield claim[: len(claim) // 2]
+        cycle += 1
+
+
+def subscriptions(graph) -> dict[str, list[str]]:
+    """Actor name → the key expressions it subscribes (decoded, not raw), from a dry run of
+    each actor's ``run`` on a test double that is never started."""
+    from pad import actors
+    from pad.testing import FakeNode
+
+    class _Unstarted(FakeNode):
+        async def started(self) -> bool:
+            return False
+
+    out = {}
+    for spec in graph.actors:
+        if spec.kind == "recorder":   # reads everything raw: keeps, never rejects
+            out[spec.name] = []
+            continue
+        node = _Unstarted([])
+        a = actors.load(spec.kind)
+        try:
+            asyncio.run(a.run(node, actors.make_config(spec.kind, dict(spec.params))))
+        except (ValueError, OSError):
+            pass
+        out[spec.name] = [k for k, _schemas, raw in node._subs if not raw]
+    return out
+
+
+class Flooder(threading.Thread):
+    """Publishes ``count`` hostile payloads round robin over ``targets`` once the graph is
+    started; ``sent`` counts them per key."""
+
+    def __init__(self, endpoint: str, targets: dict[str, type], count: int, seed: int,
+                 over_s: float = 0.0):
+        super().__init__(daemon=True)
+        self.endpoint, self.targets, self.count, self.seed = endpoint, targets, count, seed
+        self.over_s = over_s   # spread the flood over this long (0: as fast as it goes)
+        self.sent = {k: 0 for k in targets}
+        self.done = threading.Event()
+        self.error: str | None = None
+        self.took_s = 0.0
+
+    def run(self) -> None:
+        from pad.bus import BusConfig, open_session, raw_publisher
+
+        try:
+            session = open_session(BusConfig.for_actor(connect=(self.endpoint,)))
+            started = threading.Event()
+            tok = session.liveliness().declare_subscriber(keys.STARTED,
+                                                          lambda s: started.set(), history=True)
+            if not started.wait(120):
+                self.error = "the graph never started"
+                return
+            rng = np.random.default_rng([self.seed, 8])
+            pubs = {k: raw_publisher(session, k) for k in self.targets}
+            gens = {k: hostile_payloads(rng, k, s) for k, s in self.targets.items()}
+            order = list(self.targets)
+            t0 = time.monotonic()
+            for i in range(self.count):
+                if self.over_s and i % 100 == 0:
+                    time.sleep(max(0.0, t0 + i * self.over_s / self.count - time.monotonic()))
+                k = order[i % len(order)]
+                pubs[k].put(next(gens[k]))
+                self.sent[k] += 1
+            self.took_s = time.monotonic() - t0
+            time.sleep(0.5)
+            tok.undeclare()
+            session.close()
+        except Exception as e:   # reported, not raised: the thread has no caller
+            self.error = f"{type(e).__name__}: {e}"
+        finally:
+            self.done.set()
+
+
+def flood(count: int, seed: int, out: Path, progress=None, realtime: bool = True,
+          over_s: float = 50.0) -> dict:
+    """Run the table-lifting graph clean and flooded (``realtime``: the scene at 10 fps, 78 s, the
+    flood spread over its first ``over_s`` seconds so that every actor is still reading; else as
+    fast as both go); → figures and the verdict."""
+    from pad.cli import run_graph
+    from pad.demo import _with_params, bundled_graph
+    from pad.demo_lift import lift_report
+    from pad.recording import read_raw
+
+    say = progress or (lambda text: None)
+
+    def graph(folder: Path):
+        return _with_params(bundled_graph("table-lift"), recorder={"out": str(folder / "r.rrd")},
+                            lift_scene={"seed": seed, "realtime": realtime},
+                            mocap={"seed": seed},
+                            lift_learner={"seed": seed})
+
+    say("the clean run")
+    clean_summary = run_graph(graph(out / "clean"))
+    clean = lift_report(read_raw(out / "clean" / "r.rrd"))
+    g = graph(out / "flooded")
+    subs = subscriptions(g)
+    by_key = {spec.key: spec.schema for spec in keys.KEYS if "{" not in spec.key}
+    targets = {k: by_key[k] for k in sorted({k for ks in subs.values() for k in ks}) if k in by_key}
+    from pad.launcher import default_endpoint
+
+    endpoint = g.endpoint or default_endpoint()
+    flooder = Flooder(endpoint, targets, count, seed, over_s if realtime else 0.0)
+    say(f"the flooded run: {count} hostile payloads over {len(targets)} keys")
+    flooder.start()
+    summary = run_graph(g)
+    flooder.done.wait(60)
+    flooded = lift_report(read_raw(out / "flooded" / "r.rrd"))
+    expected = {name: sum(n for k, n in flooder.sent.items()
+                          if any(keys.glob_match(k, expr) for expr in subs[name]))
+                for name in subs}
+    actors = summary["actors"]
+    rejected = {name: int(actors[name]["rejected"] or 0) for name in subs}
+    clean_rej = {name: int(clean_summary["actors"][name]["rejected"] or 0) for name in subs}
+    same = {k: clean.get(k) == flooded.get(k) for k in COMPARED}
+
+    def recorded(folder):
+        return sum(1 for r in read_raw(folder / "r.rrd") if r.key in targets)
+
+    res_recorded = recorded(out / "flooded") - recorded(out / "clean")
+    res = {"count": count, "sent_per_key": flooder.sent, "kinds": list(KINDS),
+           "flood_s": round(flooder.took_s, 2), "flooder_error": flooder.error,
+           "rejected": rejected, "expected_rejections": expected,
+           "every_rejection_counted": all(rejected[n] - clean_rej[n] == expected[n]
+                                          for n in subs),
+           "restarts": sum(a["restarts"] for a in actors.values()),
+           "died": sorted(n for n, a in actors.items() if a["exit_code"] not in (0, -15, None)),
+           "figures_unchanged": all(same.values()), "changed": [k for k, v in same.items()
+                                                                if not v],
+           "clean": {k: clean.get(k) for k in COMPARED},
+           "wall_s": {"clean": clean_summary.get("wall_s"), "flooded": summary.get("wall_s")}}
+    res["recorder_kept"] = res_recorded          # every hostile payload is in the .rrd, raw
+    res["ok"] = (flooder.error is None and res["every_rejection_counted"] and not res["died"]
+                 and res["restarts"] == 0 and res["figures_unchanged"]
+                 and res_recorded == sum(flooder.sent.values()))
+    return res
