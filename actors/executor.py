@@ -45,25 +45,25 @@ class BusTracker:
     frames from ``pad/sensor/robot_markers`` — taken on Zenoh's thread, since the executor's loop
     is busy with the step."""
 
-    def __init__(self, node, objects: tuple[str, ...], timeout_s: float):
+    def __init__(self, node, timeout_s: float):
         import queue
 
-        self.objects, self.timeout_s, self.t = objects, timeout_s, 0
+        self.timeout_s, self.t = timeout_s, 0
         self.q: queue.Queue = queue.Queue()
         self.truth = node.publisher("pad/truth/robot/objects", S.ObjectPoses)
         node.on_message("pad/sensor/robot_markers",
                         lambda hdr, msg: self.q.put((hdr.t_src, msg)), S.MarkerPoses)
+        # subscribed as well, so that a malformed one is rejected and counted (the loop skips
+        # the valid ones: they were taken here)
+        node.subscribe("pad/sensor/robot_markers", S.MarkerPoses)
         self.missing = 0
 
     def __call__(self, names, pos, quat, hand, n):
         import queue
         import time
 
-        index = {nm: i for i, nm in enumerate(names)}
-        order = [index[o] for o in self.objects]     # the markers' ids follow this order
-        msg = S.ObjectPoses(names=list(self.objects) + ["gripper"],
-                            pos=np.vstack([pos[order], hand[:1]]),
-                            quat=np.vstack([quat[order], [[0.0, 0, 0, 1]]]))
+        msg = S.ObjectPoses(names=list(names) + ["gripper"], pos=np.vstack([pos, hand[:1]]),
+                            quat=np.vstack([quat, [[0.0, 0, 0, 1]]]))
         sent = set()
         for _ in range(n):
             self.t += 40_000_000                      # 25 Hz
@@ -105,9 +105,7 @@ async def run(node: Node, cfg: Config) -> None:
     try:
         robot = SimRobot(world, skills, calibrate(world, T_bx, markers, rng), T_bx, rng, markers)
         if cfg.tracker == "bus":
-            from pad.execution import OBJECTS
-
-            robot.marker_source = BusTracker(node, OBJECTS, cfg.tracker_timeout_s)
+            robot.marker_source = BusTracker(node, cfg.tracker_timeout_s)
         robot.on_path = lambda: arm.put(S.RobotState(
             joints=list(ARM_JOINTS[world.arm]), q=world.q(), T_base_gripper=world.gripper_pose()))
         await node.ready()
@@ -121,8 +119,8 @@ async def run(node: Node, cfg: Config) -> None:
                 if res.state_error_deg is None else float(res.state_error_deg)))
 
         async for key, hdr, msg in node.messages():
-            if isinstance(msg, S.EmergencyStop):
-                continue   # already acted on
+            if isinstance(msg, (S.EmergencyStop, S.MarkerPoses)):
+                continue   # already acted on, on Zenoh's thread
             try:
                 st = parse_step(msg.step_json, f"{key} step {msg.index}")
             except ScriptError as e:

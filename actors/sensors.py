@@ -142,18 +142,21 @@ async def _robot_markers(node: Node, cfg: Config) -> None:
     """``markers_camera = "robot"``: the Xtion over Baxter's table (ch. 6) — keys in
     ``pad/truth/robot/objects`` (the robot world's objects and its gripper, base frame), out
     ``pad/sensor/robot_markers`` (camera frame), one reading per truth frame."""
-    from pad.execution import xtion_in_base
+    from pad.execution import OBJECTS, xtion_in_base
 
     model, T_bx, rng = MK.MarkerModel(), xtion_in_base(), _rng(cfg.seed, "robot markers")
     pub = node.publisher(cfg.out_key or "pad/sensor/robot_markers", S.MarkerPoses)
     node.subscribe("pad/truth/robot/objects", S.ObjectPoses)
+    layout = MK.marker_layout(OBJECTS)   # the markers stuck on the robot's objects: fixed ids
     await node.ready()
-    layout, names = None, None
-    async for _key, hdr, msg in node.messages():
+    async for key, hdr, msg in node.messages():
+        if len(msg.names) != len(msg.pos) or len(msg.quat) != len(msg.pos):
+            node.reject(S.SchemaError(f"{len(msg.names)} names for {len(msg.pos)} positions "
+                                      f"and {len(msg.quat)} orientations", key=key,
+                                      schema=msg.SCHEMA, field="names"))
+            continue
         keep = [i for i, n in enumerate(msg.names) if n != ROBOT_HAND]
         objs = [msg.names[i] for i in keep]
-        if layout is None or objs != names:
-            names, layout = objs, MK.marker_layout(tuple(objs))
         hands = msg.pos[[i for i, n in enumerate(msg.names) if n == ROBOT_HAND]]
         ids, pos, quat = model.observe(layout, objs, msg.pos[keep], msg.quat[keep], hands, T_bx,
                                        rng)

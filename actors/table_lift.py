@@ -37,9 +37,9 @@ class SceneConfig:
     skill_timeout_s: float = 60.0     # [s] waiting for the learner between phases
 
     def __post_init__(self):
-        for name in ("demos", "wave", "trials"):
-            if getattr(self, name) < 1:
-                raise ValueError(f"{name} must be ≥ 1, got {getattr(self, name)}")
+        for name, least in (("demos", 1), ("wave", 4), ("trials", 1)):   # Eq. 2.1: ≥ 4 points
+            if getattr(self, name) < least:
+                raise ValueError(f"{name} must be ≥ {least}, got {getattr(self, name)}")
         if self.lift_s <= 0:
             raise ValueError(f"lift_s must be > 0, got {self.lift_s}")
 
@@ -58,14 +58,20 @@ async def run_scene(node: Node, cfg: SceneConfig) -> None:
     scene, rng = SM.LiftScene(), np.random.default_rng([cfg.seed, 21])
     if not await node.started():
         return
-    k, got, t0 = 0, {}, time.monotonic()
+    k, got, next_at = 0, {}, time.monotonic()
     missed = 0
+
+    class Stopped(Exception):
+        """The actor was asked to stop: leave the phases."""
 
     async def publish(phase: str, index: int, count: int, detail: str = "", awaits: bool = False,
                       extra=None):
-        nonlocal k
-        if cfg.realtime:
-            await node.sleep(t0 + k * 0.1 - time.monotonic())
+        nonlocal k, next_at
+        if node.stopping:
+            raise Stopped
+        if cfg.realtime:   # 10 fps from the last frame on (a stall is not caught up in a burst)
+            await node.sleep(next_at - time.monotonic())
+            next_at = max(next_at, time.monotonic()) + 0.1
         for _key, h, m in node.pending():   # keep the inbox moving between commands
             got[type(m)] = (h, m)
         t = k * FRAME_NS
@@ -97,73 +103,78 @@ async def run_scene(node: Node, cfg: SceneConfig) -> None:
         nonlocal missed
         cmd = await wait_for(lambda h, m: isinstance(m, S.LiftCommand) and h.t_src == t,
                              cfg.command_timeout_s)
+        if node.stopping:
+            raise Stopped
         if cmd is None:
             missed += 1
             log.warning("no command for the frame at %.1f s: the hands hold", t / 1e9)
         return cmd
 
-    # 2.3.2 calibration: the robot waves its left arm
-    for i, q in enumerate(SM.waving_configurations(scene.world, rng, cfg.wave)):
+    try:
+        # 2.3.2 calibration: the robot waves its left arm
+        for i, q in enumerate(SM.waving_configurations(scene.world, rng, cfg.wave)):
+            scene.world.select_arm("left")
+            scene.world.set_q(q)
+            await publish("calibration", i, cfg.wave)
         scene.world.select_arm("left")
-        scene.world.set_q(q)
-        await publish("calibration", i, cfg.wave)
-    scene.world.select_arm("left")
-    scene.world.set_q(np.array(SM.NEUTRAL))
-    # 2.3.3 the size bias: the human, then the robot, touch the same point of a box
-    touches = SM.touch_points(rng)
-    for i, (who, box, wrist) in enumerate(touches):
-        await publish("touch", i, len(touches), who,
-                      extra=(list(TOUCH_MARKERS), np.vstack([box, wrist])))
-    # demonstrations of the reach, the table resting somewhere new each time
-    for d in range(cfg.demos):
-        scene.place_table(SM.table_pose(rng))
-        F = scene.rest_frame_W()
-        for p in SM.reach_demonstration(rng):
-            scene.human_wrist_W = F.to_world(p)
-            await publish("demonstration", d, cfg.demos)
-    scene.human_wrist_W = SM.LiftScene.to_W([2.4, 0.9, -0.1])
-    scene.place_table(SM.table_pose(rng))          # a pose no demonstration saw
-    # the reach: 1 s of looking at the table, then the path, point by point; the learner fits
-    # the reach when the demonstrations are over (the first look frame): wait for it
-    for i in range(P.REACH_LOOK_FRAMES):
-        await command(await publish("look", i, P.REACH_LOOK_FRAMES, awaits=True))
-        if i == 0 and S.ReachSkill not in got and await wait_for(
-                lambda h, m: isinstance(m, S.ReachSkill), cfg.skill_timeout_s) is None:
-            log.error("no reach skill came from the learner: stopping")
+        scene.world.set_q(np.array(SM.NEUTRAL))
+        # 2.3.3 the size bias: the human, then the robot, touch the same point of a box
+        touches = SM.touch_points(rng)
+        for i, (who, box, wrist) in enumerate(touches):
+            await publish("touch", i, len(touches), who,
+                          extra=(list(TOUCH_MARKERS), np.vstack([box, wrist])))
+        # demonstrations of the reach, the table resting somewhere new each time
+        for d in range(cfg.demos):
+            scene.place_table(SM.table_pose(rng))
+            F = scene.rest_frame_W()
+            for p in SM.reach_demonstration(rng):
+                scene.human_wrist_W = F.to_world(p)
+                await publish("demonstration", d, cfg.demos)
+        scene.human_wrist_W = SM.LiftScene.to_W([2.4, 0.9, -0.1])
+        scene.place_table(SM.table_pose(rng))          # a pose no demonstration saw
+        # the reach: 1 s of looking at the table, then the path, point by point; the learner fits
+        # the reach when the demonstrations are over (the first look frame): wait for it
+        for i in range(P.REACH_LOOK_FRAMES):
+            await command(await publish("look", i, P.REACH_LOOK_FRAMES, awaits=True))
+            if i == 0 and S.ReachSkill not in got and await wait_for(
+                    lambda h, m: isinstance(m, S.ReachSkill), cfg.skill_timeout_s) is None:
+                log.error("no reach skill came from the learner: stopping")
+                return
+        for i in range(P.REACH_STEPS):
+            cmd = await command(await publish("reach", i, P.REACH_STEPS, awaits=True))
+            if cmd is not None and cmd.mode == "targets":
+                R = P.grip_rotation(cmd.approach)
+                for j, arm in enumerate(("left", "right")):
+                    scene.move_hand(arm, cmd.targets[j], R)
+        err = {arm: float(np.linalg.norm(scene.gripper_RI(arm) - scene.handle_RI(arm)))
+               for arm in ("left", "right")}
+        log.info("reach done: the hands %.1f / %.1f mm from the handles", err["left"] * 1e3,
+                 err["right"] * 1e3)
+        await publish("grasp", 0, 1)     # the reach's end, the table still resting
+        lifter = P.Lifter(scene, P.Vicon(np.random.default_rng(0)))   # grasps (its Vicon unused)
+        # 2.3.4 learning by trials
+        heights = P.learning_heights(np.random.default_rng([cfg.seed, 24]), cfg.trials)
+        for i, h in enumerate(heights):
+            lifter.reset(float(h))
+            cmd = await command(await publish("learning", i, cfg.trials, "trial", awaits=True))
+            lifter.step(cmd.move_m if cmd is not None and cmd.mode == "move" else 0.0, float(h))
+            await publish("learning", i, cfg.trials, "result")
+        if S.LiftPolicy not in got and await wait_for(lambda h, m: isinstance(m, S.LiftPolicy),
+                                                      cfg.skill_timeout_s) is None:
+            log.error("no lift policy came from the learner: stopping")
             return
-    for i in range(P.REACH_STEPS):
-        cmd = await command(await publish("reach", i, P.REACH_STEPS, awaits=True))
-        if cmd is not None and cmd.mode == "targets":
-            R = P.grip_rotation(cmd.approach)
-            for j, arm in enumerate(("left", "right")):
-                scene.move_hand(arm, cmd.targets[j], R)
-    err = {arm: float(np.linalg.norm(scene.gripper_RI(arm) - scene.handle_RI(arm)))
-           for arm in ("left", "right")}
-    log.info("reach done: the hands %.1f / %.1f mm from the handles", err["left"] * 1e3,
-             err["right"] * 1e3)
-    await publish("grasp", 0, 1)     # the reach's end, the table still resting
-    lifter = P.Lifter(scene, P.Vicon(np.random.default_rng(0)))   # grasps (its Vicon unused)
-    # 2.3.4 learning by trials
-    heights = P.learning_heights(np.random.default_rng([cfg.seed, 24]), cfg.trials)
-    for i, h in enumerate(heights):
-        lifter.reset(float(h))
-        cmd = await command(await publish("learning", i, cfg.trials, "trial", awaits=True))
-        lifter.step(cmd.move_m if cmd is not None and cmd.mode == "move" else 0.0, float(h))
-        await publish("learning", i, cfg.trials, "result")
-    if S.LiftPolicy not in got and await wait_for(lambda h, m: isinstance(m, S.LiftPolicy),
-                                                  cfg.skill_timeout_s) is None:
-        log.error("no lift policy came from the learner: stopping")
-        return
-    # lifting with the learned policy while the human lifts and lowers (Fig. 2.8)
-    lifter.reset(0.0)
-    heights = SM.lift_trajectory(np.random.default_rng([cfg.seed, 27]), cfg.lift_s)
-    for i, h in enumerate(heights):
-        cmd = await command(await publish("lifting", i, len(heights), awaits=True))
-        lifter.step(cmd.move_m if cmd is not None and cmd.mode == "move" else 0.0, float(h))
-    await publish("done", 0, 1)
-    if missed:
-        log.warning("%d frames got no command in time", missed)
+        # lifting with the learned policy while the human lifts and lowers (Fig. 2.8)
+        lifter.reset(0.0)
+        heights = SM.lift_trajectory(np.random.default_rng([cfg.seed, 27]), cfg.lift_s)
+        for i, h in enumerate(heights):
+            cmd = await command(await publish("lifting", i, len(heights), awaits=True))
+            lifter.step(cmd.move_m if cmd is not None and cmd.mode == "move" else 0.0, float(h))
+        await publish("done", 0, 1)
+        if missed:
+            log.warning("%d frames got no command in time", missed)
 
+    except Stopped:
+        log.info("stopped at frame %d", k)
 
 def _frame(msg: S.MocapFrame):
     return list(msg.names), np.asarray(msg.pos, float), np.asarray(msg.visible, bool)
@@ -203,7 +214,7 @@ async def run_learner(node: Node, cfg: LearnerConfig) -> None:
     learner = TL.QLearner(len(moves), len(moves), exploration=cfg.exploration, seed=cfg.seed,
                           gamma=P.GAMMA)
     await node.ready()
-    phase, fk, calib, fk_at, touches = None, None, [], [], []
+    phase, fk, calib, fk_at, touches = None, {}, [], [], []
     demos: dict[int, list] = {}
     trial, skill_sent, trials = None, False, 0
     streams = {S.LiftPhase: "phase", S.RobotState: "robot", S.MocapFrame: "mocap"}
@@ -211,15 +222,16 @@ async def run_learner(node: Node, cfg: LearnerConfig) -> None:
         if isinstance(msg, S.LiftPhase):
             phase = msg
             continue
-        if isinstance(msg, S.RobotState):
-            fk = msg.T_base_gripper[:3, 3].copy()
+        if isinstance(msg, S.RobotState):   # the joint encoders' forward kinematics, by time
+            fk = {hdr.t_src: msg.T_base_gripper[:3, 3].copy()}
             continue
         if phase is None:
             continue
         frame = _frame(msg)
         if phase.phase == "calibration":
-            calib.append(frame)
-            fk_at.append(fk)
+            if hdr.t_src in fk:             # a Vicon frame with the encoders of the same time
+                calib.append(frame)
+                fk_at.append(fk[hdr.t_src])
         elif phase.phase == "touch":
             try:
                 m = TL.named_markers(*frame, TOUCH_MARKERS)
@@ -229,16 +241,22 @@ async def run_learner(node: Node, cfg: LearnerConfig) -> None:
         elif phase.phase == "demonstration":
             try:
                 demos.setdefault(phase.index, []).append(P.wrist_in_table(*frame))
-            except TL.BadMocapFrame:
+            except (TL.BadMocapFrame, ValueError):
                 pass
         elif not skill_sent:
-            H, rms = homogeneous_calibration(*P.calibration_points(calib, fk_at))
-            ok = [np.array(d) for d in demos.values() if len(d) >= 2]
-            skill = P.learn_reach(ok, P.size_bias_from(touches), H, cfg.seed)
+            skill_sent = True
+            try:
+                H, rms = homogeneous_calibration(*P.calibration_points(calib, fk_at))
+                ok = [np.array(d) for d in demos.values() if len(d) >= 2]
+                if not ok:
+                    raise ValueError("no demonstration of two or more good frames")
+                skill = P.learn_reach(ok, P.size_bias_from(touches), H, cfg.seed)
+            except ValueError as e:   # the scene waits for the skill, then stops, saying so
+                log.error("cannot learn the reach: %s", e)
+                continue
             reach_pub.put(S.ReachSkill(mean_T=skill.mean_T, cov_T=skill.cov_T, bias=skill.bias,
                                        H=skill.H, calibration_rms_m=rms,
                                        demonstrations=len(ok)), t_src=hdr.t_src)
-            skill_sent = True
         if phase.phase != "learning":
             continue
         if phase.detail == "trial":
@@ -249,7 +267,7 @@ async def run_learner(node: Node, cfg: LearnerConfig) -> None:
                 trial = (s, a, tilt)
                 cmd = S.LiftCommand(mode="move", targets=np.zeros((2, 3)), approach=np.zeros(3),
                                     move_m=float(moves[a]), reason="")
-            except TL.BadMocapFrame as e:
+            except (TL.BadMocapFrame, ValueError) as e:
                 trial = None
                 cmd = S.LiftCommand(mode="hold", targets=np.zeros((2, 3)), approach=np.zeros(3),
                                     move_m=0.0, reason=str(e))
@@ -260,7 +278,7 @@ async def run_learner(node: Node, cfg: LearnerConfig) -> None:
                 learner.update(trial[0], trial[1], TL.lift_reward(trial[2], tilt_next),
                                TL.inclination_state(tilt_next, edges))
                 trials += 1
-            except TL.BadMocapFrame:
+            except (TL.BadMocapFrame, ValueError):
                 pass
             trial = None
         if phase.detail == "result" and phase.index == phase.count - 1:
@@ -322,25 +340,41 @@ async def run_controller(node: Node, cfg: ControllerConfig) -> None:
                 tilt, state = TL.table_inclination(corners), policy.state(corners)
                 cmd = S.LiftCommand(mode="move", targets=zeros2, approach=zeros,
                                     move_m=policy.move(corners), reason="")
-        except TL.BadMocapFrame as e:
+        except (TL.BadMocapFrame, ValueError) as e:   # a frame or plan it cannot use: hold
             cmd = hold(str(e))
         cmd_pub.put(cmd, t_src=hdr.t_src)
         status_pub.put(S.LiftStatus(phase=phase.phase, state=int(state), tilt_m=tilt,
                                     move_m=cmd.move_m, held=cmd.mode == "hold",
                                     reason=cmd.reason), t_src=hdr.t_src)
 
+    def needs(phase) -> bool:
+        """The frame waits for the learner's result it needs."""
+        return (phase.phase == "reach" and skill is None and plan is None) or (
+            phase.phase == "lifting" and policy is None)
+
     waiting: list = []   # frames that need the skill or the policy, answered when it comes
     async for _key, hdr, msg in in_sensor_time(node, {S.LiftPhase: "phase",
                                                       S.MocapFrame: "mocap"}):
         if isinstance(msg, (S.ReachSkill, S.LiftPolicy)):
-            if isinstance(msg, S.ReachSkill):
-                skill = P.ReachSkill(msg.mean_T, msg.cov_T, msg.bias, msg.H)
-            else:
-                policy = TL.TabularLiftPolicy(msg.policy, tuple(msg.moves_m),
-                                              tuple(msg.edges_m))
+            try:
+                if isinstance(msg, S.ReachSkill):
+                    if len(msg.mean_T) < 2 or msg.cov_T.shape != (len(msg.mean_T), 3, 3):
+                        raise ValueError(f"mean_T {msg.mean_T.shape} and cov_T "
+                                         f"{msg.cov_T.shape} must be (T ≥ 2, 3) and (T, 3, 3)")
+                    skill = P.ReachSkill(msg.mean_T, msg.cov_T, msg.bias, msg.H)
+                else:
+                    policy = TL.TabularLiftPolicy(msg.policy, tuple(msg.moves_m),
+                                                  tuple(msg.edges_m))
+            except ValueError as e:
+                node.reject(S.SchemaError(str(e), key=_key, schema=msg.SCHEMA))
+                continue
+            still = []      # answer, in order, the frames that waited for this
             for item in waiting:
-                answer(*item)
-            waiting = []
+                if still or needs(item[1]):
+                    still.append(item)
+                else:
+                    answer(*item)
+            waiting = still
             continue
         if isinstance(msg, S.LiftPhase):
             phase = msg
@@ -349,8 +383,7 @@ async def run_controller(node: Node, cfg: ControllerConfig) -> None:
                                                                               "lifting"):
             continue
         item = (hdr, phase, _frame(msg))
-        if waiting or (phase.phase == "reach" and skill is None and plan is None) or (
-                phase.phase == "lifting" and policy is None):
+        if waiting or needs(phase):
             waiting.append(item)   # the learner's result is on its way: answer in order then
             continue
         answer(*item)

@@ -122,10 +122,15 @@ def named_markers(names, pos: np.ndarray, visible: np.ndarray | None,
     if one is missing, occluded in this frame or not finite."""
     index = {n: i for i, n in enumerate(names)}
     pos = np.asarray(pos, float)
+    if pos.ndim != 2 or pos.shape[1] != 3 or len(pos) != len(index) or (
+            visible is not None and len(visible) != len(pos)):
+        raise BadMocapFrame(f"a frame of {len(index)} names, {len(pos)} positions"
+                            + ("" if visible is None else f" and {len(visible)} visibility flags")
+                            + ": they must match")
     rows = []
     for w in wanted:
         i = index.get(w)
-        if i is None or i >= len(pos):
+        if i is None:
             raise BadMocapFrame(f"marker {w!r} is not in the frame")
         if visible is not None and not bool(visible[i]):
             raise BadMocapFrame(f"marker {w!r} is occluded")
@@ -159,13 +164,14 @@ TORSO_MARKERS = tuple(f"robot_torso_{k}" for k in range(1, 4))
 # --- the correspondence problem (2.3.3) ----------------------------------------------------------
 def size_bias(human_touch: np.ndarray, robot_touch: np.ndarray) -> np.ndarray:
     """The dimension difference between the human's wrist and the robot's end effector: both touch
-    the same point of a fixed object; their markers' positions in that object's frame, (N, 3) each
-    (repeated touches) — the bias is the mean robot − human (2.3.3, "a constant bias")."""
+    the same point of a fixed object; their markers' positions in that object's frame, (N, 3) and
+    (M, 3) (repeated touches) — the bias is mean(robot) − mean(human) (2.3.3, "a constant
+    bias")."""
     h, r = np.atleast_2d(np.asarray(human_touch, float)), np.atleast_2d(np.asarray(robot_touch,
                                                                                    float))
-    if h.shape != r.shape or h.shape[1] != 3:
-        raise ValueError(f"touches must be matching (N, 3) arrays, got {h.shape} and {r.shape}")
-    return (r - h).mean(0)
+    if h.shape[1:] != (3,) or r.shape[1:] != (3,) or not len(h) or not len(r):
+        raise ValueError(f"touches must be non-empty (N, 3) arrays, got {h.shape} and {r.shape}")
+    return r.mean(0) - h.mean(0)
 
 
 def mirror_left_to_right(traj: np.ndarray) -> np.ndarray:
@@ -186,7 +192,10 @@ def reproduce(mean: np.ndarray, cov: np.ndarray, start: np.ndarray) -> np.ndarra
     mean, cov = np.asarray(mean, float), np.asarray(cov, float)
     var = np.trace(cov, axis1=1, axis2=2)
     lo = var.min()
-    w = np.minimum.accumulate(np.clip((var - lo) / max(var[0] - lo, 1e-12), 0.0, 1.0))
+    if var[0] - lo <= 1e-12 * max(lo, 1e-12):   # tightest at the start: fade the offset linearly
+        w = np.linspace(1.0, 0.0, len(var))
+    else:
+        w = np.minimum.accumulate(np.clip((var - lo) / (var[0] - lo), 0.0, 1.0))
     return mean + w[:, None] * (np.asarray(start, float) - mean[0])
 
 
@@ -278,15 +287,17 @@ class QLearner:
         return greedy_policy(self.Q)
 
 
-def optimal_policy(P: np.ndarray, R: np.ndarray, gamma: float, tol: float = 1e-12
-                   ) -> tuple[np.ndarray, np.ndarray]:
+def optimal_policy(P: np.ndarray, R: np.ndarray, gamma: float, tol: float = 1e-12,
+                   counts: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Value iteration on a finite MDP: P (S, A, S) transition probabilities, R (S, A) expected
-    rewards → (policy (S,), Q* (S, A)) — the reference the learners are scored against."""
+    rewards → (policy (S,), Q* (S, A)) — the reference the learners are scored against. With the
+    model's ``counts`` (S, A), a pair never tried is never optimal."""
     P, R = np.asarray(P, float), np.asarray(R, float)
+    untried = np.zeros(R.shape, bool) if counts is None else np.asarray(counts) == 0
     V = np.zeros(P.shape[0])
     for _ in range(100_000):
-        Q = R + gamma * P @ V
-        V_new = Q.max(1)
+        Q = np.where(untried, -np.inf, R + gamma * P @ V)
+        V_new = np.where(np.isfinite(Q.max(1)), Q.max(1), 0.0)
         if np.abs(V_new - V).max() < tol:
             break
         V = V_new
@@ -380,6 +391,9 @@ class TabularLiftPolicy:
         if len(self.policy) != len(self.edges) + 1:
             raise ValueError(f"a policy of {len(self.policy)} states for "
                              f"{len(self.edges) + 1} inclination bins")
+        if ((self.policy < -1) | (self.policy >= len(self.moves))).any():
+            raise ValueError(f"policy entries must be −1 … {len(self.moves) - 1} (one per move), "
+                             f"got {self.policy.tolist()}")
 
     def reset(self) -> None:
         pass

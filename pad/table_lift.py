@@ -10,6 +10,7 @@ from dataclasses import dataclass, field
 from typing import Callable
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from pad.core import table_lift as TL
 from pad.core.calibration import homogeneous_calibration
@@ -102,11 +103,12 @@ def size_bias_from(frames) -> np.ndarray:
     """2.3.3: robot − human wrist, both in the box's rigid-body frame."""
     local = {"human": [], "robot": []}
     for who, box, wrist in frames:
+        if who not in local:
+            raise ValueError(f"a touch by {who!r}: only 'human' and 'robot' touch")
         local[who].append(TL.rigid_body_frame(box, "box").to_local(wrist))
-    n = min(len(local["human"]), len(local["robot"]))
-    if n == 0:
+    if not local["human"] or not local["robot"]:
         raise ValueError("no complete touch of both the human and the robot")
-    return TL.size_bias(np.array(local["human"][:n]), np.array(local["robot"][:n]))
+    return TL.size_bias(np.array(local["human"]), np.array(local["robot"]))
 
 
 # --- 2.3.3 demonstrations and the learned reach --------------------------------------------------
@@ -231,7 +233,11 @@ class Lifter:
         for arm in ("left", "right"):
             scene.world.select_arm(arm)
             self.q0[arm] = scene.world.q()
-        self.R = scene.grip_rotation()
+        # the hands keep the orientation the reach left them in (the robot's own encoders)
+        self.R = {}
+        for arm in ("left", "right"):
+            scene.world.select_arm(arm)
+            self.R[arm] = Rotation.from_matrix(scene.world.gripper_pose()[:3, :3])
 
     def reset(self, human_height: float = 0.0):
         for arm, q in self.q0.items():
@@ -246,7 +252,7 @@ class Lifter:
         lo, hi = scene_mod.HAND_RANGE_Z
         for arm, p in self.targets.items():
             p[2] = float(np.clip(p[2] + move, lo, hi))
-            self.scene.move_hand(arm, p, self.R, tol_m=HOLD_TOLERANCE_M)
+            self.scene.move_hand(arm, p, self.R[arm], tol_m=HOLD_TOLERANCE_M)
         self.scene.human_height = human_height
         self.scene.sync_table()
         return self.vicon.frame(self.scene)
@@ -380,7 +386,7 @@ def estimate_optimal_policy(lifter: Lifter, seed: int, runs: int = 30, trials: i
             np.random.default_rng([seed, 23, r]), trials))
     s, a, rw, s1 = map(np.array, zip(*rows))
     P, R, counts = TL.transition_model(s, a, rw, s1)
-    policy, Q = TL.optimal_policy(P, R, gamma)
+    policy, Q = TL.optimal_policy(P, R, gamma, counts=counts)
     return policy, Q, counts
 
 

@@ -124,9 +124,6 @@ class LiftScene:
         self.targets_RI[arm] = np.asarray(p_RI, float)
         return self.world.ik(pose(p_RI, R), tol_m=tol_m, restarts=20)
 
-    def grip_rotation(self) -> Rotation:
-        return grip_orientation(self.rest_RI[:3, :3])
-
     def place_table(self, table_RI: np.ndarray) -> None:
         """Put the table down on its stands at ``table_RI`` (released)."""
         self.rest_RI, self.holding, self.human_height = np.asarray(table_RI, float), False, 0.0

@@ -54,6 +54,8 @@ def test_named_markers_says_which_marker_is_bad_and_mean_frame_averages():
                         (("d",), "'d' is not in the frame")):
         with pytest.raises(TL.BadMocapFrame, match=msg):
             TL.named_markers(names, pos, vis, wanted)
+    with pytest.raises(TL.BadMocapFrame, match="3 names, 2 positions"):
+        TL.named_markers(names, pos[:2], vis[:2], ("a",))      # decodes, but does not add up
     f2 = (names, pos + 0.2, np.array([True, True, False]))
     n, mean, seen = TL.mean_frame([(names, pos, vis), f2])
     assert np.allclose(mean[0], 0.1) and np.allclose(mean[1], 1.2)   # b: only where seen
@@ -63,7 +65,7 @@ def test_named_markers_says_which_marker_is_bad_and_mean_frame_averages():
 # --- the correspondence and the reproduction -----------------------------------------------------
 def test_size_bias_mirroring_and_reproduction():
     human = np.array([[0.09, 0.0, 0.03], [0.091, 0.001, 0.029]])
-    assert np.allclose(TL.size_bias(human, np.zeros((2, 3))), -human.mean(0))
+    assert np.allclose(TL.size_bias(human, np.zeros((3, 3))), -human.mean(0))   # all touches
     traj = np.random.default_rng(1).normal(size=(50, 3))
     m = TL.mirror_left_to_right(traj)
     assert np.allclose(m[:, [0, 2]], traj[:, [0, 2]]) and np.allclose(m[:, 1], -traj[:, 1])
@@ -127,6 +129,9 @@ def test_value_iteration_model_and_trials_to_optimal():
     assert n.tolist() == [[5, 5], [5, 5]] and P[0, 1, 1] == 1.0 and R[1, 1] == 1.0
     policy, Q = TL.optimal_policy(P, R, 0.5)
     assert policy.tolist() == [1, 1] and Q[0, 1] == pytest.approx(2.0)
+    # a pair never tried is never the optimum, however bad the tried ones are
+    P2, R2, n2 = TL.transition_model([0, 1], [0, 0], [-1.0, -1.0], [0, 1], 2, 2)
+    assert TL.optimal_policy(P2, R2, 0.5, counts=n2)[0].tolist() == [0, 0]
     opt = np.array([1, 1])
     hist = np.array([[0, 1], [1, 1], [1, 0], [1, 1], [1, 1]])
     assert TL.trials_to_optimal(hist, opt) == 4
@@ -252,6 +257,15 @@ def test_the_controller_holds_still_on_bad_vicon_frames_and_says_why():
     assert "table_corner_4" in reasons[4] and "not in the frame" in reasons[4]
     assert all(s.held for s in status[2:5]) and not node.rejections
     # a policy that never comes: the frame is answered at the end, hold, and why
+    # a policy that decodes but does not add up is rejected, and the controller carries on
+    bad = S.LiftPolicy(Q=np.zeros((5, 5)), visits=np.ones((5, 5), np.int64),
+                       policy=np.array([9, 3, 2, 1, 0], np.int64),
+                       moves_m=np.array(TL.HAND_MOVES_M), edges_m=np.array(TL.TILT_EDGES_M),
+                       exploration="guided", trials=1)
+    odd = run_actor(run_controller, ControllerConfig(),
+                    [("pad/skill/lift/policy", bad, 0)] + inputs[3:5])
+    assert odd.rejections and "policy entries" in str(odd.rejections[0])
+    assert odd.outputs["pad/robot/lift/status"][0][1].reason == "no lift policy from the learner"
     alone = run_actor(run_controller, ControllerConfig(), inputs[:2])
     (_, last), = alone.outputs["pad/robot/lift/status"]
     assert last.held and last.reason == "no lift policy from the learner"

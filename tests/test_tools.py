@@ -148,12 +148,13 @@ def test_eval_table_lift_small(tmp_path):
 def _chaos_flood(tmp_path, count: int, speed: str) -> dict:
     r = run_pad("chaos", "flood", "--count", str(count), "--speed", speed, "--out",
                 str(tmp_path), "--json", timeout=1200)
+    assert r.returncode in (0, 1) and r.stdout.strip(), r.stdout + r.stderr
     res = json.loads(r.stdout.strip().splitlines()[-1])
     assert r.returncode == (0 if res["ok"] else 1), r.stdout + r.stderr
     return res
 
 
-def test_chaos_flood_rejects_and_counts_everything_and_changes_nothing(tmp_path):
+def test_chaos_flood_rejects_and_counts_everything_and_changes_nothing(tmp_path, endpoint):
     """Issue 8's flood, a fast subset: malformed payloads on every key the table-lifting graph
     reads, while it runs."""
     res = _chaos_flood(tmp_path, 3000, "max")
@@ -167,6 +168,6 @@ def test_chaos_flood_rejects_and_counts_everything_and_changes_nothing(tmp_path)
 
 
 @pytest.mark.slow
-def test_chaos_flood_100k(tmp_path):
+def test_chaos_flood_100k(tmp_path, endpoint):
     res = _chaos_flood(tmp_path, 100_000, "realtime")
     assert res["ok"] is True, res
