@@ -112,12 +112,8 @@ async def run_scene(node: Node, cfg: SceneConfig) -> None:
 
     try:
         # 2.3.2 calibration: the robot waves its left arm
-        for i, q in enumerate(SM.waving_configurations(scene.world, rng, cfg.wave)):
-            scene.world.select_arm("left")
-            scene.world.set_q(q)
+        for i, _q in enumerate(scene.wave_arm(rng, cfg.wave)):
             await publish("calibration", i, cfg.wave)
-        scene.world.select_arm("left")
-        scene.world.set_q(np.array(SM.NEUTRAL))
         # 2.3.3 the size bias: the human, then the robot, touch the same point of a box
         touches = SM.touch_points(rng)
         for i, (who, box, wrist) in enumerate(touches):
@@ -125,12 +121,9 @@ async def run_scene(node: Node, cfg: SceneConfig) -> None:
                           extra=(list(TOUCH_MARKERS), np.vstack([box, wrist])))
         # demonstrations of the reach, the table resting somewhere new each time
         for d in range(cfg.demos):
-            scene.place_table(SM.table_pose(rng))
-            F = scene.rest_frame_W()
-            for p in SM.reach_demonstration(rng):
-                scene.human_wrist_W = F.to_world(p)
+            for _ in scene.demonstrate_reach(rng):
                 await publish("demonstration", d, cfg.demos)
-        scene.human_wrist_W = SM.LiftScene.to_W([2.4, 0.9, -0.1])
+        scene.human_away()
         scene.place_table(SM.table_pose(rng))          # a pose no demonstration saw
         # the reach: 1 s of looking at the table, then the path, point by point; the learner fits
         # the reach when the demonstrations are over (the first look frame): wait for it

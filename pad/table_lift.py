@@ -32,11 +32,8 @@ class Vicon:
     model: MocapModel = field(default_factory=MocapModel)
     last: np.ndarray | None = None
 
-    def frame(self, scene: LiftScene, extra: tuple[list[str], np.ndarray] | None = None
-              ) -> tuple[list[str], np.ndarray, np.ndarray]:
+    def frame(self, scene: LiftScene) -> tuple[list[str], np.ndarray, np.ndarray]:
         names, pos = scene.markers()
-        if extra is not None:
-            names, pos = names + list(extra[0]), np.vstack([pos, extra[1]])
         if self.last is not None and len(self.last) != len(pos):
             self.last = None
         obs, visible = self.model.observe(pos, self.rng, self.last)
@@ -45,24 +42,15 @@ class Vicon:
 
 
 # --- 2.3.2 calibration ---------------------------------------------------------------------------
-def calibration_pairs(scene: LiftScene, vicon: Vicon, rng: np.random.Generator, n: int = 40,
-                      on_frame: Callable | None = None) -> tuple[np.ndarray, np.ndarray]:
+def calibration_pairs(scene: LiftScene, vicon: Vicon, rng: np.random.Generator, n: int = 40
+                      ) -> tuple[np.ndarray, np.ndarray]:
     """The robot waves its left arm through ``n`` random configurations; for each, the wrist as
     the Vicon sees it in the torso's frame RE (A, Eq. 2.12) and as forward kinematics of the joint
     encoders gives it in RI (B). Frames with an occluded marker are left out."""
-    world = scene.world
-    world.select_arm("left")
-    saved = world.q()
     frames, fk = [], []
-    for q in scene_mod.waving_configurations(world, rng, n):
-        world.select_arm("left")
-        world.set_q(q)
+    for _q in scene.wave_arm(rng, n):
         frames.append(vicon.frame(scene))
         fk.append(scene.gripper_RI("left"))
-        if on_frame is not None:
-            on_frame(*frames[-1], q)
-    world.select_arm("left")
-    world.set_q(saved)
     return calibration_points(frames, fk)
 
 
@@ -112,15 +100,6 @@ def size_bias_from(frames) -> np.ndarray:
 
 
 # --- 2.3.3 demonstrations and the learned reach --------------------------------------------------
-def demonstration_frames(scene: LiftScene, vicon: Vicon, rng: np.random.Generator):
-    """One reach demonstration, the table resting somewhere new: yields Vicon frames."""
-    scene.place_table(scene_mod.table_pose(rng))
-    F = scene.rest_frame_W()
-    for p in scene_mod.reach_demonstration(rng):
-        scene.human_wrist_W = F.to_world(p)
-        yield vicon.frame(scene)
-
-
 def wrist_in_table(names, pos, vis) -> np.ndarray:
     """Eq. 2.2: the human's left wrist in the table frame of the same Vicon frame."""
     corners = TL.named_markers(names, pos, vis, TL.TABLE_CORNER_MARKERS)
@@ -135,13 +114,13 @@ def demonstrate(scene: LiftScene, vicon: Vicon, rng: np.random.Generator, n: int
     demos = []
     for _ in range(n):
         rows = []
-        for frame in demonstration_frames(scene, vicon, rng):
+        for _ in scene.demonstrate_reach(rng):
             try:
-                rows.append(wrist_in_table(*frame))
+                rows.append(wrist_in_table(*vicon.frame(scene)))
             except TL.BadMocapFrame:
                 continue
         demos.append(np.array(rows))
-    scene.human_wrist_W = scene_mod.LiftScene.to_W([2.4, 0.9, -0.1])
+    scene.human_away()
     return demos
 
 
@@ -195,14 +174,12 @@ def grip_rotation(x_table_RI: np.ndarray):
     return scene_mod.grip_orientation(R)
 
 
-def execute_reach(scene: LiftScene, plan, on_step: Callable | None = None) -> dict[str, float]:
+def execute_reach(scene: LiftScene, plan) -> dict[str, float]:
     """Follow both arms' paths point by point (IK); → each hand's final distance [m] from the true
     handle."""
     for k in range(REACH_STEPS):
         for arm, (path, x_RI) in plan.items():
             scene.move_hand(arm, path[k], grip_rotation(x_RI))
-        if on_step is not None:
-            on_step(k)
     return {arm: float(np.linalg.norm(scene.gripper_RI(arm) - scene.handle_RI(arm)))
             for arm in plan}
 
@@ -211,11 +188,8 @@ def execute_reach(scene: LiftScene, plan, on_step: Callable | None = None) -> di
 @dataclass
 class LiftLog:
     tilt_true: list = field(default_factory=list)    # [m] Z2_z − Z1_z of the true table
-    tilt_seen: list = field(default_factory=list)    # [m] as the Vicon saw it (nan: bad frame)
     hand_z: list = field(default_factory=list)       # [m] the left gripper's true height, RI
     human_z: list = field(default_factory=list)      # [m] the human's end above rest
-    moves: list = field(default_factory=list)        # [m] each commanded move
-    held: int = 0                                    # frames the controller held still on
 
 
 HOLD_TOLERANCE_M = 5e-4   # the holding hands' IK goal: 0.5 mm (the Vicon's own noise is 0.7 mm)
@@ -281,15 +255,11 @@ def lift_run(lifter: Lifter, heights: np.ndarray, policy) -> LiftLog:
     policy.reset()
     for h in heights[1:]:
         try:
-            corners = table_corners(frame)
-            tilt, move = TL.table_inclination(corners), policy.move(corners)
+            move = policy.move(table_corners(frame))
         except TL.BadMocapFrame:
-            tilt, move = float("nan"), 0.0
-            log.held += 1
+            move = 0.0
             policy.reset()
         frame = lifter.step(move, float(h))
-        log.tilt_seen.append(tilt)
-        log.moves.append(move)
         log.tilt_true.append(lifter.true_tilt())
         log.hand_z.append(float(lifter.scene.gripper_RI("left")[2]))
         log.human_z.append(float(h))

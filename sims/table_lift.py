@@ -45,6 +45,7 @@ TORSO_MARKERS_RI = np.array([[0.10, 0.12, 0.30], [0.10, -0.12, 0.30], [0.12, 0.0
 ROBOT_IN_W = pose([-0.90, 0.05, 0.93], Rotation.from_euler("z", 4, degrees=True))
 #: the table's nominal resting pose in RI: the robot-end handles 0.62 m in front of the base
 TABLE_REST_RI = pose([1.16, 0.0, -0.06], Rotation.from_euler("z", 180, degrees=True))
+HUMAN_AWAY_RI = np.array([2.4, 0.9, -0.1])   # [m] where the human's wrist is, stepped back
 HAND_RANGE_Z = (-0.16, 0.20)   # [m] in RI: where the arms hold the table comfortably
 LIFT_RANGE_M = 0.20            # the human's end moves within 20 cm (Fig. 2.8)
 MARKERS = ("human_wrist_left", "robot_wrist_left", "robot_wrist_right", "robot_torso_1",
@@ -83,8 +84,7 @@ class LiftScene:
         self.world.add_box("dummy table", TABLE_HALF, self.rest_RI)
         self.holding = False
         self.human_height = 0.0           # [m] the human's end above its resting height
-        self.human_wrist_W = ROBOT_IN_W[:3, :3] @ [2.4, 0.9, -0.1] + ROBOT_IN_W[:3, 3]
-        self.targets_RI: dict[str, np.ndarray] = {}
+        self.human_away()
 
     # --- frames ----------------------------------------------------------------------------------
     @staticmethod
@@ -121,8 +121,32 @@ class LiftScene:
         local minimum for some handle poses near the body that the mirrored right arm reaches
         (measured: 26 of 100 grid poses at 0.62 m with 6 restarts, none with 20)."""
         self.world.select_arm(arm)
-        self.targets_RI[arm] = np.asarray(p_RI, float)
         return self.world.ik(pose(p_RI, R), tol_m=tol_m, restarts=20)
+
+    def human_away(self) -> None:
+        """The human steps back from the table (their wrist out of the way)."""
+        self.human_wrist_W = self.to_W(HUMAN_AWAY_RI)
+
+    def wave_arm(self, rng: np.random.Generator, n: int):
+        """2.3.2: the left arm through ``n`` random configurations (yields after each, the
+        configuration), then back where it was."""
+        self.world.select_arm("left")
+        saved = self.world.q()
+        for q in waving_configurations(self.world, rng, n):
+            self.world.select_arm("left")
+            self.world.set_q(q)
+            yield q
+        self.world.select_arm("left")
+        self.world.set_q(saved)
+
+    def demonstrate_reach(self, rng: np.random.Generator):
+        """One reach demonstration: the table put down somewhere new, then the human's wrist
+        along :func:`reach_demonstration`, one Vicon period a step (yields after each)."""
+        self.place_table(table_pose(rng))
+        F = self.rest_frame_W()
+        for p in reach_demonstration(rng):
+            self.human_wrist_W = F.to_world(p)
+            yield
 
     def place_table(self, table_RI: np.ndarray) -> None:
         """Put the table down on its stands at ``table_RI`` (released)."""
