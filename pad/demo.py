@@ -33,6 +33,7 @@ from pad import schemas as S
 from pad.graph import parse_graph
 
 
+DEFAULT_MODEL = "pad-out/models/pad-actions"
 SENSOR_KEYS = ("pad/sensor/skeleton", "pad/sensor/glove", "pad/sensor/force", "pad/sensor/markers",
                "pad/sensor/cloud")
 
@@ -137,6 +138,23 @@ def compare(truth: list[dict], script) -> list[dict]:
     return rows
 
 
+def _stale_default_model(model: Path, args) -> str:
+    """Why the default model folder must be retrained ('' if it need not): it was made under an
+    older training protocol. A model named with ``--model`` is the user's and kept as it is."""
+    from pad.training import PROTOCOL, is_current
+
+    if args.replay or str(model) != DEFAULT_MODEL or not (model / "model.json").is_file():
+        return ""
+    try:
+        meta = json.loads((model / "model.json").read_text()).get("meta", {})
+    except ValueError:
+        return ""   # RecognizerModel.load reports it
+    if is_current(meta):
+        return ""
+    return (f"trained under protocol {meta.get('protocol', 1)}, this PAD trains under "
+            f"{PROTOCOL}")
+
+
 def run_demo(args) -> int:
     from pad.cli import UserError, _console, run_graph
     from pad.core.anthropometry import subject_set
@@ -161,7 +179,8 @@ def run_demo(args) -> int:
         raise UserError(str(e)) from None
     speed = 0.0 if args.speed == "max" else 1.0
     model = Path(args.model)
-    if not (model / "model.json").is_file():
+    stale = _stale_default_model(model, args)
+    if stale or not (model / "model.json").is_file():
         if args.replay:
             raise UserError(f"--model {model}: no trained model there; the replay must use the "
                             "model the recording was made with")
@@ -169,6 +188,8 @@ def run_demo(args) -> int:
         from pad.evals.cli import OBJECT_CONFUSION
         from pad.training import train_pad_model
 
+        if stale:
+            console.print(f"{model}: {stale}; retraining")
         run_with_status("pad train", lambda progress: train_pad_model(
             model, str(OBJECT_CONFUSION), progress=progress))
         console.print(f"trained the action recognizer: {model}")

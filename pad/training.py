@@ -17,6 +17,16 @@ from pad.sims import actions as A
 from pad.sims import catalog
 
 
+#: the training protocol's revision, kept in the model's meta: ``pad demo`` retrains a default
+#: model made under an older one (2: inserting is trained with the bolt and with the screw)
+PROTOCOL = 2
+
+
+def is_current(meta: dict) -> bool:
+    """Whether a model's ``meta`` says it was trained under this :data:`PROTOCOL`."""
+    return meta.get("protocol") == PROTOCOL
+
+
 def train_pad_model(out: str | Path, object_confusion: str, repeats: int = 6, seed: int = 0,
                     progress: Callable[[str], None] = lambda s: None) -> RecognizerModel:
     from pad.core import bayes
@@ -40,7 +50,8 @@ def train_pad_model(out: str | Path, object_confusion: str, repeats: int = 6, se
         (s.action, s.target, s.tool) for s in rec.segments)
     model = RecognizerModel(bank, tuple(A.PAD_ACTIONS), parts, tools, ptm.table,
                             tuple(ctx.classes), ctx.p_decided, side=rec.side,
-                            meta={"trained_on": "pad-actions, subject 1", "repeats": repeats,
+                            meta={"trained_on": "pad-actions, subject 1", "protocol": PROTOCOL,
+                          "repeats": repeats,
                                   "seed": seed, "object_confusion": ctx_file,
                                   "selected_features": per_action})
     model.save(out)

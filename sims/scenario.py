@@ -315,13 +315,11 @@ def _place_target(b: _Builder, step: Step) -> str:
     ref = step.part2 or "red board"
     origin, R = b.frame(ref)
     hole_i = 0 if step.target == "bolt" else 1
-    if step.target == "nut":   # the nut goes onto the bolt standing in hole 0
-        hx, hy = HOLES.get(ref, HOLES["red board"])[0]
-        z = catalog.get("bolt").size[2]
-    else:
-        hx, hy = HOLES.get(ref, HOLES["red board"])[hole_i]
-        z = catalog.get(ref).size[2] + (BOLT_STANDS_OUT if step.target == "bolt" else 0.02)
-    name = f"{ref}/hole{hole_i}" if step.target != "nut" else f"{ref}/bolt-top"
+    hx, hy = HOLES.get(ref, HOLES["red board"])[hole_i]
+    # the nut is aligned to the hole on the board (Fig. 5.10 d) that the screw then goes
+    # through (Eq. 5.16-5.17: S_4 and S_5 at the same place): it rests on the board's top
+    z = catalog.get(ref).size[2] + {"bolt": BOLT_STANDS_OUT, "nut": 0.0}.get(step.target, 0.02)
+    name = f"{ref}/hole{hole_i}"
     # a site: a frame to act in, not an object (it is not in the object list)
     b.pos[name] = origin + R @ np.array([hx, hy, z])
     b.yaw[name] = b.yaw[ref]
@@ -393,20 +391,24 @@ def four_step_task() -> list[Step]:
             Step("screwing", "screw", "screwdriver", "red board")]
 
 
-FINE_TARGETS = {"hammering": "bolt", "screwing": "screw", "wrenching": "bolt",
-                "sawing": "long board", "drilling": "blue board", "rasping": "long board",
-                "fixing": "red board", "inserting": "bolt", "aligning": "nut"}
+#: the parts each action is done on in the sessions of ch. 4 / 5.4.2: one each, except inserting,
+#: which Table 5.4 does with the bolt and with the screw (Fig. 5.10 a, e), so its training
+#: repetitions alternate between them — P(A | P, T) then knows both (Eq. 4.6-4.9)
+FINE_TARGETS = {"hammering": ("bolt",), "screwing": ("screw",), "wrenching": ("bolt",),
+                "sawing": ("long board",), "drilling": ("blue board",), "rasping": ("long board",),
+                "fixing": ("red board",), "inserting": ("bolt", "screw"), "aligning": ("nut",)}
 
 
 def fine_session(actions: tuple[str, ...], repeats: int, rng: np.random.Generator) -> list[Step]:
-    """Ch. 4 / 5.4.2 sessions: each action repeated, in a shuffled order, on its part with its tool."""
-    seq = [a for a in actions for _ in range(repeats)]
+    """Ch. 4 / 5.4.2 sessions: each action repeated, in a shuffled order, with its tool, on its
+    parts in turn (:data:`FINE_TARGETS`)."""
+    seq = [(a, FINE_TARGETS[a][k % len(FINE_TARGETS[a])]) for a in actions for k in range(repeats)]
     rng.shuffle(seq)
     out = []
-    for a in seq:
+    for a, target in seq:
         spec = A.get(a)
         part2 = "red board" if a in ("inserting", "aligning") else None
-        out.append(Step(a, FINE_TARGETS[a], spec.tool, part2, fresh=True))
+        out.append(Step(a, target, spec.tool, part2, fresh=True))
     return out
 
 

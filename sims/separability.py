@@ -48,7 +48,7 @@ class Execution:
 def record_executions(action: str, subject: Subject, n: int, seed: int) -> list[Execution]:
     """``n`` executions of ``action`` by ``subject``, each in its own short scenario."""
     spec = A.get(action)
-    target = sc.FINE_TARGETS.get(action, spec.targets[0])
+    target = sc.FINE_TARGETS.get(action, spec.targets)[0]
     out = []
     kin, glove = M.KinectModel(), M.GloveModel()
     T_wc = M.camera_pose()
