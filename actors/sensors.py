@@ -215,10 +215,10 @@ async def _scene(node, cfg, cam, pub, rng) -> None:
                 cam.add_object(name)
                 known.add(name)
                 if name == "red board":   # look-alike red blocks: clutter for the recognizer
-                    for j in range(cfg.distractors):
+                    others = [(o, x) for o, x in zip(msg.names, msg.pos) if o in catalog.CATALOG]
+                    for j, at in enumerate(rgbd.clear_places(name, p, others, cfg.distractors)):
                         cam.add_object("red board", f"distractor{j}")
-                        cam.place(f"distractor{j}", p + [0.0, 0.14 * (j + 1) * np.sign(p[1] or 1), 0],
-                                  name="red board")
+                        cam.place(f"distractor{j}", at)
             cam.place(name, p, q)
         if not every.due(hdr.t_src):
             continue

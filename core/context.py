@@ -7,6 +7,7 @@ import numpy as np
 HOLD_RADIUS_M = 0.08   # the hand within this (table-plane) distance of an object ...
 HOLD_HEIGHT_M = 0.22   # ... and at most this high above its base is at it
 DWELL_FRAMES = 8       # ... for this many frames in a row (passing over an object is not using it)
+STACK_M = 0.01         # objects this close in the plane are one stack (a screw through a nut)
 
 
 def manipulated_objects(hand: np.ndarray, objects: np.ndarray, reach: float | None = None,
@@ -46,7 +47,8 @@ def manipulated_objects(hand: np.ndarray, objects: np.ndarray, reach: float | No
 class DwellTracker:
     """The online form of :func:`manipulated_objects` (default mode), one frame at a time: the
     object the hand last dwelt at (within ``hold_radius`` in the plane, :data:`HOLD_HEIGHT_M`
-    above, :data:`DWELL_FRAMES` frames in a row), else the one nearest in the plane."""
+    above, :data:`DWELL_FRAMES` frames in a row), else the one nearest in the plane; of a stack
+    (objects within :data:`STACK_M` of each other in the plane), the top one."""
 
     def __init__(self, hold_radius: float = HOLD_RADIUS_M):
         self.hold_radius = hold_radius
@@ -64,6 +66,9 @@ class DwellTracker:
         k = int(d.argmin())
         if not np.isfinite(d[k]):
             return self.last
+        stack = np.flatnonzero(d <= d[k] + STACK_M)
+        if len(stack) > 1:   # objects stacked at one place: the hand works on the top one
+            k = int(stack[np.argmax(objects[stack, 2])])
         if d[k] <= self.hold_radius and hand[2] - objects[k, 2] <= HOLD_HEIGHT_M:
             self.run = self.run + 1 if k == self.run_k else 1
             self.run_k = k

@@ -269,17 +269,22 @@ class OnlineActionRecognizer:
         return p_part, p_tool, part, tool
 
     def _vanished(self, labels) -> dict[str, int]:
-        """Objects seen on the table in at least two scans and missing from the latest: label →
-        scans since last seen (1 = missing from the latest scan only). The recognizer finds
-        objects resting on the table, so a tool in the hand or a part being carried vanishes
-        (3.4.2: "the objects are recognized when they are put on the table")."""
+        """Objects seen on the table in at least two scans, or in the first scan of the session
+        (the table as the demonstration starts, before anything was moved), and missing from the
+        latest: label → scans since last seen (1 = missing from the latest scan only). The
+        recognizer finds objects resting on the table, so a tool in the hand or a part being
+        carried vanishes (3.4.2: "the objects are recognized when they are put on the table").
+        One sighting elsewhere is not enough (a one-off false detection would "vanish"); but a
+        part picked up right after the first scan is seen only once when scans are seconds
+        apart (the objects actor scans every 2 s)."""
         out = {}
         present = {self._objects[lab][2] for lab in labels
                    if self._seen.get(lab, [0])[-1] == self._scan}
         for lab in labels:
             s = self._seen.get(lab, [])
             # back on the table (seen again, perhaps as a new track): no longer in the hand
-            if len(s) >= 2 and s[-1] < self._scan and self._objects[lab][2] not in present:
+            if ((len(s) >= 2 or s[0] == 1) and s[-1] < self._scan
+                    and self._objects[lab][2] not in present):
                 out[lab] = self._scan - s[-1]
         return out
 

@@ -165,6 +165,39 @@ class RGBDCamera:
         return xyz.astype(np.float32), rgb.copy()
 
 
+def footprint_radius(name: str) -> float:
+    """[m] Radius of the circle around a catalog object's base frame that holds its footprint."""
+    return 0.5 * float(np.hypot(*catalog.get(name).size[:2]))
+
+
+def clear_places(name: str, near, others, n: int, step: float = 0.14, gap: float = 0.01
+                 ) -> list[np.ndarray]:
+    """Up to ``n`` places for upright, unturned look-alike copies of ``name`` beside ``near``
+    (its position [m, world]) whose footprints overlap nothing: not each other and none of
+    ``others`` — (catalog name, position) of everything on the table, each taken as the circle
+    that holds its footprint. The candidates are ``step`` apart along y (away from the table's
+    centre line first), then along x and diagonally, nearest first. (A clutter copy placed
+    blindly can swallow a small part: a nut inside a board is never seen.)"""
+    near = np.asarray(near, float)
+    half = np.asarray(catalog.get(name).size[:2], float) / 2 + gap
+    taken = [(np.asarray(p, float)[:2], footprint_radius(o)) for o, p in others]
+    side = np.sign(near[1]) or 1.0
+    cands = [(0.0, side * k) for k in (1, 2, 3)] + [(0.0, -side * k) for k in (1, 2, 3)]
+    cands += [(dx, dy) for dx in (-1, 1) for dy in (0, side, -side)]
+    out: list[np.ndarray] = []
+    for dx, dy in sorted(cands, key=lambda d: np.hypot(*d)):   # stable: y first on ties
+        if len(out) == n:
+            break
+        p = near + [dx * step, dy * step, 0.0]
+        # circle against box: the nearest point of the box to the circle's centre
+        clear = all(np.linalg.norm(np.clip(q - p[:2], -half, half) - (q - p[:2])) > rq
+                    for q, rq in taken)
+        if clear:
+            out.append(p)
+            taken.append((p[:2], float(np.hypot(*half))))
+    return out
+
+
 def scene_camera(center_y: float = 0.0) -> np.ndarray:
     """The Kinect facing the table from the far side, 45° down (4.2.1: object recognition mode),
     centred on the work area at ``center_y`` [m] (the acting hand's side of the table)."""

@@ -88,7 +88,8 @@ def grasp_pose(name: str) -> np.ndarray:
 
 def seated_pose(part: str, action: str, reference: str = "red board") -> np.ndarray | None:
     """Where an insert/align puts ``part`` in the reference's frame (Table 5.4's states: the bolt
-    34 mm proud in hole 0, the screw 20 mm proud in hole 1, the nut on the bolt's top)."""
+    34 mm proud in hole 0, the nut on the board over hole 1, the screw 20 mm proud in hole 1,
+    through the nut)."""
     holes = HOLES.get(reference, HOLES["red board"])
     h = catalog.get(reference).size[2]
     if action == "inserting" and part == "bolt":
@@ -96,7 +97,7 @@ def seated_pose(part: str, action: str, reference: str = "red board") -> np.ndar
     if action == "inserting" and part == "screw":
         return T([*holes[1], h + 0.02])
     if action == "aligning" and part == "nut":
-        return T([*holes[0], catalog.get("bolt").size[2]])
+        return T([*holes[1], h])
     return None
 
 

@@ -225,8 +225,8 @@ def _T_world(tl: Timeline, name: str, frame: int) -> np.ndarray:
 def step_truths(tl: Timeline, steps: list[Step] | None = None) -> list[StepTruth]:
     """From a rendered timeline (e.g. of :func:`pad.sims.scenario.pad_task`): after each step,
     the pose of the step's part in its reference part's frame (Table 5.4: the bolt inserted in
-    the red board's hole, hammered 34 mm down, wrenched 30°, the nut on the bolt, the screw
-    inserted, screwed), and every part attached so far. Read once the step's effect has been
+    the red board's hole, hammered 34 mm down, wrenched 30°, the nut aligned to the other hole, the
+    screw inserted through it, screwed), and every part attached so far. Read once the step's effect has been
     applied: at the start of the next step (or the end of the timeline)."""
     segs = tl.segments
     out: list[StepTruth] = []

@@ -120,3 +120,26 @@ def test_actions_actor_rejects_bad_frames_and_publishes_levels(model_dir):
     assert len(low) == 200 - 14 and len(mid) == len(low)
     assert all(m.actions == low[0].actions for m in low)
     assert node.rejections and "time went backwards" in node.rejections[0].problem
+
+
+def test_context_picks_a_part_taken_right_after_the_first_scan_and_the_top_of_a_stack():
+    """A part seen only in the session's first scan and gone from the next was picked up (scans
+    are seconds apart); the hand over a stack (a screw through a nut) works on the top one."""
+    from pad.core.context import DwellTracker
+
+    tr = DwellTracker()
+    objs = np.array([[0.3, 0.0, 0.92], [0.3, 0.004, 0.95], [0.5, 0.0, 0.9]])   # nut, screw, other
+    for _ in range(10):
+        k = tr.update(np.array([0.3, 0.0, 1.0]), objs)
+    assert k == 1
+
+
+def test_a_part_seen_once_in_the_first_scan_counts_as_picked_up(model_dir):
+    model = RecognizerModel.load(model_dir)
+    r = OnlineActionRecognizer(model, camera_pose(), reference="red board")
+    r.objects(["bolt#1", "nut#1"], ["bolt", "nut"], np.array([[0.25, 0.2, 0.9], [0.28, 0.25, 0.9]]))
+    r.objects(["nut#1"], ["nut"], np.array([[0.28, 0.25, 0.9]]))
+    assert r._vanished(list(r._objects)) == {"bolt#1": 1}
+    r.objects(["nut#1", "screw#3"], ["nut", "screw"], np.array([[0.28, 0.25, 0.9], [0.2, 0.3, 0.9]]))
+    r.objects(["nut#1"], ["nut"], np.array([[0.28, 0.25, 0.9]]))
+    assert "screw#3" not in r._vanished(list(r._objects))   # seen once, later: not enough

@@ -91,6 +91,43 @@ def test_the_six_step_task_is_performed_with_object_effects(pad_timeline):
     after = [int(s.t1 * tl.rate) + 1 for s in tl.segments]
     assert z(after[0]) - z(after[1]) == pytest.approx(0.034, abs=1e-9)      # hammered down 34 mm
     assert tl.obj_yaw[after[2], bolt] - tl.obj_yaw[after[1], bolt] == pytest.approx(np.deg2rad(30))
+    # the nut is aligned to the board's other hole (Fig. 5.10 d) and the screw goes in there
+    nut, screw = tl.objects.index("nut"), tl.objects.index("screw")
+    def rel(i, o):   # in the board's frame
+        c, s_ = np.cos(tl.obj_yaw[i, board]), np.sin(tl.obj_yaw[i, board])
+        d = tl.obj_pos[i, o] - tl.obj_pos[i, board]
+        return np.array([c * d[0] + s_ * d[1], -s_ * d[0] + c * d[1], d[2]])
+    assert np.allclose(rel(after[3], nut), [-0.030, 0.0, 0.020], atol=1e-9)
+    assert np.allclose(rel(after[4], screw)[:2], rel(after[3], nut)[:2], atol=1e-9)
+
+
+def test_pad_actions_sessions_insert_both_parts_of_table_5_4():
+    """P(A | P, T) is counted from the training session, so inserting must be seen with the bolt
+    and with the screw (Table 5.4 does both) — else "inserting the screw" has no prior."""
+    from pad.sims import scenario as sc
+
+    steps, _ = sc.steps_for("pad-actions", np.random.default_rng(0), repeats=4)
+    inserted = sorted(s.target for s in steps if s.action == "inserting")
+    assert inserted == ["bolt", "bolt", "screw", "screw"]
+    assert {s.target for s in steps if s.action == "aligning"} == {"nut"}
+
+
+def test_clutter_copies_never_swallow_a_part():
+    """Look-alike red boards are placed only where their footprint overlaps nothing (a nut
+    inside a board is never seen)."""
+    from pad.sims import rgbd
+
+    board = np.array([0.32, 0.094, 0.9])
+    others = [("red board", board), ("bolt", [0.251, 0.205, 0.9]), ("nut", [0.277, 0.252, 0.9]),
+              ("screw", [0.252, 0.347, 0.9]), ("wrench", [0.359, 0.49, 0.9])]
+    places = rgbd.clear_places("red board", board, others, 2)
+    assert len(places) == 2
+    half = np.array([0.06, 0.04])
+    for p in places:
+        for name, q in others:
+            gap = np.abs(np.asarray(q)[:2] - p[:2]) - half - rgbd.footprint_radius(name)
+            assert gap.max() > 0, (name, p)
+    assert np.abs(places[0][:2] - places[1][:2]).max() >= 0.12
 
 
 def test_joint_angles_stay_inside_human_limits(pad_timeline):
