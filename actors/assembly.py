@@ -147,7 +147,7 @@ async def run_registrar(node: Node, cfg: RegistrarConfig) -> None:
                 step=step.index, part1=step.part, part2=cfg.reference, ok=r["ok"],
                 reason=r["reason"], S=np.asarray(r["S"], float), fitness=r["fitness"],
                 rmse=r["rmse"], ambiguous=r["ambiguous"], equation=r["equation"],
-                time_s=r["time_s"]), t_src=t_src)
+                time_s=r["time_s"], reference_model=r["reference_model"]), t_src=t_src)
 
 
 async def run_compiler(node: Node, cfg: CompilerConfig) -> None:

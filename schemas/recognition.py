@@ -117,6 +117,9 @@ class AssemblyStateEstimate:
     ambiguous: Annotated[list[str], F(doc="angles a symmetric part leaves undetermined")]
     equation: Annotated[str, F(doc="'5.10' (same models as the step before) or '5.11'")]
     time_s: Annotated[float, F(unit="s", doc="registration time", ge=0.0)]
+    reference_model: Annotated[str, F(doc="the model registered as the reference: part2's Lazy "
+                                          "Susan scan, or CP_k, the assembled model of step k "
+                                          "carried forward (Table 5.4)")] = ""
 
 
 @message("pad.ScriptStep", 1)
