@@ -7,6 +7,7 @@ A graph file is TOML, the one place where the wiring lives (like dora's ``datafl
     endpoint = "tcp/127.0.0.1:7447"   # rendezvous the launcher hosts (default: $PAD_ENDPOINT or this)
     stop_when = ["ticker"]            # the graph ends once these actors have exited cleanly
     drain_s = 1.0                     # [s] then wait this long before stopping the rest
+    finish_ignores = []               # actors whose activity does not hold back "finished"
 
     [actors.ticker]                   # instance name (one key chunk)
     kind = "ticker"                   # actor kind (default: the instance name)
@@ -52,6 +53,10 @@ class Graph:
     drain_s: float = 1.0
     source: str = "<graph>"
     extra: dict[str, Any] = field(default_factory=dict)
+    #: actors whose work does not hold back ``pad/control/finished`` — they act on the results
+    #: (a robot executing the script as it comes) or record them — so a long execution does not
+    #: make the launcher release held-back perception work before it is done
+    finish_ignores: tuple[str, ...] = ()
 
 
 def _line_of(text: str, table: str, key: str | None = None) -> int:
@@ -85,7 +90,7 @@ def parse_graph(text: str, source: str = "<graph>") -> Graph:
     if unknown:
         raise err(unknown[0], None, "unknown table (expected [graph] and [actors.NAME])")
     g = doc.get("graph", {})
-    known_g = {"name", "endpoint", "stop_when", "drain_s"}
+    known_g = {"name", "endpoint", "stop_when", "drain_s", "finish_ignores"}
     for k in g:
         if k not in known_g:
             raise err("graph", k, f"unknown key (known: {', '.join(sorted(known_g))})")
@@ -130,11 +135,18 @@ def parse_graph(text: str, source: str = "<graph>") -> Graph:
     for n in stop_when:
         if n not in names:
             raise err("graph", "stop_when", f"names {n!r}, which is not an actor of this graph")
+    ignores = g.get("finish_ignores", [])
+    if not isinstance(ignores, list):
+        raise err("graph", "finish_ignores", f"must be a list of actor names, got {ignores!r}")
+    for n in ignores:
+        if n not in names:
+            raise err("graph", "finish_ignores",
+                      f"names {n!r}, which is not an actor of this graph")
     drain = g.get("drain_s", 1.0)
     if type(drain) not in (int, float) or drain < 0:
         raise err("graph", "drain_s", f"must be a number ≥ 0, got {drain!r}")
     return Graph(g.get("name", Path(source).stem), tuple(specs), g.get("endpoint"), stop_when,
-                 float(drain), source)
+                 float(drain), source, finish_ignores=tuple(ignores))
 
 
 def load_graph(path: str | Path) -> Graph:

@@ -166,42 +166,54 @@ class Launcher:
                 if drain_deadline is None:
                     drain_deadline, done_at = now + self.graph.drain_s, now
                 elif finished is None:
-                    if now >= drain_deadline and self._quiescent(now):
+                    if now >= drain_deadline and self._quiescent(
+                            now, ignore=self.graph.finish_ignores):
                         finished = self.session.liveliness().declare_token(keys.FINISHED)
                         finished_at = now
                     elif now > done_at + QUIESCE_TIMEOUT_S:   # release the held work anyway
-                        log.warning("graph not quiescent %.0f s after its sources finished; "
-                                    "declaring finished anyway", QUIESCE_TIMEOUT_S)
+                        log.warning("graph not quiescent %.0f s after its sources finished "
+                                    "(busy: %s); declaring finished anyway", QUIESCE_TIMEOUT_S,
+                                    ", ".join(self._busy(now, ignore=self.graph.finish_ignores)))
                         finished = self.session.liveliness().declare_token(keys.FINISHED)
                         finished_at = now
                 elif now >= finished_at + QUIET_WINDOW_S and self._quiescent(now, finished_at):
                     return finished
                 elif now > finished_at + QUIESCE_TIMEOUT_S:
-                    log.warning("graph not quiescent %.0f s after it was told to finish; "
-                                "stopping anyway", QUIESCE_TIMEOUT_S)
+                    log.warning("graph not quiescent %.0f s after it was told to finish "
+                                "(busy: %s); stopping anyway", QUIESCE_TIMEOUT_S,
+                                ", ".join(self._busy(now, finished_at)))
                     return finished
             if self.children and all(c.done for c in self.children.values()):
                 return finished
             self._stop.wait(0.05)
         return finished
 
-    def _quiescent(self, now: float, since: float = 0.0) -> bool:
-        """Nothing in flight and no actor busy, so stopping loses nothing: every running actor's
-        heartbeats of the last :data:`QUIET_WINDOW_S` (at least two) show the same message
-        counts and an empty inbox, and its last one is at most :data:`FRESH_S` old. The
+    def _quiescent(self, now: float, since: float = 0.0, ignore: tuple[str, ...] = ()) -> bool:
+        """Nothing in flight and no actor busy (see :meth:`_busy`), so stopping loses nothing."""
+        return not self._busy(now, since, ignore)
+
+    def _busy(self, now: float, since: float = 0.0, ignore: tuple[str, ...] = ()) -> list[str]:
+        """The running actors (but those in ``ignore``) that are not quiet, each with why: quiet
+        is when its heartbeats of the last :data:`QUIET_WINDOW_S` (at least two) show the same
+        message counts and an empty inbox, and its last one is at most :data:`FRESH_S` old. The
         freshness matters: an actor computing (a registration, a scan) blocks its own loop and
         sends no heartbeat, so its older beats would look quiet."""
+        busy = []
         for c in self.children.values():
+            if c.spec.name in ignore:
+                continue
             if c.done and (c.proc is None or c.proc.poll() is not None):
                 continue   # exited
             if c.status is not None and c.status.state == "done" and c.status.queue_depth == 0:
                 continue   # finished its work: a source that keeps its session open
             recent = [b for b in c.beats if b[0] > max(now - QUIET_WINDOW_S, since)]
             if len(recent) < 2 or now - recent[-1][0] > FRESH_S:
-                return False
-            if len({(i, o) for _, i, o, _ in recent}) != 1 or any(q for *_, q in recent):
-                return False
-        return True
+                busy.append(f"{c.spec.name} (no recent heartbeat: computing)")
+            elif len({(i, o) for _, i, o, _ in recent}) != 1:
+                busy.append(f"{c.spec.name} (messages still flowing)")
+            elif any(q for *_, q in recent):
+                busy.append(f"{c.spec.name} (inbox not empty)")
+        return busy
 
     def _check(self, child: Child, now: float) -> None:
         if child.done:

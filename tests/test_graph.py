@@ -62,3 +62,24 @@ def test_quiescence_needs_fresh_equal_heartbeats():
     assert not la._quiescent(now)
     c.beats = [(now - 0.7, 6, 6, 0), (now - 0.2, 6, 6, 3)]           # holds work back
     assert not la._quiescent(now)
+
+
+def test_finish_ignores_leaves_named_actors_out_of_the_first_quiet_test():
+    """A robot executing the script as it is compiled keeps its own counts moving; it must not
+    hold back ``finished`` (which releases the recognizer's held frames), nor may a name that is
+    not an actor of the graph pass."""
+    from pad.launcher import Launcher
+
+    text = ('[graph]\nstop_when = ["ticker"]\nfinish_ignores = ["counter"]\n'
+            '[actors.ticker]\n[actors.counter]\n')
+    g = parse_graph(text, "q.toml")
+    assert g.finish_ignores == ("counter",)
+    la = Launcher(g, endpoint="tcp/127.0.0.1:1")
+    la.children["ticker"].done = True
+    now = 100.0
+    la.children["counter"].beats = [(now - 1.2, 5, 5, 0), (now - 0.7, 6, 5, 0), (now - 0.2, 7, 6, 0)]
+    assert not la._quiescent(now)
+    assert la._busy(now) == ["counter (messages still flowing)"]
+    assert la._quiescent(now, ignore=g.finish_ignores)
+    with pytest.raises(GraphError, match=r"\[graph.finish_ignores\] names 'nope'"):
+        parse_graph(text.replace('["counter"]', '["nope"]'), "q.toml")
