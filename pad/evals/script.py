@@ -4,7 +4,9 @@ dissertation's states were within 10 mm and 10°).
 
 Each repeat runs the same cores as the actors of ``pad demo``, without the bus: the simulated
 session observed by the Kinect, glove and force models → the online action recognizer (object
-context: the objects' positions at 1 Hz, each instance's class drawn from the object recognizer's
+context: every 2 s, as the objects actor scans, the objects resting on the table — one that
+moved by 3 mm or more over the last 0.5 s is in the hand and not seen, as the scene recognizer
+finds only objects on the table — each instance's class drawn from the object recognizer's
 measured confusion, as in the recognition evaluations) → for each recognized step, a Lazy Susan
 scan of the assembled part (its true configuration after the step) → the registrar's state
 estimate → the compiler. A step is right when action, tool and both parts match the true step it
@@ -29,6 +31,8 @@ from pad.sims.sensors import camera_pose
 from .recordings import record
 
 REFERENCE = "red board"
+#: skeleton frames (20 Hz) between object scans: the objects actor's ``scan_every_s`` = 2 s
+SCAN_EVERY = 40
 PARTS = ("red board", "bolt", "nut", "screw")
 
 
@@ -53,8 +57,10 @@ def run_once(model: RecognizerModel, subject, seed: int, models: dict, rng, came
         for i in range(max((k - 1) * 5 + 1, 0), k * 5 + 1):
             r.glove(rec.glove[i])
             r.force(rec.force[i], rec.force_valid[i])
-        if k % 20 == 0:
-            r.objects(labels, [decided[o] for o in labels], rec.obj_pos[k])
+        if k % SCAN_EVERY == 0:   # the objects actor's scans: what rests on the table
+            still = np.linalg.norm(rec.obj_pos[k] - rec.obj_pos[max(k - 10, 0)], axis=1) < 0.003
+            r.objects([o for o, s in zip(labels, still) if s],
+                      [decided[o] for o, s in zip(labels, still) if s], rec.obj_pos[k][still])
         out = r.skeleton(rec.joints[k], rec.arm_angles[k], (k + 1) * 50_000_000)
         if out.step is not None:
             steps.append((k, out.step))
