@@ -1,16 +1,19 @@
 """recorder: writes everything on the bus to one ``.rrd`` (raw payloads + visuals).
 
 Keys in: ``key`` (default ``pad/**``), raw. Out: the file ``out``.
-Flushes every ``flush_s`` seconds (≤ 0.5 s) and on stop; see :mod:`pad.recording`.
+Flushes every ``flush_s`` seconds (≤ 0.5 s) and on stop; see :mod:`pad.recording`. Restarted by
+the launcher after a crash or a kill, it first copies what its predecessor flushed into the new
+file (messages published while no recorder ran are not on the bus to be had).
 """
 from __future__ import annotations
 
 import time
 from dataclasses import dataclass
+from pathlib import Path
 
-from pad.recording import RrdWriter
+from pad.recording import RecordingError, RrdWriter, read_raw
 
-from .runtime import Node
+from .runtime import Node, log
 
 
 @dataclass(frozen=True)
@@ -26,8 +29,17 @@ class Config:
 
 
 async def run(node: Node, cfg: Config) -> None:
-    writer = RrdWriter(cfg.out, cfg.recording_id or None)
     node.subscribe(cfg.key, raw=True)
+    # a restarted recorder resumes the file its killed predecessor flushed, not overwrite it
+    earlier = _earlier_part(cfg.out) if node.restarts else []
+    writer = RrdWriter(cfg.out, cfg.recording_id or None)
+    for row in earlier:
+        writer.add(row.key, row.payload, row.recv_ns)
+    if earlier:
+        writer.flush()
+        Path(cfg.out).with_suffix(".killed.rrd").unlink(missing_ok=True)
+        log.warning("recorder: restart %d resumed %d messages of the killed recording %s",
+                    node.restarts, len(earlier), cfg.out)
     await node.ready()
     next_flush = time.monotonic() + cfg.flush_s
     try:
@@ -39,3 +51,18 @@ async def run(node: Node, cfg: Config) -> None:
                 next_flush = time.monotonic() + cfg.flush_s
     finally:
         writer.close()
+
+
+def _earlier_part(out: str) -> list:
+    """The rows a killed recorder left in ``out`` (readable up to its last flush); the file is
+    moved to ``*.killed.rrd`` while they are copied and kept there if it cannot be read."""
+    path = Path(out)
+    if not path.is_file():
+        return []
+    aside = path.with_suffix(".killed.rrd")
+    path.replace(aside)
+    try:
+        return read_raw(aside)
+    except RecordingError as e:
+        log.warning("recorder: the killed recording is kept as %s: %s", aside, e)
+        return []

@@ -51,6 +51,7 @@ class Counters:
     msgs_in: int = 0
     msgs_out: int = 0
     rejected: int = 0
+    degraded: int = 0   # times an input was declared missing (pad/degraded/<actor>)
 
 
 class Node:
@@ -71,6 +72,9 @@ class Node:
         self._t0 = time.monotonic()
         self.state = "starting"
         self.last_arrival_ns = 0
+        #: how often the launcher has restarted this actor (0: its first start, or not launched)
+        self.restarts = int(os.environ.get("PAD_RESTARTS", "0") or 0)
+        self._degraded: Publisher | None = None
         self._errors = Publisher(session, keys.ERROR.format(actor=name), S.Rejection, name)
         self._status = Publisher(session, keys.STATUS.format(actor=name), S.Status, name,
                                  lossless=False)
@@ -176,6 +180,20 @@ class Node:
             log.exception("could not publish a rejection")
         if self.counters.rejected <= 10 or self.counters.rejected % 1000 == 0:
             log.warning("%s: rejected (%d so far): %s", self.name, self.counters.rejected, e)
+
+    def degraded(self, what: str, problem: str, recovered: bool = False) -> None:
+        """Say on ``pad/degraded/<actor>`` (and in the log) that the actor carries on without
+        ``what``, or that it is back; never raises."""
+        self.counters.degraded += 0 if recovered else 1
+        try:
+            if self._degraded is None:
+                self._degraded = Publisher(self.session, keys.DEGRADED.format(actor=self.name),
+                                           S.Degraded, self.name)
+            self._degraded.put(S.Degraded(input=what, problem=problem[:1000],
+                                          recovered=recovered))
+        except Exception:  # reporting must not take the actor down
+            log.exception("could not publish a degradation")
+        log.warning("%s: %s: %s", self.name, what, problem)
 
     # --- publishing ----------------------------------------------------------------------------
     def publisher(self, key: str, schema: type, *, lossless: bool = True) -> Publisher:

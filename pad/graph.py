@@ -8,6 +8,7 @@ A graph file is TOML, the one place where the wiring lives (like dora's ``datafl
     stop_when = ["ticker"]            # the graph ends once these actors have exited cleanly
     drain_s = 1.0                     # [s] then wait this long before stopping the rest
     finish_ignores = []               # actors whose activity does not hold back "finished"
+    unresponsive_s = 5.0              # [s] a stopped actor this long without a heartbeat is reported
 
     [actors.ticker]                   # instance name (one key chunk)
     kind = "ticker"                   # actor kind (default: the instance name)
@@ -57,6 +58,9 @@ class Graph:
     #: (a robot executing the script as it comes) or record them — so a long execution does not
     #: make the launcher release held-back perception work before it is done
     finish_ignores: tuple[str, ...] = ()
+    #: [s] a stopped (SIGSTOP) actor without a heartbeat this long is reported unresponsive
+    #: (heartbeats come every 0.5 s); a running one only after the launcher's BLOCKED_S
+    unresponsive_s: float = 5.0
 
 
 def _line_of(text: str, table: str, key: str | None = None) -> int:
@@ -90,7 +94,7 @@ def parse_graph(text: str, source: str = "<graph>") -> Graph:
     if unknown:
         raise err(unknown[0], None, "unknown table (expected [graph] and [actors.NAME])")
     g = doc.get("graph", {})
-    known_g = {"name", "endpoint", "stop_when", "drain_s", "finish_ignores"}
+    known_g = {"name", "endpoint", "stop_when", "drain_s", "finish_ignores", "unresponsive_s"}
     for k in g:
         if k not in known_g:
             raise err("graph", k, f"unknown key (known: {', '.join(sorted(known_g))})")
@@ -145,8 +149,12 @@ def parse_graph(text: str, source: str = "<graph>") -> Graph:
     drain = g.get("drain_s", 1.0)
     if type(drain) not in (int, float) or drain < 0:
         raise err("graph", "drain_s", f"must be a number ≥ 0, got {drain!r}")
+    unresp = g.get("unresponsive_s", 5.0)
+    if type(unresp) not in (int, float) or unresp <= 0:
+        raise err("graph", "unresponsive_s", f"must be a number > 0, got {unresp!r}")
     return Graph(g.get("name", Path(source).stem), tuple(specs), g.get("endpoint"), stop_when,
-                 float(drain), source, finish_ignores=tuple(ignores))
+                 float(drain), source, finish_ignores=tuple(ignores),
+                 unresponsive_s=float(unresp))
 
 
 def load_graph(path: str | Path) -> Graph:

@@ -42,6 +42,7 @@ MAX_BACKOFF_S = 5.0
 QUIESCE_TIMEOUT_S = 60.0
 QUIET_WINDOW_S = 1.5   # [s] quiescent: every heartbeat of this window shows the same counts …
 FRESH_S = 0.8          # [s] … and the last one is this recent (a busy actor's loop sends none)
+BLOCKED_S = 60.0  # [s] a running actor without a heartbeat this long is reported as blocked
 STABLE_S = 10.0   # [s] an actor that ran this long before crashing restarts with the first backoff
 
 
@@ -63,6 +64,8 @@ class Child:
     restart_times: list[float] = field(default_factory=list)  # [s] crash detected → back up
     status: S.Status | None = None
     beats: list[tuple[float, int, int, int]] = field(default_factory=list)  # (t, in, out, queue)
+    unresponsive_since: float | None = None   # [monotonic s] last heartbeat before a silence
+    stalls: list[float] = field(default_factory=list)  # [s] silences it came back from
 
 
 def actor_command(spec: ActorSpec, endpoint: str, wait_for_start: bool = True) -> list[str]:
@@ -84,7 +87,8 @@ class Launcher:
 
     # --- processes -------------------------------------------------------------------------------
     def _spawn(self, child: Child) -> None:
-        env = dict(os.environ, PYTHONUNBUFFERED="1")
+        # PAD_RESTARTS tells an actor it is a restart (the recorder then resumes its file)
+        env = dict(os.environ, PYTHONUNBUFFERED="1", PAD_RESTARTS=str(child.restarts))
         child.proc = subprocess.Popen(actor_command(child.spec, self.endpoint), env=env,
                                       stdin=subprocess.DEVNULL, start_new_session=True)
         child.exit_code = None
@@ -228,6 +232,7 @@ class Launcher:
         if code is None:
             if child.status is not None and child.status.state == "done":
                 child.done = True   # finished; it keeps its session until the graph stops
+            self._watch_heartbeat(child, now)
             return
         child.exit_code = code
         spec = child.spec
@@ -269,6 +274,35 @@ class Launcher:
             if c.proc is not None and c.exit_code is None:
                 c.exit_code = c.proc.returncode
 
+    def _watch_heartbeat(self, child: Child, now: float) -> None:
+        """A stopped actor (SIGSTOP) silent for the graph's ``unresponsive_s``, or a running one
+        silent for :data:`BLOCKED_S` (one computation holding its loop), is reported
+        unresponsive; its first heartbeat after that ends
+        the stall, which is logged and kept for the summary. The actor is not restarted: a
+        stopped process resumes where it was, and whatever it missed waits for it (lossless keys
+        block their publishers rather than drop)."""
+        if not child.beats:
+            return
+        last = child.beats[-1][0]
+        if child.unresponsive_since is None:
+            silent = now - last
+            if silent <= self.graph.unresponsive_s:
+                return
+            # a stopped process is reported at once; a running one that sends no heartbeat is
+            # computing with its loop held (a scene recognition, a scan) and only reported when
+            # that goes on for BLOCKED_S
+            stopped = _process_state(child.proc.pid) == "T"
+            if stopped or silent > max(BLOCKED_S, self.graph.unresponsive_s):
+                child.unresponsive_since = last
+                log.warning("actor %s unresponsive: no heartbeat for %.1f s, %s",
+                            child.spec.name, silent,
+                            "stopped (SIGSTOP)" if stopped else "blocked in a computation")
+        elif last > child.unresponsive_since:
+            stall = last - child.unresponsive_since
+            child.stalls.append(stall)
+            child.unresponsive_since = None
+            log.warning("actor %s responsive again after %.1f s", child.spec.name, stall)
+
     def summary(self, wall_s: float) -> dict:
         return {
             "graph": self.graph.name,
@@ -280,9 +314,20 @@ class Launcher:
                        "msgs_in": c.status.msgs_in if c.status else None,
                        "msgs_out": c.status.msgs_out if c.status else None,
                        "rejected": c.status.rejected if c.status else None,
-                       "dropped": c.status.dropped if c.status else None}
+                       "dropped": c.status.dropped if c.status else None,
+                       "stalls_s": [round(x, 2) for x in c.stalls],
+                       "unresponsive": c.unresponsive_since is not None}
                 for name, c in self.children.items()},
         }
+
+
+def _process_state(pid: int) -> str:
+    """The kernel's one-letter state of a process (R, S, T = stopped, …); '' if unknown."""
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().rsplit(")", 1)[1].split()[0]
+    except (OSError, IndexError):
+        return ""
 
 
 def status_table(launcher: Launcher):
@@ -296,7 +341,9 @@ def status_table(launcher: Launcher):
     for name, c in launcher.children.items():
         st = c.status
         state = ("done" if c.done and c.exit_code == 0 else f"exit {c.exit_code}" if c.done
-                 else "restarting" if c.proc is None else st.state if st else "starting")
+                 else "restarting" if c.proc is None
+                 else "unresponsive" if c.unresponsive_since is not None
+                 else st.state if st else "starting")
         t.add_row(name, c.spec.kind, str(c.proc.pid if c.proc else "-"), state,
                   *(str(getattr(st, f)) if st else "-" for f in ("msgs_in", "msgs_out", "rejected",
                                                                   "dropped")),

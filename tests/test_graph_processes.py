@@ -324,3 +324,83 @@ params = {{ key = "pad/sensor/**", out = "{report}" }}
     stats = json.loads(report.read_text())
     assert stats["rejected"] == 0
     assert stats["streams"]["pad/sensor/skeleton utkinect-file"]["received"] == n
+
+
+def test_a_recorder_killed_mid_run_is_restarted_and_resumes_its_file(tmp_path, endpoint):
+    """kill -9 of the recorder under the launcher (issue 8): the restarted recorder copies what
+    its predecessor flushed into the file and carries on — nothing before the last flush is lost,
+    and what is missing is only what was published while no recorder ran."""
+    rrd = tmp_path / "rec.rrd"
+    launcher, t, out = _launch(f"""
+[graph]
+stop_when = ["ticker"]
+drain_s = 0.5
+[actors.recorder]
+restart = "on-failure"
+backoff_s = 0.1
+params = {{ out = "{rrd}", flush_s = 0.2 }}
+[actors.ticker]
+params = {{ rate_hz = 200, count = 1600 }}
+""", endpoint)
+    try:
+        rec = launcher.children["recorder"]
+        assert _wait(lambda: rec.proc is not None and rec.status is not None
+                     and rec.status.msgs_in > 400, 60)
+        time.sleep(0.5)                        # > flush interval: what came so far is on disk
+        flushed = [r.seq for r in read_raw(rrd) if r.key == "pad/test/tick"]
+        t_kill = time.monotonic()
+        os.kill(rec.proc.pid, signal.SIGKILL)
+        assert _wait(lambda: rec.restarts == 1 and rec.proc is not None, 30)
+        t.join(90)
+        assert not t.is_alive()
+    finally:
+        launcher.request_stop()
+        t.join(30)
+    assert out["summary"]["actors"]["recorder"]["restarts"] == 1
+    seqs = [r.seq for r in read_raw(rrd) if r.key == "pad/test/tick"]
+    assert seqs[:len(flushed)] == flushed and flushed[0] == 0     # the killed part, kept
+    assert seqs == sorted(seqs) and seqs[-1] == 1599              # and the rest, in order
+    lost = sorted(set(range(1600)) - set(seqs))
+    assert lost, "a restart takes time: some ticks were published with no recorder"
+    assert lost[0] > flushed[-1] and lost[-1] - lost[0] + 1 == len(lost)   # one gap, after it
+    assert len(lost) < 200 * (time.monotonic() - t_kill)
+    assert not rrd.with_suffix(".killed.rrd").exists()
+
+
+def test_a_frozen_actor_is_reported_and_catches_up_when_resumed(tmp_path, endpoint):
+    """SIGSTOP an actor mid-run (issue 8): the launcher reports it unresponsive, the graph waits
+    for it (lossless keys block their publishers rather than drop), and after SIGCONT it is
+    reported responsive again and has lost nothing."""
+    report = tmp_path / "counter.json"
+    launcher, t, out = _launch(f"""
+[graph]
+stop_when = ["ticker"]
+drain_s = 0.5
+unresponsive_s = 1.5
+[actors.counter]
+params = {{ key = "pad/test/**", out = "{report}" }}
+[actors.ticker]
+params = {{ rate_hz = 400, count = 3000 }}
+""", endpoint)
+    try:
+        c = launcher.children["counter"]
+        assert _wait(lambda: c.status is not None and c.status.msgs_in > 300, 60)
+        os.kill(c.proc.pid, signal.SIGSTOP)
+        t_stop = time.monotonic()
+        assert _wait(lambda: c.unresponsive_since is not None, 10)
+        noticed = time.monotonic() - t_stop
+        time.sleep(2.0)
+        os.kill(c.proc.pid, signal.SIGCONT)
+        assert _wait(lambda: c.unresponsive_since is None and c.stalls, 10)
+        t.join(90)
+        assert not t.is_alive()
+    finally:
+        launcher.request_stop()
+        t.join(30)
+    assert noticed < 1.5 + 1.0
+    summary = out["summary"]["actors"]["counter"]
+    assert summary["restarts"] == 0 and len(summary["stalls_s"]) == 1
+    assert 1.5 <= summary["stalls_s"][0] < 10
+    got = json.loads(report.read_text())["streams"]
+    (tick,) = [v for k, v in got.items() if k.startswith("pad/test/tick")]
+    assert tick["received"] == 3000 and tick["gaps"] == 0 and tick["out_of_order"] == 0
