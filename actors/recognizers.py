@@ -39,10 +39,15 @@ class ActionsConfig:
     #                             streams; 0 = until they come (deterministic: the end of the
     #                             sources releases the rest). Set it for a live sensor that
     #                             may stall, at the price of a result that depends on timing.
+    silent_after_s: float = 10.0  # [s, wall] a stream silent this long while the others
+    #                             send (a dead sensor) is not waited for until it sends again,
+    #                             and that is said on pad/degraded/<actor>; 0 = always wait
 
     def __post_init__(self):
         self.pose()
         self.streams()
+        if self.silent_after_s < 0:
+            raise ValueError(f"silent_after_s must be ≥ 0 s, got {self.silent_after_s}")
 
     def streams(self) -> tuple[str, ...]:
         got = tuple(s.strip() for s in self.sync.split(",") if s.strip())
@@ -104,7 +109,8 @@ async def run_actions(node: Node, cfg: ActionsConfig) -> None:
     # come seconds after the body frames of the same time (a scene takes ≈1.6 s to recognize),
     # so body frames wait for the scan at or after their time. The same recording always gives
     # the same script.
-    merge = SensorTimeMerge(cfg.streams(), cfg.max_wait_s or float("inf"))
+    merge = SensorTimeMerge(cfg.streams(), cfg.max_wait_s or float("inf"),
+                            silent_after_s=cfg.silent_after_s or float("inf"))
     state = {"last_t": 0, "last_det": -(1 << 62)}
 
     def process(key, hdr, msg):
@@ -147,6 +153,11 @@ async def run_actions(node: Node, cfg: ActionsConfig) -> None:
         put_step(out.step, hdr.t_src)
 
     def release(items):
+        for stream, silent in merge.changes:
+            node.degraded(stream, (f"no {stream} message for {cfg.silent_after_s:g} s while the "
+                                   "other streams send: recognizing without it")
+                          if silent else f"{stream} messages again", recovered=not silent)
+        merge.changes.clear()
         for k, h, m in items:
             process(k, h, m)
 
@@ -256,8 +267,9 @@ async def run_objects(node: Node, cfg: ObjectsConfig) -> None:
                 continue
             views.setdefault(msg.label, set()).add(msg.view)
             if complete():
-                for item in waiting:
-                    scene(*item)
+                for item in waiting:   # one scene at a time, the loop free in between (the
+                    scene(*item)       # heartbeat goes on while the backlog is worked off)
+                    await node.sleep(0)
                 waiting.clear()
             continue
         if not complete():   # the Lazy Susan views are still coming: scenes wait for them

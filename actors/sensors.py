@@ -20,6 +20,7 @@ from pad.sims import catalog
 from pad.sims import markers as MK
 from pad.sims import sensors as M
 
+from .faults import FaultyPublisher, SensorFaults
 from .runtime import Node, in_sensor_time
 
 #: the simulator's two truth streams, taken in sensor-time order; at equal times the body first
@@ -41,6 +42,7 @@ class Config:
     objects: str = ""          # rgbd template mode: comma-separated catalog names ("" = all parts/tools)
     mocap_markers: str = "assembly"  # mocap: assembly (wrists, table corners) | truth (every object of pad/truth/objects)
     markers_camera: str = "assembly"  # markers: assembly (the demonstration's Xtion) | robot (the Xtion over Baxter's table, ch. 6)
+    faults: str = ""           # injected sensor faults, e.g. "drop=0.2,nan=0.02,silent_after=20" (actors.faults)
 
     def __post_init__(self):
         if self.rgbd_mode not in ("scene", "template"):
@@ -53,6 +55,7 @@ class Config:
             raise ValueError(f"rgbd_rate_hz must be > 0, got {self.rgbd_rate_hz}")
         for name in filter(None, self.objects.split(",")):
             catalog.get(name.strip())
+        SensorFaults.parse(self.faults)
 
 
 class _Every:
@@ -72,10 +75,17 @@ def _rng(seed: int, device: str) -> np.random.Generator:
     return np.random.default_rng([seed, zlib.crc32(device.encode())])
 
 
+def _publisher(node: Node, cfg: Config, key: str, schema: type, device: str):
+    """The device's publisher; with ``faults``, one that injects them (its own seeded stream)."""
+    pub = node.publisher(cfg.out_key or key, schema)
+    faults = SensorFaults.parse(cfg.faults)
+    return FaultyPublisher(pub, faults, _rng(cfg.seed, device + "/faults")) if faults.any else pub
+
+
 async def run_kinect(node: Node, cfg: Config) -> None:
     model, T_wc = M.KinectModel(), M.camera_pose()
     rng = _rng(cfg.seed, "kinect")
-    pub = node.publisher(cfg.out_key or "pad/sensor/skeleton", S.SkeletonFrame)
+    pub = _publisher(node, cfg, "pad/sensor/skeleton", S.SkeletonFrame, "kinect")
     node.subscribe(cfg.truth_key, S.BodyState)
     await node.ready()
     every, last = _Every(model.rate_hz), None
@@ -87,9 +97,10 @@ async def run_kinect(node: Node, cfg: Config) -> None:
         pub.put(S.SkeletonFrame(joints=joints, tracked=tracked, arm_angles=angles), t_src=hdr.t_src)
 
 
-async def _each_body(node: Node, cfg: Config, out_key: str, schema: type, observe) -> None:
+async def _each_body(node: Node, cfg: Config, out_key: str, schema: type, observe,
+                     device: str) -> None:
     """The shell of a sensor that turns every truth frame into one reading."""
-    pub = node.publisher(cfg.out_key or out_key, schema)
+    pub = _publisher(node, cfg, out_key, schema, device)
     node.subscribe(cfg.truth_key, S.BodyState)
     await node.ready()
     async for _k, hdr, body in node.messages():
@@ -103,7 +114,7 @@ async def run_glove(node: Node, cfg: Config) -> None:
         q = body.q_right if body.side == 1 else body.q_left
         return S.GloveFrame(angles=model.observe(body.fingers, q, rng))
 
-    await _each_body(node, cfg, "pad/sensor/glove", S.GloveFrame, observe)
+    await _each_body(node, cfg, "pad/sensor/glove", S.GloveFrame, observe, "glove")
 
 
 async def run_force(node: Node, cfg: Config) -> None:
@@ -113,14 +124,14 @@ async def run_force(node: Node, cfg: Config) -> None:
         force, valid = model.observe(body.force, rng)
         return S.ForceFrame(force=force, valid=valid)
 
-    await _each_body(node, cfg, "pad/sensor/force", S.ForceFrame, observe)
+    await _each_body(node, cfg, "pad/sensor/force", S.ForceFrame, observe, "force")
 
 
 async def run_markers(node: Node, cfg: Config) -> None:
     if cfg.markers_camera == "robot":
         return await _robot_markers(node, cfg)
     model, T_wc, rng = MK.MarkerModel(), MK.xtion_pose(), _rng(cfg.seed, "markers")
-    pub = node.publisher(cfg.out_key or "pad/sensor/markers", S.MarkerPoses)
+    pub = _publisher(node, cfg, "pad/sensor/markers", S.MarkerPoses, "markers")
     node.subscribe(cfg.truth_key, S.BodyState)
     node.subscribe("pad/truth/objects", S.ObjectPoses)
     await node.ready()

@@ -21,6 +21,7 @@ STATUS = "pad/status/{actor}"
 STATUS_ALL = "pad/status/*"
 ERROR = "pad/error/{actor}"
 ERROR_ALL = "pad/error/*"
+DEGRADED = "pad/degraded/{actor}"
 
 
 @dataclass(frozen=True)
@@ -66,6 +67,7 @@ KEYS: tuple[KeySpec, ...] = (
     KeySpec("pad/test/tick", S.Tick, None, True, "synthetic frames for tests and benchmarks"),
     KeySpec(STATUS, S.Status, 1, False, "heartbeat of each actor ({actor} = instance name)"),
     KeySpec(ERROR, S.Rejection, None, True, "messages an actor rejected, with the reason"),
+    KeySpec(DEGRADED, S.Degraded, None, True, "an actor carrying on without an input (a silent sensor), and its recovery"),
 )
 
 _NAME = re.compile(r"^[A-Za-z0-9_][A-Za-z0-9_.-]*$")

@@ -25,12 +25,15 @@ class SensorTimeMerge:
     ``push(stream, t_ns, item, order_t_ns=None, now=0.0)``: ``t_ns`` moves the stream's
     watermark; the item is ordered at ``order_t_ns`` (default ``t_ns``), ties broken by the
     stream's position in ``streams`` and then by arrival. ``ready(now)`` pops what every stream
-    has passed (strictly; or reached, with ``inclusive``) — and, as a liveness fallback, items held longer than ``max_wait_s`` of wall time
-    (a stream that stopped). ``flush()`` pops everything (the streams have ended).
+    has passed (strictly; or reached, with ``inclusive``) — and, as a liveness fallback, items
+    held longer than ``max_wait_s`` of wall time. A stream silent for ``silent_after_s`` of wall
+    time while another still sends (a sensor that died) is left out of the watermark until it
+    sends again; ``silent`` names those, ``changes`` lists each (stream, silent?) event for the
+    caller to report. ``flush()`` pops everything (the streams have ended).
     """
 
     def __init__(self, streams: Sequence[str], max_wait_s: float = float("inf"),
-                 inclusive: bool = False):
+                 inclusive: bool = False, silent_after_s: float = float("inf")):
         if not streams:
             raise ValueError("streams: at least one stream to merge")
         self.streams = tuple(streams)
@@ -43,6 +46,14 @@ class SensorTimeMerge:
         # are strictly increasing (no second item at the same time can come), and items are
         # ordered at their own time
         self.inclusive = inclusive
+        # a stream that sends nothing for silent_after_s of wall time while another does is
+        # silent: left out of the watermark (the others are not held for it) until it sends
+        # again; one never heard from gets three times as long (the start can be slow)
+        self.silent_after_s = silent_after_s
+        self._last_wall: dict[str, float | None] = {s: None for s in self.streams}
+        self._first_wall: float | None = None
+        self.silent: set[str] = set()
+        self.changes: list[tuple[str, bool]] = []   # (stream, now silent?) since last taken
 
     def __len__(self) -> int:
         return len(self._heap)
@@ -57,15 +68,43 @@ class SensorTimeMerge:
         if self.inclusive and t_ns == self._mark[stream]:
             raise ValueError(f"stream {stream!r}: time did not advance ({t_ns} ns twice)")
         self._mark[stream] = t_ns
+        self._last_wall[stream] = now
+        self._first_wall = now if self._first_wall is None else self._first_wall
+        if stream in self.silent:
+            self.silent.discard(stream)
+            self.changes.append((stream, False))
         key = t_ns if order_t_ns is None else order_t_ns
         heapq.heappush(self._heap, (key, self._rank[stream], self._n, now, item))
         self._n += 1
 
     def watermark(self) -> int:
-        """The time every stream has reached [ns]."""
-        return min(self._mark.values())
+        """The time every stream but the silent ones has reached [ns]."""
+        live = [m for s, m in self._mark.items() if s not in self.silent]
+        return min(live) if live else max(self._mark.values())
+
+    def _find_silent(self, now: float) -> None:
+        """A stream is silent when a stream already past it in sensor time sent within the
+        last ``silent_after_s`` and it did not (a sensor that died while the others go on) —
+        not when it is ahead and only a slower one still sends (the sources have ended and a
+        recognizer is catching up)."""
+        if self.silent_after_s == float("inf") or self._first_wall is None:
+            return
+        for s, t in self._last_wall.items():
+            if s in self.silent:
+                continue
+            ahead = [self._last_wall[o] for o in self.streams
+                     if o != s and self._mark[o] > self._mark[s]
+                     and self._last_wall[o] is not None]
+            if not ahead or now - max(ahead) >= self.silent_after_s:
+                continue   # nobody past it is still sending
+            since = t if t is not None else self._first_wall
+            limit = self.silent_after_s if t is not None else 3 * self.silent_after_s
+            if max(ahead) - since > limit:
+                self.silent.add(s)
+                self.changes.append((s, True))
 
     def ready(self, now: float = 0.0) -> list[Any]:
+        self._find_silent(now)
         w, out, h = self.watermark(), [], self._heap
         # strictly before the watermark: a stream may still send another item at exactly w
         while h and (h[0][0] < w or (self.inclusive and h[0][0] == w)

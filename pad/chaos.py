@@ -186,3 +186,51 @@ def flood(count: int, seed: int, out: Path, progress=None, realtime: bool = True
                  and res["restarts"] == 0 and res["figures_unchanged"]
                  and res_recorded == sum(flooder.sent.values()))
     return res
+
+
+# --- sensor faults -------------------------------------------------------------------------------
+
+SENSOR_FAULTS = "drop=0.2,nan=0.02,dup=0.02,swap=0.02"
+
+
+def sensor_faults(seed: int, out: Path, faults: str = SENSOR_FAULTS, silence: str = "glove=25",
+                  progress=None) -> dict:
+    """``pad chaos sensors``: the demo as fast as possible, clean and then with ``faults`` on the
+    Kinect, glove, force and marker streams and ``silence`` (one sensor going silent), each a
+    ``pad demo --json`` of its own; → both runs' figures and the verdict: nothing died or
+    restarted, the bad frames were rejected and counted, the silent sensor was reported on
+    ``pad/degraded/<actor>``, and a script still came out (how many steps stay right is the
+    measure of how gracefully recognition degrades)."""
+    import json
+    import subprocess
+    import sys
+
+    say = progress or (lambda text: None)
+
+    def demo(folder: Path, *extra: str) -> dict:
+        cmd = [sys.executable, "-m", "pad.cli", "demo", "--speed", "max", "--seed", str(seed),
+               "--out", str(folder), "--json", *extra]
+        r = subprocess.run(cmd, capture_output=True, text=True, timeout=900)
+        try:
+            return json.loads(r.stdout.strip().splitlines()[-1])
+        except (ValueError, IndexError):
+            raise RuntimeError(f"pad demo {' '.join(extra)} failed (exit {r.returncode}): "
+                               f"{r.stderr.strip()[-500:]}") from None
+
+    say("the clean demo")
+    clean = demo(out / "clean")
+    say(f"the demo with sensor faults {faults}, {silence.replace('=', ' silent after ')} s")
+    faulty = demo(out / "faulty", "--faults", faults, "--silence", silence)
+    quiet = silence.partition("=")[0]
+    keep = ("steps_right", "steps", "state_error_mm", "state_error_deg", "rejected", "restarts",
+            "died", "wall_s")
+    res = {"faults": faults, "silence": silence, "seed": seed,
+           "clean": {k: clean.get(k) for k in keep},
+           "faulty": {k: faulty.get(k) for k in keep + ("rejected_by", "degraded")},
+           "executed": {"clean": clean["executed"]["done"], "faulty": faulty["executed"]["done"]}}
+    res["silence_reported"] = any(d["input"] == quiet and not d["recovered"]
+                                  for d in faulty["degraded"])
+    res["ok"] = (not faulty["died"] and faulty["restarts"] == 0 and faulty["rejected"] > 0
+                 and res["silence_reported"] and faulty["steps"] == clean["steps"]
+                 and Path(faulty["script"]).is_file())
+    return res

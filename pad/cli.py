@@ -527,6 +527,24 @@ def cmd_script(args) -> int:
     return 0
 
 
+def cmd_chaos_sensors(args) -> int:
+    from pad.chaos import sensor_faults
+
+    res = run_with_status("pad chaos sensors", lambda progress: sensor_faults(
+        args.seed, Path(args.out), args.faults, args.silence, progress))
+    c, f, k = _console(), res["faulty"], res["clean"]
+    c.print(f"sensor faults {res['faults']}, {res['silence']} s silent: steps right "
+            f"{f['steps_right']}/{f['steps']} (clean {k['steps_right']}/{k['steps']}); "
+            f"rejected {f['rejected']} ({', '.join(f'{n} {v}' for n, v in f['rejected_by'].items() if v)}); "
+            f"restarts {f['restarts']}, died {f['died'] or 'none'}; executed "
+            f"{res['executed']['faulty']} steps (clean {res['executed']['clean']})")
+    for d in f["degraded"]:
+        c.print(f"degraded: {d['input']}: {d['problem']}")
+    if args.json:
+        _print_json_last(res)
+    return 0 if res["ok"] else 1
+
+
 def cmd_chaos(args) -> int:
     from pad.chaos import flood
 
@@ -594,6 +612,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--frames", type=int, default=2000, help="bus-check: frames the source sends")
     p.add_argument("--model", default="pad-out/models/pad-actions",
                    help="the action recognizer's model folder (trained first if missing)")
+    p.add_argument("--faults", default="", metavar="SPEC",
+                   help="sensor faults on the Kinect, glove, force and marker streams, e.g. "
+                        "drop=0.2,nan=0.02,dup=0.02,swap=0.02 (issue 8)")
+    p.add_argument("--silence", metavar="SENSOR=SECONDS",
+                   help="that sensor goes silent after so many seconds of the demonstration")
     p.add_argument("--replay", metavar="RECORDING",
                    help="no simulator: replay this demo recording's pad/sensor/** streams into "
                         "the recognizers, registrar and compiler and recompile its script")
@@ -612,6 +635,15 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--out", default="pad-out/chaos", help="folder for the two recordings")
     q.add_argument("--json", action="store_true")
     q.set_defaults(fn=cmd_chaos)
+    q = cs.add_parser("sensors", help="the demo with dropped, NaN, duplicated and "
+                                      "out-of-order sensor frames and a sensor going silent; "
+                                      "compared with a clean run")
+    q.add_argument("--faults", default="drop=0.2,nan=0.02,dup=0.02,swap=0.02")
+    q.add_argument("--silence", default="glove=25", metavar="SENSOR=SECONDS")
+    q.add_argument("--seed", type=int, default=0)
+    q.add_argument("--out", default="pad-out/chaos-sensors", help="folder for the two demos")
+    q.add_argument("--json", action="store_true")
+    q.set_defaults(fn=cmd_chaos_sensors)
 
     p = sub.add_parser("actor", help="run one actor as this process")
     p.add_argument("kind", help="actor kind (see `pad actors`)")

@@ -138,6 +138,29 @@ def compare(truth: list[dict], script) -> list[dict]:
     return rows
 
 
+FAULTY_SENSORS = ("kinect", "glove", "force", "markers")
+
+
+def sensor_params(seed: int, faults: str = "", silence: str | None = None) -> dict:
+    """The streaming sensors' parameters: ``faults`` (actors.faults) on each of them, and
+    ``silence`` = "SENSOR=SECONDS": that one goes silent after so many seconds."""
+    from pad.actors.faults import SensorFaults
+    from pad.errors import UserError
+
+    out = {n: {"seed": seed, "faults": faults} for n in FAULTY_SENSORS}
+    if silence:
+        name, _, when = silence.partition("=")
+        if name not in out:
+            raise UserError(f"--silence {silence}: SENSOR is one of {', '.join(FAULTY_SENSORS)}")
+        out[name]["faults"] = ",".join(filter(None, (faults, f"silent_after={when}")))
+    for n, p in out.items():
+        try:
+            SensorFaults.parse(p["faults"])
+        except ValueError as e:
+            raise UserError(f"--faults/--silence ({n}): {e}") from None
+    return out
+
+
 def _stale_default_model(model: Path, args) -> str:
     """Why the default model folder must be retrained ('' if it need not): it was made under an
     older training protocol. A model named with ``--model`` is the user's and kept as it is."""
@@ -210,10 +233,11 @@ def run_demo(args) -> int:
                       "recognizers, registrar and compiler (no simulator)")
     else:
         source = rrd
+        sensors = sensor_params(args.seed, getattr(args, "faults", ""),
+                                getattr(args, "silence", None))
         g = _with_params(bundled_graph("pad-demo"), recorder={"out": str(rrd)},
                          demonstrator={"seed": args.seed, "subject": args.subject, "speed": speed},
-                         kinect={"seed": args.seed}, glove={"seed": args.seed},
-                         force={"seed": args.seed}, markers={"seed": args.seed},
+                         **sensors,
                          rgbd={"seed": args.seed}, scanner={"seed": args.seed},
                          actions={"model": str(model)}, compiler={"out": str(script_path)},
                          executor={"seed": args.seed}, **seeded)
@@ -279,6 +303,9 @@ def run_demo(args) -> int:
         print_report(console, execution, "the simulated Baxter executing the script as it was "
                                          "compiled (ch. 6)")
     rejected = sum(a["rejected"] or 0 for a in summary["actors"].values())
+    degraded = [S.decode(r.payload)[1] for r in rows if r.key.startswith("pad/degraded/")]
+    for d in degraded:
+        console.print(f"[yellow]degraded[/]: {d.input}: {d.problem}")
     restarts = sum(a["restarts"] for a in summary["actors"].values())
     n_right = sum(all(r.get(k) for k in ("action_ok", "tool_ok", "parts_ok")) for r in cmp)
     dts = [r["dt_mm"] for r in cmp if "dt_mm" in r]
@@ -312,6 +339,11 @@ def run_demo(args) -> int:
                           "executed": {"done": sum(e["status"] == "done" for e in execution),
                                        "steps": execution},
                           "rejected": rejected, "restarts": restarts, "recording": str(rrd),
+                          "rejected_by": {n: a["rejected"] for n, a in summary["actors"].items()},
+                          "died": sorted(n for n, a in summary["actors"].items()
+                                         if a["exit_code"] not in (0, -15, None)),
+                          "degraded": [{"input": d.input, "problem": d.problem,
+                                        "recovered": d.recovered} for d in degraded],
                           "script": str(script_path)}))
     return 0 if ok else 1
 

@@ -37,6 +37,7 @@ class FakeNode:
         self.inputs = inputs
         self.outputs: dict[str, list[tuple[S.Header, Any]]] = defaultdict(list)
         self.rejections: list[S.SchemaError] = []
+        self.degradations: list[tuple[str, str, bool]] = []
         self.counters = Counters()
         self.last_arrival_ns = 0
         self._subs: list[tuple[str, tuple[type, ...], bool]] = []
@@ -78,6 +79,10 @@ class FakeNode:
     def reject(self, e: S.SchemaError) -> None:
         self.counters.rejected += 1
         self.rejections.append(e)
+
+    def degraded(self, what: str, problem: str, recovered: bool = False) -> None:
+        self.counters.degraded += 0 if recovered else 1
+        self.degradations.append((what, problem, recovered))
 
     async def messages(self, idle_s: float | None = None):
         for seq, (key, item, *when) in enumerate(self.inputs):

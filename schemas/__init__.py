@@ -6,7 +6,7 @@ catalog for ``pad schemas`` and the README reference.
 from ._model import (F, FieldSpec, Header, HEADER_KEYS, Message, SchemaError, decode, encode,
                      encode_array, encode_with, header_prefix, latest, lookup, message,
                      read_header, registered)
-from .runtime import Rejection, Status, Tick
+from .runtime import Degraded, Rejection, Status, Tick
 from .truth import ActionSegment, BodyState, ObjectPoses
 from .recognition import (ActionLikelihoods, ActionPosterior, AssemblyStateEstimate, ModelCloud,
                           ObjectDetections, RecognizedStep, ScanRequest, ScriptStep)

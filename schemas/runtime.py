@@ -38,6 +38,15 @@ class Rejection:
     count: Annotated[int, F(doc="rejections by this actor so far, this one included", ge=1)]
 
 
+@message("pad.Degraded", 1)
+class Degraded:
+    """An actor working with less than it needs (a sensor gone silent), or whole again."""
+
+    input: Annotated[str, F(doc="what is missing: a stream or key the actor reads")]
+    problem: Annotated[str, F(doc="what is wrong and what the actor does about it, in words")]
+    recovered: Annotated[bool, F(doc="True: the input is back (this ends the degradation)")]
+
+
 @message("pad.Tick", 1)
 class Tick:
     """A synthetic frame of about 200 bytes, for tests and the bus benchmark."""

@@ -143,3 +143,42 @@ def test_a_part_seen_once_in_the_first_scan_counts_as_picked_up(model_dir):
     r.objects(["nut#1", "screw#3"], ["nut", "screw"], np.array([[0.28, 0.25, 0.9], [0.2, 0.3, 0.9]]))
     r.objects(["nut#1"], ["nut"], np.array([[0.28, 0.25, 0.9]]))
     assert "screw#3" not in r._vanished(list(r._objects))   # seen once, later: not enough
+
+
+def test_actions_actor_survives_faulty_sensors_and_counts_what_it_refuses(model_dir):
+    """Issue 8's sensor faults, fast: 20 % of frames dropped, NaN bursts, duplicated and swapped
+    (out-of-order) frames on the glove and the Kinect — every NaN, repeated or backwards frame
+    is rejected with its reason, the rest is recognized, nothing raises."""
+    from pad.actors.faults import FaultyPublisher, SensorFaults
+    from pad.actors.recognizers import ActionsConfig, run_actions
+    from pad.testing import run_actor
+
+    inputs = []
+
+    class Collect:
+        def __init__(self, key):
+            self.key = key
+
+        def put(self, msg, t_src):
+            inputs.append((self.key, S.encode(msg, src="sensor", seq=len(inputs), t_src=t_src,
+                                              t_pub=t_src), t_src))
+
+    faults = SensorFaults.parse("drop=0.2,nan=0.02,dup=0.03,swap=0.03")
+    glove = FaultyPublisher(Collect("pad/sensor/glove"), faults, np.random.default_rng(1))
+    kinect = FaultyPublisher(Collect("pad/sensor/skeleton"), faults, np.random.default_rng(2))
+    rec = record("pad", subject_set("fine:1")[0], 1, 3)
+    for k in range(300):
+        for i in range(max((k - 1) * 5 + 1, 0), k * 5 + 1):
+            glove.put(S.GloveFrame(angles=rec.glove[i]), (i + 1) * 10_000_000)
+        kinect.put(S.SkeletonFrame(joints=rec.joints[k].astype(np.float32),
+                                   tracked=np.ones(20, bool),
+                                   arm_angles=rec.arm_angles[k].astype(np.float32)),
+                   (k + 1) * 50_000_000 + 1)
+    node = run_actor(run_actions, ActionsConfig(model=str(model_dir), sync="glove,skeleton"),
+                     inputs)
+    why = [e.problem for e in node.rejections]
+    nan = glove.counts["nan"] + kinect.counts["nan"]
+    assert sum("NaN" in w for w in why) >= nan > 0
+    assert any("time went backwards" in w for w in why)
+    assert any("not after the previous one" in w or "did not advance" in w for w in why)
+    assert len(node.outputs["pad/recog/low"]) > 100

@@ -63,3 +63,46 @@ def test_held_until_every_stream_has_passed_and_fallback_after_max_wait():
         m.push("glove", 80, "g80")
     with pytest.raises(ValueError, match="not one of"):
         m.push("force", 200, "f")
+
+
+def test_a_silent_stream_is_not_waited_for_and_is_reported_and_rejoins():
+    """A sensor that dies: after ``silent_after_s`` of wall time without it while the others
+    send, the merge stops holding them for it (and says so once); when it sends again it is
+    waited for again."""
+    m = SensorTimeMerge(("glove", "skeleton"), silent_after_s=2.0)
+    m.push("glove", 0, "g0", now=0.0)
+    m.push("skeleton", 5, "s0", now=0.0)
+    assert m.ready(now=0.5) == []       # the glove may still send another at t = 0
+    out = []
+    for k in range(1, 40):          # skeleton goes on at 10 Hz; the glove is gone
+        m.push("skeleton", 5 + k * 100, f"s{k}", now=0.1 * k)
+        out += m.ready(now=0.1 * k)
+        if k == 20:                 # within 2 s: still held for the glove
+            assert out == [] and not m.silent
+    assert m.silent == {"glove"} and m.changes == [("glove", True)]
+    assert out == ["g0"] + [f"s{k}" for k in range(39)]   # all but the newest (it may have a twin)
+    m.changes.clear()
+    m.push("glove", 10_000, "g1", now=4.0)      # back: waited for again
+    assert m.silent == set() and m.changes == [("glove", False)]
+    m.push("skeleton", 4005, "s40", now=4.0)
+    assert m.ready(now=4.0) == ["s39"]
+
+
+def test_no_stream_turns_silent_when_all_have_stopped():
+    m = SensorTimeMerge(("glove", "skeleton"), silent_after_s=2.0)
+    m.push("glove", 0, "g0", now=0.0)
+    m.push("skeleton", 5, "s0", now=0.0)
+    m.ready(now=100.0)
+    assert not m.silent and m.changes == []
+
+
+def test_streams_that_ended_ahead_are_not_silent_while_a_slow_one_catches_up():
+    """At full speed the sensors finish long before the object recognizer: its late detections
+    are not evidence that the body streams died."""
+    m = SensorTimeMerge(("objects", "skeleton"), silent_after_s=2.0)
+    for k in range(50):
+        m.push("skeleton", k * 100, f"s{k}", now=0.01 * k)
+    for k in range(10):                       # objects, behind in sensor time, for 20 s more
+        m.push("objects", k * 500, f"o{k}", now=1.0 + 2.0 * k)
+        m.ready(now=1.0 + 2.0 * k)
+    assert not m.silent and m.changes == []
