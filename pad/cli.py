@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import argparse
 import asyncio
+import dataclasses
 import json
 import logging
 import signal
@@ -40,13 +41,38 @@ def _bus_args(p: argparse.ArgumentParser) -> None:
                         "default $PAD_ENDPOINT or tcp/127.0.0.1:7447")
     p.add_argument("--listen", action="append", default=[], metavar="ENDPOINT",
                    help="endpoint to listen on (repeatable)")
+    p.add_argument("--tls-ca", metavar="PEM", help="mutual TLS: the graph's CA certificate "
+                                                   "(with --tls-cert, --tls-key; tls/ endpoints)")
+    p.add_argument("--tls-cert", metavar="PEM", help="mutual TLS: this process's certificate")
+    p.add_argument("--tls-key", metavar="PEM", help="mutual TLS: this process's private key")
+
+
+def _security(args, trusted: str = "") -> dict:
+    """BusConfig extra entries from the TLS flags (all three or none) and a router's --trusted."""
+    from pad.bus.security import command_acl, tls_settings
+
+    files = (args.tls_ca, args.tls_cert, args.tls_key)
+    extra: dict = {}
+    if any(files):
+        if not all(files):
+            raise UserError("--tls-ca, --tls-cert and --tls-key go together")
+        try:
+            extra.update(tls_settings(*files))
+        except ValueError as e:
+            raise UserError(str(e)) from None
+    if trusted:
+        if not extra:
+            raise UserError("--trusted names certificate CNs: it needs --tls-ca/--tls-cert/--tls-key")
+        extra.update(command_acl(trusted.split(",")))
+    return extra
 
 
 def _session(args):
     from pad.bus import BusConfig, open_session
 
     try:
-        return open_session(BusConfig.for_actor(tuple(args.connect), tuple(args.listen)))
+        return open_session(dataclasses.replace(
+            BusConfig.for_actor(tuple(args.connect), tuple(args.listen)), extra=_security(args)))
     except ConnectionError as e:
         raise UserError(str(e)) from None
 
@@ -81,6 +107,9 @@ def cmd_actor(args) -> int:
     except ValueError as e:
         raise UserError(f"--name: {e}") from None
     bus = BusConfig.for_actor(tuple(args.connect), tuple(args.listen))
+    if args.mode == "client":   # on another host: everything through the router it connects to
+        bus = BusConfig("client", bus.connect, ())
+    bus = dataclasses.replace(bus, extra=_security(args))
     try:
         return asyncio.run(serve(mod.run, cfg, name=name, kind=args.kind, bus=bus,
                                  wait_for_start=not args.no_wait,
@@ -139,6 +168,7 @@ def cmd_router(args) -> int:
     from pad.bus import BusConfig, open_session
 
     cfg = BusConfig.for_router(tuple(args.listen), tuple(args.connect))
+    cfg = dataclasses.replace(cfg, extra=_security(args, args.trusted))
     try:
         session = open_session(cfg)
     except ConnectionError as e:
@@ -655,6 +685,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--inbox", type=int, default=4096, help="inbox capacity [messages]")
     p.add_argument("--linger", action="store_true",
                    help="when finished, keep the session open until stopped (the launcher's way)")
+    p.add_argument("--mode", default="peer", choices=("peer", "client"),
+                   help="peer (default: talks to the graph's other peers directly too) or client "
+                        "(only through the router it connects to: an actor on another host, "
+                        "where the peers' loopback addresses are not reachable)")
     _bus_args(p)
     p.set_defaults(fn=cmd_actor)
 
@@ -668,6 +702,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("router", help="run a Zenoh router for a graph spread over machines")
     _bus_args(p)
+    p.add_argument("--trusted", default="", metavar="CN,CN",
+                   help="with TLS: only certificates with these common names may publish on "
+                        "the command keys (pad/script/**, pad/robot/**); everything else stays open")
     p.set_defaults(fn=cmd_router)
 
     p = sub.add_parser("replay", help="re-publish a recording's messages with their timing")

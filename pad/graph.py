@@ -15,6 +15,9 @@ A graph file is TOML, the one place where the wiring lives (like dora's ``datafl
     restart = "on-failure"            # never | on-failure | always
     max_restarts = 5
     backoff_s = 0.2                   # [s] first restart delay, doubled each time, capped at 5 s
+    remote = false                    # true: started by hand on another host (`pad actor KIND
+    #                                   --mode client --connect tcp/LAUNCHER_HOST:PORT`); waited
+    #                                   for, never spawned, restarted or stopped by the launcher
     params = { rate_hz = 1000, count = 10000 }
 """
 from __future__ import annotations
@@ -43,6 +46,7 @@ class ActorSpec:
     restart: str = "on-failure"
     max_restarts: int = 5
     backoff_s: float = 0.2
+    remote: bool = False   # started by hand on another host; the launcher waits for it, no more
 
 
 @dataclass(frozen=True)
@@ -110,7 +114,7 @@ def parse_graph(text: str, source: str = "<graph>") -> Graph:
             raise err(table, None, str(e)) from None
         if not isinstance(t, dict):
             raise err(table, None, "must be a table")
-        allowed = {"kind", "params", "restart", "max_restarts", "backoff_s"}
+        allowed = {"kind", "params", "restart", "max_restarts", "backoff_s", "remote"}
         for k in t:
             if k not in allowed:
                 raise err(table, k, f"unknown key (known: {', '.join(sorted(allowed))})")
@@ -133,7 +137,10 @@ def parse_graph(text: str, source: str = "<graph>") -> Graph:
             bad = re.search(r"parameter '([^']+)'", str(e))
             raise err(table, bad.group(1) if bad else ("kind" if "unknown actor" in str(e) else None),
                       str(e)) from None
-        specs.append(ActorSpec(name, kind, params, restart, max_restarts, float(backoff)))
+        remote = t.get("remote", False)
+        if type(remote) is not bool:
+            raise err(table, "remote", f"must be true or false, got {remote!r}")
+        specs.append(ActorSpec(name, kind, params, restart, max_restarts, float(backoff), remote))
     stop_when = tuple(g.get("stop_when", ()))
     names = {s.name for s in specs}
     for n in stop_when:

@@ -121,13 +121,19 @@ class Launcher:
         t0 = time.monotonic()
         try:
             for child in self.children.values():
-                self._spawn(child)
+                if not child.spec.remote:
+                    self._spawn(child)
+            remote = sorted(n for n, c in self.children.items() if c.spec.remote)
+            if remote:
+                log.info("waiting for the remote actors %s (start them on their hosts with "
+                         "`pad actor KIND --name NAME --mode client --connect %s`)",
+                         ", ".join(remote), self.endpoint)
             missing = set(self.children)
             deadline = time.monotonic() + STARTUP_TIMEOUT_S
             while missing and not self._stop.is_set():
                 missing = alive.wait_for(set(self.children), 0.2)
                 for name, child in self.children.items():
-                    code = child.proc.poll()
+                    code = child.proc.poll() if child.proc is not None else None
                     if code is not None and name in missing:
                         raise LaunchError(f"actor {name!r} ({child.spec.kind}) exited with code "
                                           f"{code} before it was ready")
@@ -222,6 +228,12 @@ class Launcher:
     def _check(self, child: Child, now: float) -> None:
         if child.done:
             return
+        if child.spec.remote:   # not ours to restart: only watched
+            if child.status is not None and child.status.state in ("done", "stopped"):
+                child.done = True
+            else:
+                self._watch_heartbeat(child, now)
+            return
         if child.proc is None:
             if child.next_start is not None and now >= child.next_start:
                 self._spawn(child)
@@ -291,12 +303,14 @@ class Launcher:
             # a stopped process is reported at once; a running one that sends no heartbeat is
             # computing with its loop held (a scene recognition, a scan) and only reported when
             # that goes on for BLOCKED_S
-            stopped = _process_state(child.proc.pid) == "T"
-            if stopped or silent > max(BLOCKED_S, self.graph.unresponsive_s):
+            remote = child.spec.remote    # another host's process: nothing to look at
+            stopped = not remote and _process_state(child.proc.pid) == "T"
+            if remote or stopped or silent > max(BLOCKED_S, self.graph.unresponsive_s):
                 child.unresponsive_since = last
                 log.warning("actor %s unresponsive: no heartbeat for %.1f s, %s",
                             child.spec.name, silent,
-                            "stopped (SIGSTOP)" if stopped else "blocked in a computation")
+                            "remote (its host cut off, or the actor stopped or blocked)" if remote
+                            else "stopped (SIGSTOP)" if stopped else "blocked in a computation")
         elif last > child.unresponsive_since:
             stall = last - child.unresponsive_since
             child.stalls.append(stall)
@@ -341,6 +355,7 @@ def status_table(launcher: Launcher):
     for name, c in launcher.children.items():
         st = c.status
         state = ("done" if c.done and c.exit_code == 0 else f"exit {c.exit_code}" if c.done
+                 else (st.state if st else "waiting") + " (remote)" if c.spec.remote
                  else "restarting" if c.proc is None
                  else "unresponsive" if c.unresponsive_since is not None
                  else st.state if st else "starting")
