@@ -39,9 +39,13 @@ class ActionsConfig:
     #                             streams; 0 = until they come (deterministic: the end of the
     #                             sources releases the rest). Set it for a live sensor that
     #                             may stall, at the price of a result that depends on timing.
-    silent_after_s: float = 10.0  # [s, wall] a stream silent this long while the others
-    #                             send (a dead sensor) is not waited for until it sends again,
-    #                             and that is said on pad/degraded/<actor>; 0 = always wait
+    silent_after_s: float = 15.0  # [s, wall] a sensor stream (skeleton, glove, force) silent
+    #                             this long while one past it sends (a dead sensor) is not
+    #                             waited for until it sends again, and that is said on
+    #                             pad/degraded/<actor>; 0 = always wait. Never the objects stream:
+    #                             the object recognizer falls seconds behind under load, and
+    #                             not waiting for it would change the script (measured: 0 of 6
+    #                             steps right with three demonstrations on two cores)
 
     def __post_init__(self):
         self.pose()
@@ -110,7 +114,8 @@ async def run_actions(node: Node, cfg: ActionsConfig) -> None:
     # so body frames wait for the scan at or after their time. The same recording always gives
     # the same script.
     merge = SensorTimeMerge(cfg.streams(), cfg.max_wait_s or float("inf"),
-                            silent_after_s=cfg.silent_after_s or float("inf"))
+                            silent_after_s=cfg.silent_after_s or float("inf"),
+                            may_fall_silent=("skeleton", "glove", "force"))
     state = {"last_t": 0, "last_det": -(1 << 62)}
 
     def process(key, hdr, msg):

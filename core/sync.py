@@ -33,7 +33,8 @@ class SensorTimeMerge:
     """
 
     def __init__(self, streams: Sequence[str], max_wait_s: float = float("inf"),
-                 inclusive: bool = False, silent_after_s: float = float("inf")):
+                 inclusive: bool = False, silent_after_s: float = float("inf"),
+                 may_fall_silent: Sequence[str] | None = None):
         if not streams:
             raise ValueError("streams: at least one stream to merge")
         self.streams = tuple(streams)
@@ -50,6 +51,9 @@ class SensorTimeMerge:
         # silent: left out of the watermark (the others are not held for it) until it sends
         # again; one never heard from gets three times as long (the start can be slow)
         self.silent_after_s = silent_after_s
+        # the streams the rule applies to (default all): a slow upstream computation is not a
+        # dead sensor, and waiting for it is what keeps the merge deterministic
+        self.may_fall_silent = set(self.streams if may_fall_silent is None else may_fall_silent)
         self._last_wall: dict[str, float | None] = {s: None for s in self.streams}
         self._first_wall: float | None = None
         self.silent: set[str] = set()
@@ -90,7 +94,7 @@ class SensorTimeMerge:
         if self.silent_after_s == float("inf") or self._first_wall is None:
             return
         for s, t in self._last_wall.items():
-            if s in self.silent:
+            if s in self.silent or s not in self.may_fall_silent:
                 continue
             ahead = [self._last_wall[o] for o in self.streams
                      if o != s and self._mark[o] > self._mark[s]

@@ -612,6 +612,10 @@ def cmd_bench(args) -> int:
         from pad.bench.sim import main as bench_sim
 
         return bench_sim(args)
+    if args.bench_cmd == "load":
+        from pad.bench.load import main as bench_load
+
+        return bench_load(args)
     if args.bench_cmd == "recognition":
         from pad.bench.recognition import main as bench_recognition
 
@@ -829,6 +833,12 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--repeats", type=int, default=3, help="training session repeats")
     q.add_argument("--frames", type=int, default=4000, help="frames through the stack")
     q.add_argument("--baseline-frames", type=int, default=600, help="frames through hmmlearn")
+    q.add_argument("--json", action="store_true")
+    q.set_defaults(fn=cmd_bench)
+    q = bs.add_parser("load", help="parallel real-time demonstrations: how many one machine "
+                                   "sustains, and which stage falls behind (issue 8)")
+    q.add_argument("--max", type=int, default=3, help="up to this many demonstrations at once")
+    q.add_argument("--out", default="pad-out/load", help="folder for the demos' outputs")
     q.add_argument("--json", action="store_true")
     q.set_defaults(fn=cmd_bench)
     q = bs.add_parser("sim", help="the simulated demonstrator and body sensors against real time")

@@ -66,6 +66,7 @@ class Child:
     beats: list[tuple[float, int, int, int]] = field(default_factory=list)  # (t, in, out, queue)
     unresponsive_since: float | None = None   # [monotonic s] last heartbeat before a silence
     stalls: list[float] = field(default_factory=list)  # [s] silences it came back from
+    progressed_at: float = 0.0   # [monotonic s] last heartbeat with changed message counts
 
 
 def actor_command(spec: ActorSpec, endpoint: str, wait_for_start: bool = True) -> list[str]:
@@ -102,8 +103,10 @@ class Launcher:
         child = self.children.get(hdr.src)
         if child is not None:
             child.status = st
-            child.beats = child.beats[-8:] + [(time.monotonic(), st.msgs_in, st.msgs_out,
-                                               st.queue_depth)]
+            now = time.monotonic()
+            if child.beats and child.beats[-1][1:3] != (st.msgs_in, st.msgs_out):
+                child.progressed_at = now
+            child.beats = child.beats[-8:] + [(now, st.msgs_in, st.msgs_out, st.queue_depth)]
 
     def request_stop(self) -> None:
         self._stop.set()
@@ -180,23 +183,33 @@ class Launcher:
                             now, ignore=self.graph.finish_ignores):
                         finished = self.session.liveliness().declare_token(keys.FINISHED)
                         finished_at = now
-                    elif now > done_at + QUIESCE_TIMEOUT_S:   # release the held work anyway
-                        log.warning("graph not quiescent %.0f s after its sources finished "
-                                    "(busy: %s); declaring finished anyway", QUIESCE_TIMEOUT_S,
+                    elif now > max(done_at, self._last_progress(self.graph.finish_ignores)
+                                   ) + QUIESCE_TIMEOUT_S:   # stuck: release the held work anyway
+                        log.warning("graph not quiescent and without progress for %.0f s after "
+                                    "its sources finished (busy: %s); declaring finished anyway",
+                                    QUIESCE_TIMEOUT_S,
                                     ", ".join(self._busy(now, ignore=self.graph.finish_ignores)))
                         finished = self.session.liveliness().declare_token(keys.FINISHED)
                         finished_at = now
                 elif now >= finished_at + QUIET_WINDOW_S and self._quiescent(now, finished_at):
                     return finished
-                elif now > finished_at + QUIESCE_TIMEOUT_S:
-                    log.warning("graph not quiescent %.0f s after it was told to finish "
-                                "(busy: %s); stopping anyway", QUIESCE_TIMEOUT_S,
+                elif now > max(finished_at, self._last_progress()) + QUIESCE_TIMEOUT_S:
+                    log.warning("graph not quiescent and without progress for %.0f s after "
+                                "it was told to finish (busy: %s); stopping anyway",
+                                QUIESCE_TIMEOUT_S,
                                 ", ".join(self._busy(now, finished_at)))
                     return finished
             if self.children and all(c.done for c in self.children.values()):
                 return finished
             self._stop.wait(0.05)
         return finished
+
+    def _last_progress(self, ignore: tuple[str, ...] = ()) -> float:
+        """[monotonic s] The last heartbeat of any actor (but ``ignore``) whose message counts
+        had changed since its previous one: an actor catching up (the object recognizer behind
+        on a loaded machine) is progress, not a stuck graph, and the fallback waits for it."""
+        return max((c.progressed_at for c in self.children.values()
+                    if c.spec.name not in ignore), default=0.0)
 
     def _quiescent(self, now: float, since: float = 0.0, ignore: tuple[str, ...] = ()) -> bool:
         """Nothing in flight and no actor busy (see :meth:`_busy`), so stopping loses nothing."""

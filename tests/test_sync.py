@@ -106,3 +106,12 @@ def test_streams_that_ended_ahead_are_not_silent_while_a_slow_one_catches_up():
         m.push("objects", k * 500, f"o{k}", now=1.0 + 2.0 * k)
         m.ready(now=1.0 + 2.0 * k)
     assert not m.silent and m.changes == []
+
+
+def test_a_slow_upstream_stream_can_be_exempt_from_the_silence_rule():
+    m = SensorTimeMerge(("objects", "skeleton"), silent_after_s=2.0, may_fall_silent=("skeleton",))
+    m.push("objects", 0, "o0", now=0.0)
+    for k in range(50):
+        m.push("skeleton", 100 + k * 100, f"s{k}", now=0.1 * k)
+        assert m.ready(now=0.1 * k) == []     # held for the objects, however long they take
+    assert not m.silent
