@@ -40,6 +40,7 @@ class FakeNode:
         self.degradations: list[tuple[str, str, bool]] = []
         self.counters = Counters()
         self.last_arrival_ns = 0
+        self.restarts = 0   # as Node: never a restart
         self._subs: list[tuple[str, tuple[type, ...], bool]] = []
         self._stop = False
         self.is_ready = False
