@@ -15,9 +15,9 @@ class StateEstimator:
     carried forward as Table 5.4 does: once a step puts a new part on the assembly, its
     reference is CP_k — the assembled model of the last estimated step k, brought into the
     reference part's frame (Eq. 5.1-5.3) — not the bare reference part, so the parts already
-    assembled are explained by the reference and cut before the new part is registered (a nut
-    does not slide onto the head of the bolt it is threaded on). S stays in the reference
-    part's frame: CP_k is expressed in it.
+    assembled are explained by the reference and cut before the new part is registered (a small
+    new part cannot slide onto one already there). S stays in the reference part's frame: CP_k
+    is expressed in it.
     """
 
     def __init__(self, seed: int = 0, min_points: int = 30):
