@@ -165,9 +165,14 @@ class RGBDCamera:
         return xyz.astype(np.float32), rgb.copy()
 
 
+def footprint(dims_xy) -> float:
+    """[m] Radius of the circle around a base frame that holds a (dx, dy) footprint."""
+    return 0.5 * float(np.hypot(*dims_xy))
+
+
 def footprint_radius(name: str) -> float:
-    """[m] Radius of the circle around a catalog object's base frame that holds its footprint."""
-    return 0.5 * float(np.hypot(*catalog.get(name).size[:2]))
+    """[m] :func:`footprint` of a catalog object."""
+    return footprint(catalog.get(name).size[:2])
 
 
 def clear_places(name: str, near, others, n: int, step: float = 0.14, gap: float = 0.01

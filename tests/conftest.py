@@ -2,12 +2,36 @@ import os
 import socket
 import subprocess
 import sys
+import threading
+import time
 from pathlib import Path
 
 import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
 SHARED_DATA = ROOT.parent / "shared" / "data"
+
+
+def wait_until(pred, timeout, step=0.05) -> bool:
+    """Poll ``pred`` every ``step`` s until it holds or ``timeout`` s have passed."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if pred():
+            return True
+        time.sleep(step)
+    return pred()
+
+
+def launch_in_thread(graph, endpoint: str):
+    """A launcher running ``graph`` in a thread: (launcher, thread, out) — ``out["summary"]``
+    once it has ended."""
+    from pad.launcher import Launcher
+
+    launcher = Launcher(graph, endpoint=endpoint)
+    out: dict = {}
+    t = threading.Thread(target=lambda: out.setdefault("summary", launcher.run()), daemon=True)
+    t.start()
+    return launcher, t, out
 
 
 def free_port() -> int:

@@ -14,10 +14,9 @@ import zenoh
 from pad import schemas as S
 from pad.bus import BusConfig, Publisher, keys, open_session
 from pad.graph import parse_graph
-from pad.launcher import Launcher
 from pad.recording import read_raw
 
-from .conftest import ROOT, run_pad
+from .conftest import ROOT, launch_in_thread, run_pad, wait_until as _wait
 
 
 def _last_json(stdout: str) -> dict:
@@ -32,15 +31,6 @@ def _collect(session, key):
             got.append((str(sample.key_expr), sample.payload.to_bytes()))
 
     return got, session.declare_subscriber(key, cb)
-
-
-def _wait(pred, timeout, step=0.05):
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if pred():
-            return True
-        time.sleep(step)
-    return pred()
 
 
 def test_10k_frames_arrive_in_order_are_recorded_and_replay_byte_identical(tmp_path, endpoint):
@@ -88,11 +78,7 @@ params = {{ rate_hz = 0, count = 10000 }}
 
 
 def _launch(graph_text: str, endpoint: str):
-    launcher = Launcher(parse_graph(graph_text, "test.toml"), endpoint=endpoint)
-    out = {}
-    t = threading.Thread(target=lambda: out.setdefault("summary", launcher.run()), daemon=True)
-    t.start()
-    return launcher, t, out
+    return launch_in_thread(parse_graph(graph_text, "test.toml"), endpoint)
 
 
 def test_sigkilled_actor_is_restarted_within_2_s(endpoint):

@@ -8,14 +8,14 @@ import os
 import shutil
 import subprocess
 import sys
-import threading
 import time
 
 import pytest
 
 from pad.graph import parse_graph
-from pad.launcher import Launcher
 from pad.recording import read_raw
+
+from .conftest import launch_in_thread, wait_until as _wait
 
 PORT = 7471
 
@@ -62,15 +62,6 @@ def _remote_actor(host, kind: str, *params: str) -> subprocess.Popen:
     return subprocess.Popen(cmd, stdin=subprocess.DEVNULL)
 
 
-def _wait(pred, timeout, step=0.05):
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if pred():
-            return True
-        time.sleep(step)
-    return pred()
-
-
 def test_a_graph_over_three_hosts_through_the_router_and_a_host_cut_off_and_back(hosts, tmp_path):
     """The source on h1, a counting witness on h2, the recorder with the launcher: every frame
     crosses the router; h1's link goes down for 3 s mid-run and comes back — the launcher
@@ -89,10 +80,7 @@ remote = true
 [actors.counter]
 remote = true
 """, "multihost.toml")
-    launcher = Launcher(g, endpoint=f"tcp/0.0.0.0:{PORT}")
-    out: dict = {}
-    t = threading.Thread(target=lambda: out.setdefault("summary", launcher.run()), daemon=True)
-    t.start()
+    launcher, t, out = launch_in_thread(g, f"tcp/0.0.0.0:{PORT}")
     counter = _remote_actor(hosts["h2"], "counter", f"out={report}")
     ticker = _remote_actor(hosts["h1"], "ticker", "count=3000", "rate_hz=300")
     try:
@@ -151,10 +139,7 @@ def test_the_demo_spread_over_three_hosts_compiles_the_single_host_script(hosts,
              "actions": "h2", "registrar": "h2"}
     g = dataclasses.replace(g, actors=tuple(dataclasses.replace(a, remote=a.name in where)
                                             for a in g.actors))
-    launcher = Launcher(g, endpoint=f"tcp/0.0.0.0:{PORT}")
-    out: dict = {}
-    t = threading.Thread(target=lambda: out.setdefault("summary", launcher.run()), daemon=True)
-    t.start()
+    launcher, t, out = launch_in_thread(g, f"tcp/0.0.0.0:{PORT}")
     procs = []
     try:
         for a in g.actors:

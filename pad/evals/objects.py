@@ -77,10 +77,6 @@ def _quat_z(yaw: float) -> list[float]:
     return [0.0, 0.0, float(np.sin(yaw / 2)), float(np.cos(yaw / 2))]
 
 
-def _footprint(dims_xy) -> float:
-    return 0.5 * float(np.hypot(*dims_xy))
-
-
 def _lookalikes(name: str, rng: np.random.Generator) -> list[list[catalog.Primitive]]:
     """Two look-alikes of ``name``: its largest primitive alone, or (for a single-primitive
     object) resized by 25–35 % in one dimension, in the object's colour."""
@@ -159,7 +155,7 @@ def make_scene(cam: rgbd.RGBDCamera, target: str, condition: str, rng: np.random
     o = catalog.get(target)
 
     def put(label, cls, dims_xy, height, role, pos_yaw=None):
-        r = _footprint(dims_xy)
+        r = rgbd.footprint(dims_xy)
         py = pos_yaw or _place_free(rng, r, placed)
         if py is None:
             return None
@@ -261,7 +257,7 @@ def _occlude(cam, T_wc, rng, target: Placed, placed: list[Placed]) -> float:
     _, pos, yaw, hidden = best
     if use_board:
         cam.place(label, pos, _quat_z(yaw))
-        placed.append(Placed(label, board, scans.pose(pos, yaw), _footprint(bo.size[:2]),
+        placed.append(Placed(label, board, scans.pose(pos, yaw), rgbd.footprint(bo.size[:2]),
                              pos + [0, 0, bo.size[2] / 2], "occluder"))
         cam.place_hand(None)
     else:
