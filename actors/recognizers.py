@@ -196,12 +196,18 @@ async def run_actions(node: Node, cfg: ActionsConfig) -> None:
 class ObjectsConfig:
     confusion: str = ""        # the recognizer's measured confusion (JSON); "" = the packaged one
     track_radius_m: float = 0.12   # a detection this close to a track of its class continues it
-    scan_every_s: float = 2.0  # [s, sensor clock] recognize a scene at most this often (≈1.6 s each)
+    scan_every_s: float = 2.0  # [s, sensor clock] recognize a scene at most this often
+    search_every: int = 4      # every Nth recognized scene is searched afresh; in the others the
+    #                            objects resting where they were are confirmed first and the
+    #                            unchanged clusters that held nothing skipped (SceneMemory)
     templates: str = "red board,bolt,nut,screw,hammer,wrench,screwdriver"  # the objects whose
     #                            Lazy Susan views must all be in before a scene is recognized
 
     def __post_init__(self):
         from pad.sims import catalog
+
+        if self.search_every < 1:
+            raise ValueError(f"search_every must be ≥ 1, got {self.search_every}")
 
         for n in (n.strip() for n in self.templates.split(",")):
             if n:
@@ -214,7 +220,7 @@ class ObjectsConfig:
 
 async def run_objects(node: Node, cfg: ObjectsConfig) -> None:
     from pad.core.bayes import class_posterior
-    from pad.core.objects import TemplateLibrary, recognize
+    from pad.core.objects import SceneMemory, TemplateLibrary, recognize_with_memory
     from pad.core.tracking import ObjectTracks
     from pad.evals.cli import OBJECT_CONFUSION, load_object_context
     from pad.sims import rgbd, scans
@@ -230,7 +236,7 @@ async def run_objects(node: Node, cfg: ObjectsConfig) -> None:
               if n.strip()}
     views: dict[str, set[int]] = {}
     waiting: list = []          # scene clouds that came before the templates were all in
-    state = {"next_t": 0, "live": []}
+    state = {"next_t": 0, "live": [], "scans": 0, "memory": SceneMemory()}
 
     def complete() -> bool:
         return all(len(views.get(n, ())) >= k for n, k in wanted.items())
@@ -242,8 +248,11 @@ async def run_objects(node: Node, cfg: ObjectsConfig) -> None:
         fresh = hdr.t_src >= state["next_t"]
         if fresh:
             state["next_t"] = hdr.t_src + int(cfg.scan_every_s * 1e9)
+            memory = SceneMemory() if state["scans"] % cfg.search_every == 0 else state["memory"]
+            state["scans"] += 1
             try:
-                dets = recognize(msg.xyz, msg.rgb, msg.T_world_camera, lib, seed=cfg.seed)
+                dets, state["memory"] = recognize_with_memory(
+                    msg.xyz, msg.rgb, msg.T_world_camera, lib, memory, seed=cfg.seed)
             except ValueError as e:
                 node.reject(S.SchemaError(str(e), key=key, schema=msg.SCHEMA))
                 return

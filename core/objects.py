@@ -607,6 +607,8 @@ def _rest_on(T: np.ndarray, plane: pc.Plane, max_tilt_deg: float = 15.0) -> np.n
     return out
 
 
+PRIOR_REST = 0.01   # [m] a prior pose's base this near the table plane is an object resting on it
+
 #: [m] neighbourhood radii around a seed cluster (a template takes the smallest that holds it,
 #: so templates of similar size share a region and its descriptors)
 REACH_LEVELS = (0.07, 0.14, 0.25, 0.5)
@@ -617,12 +619,44 @@ def _reach_level(t: Template) -> float:
     return next((r for r in REACH_LEVELS if r >= need), need)
 
 
+@dataclass(frozen=True)
+class SceneMemory:
+    """What the last scan of a scene showed, for :func:`recognize_with_memory`: the objects
+    resting on the table (class, T_world_object) and the point sets (world frame) that were
+    searched with every template and held none of them (clutter, a look-alike, the arm)."""
+
+    resting: tuple[tuple[str, np.ndarray], ...] = ()
+    empty: tuple[np.ndarray, ...] = ()
+
+
 def recognize(scene_xyz: np.ndarray, scene_rgb: np.ndarray, T_world_camera: np.ndarray,
               library: TemplateLibrary, *, seed: int = 0,
               config: RecognizerConfig = RecognizerConfig()) -> list[Detection]:
     """Recognise the library's objects in one scene (``scene_xyz`` (N, 3) camera frame [m],
     ``scene_rgb`` (N, 3) uint8; ``T_world_camera`` 4×4): detections, best score first, with each
     object's pose in the world. An empty list if nothing above the table matches a template."""
+    return recognize_with_memory(scene_xyz, scene_rgb, T_world_camera, library, SceneMemory(),
+                                 seed=seed, config=config)[0]
+
+
+def recognize_with_memory(scene_xyz: np.ndarray, scene_rgb: np.ndarray,
+                          T_world_camera: np.ndarray, library: TemplateLibrary,
+                          memory: SceneMemory, *, seed: int = 0,
+                          config: RecognizerConfig = RecognizerConfig()
+                          ) -> tuple[list[Detection], SceneMemory]:
+    """:func:`recognize` helped by the last scan's ``memory``; returns the detections and the
+    memory for the next scan.
+
+    Each object of ``memory.resting`` is first *confirmed*: its template at that pose, refined
+    in the table's plane and verified by the same tests as any hypothesis (:func:`_verify`); a
+    confirmed object claims its points. Only a pose resting on the table (its base within
+    :data:`PRIOR_REST` of the plane, upright) is confirmed: what is in the hand or on the
+    assembly changes from scan to scan. An object that moved, was taken or was never there fails
+    the tests and is searched for like any other. A cluster that is the same point set as one of
+    ``memory.empty`` (:func:`_same_points`) is not searched again. What is left is searched with
+    every template as :func:`recognize` does. (A resting object is re-verified, not re-recognized
+    — its class is not compared with the other templates again — so a caller should search
+    without a memory now and then: ``SceneMemory()``.)"""
     xyz = np.asarray(scene_xyz, float)
     if xyz.ndim != 2 or xyz.shape[1] != 3:
         raise ValueError(f"scene_xyz must have shape (N, 3), got {xyz.shape}")
@@ -635,10 +669,10 @@ def recognize(scene_xyz: np.ndarray, scene_rgb: np.ndarray, T_world_camera: np.n
     if len(library) == 0:
         raise ValueError("the template library is empty")
     if len(xyz) < 3:
-        return []
+        return [], SceneMemory()
     labels, plane = segment_scene(xyz, rgb, config, seed)
     if labels.max(initial=-1) < 0:
-        return []
+        return [], SceneMemory()
     scene = _SceneDepth(xyz)
     templates = library.templates()
     sizes = np.bincount(labels[labels >= 0])
@@ -648,12 +682,30 @@ def recognize(scene_xyz: np.ndarray, scene_rgb: np.ndarray, T_world_camera: np.n
     free = np.ones(len(P), bool)
     reach = max(_reach_level(t) for t in templates)
     out: list[Detection] = []
+    T_cw = np.linalg.inv(T_wc)
+    empty: list[np.ndarray] = []       # world frame
+    for name, T_wo in memory.resting:
+        if name not in library:
+            continue
+        t, T = library.template(name), T_cw @ np.asarray(T_wo, float)
+        if abs(plane.height(T[None, :3, 3])[0]) > PRIOR_REST or _rest_on(T, plane) is None:
+            continue    # not resting on the table: in the hand, on the assembly — search it
+        found = _confirm(t, T, P, B, free, plane, scene, config)
+        if found is not None:
+            h, region = found
+            labels_used = L[region[h.used]]
+            _claim(t, h, region, int(np.bincount(labels_used).argmax()), P, T_wc, free, out)
     for c in np.argsort(-sizes, kind="stable"):
         if sizes[c] < config.min_cluster:
             break
         for _ in range(config.max_per_cluster):
             seed_pts = free & (L == c)
             if seed_pts.sum() < config.min_cluster:
+                break
+            seed_world = pc.transform(T_wc, P[seed_pts])
+            known = next((E for E in memory.empty if _same_points(seed_world, E)), None)
+            if known is not None:       # searched in the last scan, held nothing, unchanged
+                empty.append(known)
                 break
             # the seed cluster and whatever lies within an object's reach of it: an occluder
             # can split one object into several clusters
@@ -687,19 +739,74 @@ def recognize(scene_xyz: np.ndarray, scene_rgb: np.ndarray, T_world_camera: np.n
                 if h is not None and h.ok and (best is None or h.score > best[1].score):
                     best = (t, h, region)
             if best is None:
+                empty.append(seed_world)
                 break
             t, h, region = best
-            used = region[h.used]
-            T_wo = pc.settle(T_wc @ h.T)
-            centroid = pc.transform(T_wc, P[used].mean(0, keepdims=True))[0]
-            out.append(Detection(t.name, T_wo, round(h.score, 6), round(h.fitness, 9),
-                                 round(h.rmse, 12), np.round(centroid, 10), len(used),
-                                 round(h.visible, 9), round(h.explained, 9), int(c)))
-            # everything near the placed template is its own (edges, noise), not another object
-            p = t.xyz @ h.T[:3, :3].T + h.T[:3, 3]
-            d, _ = cKDTree(p).query(P, distance_upper_bound=3 * t.voxel)
-            free[np.isfinite(d)] = False
-    return _suppress(out, library, T_wc)
+            _claim(t, h, region, int(c), P, T_wc, free, out)
+    dets = _suppress(out, library, T_wc)
+    resting = []
+    for d in dets:
+        T = T_cw @ d.T_world_object
+        if abs(plane.height(T[None, :3, 3])[0]) <= PRIOR_REST and _rest_on(T, plane) is not None:
+            resting.append((d.name, d.T_world_object))
+    return dets, SceneMemory(tuple(resting), tuple(empty))
+
+
+SAME_SHARE = 0.1      # one point set in two scans: counts differ by at most this share, …
+SAME_CENTROID = 0.003 # [m] … centroids by at most this, …
+SAME_DISTANCE = 0.006 # [m] … and SAME_NEAR of either's points lie within this of the other's
+SAME_NEAR = 0.98      #     (measured: a resting block's two scans 0.99–1.0 at 2 mm depth noise;
+                      #     a nut set on a 400-point block adds 6 % of points beyond it)
+
+
+def _same_points(a: np.ndarray, b: np.ndarray) -> bool:
+    """Two scans' samplings of the same surfaces: about as many points, each set's points near
+    the other's (both ways: a new object on a clutter block adds points the old set lacks)."""
+    if abs(len(a) - len(b)) > SAME_SHARE * max(len(a), len(b)):
+        return False
+    if np.any(np.abs(a.mean(0) - b.mean(0)) > SAME_CENTROID):
+        return False
+    da, _ = cKDTree(b).query(a, distance_upper_bound=SAME_DISTANCE)
+    db, _ = cKDTree(a).query(b, distance_upper_bound=SAME_DISTANCE)
+    return bool(np.isfinite(da).mean() >= SAME_NEAR and np.isfinite(db).mean() >= SAME_NEAR)
+
+
+def _claim(t: Template, h: _Hypothesis, region: np.ndarray, cluster: int, P: np.ndarray,
+           T_wc: np.ndarray, free: np.ndarray, out: list[Detection]) -> None:
+    """Record hypothesis ``h`` of ``t`` as a detection and take its points out of ``free``."""
+    used = region[h.used]
+    T_wo = pc.settle(T_wc @ h.T)
+    centroid = pc.transform(T_wc, P[used].mean(0, keepdims=True))[0]
+    out.append(Detection(t.name, T_wo, round(h.score, 6), round(h.fitness, 9),
+                         round(h.rmse, 12), np.round(centroid, 10), len(used),
+                         round(h.visible, 9), round(h.explained, 9), cluster))
+    # everything near the placed template is its own (edges, noise), not another object
+    p = t.xyz @ h.T[:3, :3].T + h.T[:3, 3]
+    d, _ = cKDTree(p).query(P, distance_upper_bound=3 * t.voxel)
+    free[np.isfinite(d)] = False
+
+
+def _confirm(t: Template, T: np.ndarray, P: np.ndarray, B: np.ndarray, free: np.ndarray,
+             plane: pc.Plane, scene: _SceneDepth, cfg: RecognizerConfig
+             ) -> tuple[_Hypothesis, np.ndarray] | None:
+    """Template ``t`` at a prior pose ``T`` (camera ← object): the free points within two
+    :data:`EXTENSION` of it are its region (so :func:`_verify` sees any same-coloured surface
+    that goes on beyond it), the pose is refined by :func:`_planar_icp` on the region's
+    same-coloured points and verified. (hypothesis, region) if it passes, else None."""
+    p = t.xyz @ T[:3, :3].T + T[:3, 3]
+    lo, hi = p.min(0) - 2 * EXTENSION, p.max(0) + 2 * EXTENSION
+    box = np.flatnonzero(free & np.all((P >= lo) & (P <= hi), axis=1))
+    if len(box) < cfg.min_points:
+        return None
+    d, _ = cKDTree(p).query(P[box], distance_upper_bound=2 * EXTENSION)
+    region = box[np.isfinite(d)]
+    same = _colour_mask(B[region], t)
+    if same.sum() < cfg.min_points:
+        return None
+    target = P[region][same]
+    T = _planar_icp(t, cKDTree(target), target, T, plane)[0]
+    h = _verify(T, t, P[region], B[region], same, scene, cfg, plane)
+    return (h, region) if h.ok else None
 
 
 def _suppress(dets: list[Detection], library: TemplateLibrary, T_wc: np.ndarray

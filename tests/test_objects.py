@@ -164,3 +164,54 @@ def test_colour_descriptor_separates_hand_and_handle_saturation():
     assert pc.color_bins(skin)[0] != pc.color_bins(wood)[0]
     hist = pc.color_histograms(np.zeros((1, 3)), np.zeros((5, 3)), np.repeat(wood, 5, 0), 0.01)
     assert hist.sum() == pytest.approx(1.0) and hist.shape == (1, pc.COLOR_DIM)
+
+
+def test_scene_memory_confirms_resting_objects_and_skips_unchanged_empty_clusters(world):
+    """recognize_with_memory: a second scan of an unchanged scene gives what a full search
+    gives; the unknown object's cluster, empty in the first scan, is not searched again; an
+    object taken away is not kept by the memory; a remembered class the scene contradicts is
+    not forced on what is there."""
+    cam, lib = world
+    T_wc = rgbd.scene_camera()
+    cam.add_object("drill")      # not in the library: its cluster holds no template
+    cam.place("red board", [0.50, 0.08, rgbd.TABLE_HEIGHT], [0, 0, np.sin(0.2), np.cos(0.2)])
+    cam.place("hammer", [0.45, -0.15, rgbd.TABLE_HEIGHT])
+    cam.place("drill", [0.62, -0.05, rgbd.TABLE_HEIGHT])
+    try:
+        scans_ = [cam.capture(T_wc, np.random.default_rng(10 + k)) for k in range(2)]
+        cam.hide("hammer")
+        taken = cam.capture(T_wc, np.random.default_rng(12))
+    finally:
+        for n in ("red board", "hammer", "drill"):
+            cam.hide(n)
+    first, memory = OB.recognize_with_memory(*scans_[0], T_wc, lib, OB.SceneMemory(), seed=0)
+    assert sorted(d.name for d in first) == ["hammer", "red board"]
+    assert sorted(n for n, _ in memory.resting) == ["hammer", "red board"]
+    assert len(memory.empty) >= 1                       # the drill
+    full = OB.recognize(*scans_[1], T_wc, lib, seed=0)
+    second, memory2 = OB.recognize_with_memory(*scans_[1], T_wc, lib, memory, seed=0)
+    assert sorted(d.name for d in second) == sorted(d.name for d in full)
+    for d in second:
+        e = next(e for e in full if e.name == d.name)
+        assert np.linalg.norm(d.position - e.position) < 0.005
+    # the drill's point set was recognised as the one searched before: carried, not searched
+    assert any(any(E is F for F in memory.empty) for E in memory2.empty)
+    after, _ = OB.recognize_with_memory(*taken, T_wc, lib, memory2, seed=0)
+    assert [d.name for d in after] == ["red board"]
+    board = next(T for n, T in memory.resting if n == "red board")
+    wrong = OB.SceneMemory((("hammer", board),), ())
+    dets = OB.recognize_with_memory(*scans_[1], T_wc, lib, wrong, seed=0)[0]
+    assert sorted(d.name for d in dets) == ["hammer", "red board"]   # the hammer is its own
+    assert not any(d.name == "hammer" and np.linalg.norm(d.position - board[:3, 3]) < 0.05
+                   for d in dets)
+
+
+def test_same_points_tells_a_rescan_from_a_changed_set():
+    rng = np.random.default_rng(0)
+    block = np.c_[rng.uniform(0, 0.05, (400, 2)), np.full(400, 0.02)]
+    rescan = block + rng.normal(0, 0.002, block.shape)
+    assert OB._same_points(block, rescan)
+    nut = np.c_[rng.uniform(0.02, 0.03, (30, 2)), np.full(30, 0.032)]
+    assert not OB._same_points(block, np.r_[rescan, nut])        # something set on it
+    assert not OB._same_points(block, rescan + [0.01, 0, 0])     # moved 1 cm
+    assert not OB._same_points(block, rescan[:300])              # a part hidden
