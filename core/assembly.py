@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .registration import carry_forward, estimate_state
+from .registration import carry_forward, estimate_state, rotational_symmetry
 
 
 class StateEstimator:
@@ -26,9 +26,19 @@ class StateEstimator:
         # (part1, part2, the state, the reference model's name and cloud) of the last estimate
         self._previous: tuple[str, str, object, str, np.ndarray] | None = None
         self._carried: tuple[str, np.ndarray] | None = None   # (CP_k name, cloud in P2's frame)
+        self._symmetry: dict[str, object] = {}   # model name → its rotational symmetry, found once
+
+    def symmetry(self, name: str, xyz: np.ndarray):
+        """The rotational symmetry of model ``name`` (computed on first use: a model does not
+        change during the task)."""
+        if name not in self._symmetry:
+            self._symmetry[name] = rotational_symmetry(xyz) if len(xyz) >= self.min_points \
+                else None
+        return self._symmetry[name]
 
     def add_model(self, name: str, xyz: np.ndarray) -> None:
         self.models[name] = np.asarray(xyz, float)
+        self._symmetry.pop(name, None)
 
     def reference_for(self, part1: str, part2: str) -> tuple[str, np.ndarray]:
         """The reference model the next step on (``part1``, ``part2``) registers: the previous
@@ -60,7 +70,9 @@ class StateEstimator:
             prev = self._previous[2]
         ref_name, ref_xyz = self.reference_for(part1, part2)
         r = estimate_state(ref_xyz, self.models[part1], assembled, previous=prev,
-                           seed=self.seed + step)
+                           seed=self.seed + step,
+                           reference_sym=self.symmetry(ref_name, ref_xyz),
+                           part_sym=self.symmetry(part1, self.models[part1]))
         if not r.ok:
             return {**fail(f"registration failed ({r.stage}): {r.reason}"),
                     "reference_model": ref_name, "time_s": r.time_s}

@@ -284,6 +284,7 @@ def icp(source: np.ndarray, target: np.ndarray, T: np.ndarray, max_distance: flo
     src = np.asarray(source, float)
     tgt = np.asarray(target, float)
     tree = tree or cKDTree(tgt)
+    normals = None if target_normals is None else np.asarray(target_normals, float)
     T = np.asarray(T, float).copy()
     fit, rmse = 0.0, 0.0
     last = (-1.0, -1.0)
@@ -300,21 +301,28 @@ def icp(source: np.ndarray, target: np.ndarray, T: np.ndarray, max_distance: flo
         last = now
         p, q = p[ok], tgt[j[ok]]
         if target_normals is None:
-            w = np.ones(len(p)) if tukey is None else np.clip(1 - (d[ok] / tukey) ** 2, 0, 1) ** 2
-            cp, cq = (w[:, None] * p).sum(0) / w.sum(), (w[:, None] * q).sum(0) / w.sum()
-            H = np.einsum("i,ij,ik->jk", w, p - cp, q - cq)
+            if tukey is None:
+                cp, cq = p.mean(0), q.mean(0)
+                H = (p - cp).T @ (q - cq)
+            else:
+                w = np.clip(1 - (d[ok] / tukey) ** 2, 0, 1) ** 2
+                cp, cq = w @ p / w.sum(), w @ q / w.sum()
+                H = ((p - cp) * w[:, None]).T @ (q - cq)
             U, _, Vt = np.linalg.svd(H)
             D = np.diag([1.0, 1.0, np.sign(np.linalg.det(Vt.T @ U.T))])
             R = Vt.T @ D @ U.T
             step = np.eye(4)
             step[:3, :3], step[:3, 3] = R, cq - R @ cp
         else:
-            n = np.asarray(target_normals, float)[j[ok]]
+            n = normals[j[ok]]
             r = np.einsum("ij,ij->i", n, p - q)
-            w = np.ones(len(r)) if tukey is None else np.clip(1 - (r / tukey) ** 2, 0, 1) ** 2
-            J = np.hstack([np.cross(p, n), n])
-            A = np.einsum("i,ij,ik->jk", w, J, J) + 1e-12 * np.eye(6)
-            x = np.linalg.solve(A, -np.einsum("i,ij,i->j", w, J, r))
+            J = np.empty((len(r), 6))
+            J[:, 0] = p[:, 1] * n[:, 2] - p[:, 2] * n[:, 1]       # p × n, written out: np.cross
+            J[:, 1] = p[:, 2] * n[:, 0] - p[:, 0] * n[:, 2]       # costs more than the solve
+            J[:, 2] = p[:, 0] * n[:, 1] - p[:, 1] * n[:, 0]
+            J[:, 3:] = n
+            Jw = J if tukey is None else J * (np.clip(1 - (r / tukey) ** 2, 0, 1) ** 2)[:, None]
+            x = np.linalg.solve(Jw.T @ J + 1e-12 * np.eye(6), -(Jw.T @ r))
             step = np.eye(4)
             step[:3, :3] = _rodrigues(x[:3])
             step[:3, 3] = x[3:]

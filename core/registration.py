@@ -203,7 +203,7 @@ def register_hypotheses(source: np.ndarray, target: np.ndarray, voxel: float | N
         coarse.sort(key=lambda r: -r[1])
         kept: list[np.ndarray] = []
         for T, f in coarse:
-            if len(kept) < MAX_REFINED and f >= 0.7 * coarse[0][1] and not any(
+            if len(kept) < MAX_REFINED and f >= REFINE_SHARE * coarse[0][1] and not any(
                     np.linalg.norm(T[:3, 3] - K[:3, 3]) < 0.5 * voxel
                     and rotation_error_deg(T, K) < 2.0 for K in kept):
                 kept.append(T)
@@ -230,6 +230,9 @@ def register_hypotheses(source: np.ndarray, target: np.ndarray, voxel: float | N
 
 FINE_POINTS = 800   # source points in the fine ICP stage
 MAX_REFINED = 8     # coarse results refined further (two starts and their flipped variants)
+REFINE_SHARE = 0.85 # … those fitting at least this share of the best coarse fit (the near-tie
+                    # share estimate_state keeps; 0.7 refined more for the same result over
+                    # `pad eval registration`, 0.95 lost the screw's flipped start)
 
 
 class _Trees:
