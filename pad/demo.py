@@ -288,6 +288,7 @@ def run_demo(args) -> int:
                   "[green]yes[/]" if right else "[red]no[/]", ds, end_section=True)
     console.print(t)
     demo_s = sum(1 for r in source_rows if r.key == "pad/truth/body") / 100.0
+    perception_s = perception_time_s(rows)
     t2 = Table(title="streams")
     for col in ("key", "messages", "rate on the sensor clock"):
         t2.add_column(col)
@@ -326,6 +327,13 @@ def run_demo(args) -> int:
                       f"{sent} sensor messages {'byte-identical' if identical else 'DIFFERENT'} "
                       f"({got} received, {replay_s:.2f} s); rejected {rejected}, restarts "
                       f"{restarts}")
+    if perception_s is not None and demo_s:
+        console.print(f"perception to script: {perception_s:.1f} s from the first sensor message "
+                      f"to the last script step, {perception_s / demo_s:.2f} × the "
+                      f"demonstration's {demo_s:.1f} s")
+    big = max(summary["actors"].items(), key=lambda kv: kv[1].get("peak_rss_mb", 0))
+    console.print(f"graph memory: peak {summary['memory_mb']:.0f} MB (the actors' PSS summed), "
+                  f"largest actor {big[0]} {big[1].get('peak_rss_mb', 0):.0f} MB RSS")
     console.print(f"skill script: {script_path}  (`pad script show {script_path}`)")
     console.print(f"recording: {rrd}  (open with `rerun {rrd}`; `pad rrd info {rrd}`)")
     if args.json:
@@ -333,6 +341,12 @@ def run_demo(args) -> int:
                           "state_error_mm": [round(x, 2) for x in dts],
                           "state_error_deg": [round(x, 2) for x in drs],
                           "demo_s": demo_s, "wall_s": round(wall, 2),
+                          "perception_s": perception_s,
+                          "perception_ratio": (round(perception_s / demo_s, 3)
+                                               if perception_s is not None and demo_s else None),
+                          "memory_mb": summary["memory_mb"],
+                          "actor_peak_rss_mb": {n: a.get("peak_rss_mb")
+                                                for n, a in summary["actors"].items()},
                           "counts": counts, "replay": {"sent": sent, "received": got,
                                                        "identical": identical},
                           "same_script": same_script,
@@ -346,6 +360,17 @@ def run_demo(args) -> int:
                                         "recovered": d.recovered} for d in degraded],
                           "script": str(script_path)}))
     return 0 if ok else 1
+
+
+def perception_time_s(rows) -> float | None:
+    """[s, publish clock] from the first sensor (or simulator truth) message to the last
+    compiled script step: how long perception took to turn the demonstration into its script.
+    None if no step was compiled."""
+    steps = [r.t_pub for r in rows if r.key == "pad/script/step"]
+    inputs = [r.t_pub for r in rows if r.key.startswith(("pad/sensor/", "pad/truth/"))]
+    if not steps or not inputs:
+        return None
+    return round((max(steps) - min(inputs)) / 1e9, 2)
 
 
 def _state_list(T) -> list[float]:

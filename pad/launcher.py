@@ -44,6 +44,7 @@ QUIET_WINDOW_S = 1.5   # [s] quiescent: every heartbeat of this window shows the
 FRESH_S = 0.8          # [s] … and the last one is this recent (a busy actor's loop sends none)
 BLOCKED_S = 60.0  # [s] a running actor without a heartbeat this long is reported as blocked
 STABLE_S = 10.0   # [s] an actor that ran this long before crashing restarts with the first backoff
+MEMORY_EVERY_S = 1.0  # [s] the actors' memory is sampled this often
 
 
 class LaunchError(RuntimeError):
@@ -67,6 +68,7 @@ class Child:
     unresponsive_since: float | None = None   # [monotonic s] last heartbeat before a silence
     stalls: list[float] = field(default_factory=list)  # [s] silences it came back from
     progressed_at: float = 0.0   # [monotonic s] last heartbeat with changed message counts
+    peak_rss_kb: int = 0         # the process's high-water resident set (VmHWM), last seen
 
 
 def actor_command(spec: ActorSpec, endpoint: str, wait_for_start: bool = True) -> list[str]:
@@ -85,6 +87,24 @@ class Launcher:
         self._stop = threading.Event()
         self._lock = threading.Lock()
         self.session: zenoh.Session | None = None
+        self.peak_pss_kb = 0       # the graph's memory: the largest sum of the actors' PSS seen
+        self._memory_at = 0.0
+
+    def _sample_memory(self, now: float) -> None:
+        """Once a second: each local actor's high-water RSS, and the sum of their proportional
+        set sizes (shared library pages split between the processes sharing them, so the sum is
+        what the graph occupies, not N copies of numpy)."""
+        if now - self._memory_at < MEMORY_EVERY_S:
+            return
+        self._memory_at = now
+        total = 0
+        for c in self.children.values():
+            if c.proc is None or c.proc.poll() is not None:
+                continue
+            hwm, pss = process_memory_kb(c.proc.pid)
+            c.peak_rss_kb = max(c.peak_rss_kb, hwm)
+            total += pss
+        self.peak_pss_kb = max(self.peak_pss_kb, total)
 
     # --- processes -------------------------------------------------------------------------------
     def _spawn(self, child: Child) -> None:
@@ -135,6 +155,7 @@ class Launcher:
             deadline = time.monotonic() + STARTUP_TIMEOUT_S
             while missing and not self._stop.is_set():
                 missing = alive.wait_for(set(self.children), 0.2)
+                self._sample_memory(time.monotonic())
                 for name, child in self.children.items():
                     code = child.proc.poll() if child.proc is not None else None
                     if code is not None and name in missing:
@@ -173,6 +194,7 @@ class Launcher:
             now = time.monotonic()
             for child in self.children.values():
                 self._check(child, now)
+            self._sample_memory(now)
             if self.on_update is not None:
                 self.on_update(self)
             if stop_when and all(self.children[n].done for n in stop_when):
@@ -335,6 +357,7 @@ class Launcher:
             "graph": self.graph.name,
             "endpoint": self.endpoint,
             "wall_s": round(wall_s, 3),
+            "memory_mb": round(self.peak_pss_kb / 1024, 1),
             "actors": {
                 name: {"kind": c.spec.kind, "exit_code": c.exit_code, "restarts": c.restarts,
                        "restart_s": [round(t, 3) for t in c.restart_times],
@@ -343,9 +366,24 @@ class Launcher:
                        "rejected": c.status.rejected if c.status else None,
                        "dropped": c.status.dropped if c.status else None,
                        "stalls_s": [round(x, 2) for x in c.stalls],
+                       "peak_rss_mb": round(c.peak_rss_kb / 1024, 1),
                        "unresponsive": c.unresponsive_since is not None}
                 for name, c in self.children.items()},
         }
+
+
+def process_memory_kb(pid: int) -> tuple[int, int]:
+    """(high-water RSS, current PSS) [kB] of a process, from /proc (Linux); (0, 0) if it is gone
+    or the kernel does not say."""
+    hwm = pss = 0
+    try:
+        with open(f"/proc/{pid}/status") as f:
+            hwm = next((int(ln.split()[1]) for ln in f if ln.startswith("VmHWM:")), 0)
+        with open(f"/proc/{pid}/smaps_rollup") as f:
+            pss = next((int(ln.split()[1]) for ln in f if ln.startswith("Pss:")), 0)
+    except (OSError, ValueError, IndexError):
+        pass
+    return hwm, pss
 
 
 def _process_state(pid: int) -> str:
@@ -361,9 +399,10 @@ def status_table(launcher: Launcher):
     """A rich Table of the graph's actors, from their heartbeats."""
     from rich.table import Table
 
-    t = Table(title=f"graph {launcher.graph.name} on {launcher.endpoint}", expand=False)
+    t = Table(title=f"graph {launcher.graph.name} on {launcher.endpoint}", expand=False,
+              caption=f"graph memory (PSS summed): {launcher.peak_pss_kb / 1024:.0f} MB at peak")
     for col in ("actor", "kind", "pid", "state", "in", "out", "rejected", "dropped", "queue",
-                "restarts"):
+                "restarts", "peak RSS MB"):
         t.add_column(col, justify="right" if col not in ("actor", "kind", "state") else "left")
     for name, c in launcher.children.items():
         st = c.status
@@ -375,5 +414,6 @@ def status_table(launcher: Launcher):
         t.add_row(name, c.spec.kind, str(c.proc.pid if c.proc else "-"), state,
                   *(str(getattr(st, f)) if st else "-" for f in ("msgs_in", "msgs_out", "rejected",
                                                                   "dropped")),
-                  f"{st.queue_depth}/{st.queue_capacity}" if st else "-", str(c.restarts))
+                  f"{st.queue_depth}/{st.queue_capacity}" if st else "-", str(c.restarts),
+                  f"{c.peak_rss_kb / 1024:.0f}" if c.peak_rss_kb else "-")
     return t

@@ -83,3 +83,13 @@ def test_finish_ignores_leaves_named_actors_out_of_the_first_quiet_test():
     assert la._quiescent(now, ignore=g.finish_ignores)
     with pytest.raises(GraphError, match=r"\[graph.finish_ignores\] names 'nope'"):
         parse_graph(text.replace('["counter"]', '["nope"]'), "q.toml")
+
+
+def test_process_memory_reads_this_process_and_a_gone_one():
+    import os
+
+    from pad.launcher import process_memory_kb
+
+    hwm, pss = process_memory_kb(os.getpid())
+    assert hwm > 10_000 and 0 < pss <= hwm + 1   # this interpreter with numpy: > 10 MB
+    assert process_memory_kb(2 ** 22 + 12345) == (0, 0)   # above pid_max's default

@@ -51,6 +51,9 @@ params = {{ rate_hz = 0, count = 10000 }}
     assert r.returncode == 0, r.stderr
     summary = _last_json(r.stdout)
     assert summary["actors"]["ticker"]["msgs_out"] == 10000
+    # the graph's memory was sampled: three Python processes with zenoh are tens of MB each
+    assert 3 * 20 < summary["memory_mb"] < 3 * 1000
+    assert all(a["peak_rss_mb"] > 20 for a in summary["actors"].values())
 
     # the subscriber in the launched graph lost nothing published after launch
     stats = json.loads(report.read_text())["streams"]["pad/test/tick ticker"]
