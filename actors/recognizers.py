@@ -7,8 +7,9 @@ when it has finished). A bad frame (NaN joints, wrong shape, time going backward
 with the reason on ``pad/error/<actor>`` and the actor carries on.
 
 ``objects``: keys in ``pad/sensor/templates`` (Lazy Susan views) and ``pad/sensor/cloud`` (scene
-clouds; one per ``scan_every_s`` of sensor time is recognized, the rest skipped — recognition
-takes ≈1.6 s a scene on this machine); key out ``pad/recog/objects``.
+clouds; one per ``scan_every_s`` of sensor time is recognized, the rest skipped — a whole search
+takes ≈1.6 s a scene on this machine, one helped by the last scan's ``SceneMemory`` ≈0.5–1 s);
+key out ``pad/recog/objects``.
 """
 from __future__ import annotations
 
@@ -110,7 +111,7 @@ async def run_actions(node: Node, cfg: ActionsConfig) -> None:
 
     # Every stream is taken in sensor-time order, whatever order the bus interleaved them in
     # (core.sync): a frame meets the glove, force and objects of its time — object detections
-    # come seconds after the body frames of the same time (a scene takes ≈1.6 s to recognize),
+    # come seconds after the body frames of the same time (a scene takes ≈0.5–1.7 s to recognize),
     # so body frames wait for the scan at or after their time. The same recording always gives
     # the same script.
     merge = SensorTimeMerge(cfg.streams(), cfg.max_wait_s or float("inf"),
