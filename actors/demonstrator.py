@@ -28,6 +28,9 @@ class Config:
     repeats: int = 1                 # repetitions (fine, pad-actions) or routines (breakfast)
     speed: float = 1.0               # × real time; 0 = as fast as possible
     t0_ns: int = 1_700_000_000_000_000_000   # [ns] sensor clock at the scenario start
+    wait_for_models: str = ""        # comma-separated actors whose pre-task models (the Lazy Susan
+    #                                  templates, 4.3.1) must be learned before the demonstration
+    #                                  begins (their pad/models/<actor> token); "" = begin at once
 
     def __post_init__(self):
         if self.scenario not in sc.SCENARIOS:
@@ -54,6 +57,8 @@ async def run(node: Node, cfg: Config) -> None:
     tl = await asyncio.get_running_loop().run_in_executor(None, render, cfg)
     joints = sc.kinect_joints(tl)
     if not await node.started():
+        return
+    if not await node.wait_for_models(n.strip() for n in cfg.wait_for_models.split(",")):
         return
     dt_ns = int(round(1e9 / tl.rate))
     ends = {int(round(s.t1 * tl.rate)): s for s in tl.segments}

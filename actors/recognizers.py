@@ -282,6 +282,7 @@ async def run_objects(node: Node, cfg: ObjectsConfig) -> None:
                 continue
             views.setdefault(msg.label, set()).add(msg.view)
             if complete():
+                node.models_ready()     # a demonstrator waiting for the templates may begin
                 for item in waiting:   # one scene at a time, the loop free in between (the
                     scene(*item)       # heartbeat goes on while the backlog is worked off)
                     await node.sleep(0)

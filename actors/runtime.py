@@ -64,6 +64,7 @@ class Node:
         self._pubs: list[Publisher] = []
         self._decoders: dict[str, tuple[type, ...] | None] = {}
         self._token: Any = None
+        self._models_token: Any = None
         self._finished_sub: Any = None
         self.sources_finished = False
         self._replaced = replaced_keys(session)
@@ -242,6 +243,39 @@ class Node:
         self.state = "running"
         return not self._stop.is_set()
 
+    def models_ready(self) -> None:
+        """Declare ``pad/models/<name>``: the models this actor learns before the task (the Lazy
+        Susan templates) are in. Held until the actor stops."""
+        if self._models_token is None:
+            self._models_token = self.session.liveliness().declare_token(
+                keys.MODELS.format(actor=self.name))
+
+    async def wait_for_models(self, actors) -> bool:
+        """Wait until each of ``actors`` has declared its models ready; False if stopped first.
+        (Liveliness with history: a token declared before the wait counts.)"""
+        want = {a for a in actors if a}
+        if not want:
+            return not self._stop.is_set()
+        loop = asyncio.get_running_loop()
+        have: set[str] = set()
+        got = asyncio.Event()
+
+        def on_token(sample: zenoh.Sample) -> None:
+            if sample.kind == zenoh.SampleKind.PUT:
+                name = str(sample.key_expr).rsplit("/", 1)[-1]
+                loop.call_soon_threadsafe(lambda: (have.add(name), want <= have and got.set()))
+
+        sub = self.session.liveliness().declare_subscriber(keys.MODELS.format(actor="*"),
+                                                           on_token, history=True)
+        try:
+            stop = asyncio.ensure_future(self._stop.wait())
+            go = asyncio.ensure_future(got.wait())
+            await asyncio.wait({stop, go}, return_when=asyncio.FIRST_COMPLETED)
+            stop.cancel(), go.cancel()
+        finally:
+            sub.undeclare()
+        return not self._stop.is_set()
+
     @property
     def stopping(self) -> bool:
         return self._stop.is_set()
@@ -284,8 +318,9 @@ class Node:
             s.undeclare()
         for p in self._pubs:
             p.undeclare()
-        if self._token is not None:
-            self._token.undeclare()
+        for token in (self._token, self._models_token):
+            if token is not None:
+                token.undeclare()
         if self._finished_sub is not None:
             self._finished_sub.undeclare()
         self._replaced.undeclare()

@@ -17,6 +17,7 @@ ALIVE = "pad/alive/{actor}"          # liveliness token of each running actor
 STARTED = "pad/control/started"      # liveliness token of the launcher once the graph is ready
 FINISHED = "pad/control/finished"    # launcher token: sources done, graph idle; release held work
 REPLACED = "pad/replaced/{key}"      # liveliness token: a replay stands in for data key {key}
+MODELS = "pad/models/{actor}"        # liveliness token: the actor's pre-task models are learned
 STATUS = "pad/status/{actor}"
 STATUS_ALL = "pad/status/*"
 ERROR = "pad/error/{actor}"

@@ -63,6 +63,14 @@ class FakeNode:
         self.is_ready = True
         return True
 
+    def models_ready(self) -> None:
+        self.models_declared = True
+
+    async def wait_for_models(self, actors) -> bool:
+        """No other actors here: the models of whatever is named count as learned."""
+        self.waited_for_models = [a for a in actors if a]
+        return not self._stop
+
     @property
     def stopping(self) -> bool:
         return self._stop

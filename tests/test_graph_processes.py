@@ -393,3 +393,39 @@ params = {{ rate_hz = 400, count = 3000 }}
     got = json.loads(report.read_text())["streams"]
     (tick,) = [v for k, v in got.items() if k.startswith("pad/test/tick")]
     assert tick["received"] == 3000 and tick["gaps"] == 0 and tick["out_of_order"] == 0
+
+
+def test_a_source_waits_for_another_actors_models(router, endpoint):
+    """Node.wait_for_models: the demonstrator's gate on the Lazy Susan templates (4.3.1) — it
+    returns only once the named actor has declared pad/models/<actor>, and at once for a token
+    declared before the wait (liveliness history)."""
+    import asyncio
+
+    from actors.runtime import Node
+
+    async def scenario():
+        sa = open_session(BusConfig.for_actor(connect=(endpoint,)))
+        sb = open_session(BusConfig.for_actor(connect=(endpoint,)))
+        try:
+            waiter = Node(sa, "waiter", "test", wait_for_start=False)
+            learner = Node(sb, "learner", "test", wait_for_start=False)
+            task = asyncio.ensure_future(waiter.wait_for_models(["learner"]))
+            await asyncio.sleep(0.5)
+            assert not task.done()                    # no models yet: still waiting
+            learner.models_ready()
+            assert await asyncio.wait_for(task, 5.0) is True
+            # declared before the wait: found in the liveliness history
+            assert await asyncio.wait_for(waiter.wait_for_models(["learner"]), 5.0) is True
+            assert await waiter.wait_for_models([]) is True
+            # stopped while waiting for an actor that never declares: False, not a hang
+            later = asyncio.ensure_future(waiter.wait_for_models(["nobody"]))
+            await asyncio.sleep(0.2)
+            waiter.request_stop()
+            assert await asyncio.wait_for(later, 5.0) is False
+            learner.close()
+            waiter.close()
+        finally:
+            sa.close()
+            sb.close()
+
+    asyncio.run(scenario())
