@@ -158,9 +158,8 @@ class Message(msgspec.Struct, frozen=True, kw_only=True, eq=False):
     FIELDS: ClassVar[tuple[FieldSpec, ...]]
     DOC: ClassVar[str]
     _check: ClassVar[Callable[[Any], None]]
-
-    def __post_init__(self) -> None:  # runs on construction and on decoding
-        type(self)._check(self)
+    # each class with array fields gets its generated checks as __post_init__ (see message()),
+    # which msgspec runs on construction and on decoding
 
     def __eq__(self, other: Any) -> bool:
         if type(other) is not type(self):
@@ -196,12 +195,15 @@ def message(name: str, version: int) -> Callable[[type], type]:
             specs.append(spec)
             default = plain.__dict__.get(fname, None if spec.optional else msgspec.NODEFAULT)
             fields.append((fname, _wire_type(spec), default))
+        specs = tuple(specs)
+        check = _compile_array_checks(specs)
+        namespace = {} if check is None else {"__post_init__": check}
         cls = msgspec.defstruct(plain.__name__, fields, bases=(Message,), module=plain.__module__,
-                                frozen=True, kw_only=True, eq=False)
+                                namespace=namespace, frozen=True, kw_only=True, eq=False)
         cls.__doc__ = plain.__doc__
-        cls.SCHEMA, cls.VERSION, cls.FIELDS = name, version, tuple(specs)
+        cls.SCHEMA, cls.VERSION, cls.FIELDS = name, version, specs
         cls.DOC = " ".join((plain.__doc__ or "").split())
-        cls._check = staticmethod(_compile_array_checks(cls.FIELDS))
+        cls._check = staticmethod(check or _no_check)
         versions = _REGISTRY.setdefault(name, {})
         if version in versions:
             raise TypeError(f"schema {name} v{version} is declared twice")
@@ -210,6 +212,10 @@ def message(name: str, version: int) -> Callable[[type], type]:
         return cls
 
     return wrap
+
+
+def _no_check(msg: Any) -> None:
+    """The array checks of a schema without array fields."""
 
 
 def _field_spec(schema: str, name: str, hint: Any) -> FieldSpec:
@@ -255,62 +261,102 @@ def _wire_type(spec: FieldSpec) -> Any:
     return (t | None) if spec.optional else t
 
 
-def _compile_array_checks(specs: tuple[FieldSpec, ...]) -> Callable[[Any], None]:
+def _compile_array_checks(specs: tuple[FieldSpec, ...]) -> Callable[[Any], None] | None:
     """dtype, shape, finiteness and bounds of each array field (msgspec has no type for these).
 
-    This runs for every message received, so the decoded case is a straight line: compare the
-    wire's dtype string and shape list with the expected ones, then build the array once.
+    This runs for every message built or received, so it is generated per schema as straight-line
+    Python (no loop over fields, no tuple unpacking, constants bound as globals): an array built in
+    this process is checked where it is; a just-decoded wire form has its dtype string and shape
+    list compared with the expected ones and the array is built once from its bytes. ``None`` when
+    the schema has no array field (nothing to check).
     """
-    checks = []
-    for spec in specs:
+    ns: dict[str, Any] = {"_type": type, "_nd": np.ndarray, "_AW": _ArrayWire, "_sum": sum,
+                          "_min": min, "_max": max, "_isfinite": np.isfinite,
+                          "_frombuffer": np.frombuffer, "_force_setattr": msgspec.structs.force_setattr,
+                          "_check_shape": _check_shape, "_wire_to_array": _wire_to_array,
+                          "_npdtype": np.dtype}
+    lines = ["def check(msg):"]
+    for i, spec in enumerate(specs):
         if spec.type is not np.ndarray:
             continue
         m = spec.meta
         dtype = _DTYPES.get(np.dtype(m.dtype).str, np.dtype(m.dtype))
-        fixed = list(m.shape) if None not in m.shape else None
-        nbytes = math.prod(m.shape) * dtype.itemsize if fixed is not None else None
-        checks.append((spec.name, dtype, dtype.str, tuple(m.shape), fixed, nbytes,
-                       m.finite and dtype.kind == "f", m.ge, m.le))
-
-    def check(msg: Any) -> None:
-        for name, dtype, dstr, shape, fixed, nbytes, finite, ge, le in checks:
-            v = getattr(msg, name)
-            if v is None:
-                continue
-            if type(v) is _ArrayWire:  # just decoded: check the wire form, build the array once
-                if v.dtype != dstr:
-                    raise ValueError(f"field {name!r}: dtype {np.dtype(v.dtype)} where {dtype} "
-                                     "is required")
-                if fixed is not None and v.shape == fixed and len(v.data) == nbytes:
-                    arr = np.ndarray(fixed, dtype, v.data)
-                else:
-                    _check_shape(name, tuple(v.shape), shape)
-                    arr = _wire_to_array(name, v)
-                msgspec.structs.force_setattr(msg, name, arr)
-            elif type(v) is np.ndarray:  # constructed in this process
-                arr = v
-                if arr.dtype != dtype:
-                    raise ValueError(f"field {name!r}: dtype {arr.dtype} where {dtype} is required")
-                if arr.shape != shape:
-                    _check_shape(name, arr.shape, shape)
+        shape = tuple(m.shape)
+        fixed = list(shape) if None not in shape else None
+        size = math.prod(shape) if fixed is not None else None
+        finite = m.finite and dtype.kind == "f"
+        name, q = spec.name, repr(spec.name)
+        DT, DS, SH, FX = f"_DT{i}", f"_DS{i}", f"_SH{i}", f"_FX{i}"
+        GE, LE = f"_GE{i}", f"_LE{i}"
+        ns.update({DT: dtype, DS: dtype.str, SH: shape, FX: fixed, GE: m.ge, LE: m.le})
+        # finiteness and bounds of `arr` (a valid array of this field), as before: Python on the
+        # values of a short array (numpy's per-call overhead dominates there), numpy otherwise
+        tail: list[str] = []
+        if finite or m.ge is not None or m.le is not None:
+            if size is not None:        # size known here: the branch is taken now, not per message
+                if size:
+                    small = size <= 64
+                    tail.append("vals = arr.tolist()" if len(shape) == 1 and small else
+                                "vals = arr.ravel().tolist()" if small else "vals = None")
+                    tail += _value_checks(q, small, finite, m.ge, m.le, GE, LE)
             else:
-                raise ValueError(f"field {name!r}: expected a numpy array, got {type(v).__name__}")
-            if not (finite or ge is not None or le is not None) or not arr.size:
-                continue
-            small = arr.size <= 64   # Python on a short list beats numpy's per-call overhead
-            vals = arr.ravel().tolist() if small else None
-            if finite:
-                total = sum(vals) if small else 0.0
-                if (not small or total - total != 0.0) and not np.isfinite(arr).all():
-                    raise ValueError(f"field {name!r}: contains NaN or inf")
-            lo = (min(vals) if small else arr.min()) if ge is not None else None
-            hi = (max(vals) if small else arr.max()) if le is not None else None
-            if ge is not None and lo < ge:
-                raise ValueError(f"field {name!r}: value {lo!r} is below the minimum {ge}")
-            if le is not None and hi > le:
-                raise ValueError(f"field {name!r}: value {hi!r} is above the maximum {le}")
+                tail.append("size = arr.size")
+                tail.append("if size:")
+                tail.append("    if size <= 64:")
+                tail.append("        vals = arr.ravel().tolist()")
+                tail += ["        " + s for s in _value_checks(q, True, finite, m.ge, m.le, GE, LE)]
+                tail.append("    else:")
+                tail += ["        " + s for s in _value_checks(q, False, finite, m.ge, m.le, GE, LE)]
+        lines.append(f"    v = msg.{name}")
+        lines.append("    if _type(v) is _nd:  # constructed in this process")
+        lines.append("        arr = v")
+        lines.append(f"        if arr.dtype is not {DT} and arr.dtype != {DT}:")
+        lines.append(f"            raise ValueError(f\"field {q}: dtype {{arr.dtype}} where {{{DT}}} is required\")")
+        lines.append(f"        if arr.shape != {SH}:")
+        lines.append(f"            _check_shape({q}, arr.shape, {SH})")
+        lines += ["        " + s for s in tail]
+        lines.append("    elif _type(v) is _AW:  # just decoded: check the wire form, build the array once")
+        lines.append(f"        if v.dtype != {DS}:")
+        lines.append(f"            raise ValueError(f\"field {q}: dtype {{_npdtype(v.dtype)}} where {{{DT}}} is required\")")
+        if fixed is not None:
+            build = (f"_frombuffer(v.data, {DT})" if len(shape) == 1 else f"_nd({FX}, {DT}, v.data)")
+            lines.append(f"        if v.shape == {FX} and len(v.data) == {size * dtype.itemsize}:")
+            lines.append(f"            arr = {build}")
+            lines.append("        else:")
+            lines.append(f"            _check_shape({q}, tuple(v.shape), {SH})")
+            lines.append(f"            arr = _wire_to_array({q}, v)")
+        else:
+            lines.append(f"        _check_shape({q}, tuple(v.shape), {SH})")
+            lines.append(f"        arr = _wire_to_array({q}, v)")
+        lines.append(f"        _force_setattr(msg, {q}, arr)")
+        lines += ["        " + s for s in tail]
+        lines.append("    elif v is not None:")
+        lines.append(f"        raise ValueError(f\"field {q}: expected a numpy array, got {{_type(v).__name__}}\")")
+    if len(lines) == 1:
+        return None
+    exec(compile("\n".join(lines), f"<array checks>", "exec"), ns)
+    return ns["check"]
 
-    return check
+
+def _value_checks(q: str, small: bool, finite: bool, ge, le, GE: str, LE: str) -> list[str]:
+    """Lines checking finiteness and bounds of ``arr`` (its values in ``vals`` when small)."""
+    out = []
+    if finite:
+        if small:   # a sum that is finite proves every term finite; if not, numpy decides (overflow)
+            out.append("total = _sum(vals)")
+            out.append("if total - total != 0.0 and not _isfinite(arr).all():")
+        else:
+            out.append("if not _isfinite(arr).all():")
+        out.append(f"    raise ValueError(\"field {q}: contains NaN or inf\")")
+    if ge is not None:
+        out.append(f"lo = _min(vals)" if small else "lo = arr.min()")
+        out.append(f"if lo < {GE}:")
+        out.append(f"    raise ValueError(f\"field {q}: value {{lo!r}} is below the minimum {{{GE}}}\")")
+    if le is not None:
+        out.append(f"hi = _max(vals)" if small else "hi = arr.max()")
+        out.append(f"if hi > {LE}:")
+        out.append(f"    raise ValueError(f\"field {q}: value {{hi!r}} is above the maximum {{{LE}}}\")")
+    return out
 
 
 def _check_shape(name: str, got: tuple, shape: tuple) -> None:
