@@ -176,6 +176,7 @@ class Message(msgspec.Struct, frozen=True, kw_only=True, eq=False):
 
 
 _REGISTRY: dict[str, dict[int, type]] = {}
+_ENCODERS: dict[type, Callable[[bytes, bytes, Any], bytes]] = {}   # exact class → its encoder
 _FLOAT_MAX = 1.7976931348623157e308
 
 
@@ -209,6 +210,7 @@ def message(name: str, version: int) -> Callable[[type], type]:
             raise TypeError(f"schema {name} v{version} is declared twice")
         versions[version] = cls
         cls._decoder = msgspec.msgpack.Decoder(cls)
+        _ENCODERS[cls] = _compile_encoder(specs)
         return cls
 
     return wrap
@@ -521,12 +523,74 @@ def header_prefix(cls: type, src: str) -> bytes:
 
 def encode_with(prefix: bytes, msg: Any, seq: int, t_src: int, t_pub: int) -> bytes:
     """:func:`encode` with the header's constant part already packed (the publisher's hot path)."""
-    if seq < 0 or t_src < 0 or t_pub < 0:
-        raise ValueError(f"header seq/t_src/t_pub must be ≥ 0, got {seq}/{t_src}/{t_pub}")
+    try:
+        ints = _HEADER_INTS.pack(b"\xa3seq", 0xCF, seq, b"\xa5t_src", 0xCF, t_src, b"\xa5t_pub", 0xCF, t_pub)
+    except struct.error:   # also what a negative number gives: say which rule it breaks
+        if seq < 0 or t_src < 0 or t_pub < 0:
+            raise ValueError(f"header seq/t_src/t_pub must be ≥ 0, got {seq}/{t_src}/{t_pub}") from None
+        raise
+    return _ENCODERS.get(type(msg), _encode_general)(prefix, ints, msg)
+
+
+def _compile_encoder(specs: tuple[FieldSpec, ...]) -> Callable[[bytes, bytes, Any], bytes]:
+    """``enc(prefix, ints, msg)``: the whole message, header and body, as msgpack bytes.
+
+    Generated per schema, byte for byte what msgspec writes for the Struct (one map, fields in
+    declaration order) after the header: each field's key is packed once here, a scalar value by
+    the same encoder (a run of three or more as one tuple, whose array body is the map's body),
+    and an array of fixed dtype and shape as its wire map's constant start (``dtype``, ``shape``,
+    the ``data`` key and bin length) followed by ``tobytes()``, with no dict built and no hook
+    called. Anything else (an array of another dtype or shape, ``None``, a wrong type) takes the
+    general path, which encodes the Struct through msgspec and the hook.
+    """
+    n = 6 + len(specs)
+    head = bytes((0x80 | n,)) if n < 16 else b"\xde" + n.to_bytes(2, "big")
+    ns: dict[str, Any] = {"_join": b"".join, "_enc": _encoder.encode, "_type": type,
+                          "_nd": np.ndarray, "_general": _encode_general, "_HEAD": head}
+    loads: list[str] = []
+    conds: list[str] = []
+    parts = ["_HEAD", "prefix", "ints"]
+    run: list[FieldSpec] = []
+
+    def flush() -> None:
+        if len(run) >= 3:
+            items = ", ".join(f"{s.name!r}, msg.{s.name}" for s in run)
+            parts.append(f"_enc(({items},))[{1 if 2 * len(run) < 16 else 3}:]")
+        else:
+            for s in run:
+                ns[f"_K_{s.name}"] = _encoder.encode(s.name)
+                parts.extend((f"_K_{s.name}", f"_enc(msg.{s.name})"))
+        run.clear()
+
+    for i, spec in enumerate(specs):
+        m = spec.meta
+        if spec.type is np.ndarray and None not in m.shape:
+            flush()
+            dtype = _DTYPES.get(np.dtype(m.dtype).str, np.dtype(m.dtype))
+            shape = tuple(m.shape)
+            whole = _encoder.encode(encode_array(np.zeros(shape, dtype)))
+            K, P, DT, SH = f"_K_{spec.name}", f"_P{i}", f"_DT{i}", f"_SH{i}"
+            ns.update({K: _encoder.encode(spec.name), DT: dtype, SH: shape,
+                       P: whole[:len(whole) - math.prod(shape) * dtype.itemsize]})
+            loads.append(f"    a{i} = msg.{spec.name}\n")
+            conds.append(f"_type(a{i}) is _nd and a{i}.dtype is {DT} and a{i}.shape == {SH}")
+            parts.extend((K, P, f"a{i}.tobytes()"))
+        else:
+            run.append(spec)
+    flush()
+    body = f"    return _join(({', '.join(parts)},))"
+    if conds:
+        body = ("".join(loads) + f"    if {' and '.join(conds)}:\n    " + body
+                + "\n    return _general(prefix, ints, msg)")
+    exec(compile(f"def enc(prefix, ints, msg):\n{body}\n", "<encoder>", "exec"), ns)
+    return ns["enc"]
+
+
+def _encode_general(prefix: bytes, ints: bytes, msg: Any) -> bytes:
+    """Header and body of any message, the body encoded as a Struct by msgspec (arrays by the hook)."""
     n_b, body = _map_body(_encoder.encode(msg))
     n = 6 + n_b
     head = bytes((0x80 | n,)) if n < 16 else b"\xde" + n.to_bytes(2, "big")
-    ints = _HEADER_INTS.pack(b"\xa3seq", 0xCF, seq, b"\xa5t_src", 0xCF, t_src, b"\xa5t_pub", 0xCF, t_pub)
     return b"".join((head, prefix, ints, body))
 
 
