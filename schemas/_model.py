@@ -400,6 +400,7 @@ def _enc_hook(obj: Any) -> Any:
 
 
 _header_decoder = msgspec.msgpack.Decoder(Header)
+_decode_header = _header_decoder.decode
 _encoder = msgspec.msgpack.Encoder(enc_hook=_enc_hook)
 _AT = re.compile(r" - at `\$\.([A-Za-z_][A-Za-z_0-9]*)[^`]*`")
 _MISSING = re.compile(r"^Object missing required field `([A-Za-z_][A-Za-z_0-9]*)`")
@@ -477,8 +478,17 @@ def decode(payload: bytes, key: str | None = None,
     SchemaError naming key, schema, field and problem.
     """
     try:
-        hdr = read_header(payload)
-        cls = lookup(hdr.schema, hdr.v)
+        # the common case inline (read_header and lookup are the same steps with their errors)
+        try:
+            hdr = _decode_header(payload) if len(payload) <= MAX_PAYLOAD_BYTES else None
+        except (msgspec.MsgspecError, RecursionError, UnicodeDecodeError):
+            hdr = None
+        if hdr is None:
+            read_header(payload)   # raises the SchemaError that says what is wrong
+        versions = _REGISTRY.get(hdr.schema)
+        cls = versions.get(hdr.v) if versions is not None else None
+        if cls is None:
+            cls = lookup(hdr.schema, hdr.v)   # raises: unknown schema or version
         if expect is not None and cls not in expect:
             allowed = ", ".join(f"{c.SCHEMA} v{c.VERSION}" for c in expect)
             raise SchemaError(f"this key carries {allowed}", schema=hdr.schema)
