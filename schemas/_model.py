@@ -292,23 +292,20 @@ def _compile_array_checks(specs: tuple[FieldSpec, ...]) -> Callable[[Any], None]
         GE, LE = f"_GE{i}", f"_LE{i}"
         ns.update({DT: dtype, DS: dtype.str, SH: shape, FX: fixed, GE: m.ge, LE: m.le})
         # finiteness and bounds of `arr` (a valid array of this field), as before: Python on the
-        # values of a short array (numpy's per-call overhead dominates there), numpy otherwise
-        tail: list[str] = []
-        if finite or m.ge is not None or m.le is not None:
+        # values of a short array (numpy's per-call overhead dominates there), numpy otherwise;
+        # `raw` is an expression for the array's little-endian bytes
+
+        def tail(raw: str) -> list[str]:
+            args = (q, finite, m.ge, m.le, GE, LE, raw, dtype.itemsize)
+            if not (finite or m.ge is not None or m.le is not None):
+                return []
             if size is not None:        # size known here: the branch is taken now, not per message
-                if size:
-                    small = size <= 64
-                    tail.append("vals = arr.tolist()" if len(shape) == 1 and small else
-                                "vals = arr.ravel().tolist()" if small else "vals = None")
-                    tail += _value_checks(q, small, finite, m.ge, m.le, GE, LE)
-            else:
-                tail.append("size = arr.size")
-                tail.append("if size:")
-                tail.append("    if size <= 64:")
-                tail.append("        vals = arr.ravel().tolist()")
-                tail += ["        " + s for s in _value_checks(q, True, finite, m.ge, m.le, GE, LE)]
-                tail.append("    else:")
-                tail += ["        " + s for s in _value_checks(q, False, finite, m.ge, m.le, GE, LE)]
+                return _value_checks(*args, small=size <= 64, one_d=len(shape) == 1) if size else []
+            return (["size = arr.size", "if size:", "    if size <= 64:"]
+                    + ["        " + s for s in _value_checks(*args, small=True, one_d=False)]
+                    + ["    else:"]
+                    + ["        " + s for s in _value_checks(*args, small=False, one_d=False)])
+
         lines.append(f"    v = msg.{name}")
         lines.append("    if _type(v) is _nd:  # constructed in this process")
         lines.append("        arr = v")
@@ -316,7 +313,7 @@ def _compile_array_checks(specs: tuple[FieldSpec, ...]) -> Callable[[Any], None]
         lines.append(f"            raise ValueError(f\"field {q}: dtype {{arr.dtype}} where {{{DT}}} is required\")")
         lines.append(f"        if arr.shape != {SH}:")
         lines.append(f"            _check_shape({q}, arr.shape, {SH})")
-        lines += ["        " + s for s in tail]
+        lines += ["        " + s for s in tail("arr.tobytes()")]
         lines.append("    elif _type(v) is _AW:  # just decoded: check the wire form, build the array once")
         lines.append(f"        if v.dtype != {DS}:")
         lines.append(f"            raise ValueError(f\"field {q}: dtype {{_npdtype(v.dtype)}} where {{{DT}}} is required\")")
@@ -331,7 +328,7 @@ def _compile_array_checks(specs: tuple[FieldSpec, ...]) -> Callable[[Any], None]
             lines.append(f"        _check_shape({q}, tuple(v.shape), {SH})")
             lines.append(f"        arr = _wire_to_array({q}, v)")
         lines.append(f"        _force_setattr(msg, {q}, arr)")
-        lines += ["        " + s for s in tail]
+        lines += ["        " + s for s in tail("v.data")]
         lines.append("    elif v is not None:")
         lines.append(f"        raise ValueError(f\"field {q}: expected a numpy array, got {{_type(v).__name__}}\")")
     if len(lines) == 1:
@@ -340,9 +337,22 @@ def _compile_array_checks(specs: tuple[FieldSpec, ...]) -> Callable[[Any], None]
     return ns["check"]
 
 
-def _value_checks(q: str, small: bool, finite: bool, ge, le, GE: str, LE: str) -> list[str]:
-    """Lines checking finiteness and bounds of ``arr`` (its values in ``vals`` when small)."""
+def _value_checks(q: str, finite: bool, ge, le, GE: str, LE: str, raw: str, itemsize: int, *,
+                  small: bool, one_d: bool) -> list[str]:
+    """Lines checking finiteness and bounds of ``arr``, a valid array of its field."""
     out = []
+    if small and (ge is not None or le is not None or finite):
+        if ge is None and le is None:
+            # finiteness alone, of a short float array, from its bytes: NaN and ±inf have every
+            # exponent bit set, so the byte holding the sign and the exponent's top 7 bits (the
+            # last of each little-endian element) is 0x7f or 0xff; where no such byte occurs every
+            # value is finite, and where one does (also |x| ≥ 2^1023, 2^127 for float32) numpy
+            # decides. Exact, and ~3× faster than summing the values as Python floats.
+            out.append(f"hb = {raw}[{itemsize - 1}::{itemsize}]")
+            out.append("if (0x7F in hb or 0xFF in hb) and not _isfinite(arr).all():")
+            out.append(f"    raise ValueError(\"field {q}: contains NaN or inf\")")
+            return out
+        out.append("vals = arr.tolist()" if one_d else "vals = arr.ravel().tolist()")
     if finite:
         if small:   # a sum that is finite proves every term finite; if not, numpy decides (overflow)
             out.append("total = _sum(vals)")
