@@ -25,6 +25,7 @@ DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
 MSGPACK = zenoh.Encoding("application/msgpack")
 BLOCK_CLOSE_US = 60_000_000   # [µs] see to_zenoh()  # Zenoh 1.10 has no predefined constant for it
 ENV_ENDPOINT = "PAD_ENDPOINT"   # overrides the default endpoint (tests run graphs side by side)
+_time_ns = time.time_ns
 
 
 def default_endpoint() -> str:
@@ -140,6 +141,7 @@ class Publisher:
                  on_put: Callable[[], None] | None = None):
         self.key, self.schema, self.src = key, schema, src
         self._prefix = S.header_prefix(schema, src)
+        self._encode = S.encoder(schema)
         self.seq = 0
         self.muted = 0
         self._replaced = replaced
@@ -149,6 +151,7 @@ class Publisher:
             congestion_control=zenoh.CongestionControl.BLOCK if lossless else zenoh.CongestionControl.DROP,
             reliability=zenoh.Reliability.RELIABLE if lossless else zenoh.Reliability.BEST_EFFORT,
             encoding=MSGPACK)
+        self._put = self._pub.put
 
     def put(self, msg: Any, t_src: int | None = None) -> bool:
         """Publish ``msg`` (an instance of the schema); ``t_src`` [ns] defaults to now.
@@ -160,9 +163,10 @@ class Publisher:
         if self._replaced is not None and self.key in self._replaced:
             self.muted += 1
             return False
-        now = time.time_ns()
-        self._pub.put(S.encode_with(self._prefix, msg, self.seq, now if t_src is None else t_src, now))
-        self.seq += 1
+        now = _time_ns()
+        seq = self.seq
+        self._put(self._encode(self._prefix, msg, seq, now if t_src is None else t_src, now))
+        self.seq = seq + 1
         if self._on_put is not None:
             self._on_put()
         return True

@@ -4,7 +4,7 @@
 catalog for ``pad schemas`` and the README reference.
 """
 from ._model import (F, FieldSpec, Header, HEADER_KEYS, Message, SchemaError, decode, encode,
-                     encode_array, encode_with, header_prefix, latest, lookup, message,
+                     encode_array, encode_with, encoder, header_prefix, latest, lookup, message,
                      read_header, registered)
 from .runtime import Degraded, Rejection, Status, Tick
 from .truth import ActionSegment, BodyState, ObjectPoses
@@ -17,7 +17,7 @@ from .sensors import (ARM_ANGLES, FORCE_FINGERS, GLOVE_JOINTS, KINECT_JOINTS, Fo
 
 __all__ = [
     "F", "FieldSpec", "Header", "HEADER_KEYS", "Message", "SchemaError", "decode", "encode",
-    "encode_with", "header_prefix", "encode_array", "latest", "lookup", "message", "read_header", "registered",
+    "encode_with", "encoder", "header_prefix", "encode_array", "latest", "lookup", "message", "read_header", "registered",
     "Rejection", "Status", "Tick", "ActionSegment", "BodyState", "ObjectPoses",
     "ActionLikelihoods", "ActionPosterior", "ObjectDetections", "RecognizedStep",
     "AssemblyStateEstimate", "ModelCloud", "ScanRequest", "ScriptStep",

@@ -543,17 +543,30 @@ def header_prefix(cls: type, src: str) -> bytes:
 
 def encode_with(prefix: bytes, msg: Any, seq: int, t_src: int, t_pub: int) -> bytes:
     """:func:`encode` with the header's constant part already packed (the publisher's hot path)."""
+    return _ENCODERS.get(type(msg), _encode_general)(prefix, msg, seq, t_src, t_pub)
+
+
+def encoder(cls: type) -> Callable[[bytes, Any, int, int, int], bytes]:
+    """``enc(prefix, msg, seq, t_src, t_pub)``, :func:`encode_with` for messages of exactly ``cls``.
+
+    A publisher looks it up once; the message must be an instance of ``cls`` itself (the publisher
+    checks that before calling).
+    """
+    return _ENCODERS.get(cls, _encode_general)
+
+
+def _header_ints(seq: int, t_src: int, t_pub: int) -> bytes:
+    """The header's seq, t_src, t_pub entries; ValueError when one is negative."""
     try:
-        ints = _HEADER_INTS.pack(b"\xa3seq", 0xCF, seq, b"\xa5t_src", 0xCF, t_src, b"\xa5t_pub", 0xCF, t_pub)
+        return _HEADER_INTS.pack(b"\xa3seq", 0xCF, seq, b"\xa5t_src", 0xCF, t_src, b"\xa5t_pub", 0xCF, t_pub)
     except struct.error:   # also what a negative number gives: say which rule it breaks
         if seq < 0 or t_src < 0 or t_pub < 0:
             raise ValueError(f"header seq/t_src/t_pub must be ≥ 0, got {seq}/{t_src}/{t_pub}") from None
         raise
-    return _ENCODERS.get(type(msg), _encode_general)(prefix, ints, msg)
 
 
-def _compile_encoder(specs: tuple[FieldSpec, ...]) -> Callable[[bytes, bytes, Any], bytes]:
-    """``enc(prefix, ints, msg)``: the whole message, header and body, as msgpack bytes.
+def _compile_encoder(specs: tuple[FieldSpec, ...]) -> Callable[[bytes, Any, int, int, int], bytes]:
+    """``enc(prefix, msg, seq, t_src, t_pub)``: the whole message, header and body, as msgpack bytes.
 
     Generated per schema, byte for byte what msgspec writes for the Struct (one map, fields in
     declaration order) after the header: each field's key is packed once here, a scalar value by
@@ -566,7 +579,9 @@ def _compile_encoder(specs: tuple[FieldSpec, ...]) -> Callable[[bytes, bytes, An
     n = 6 + len(specs)
     head = bytes((0x80 | n,)) if n < 16 else b"\xde" + n.to_bytes(2, "big")
     ns: dict[str, Any] = {"_join": b"".join, "_enc": _encoder.encode, "_type": type,
-                          "_nd": np.ndarray, "_general": _encode_general, "_HEAD": head}
+                          "_nd": np.ndarray, "_general": _encode_general, "_HEAD": head,
+                          "_pack": _HEADER_INTS.pack, "_StructError": struct.error,
+                          "_header_ints": _header_ints}
     loads: list[str] = []
     conds: list[str] = []
     parts = ["_HEAD", "prefix", "ints"]
@@ -601,13 +616,19 @@ def _compile_encoder(specs: tuple[FieldSpec, ...]) -> Callable[[bytes, bytes, An
     body = f"    return _join(({', '.join(parts)},))"
     if conds:
         body = ("".join(loads) + f"    if {' and '.join(conds)}:\n    " + body
-                + "\n    return _general(prefix, ints, msg)")
-    exec(compile(f"def enc(prefix, ints, msg):\n{body}\n", "<encoder>", "exec"), ns)
+                + "\n    return _general(prefix, msg, seq, t_src, t_pub)")
+    # the header's ints in one struct call; struct's range error becomes _header_ints' ValueError
+    ints = ("    try:\n"
+            "        ints = _pack(b'\\xa3seq', 0xCF, seq, b'\\xa5t_src', 0xCF, t_src, b'\\xa5t_pub', 0xCF, t_pub)\n"
+            "    except _StructError:\n"
+            "        ints = _header_ints(seq, t_src, t_pub)\n")
+    exec(compile(f"def enc(prefix, msg, seq, t_src, t_pub):\n{ints}{body}\n", "<encoder>", "exec"), ns)
     return ns["enc"]
 
 
-def _encode_general(prefix: bytes, ints: bytes, msg: Any) -> bytes:
+def _encode_general(prefix: bytes, msg: Any, seq: int, t_src: int, t_pub: int) -> bytes:
     """Header and body of any message, the body encoded as a Struct by msgspec (arrays by the hook)."""
+    ints = _header_ints(seq, t_src, t_pub)
     n_b, body = _map_body(_encoder.encode(msg))
     n = 6 + n_b
     head = bytes((0x80 | n,)) if n < 16 else b"\xde" + n.to_bytes(2, "big")
