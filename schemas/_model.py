@@ -158,9 +158,8 @@ class Message(msgspec.Struct, frozen=True, kw_only=True, eq=False):
     FIELDS: ClassVar[tuple[FieldSpec, ...]]
     DOC: ClassVar[str]
     _check: ClassVar[Callable[[Any], None]]
-
-    def __post_init__(self) -> None:  # runs on construction and on decoding
-        type(self)._check(self)
+    # each class with array fields gets its generated checks as __post_init__ (see message()),
+    # which msgspec runs on construction and on decoding
 
     def __eq__(self, other: Any) -> bool:
         if type(other) is not type(self):
@@ -177,6 +176,7 @@ class Message(msgspec.Struct, frozen=True, kw_only=True, eq=False):
 
 
 _REGISTRY: dict[str, dict[int, type]] = {}
+_ENCODERS: dict[type, Callable[[bytes, bytes, Any], bytes]] = {}   # exact class → its encoder
 _FLOAT_MAX = 1.7976931348623157e308
 
 
@@ -196,20 +196,28 @@ def message(name: str, version: int) -> Callable[[type], type]:
             specs.append(spec)
             default = plain.__dict__.get(fname, None if spec.optional else msgspec.NODEFAULT)
             fields.append((fname, _wire_type(spec), default))
+        specs = tuple(specs)
+        check = _compile_array_checks(specs)
+        namespace = {} if check is None else {"__post_init__": check}
         cls = msgspec.defstruct(plain.__name__, fields, bases=(Message,), module=plain.__module__,
-                                frozen=True, kw_only=True, eq=False)
+                                namespace=namespace, frozen=True, kw_only=True, eq=False)
         cls.__doc__ = plain.__doc__
-        cls.SCHEMA, cls.VERSION, cls.FIELDS = name, version, tuple(specs)
+        cls.SCHEMA, cls.VERSION, cls.FIELDS = name, version, specs
         cls.DOC = " ".join((plain.__doc__ or "").split())
-        cls._check = staticmethod(_compile_array_checks(cls.FIELDS))
+        cls._check = staticmethod(check or _no_check)
         versions = _REGISTRY.setdefault(name, {})
         if version in versions:
             raise TypeError(f"schema {name} v{version} is declared twice")
         versions[version] = cls
         cls._decoder = msgspec.msgpack.Decoder(cls)
+        _ENCODERS[cls] = _compile_encoder(specs)
         return cls
 
     return wrap
+
+
+def _no_check(msg: Any) -> None:
+    """The array checks of a schema without array fields."""
 
 
 def _field_spec(schema: str, name: str, hint: Any) -> FieldSpec:
@@ -255,62 +263,112 @@ def _wire_type(spec: FieldSpec) -> Any:
     return (t | None) if spec.optional else t
 
 
-def _compile_array_checks(specs: tuple[FieldSpec, ...]) -> Callable[[Any], None]:
+def _compile_array_checks(specs: tuple[FieldSpec, ...]) -> Callable[[Any], None] | None:
     """dtype, shape, finiteness and bounds of each array field (msgspec has no type for these).
 
-    This runs for every message received, so the decoded case is a straight line: compare the
-    wire's dtype string and shape list with the expected ones, then build the array once.
+    This runs for every message built or received, so it is generated per schema as straight-line
+    Python (no loop over fields, no tuple unpacking, constants bound as globals): an array built in
+    this process is checked where it is; a just-decoded wire form has its dtype string and shape
+    list compared with the expected ones and the array is built once from its bytes. ``None`` when
+    the schema has no array field (nothing to check).
     """
-    checks = []
-    for spec in specs:
+    ns: dict[str, Any] = {"_type": type, "_nd": np.ndarray, "_AW": _ArrayWire, "_sum": sum,
+                          "_min": min, "_max": max, "_isfinite": np.isfinite,
+                          "_frombuffer": np.frombuffer, "_force_setattr": msgspec.structs.force_setattr,
+                          "_check_shape": _check_shape, "_wire_to_array": _wire_to_array,
+                          "_npdtype": np.dtype}
+    lines = ["def check(msg):"]
+    for i, spec in enumerate(specs):
         if spec.type is not np.ndarray:
             continue
         m = spec.meta
         dtype = _DTYPES.get(np.dtype(m.dtype).str, np.dtype(m.dtype))
-        fixed = list(m.shape) if None not in m.shape else None
-        nbytes = math.prod(m.shape) * dtype.itemsize if fixed is not None else None
-        checks.append((spec.name, dtype, dtype.str, tuple(m.shape), fixed, nbytes,
-                       m.finite and dtype.kind == "f", m.ge, m.le))
+        shape = tuple(m.shape)
+        fixed = list(shape) if None not in shape else None
+        size = math.prod(shape) if fixed is not None else None
+        finite = m.finite and dtype.kind == "f"
+        name, q = spec.name, repr(spec.name)
+        DT, DS, SH, FX = f"_DT{i}", f"_DS{i}", f"_SH{i}", f"_FX{i}"
+        GE, LE = f"_GE{i}", f"_LE{i}"
+        ns.update({DT: dtype, DS: dtype.str, SH: shape, FX: fixed, GE: m.ge, LE: m.le})
+        # finiteness and bounds of `arr` (a valid array of this field), as before: Python on the
+        # values of a short array (numpy's per-call overhead dominates there), numpy otherwise;
+        # `raw` is an expression for the array's little-endian bytes
 
-    def check(msg: Any) -> None:
-        for name, dtype, dstr, shape, fixed, nbytes, finite, ge, le in checks:
-            v = getattr(msg, name)
-            if v is None:
-                continue
-            if type(v) is _ArrayWire:  # just decoded: check the wire form, build the array once
-                if v.dtype != dstr:
-                    raise ValueError(f"field {name!r}: dtype {np.dtype(v.dtype)} where {dtype} "
-                                     "is required")
-                if fixed is not None and v.shape == fixed and len(v.data) == nbytes:
-                    arr = np.ndarray(fixed, dtype, v.data)
-                else:
-                    _check_shape(name, tuple(v.shape), shape)
-                    arr = _wire_to_array(name, v)
-                msgspec.structs.force_setattr(msg, name, arr)
-            elif type(v) is np.ndarray:  # constructed in this process
-                arr = v
-                if arr.dtype != dtype:
-                    raise ValueError(f"field {name!r}: dtype {arr.dtype} where {dtype} is required")
-                if arr.shape != shape:
-                    _check_shape(name, arr.shape, shape)
-            else:
-                raise ValueError(f"field {name!r}: expected a numpy array, got {type(v).__name__}")
-            if not (finite or ge is not None or le is not None) or not arr.size:
-                continue
-            small = arr.size <= 64   # Python on a short list beats numpy's per-call overhead
-            vals = arr.ravel().tolist() if small else None
-            if finite:
-                total = sum(vals) if small else 0.0
-                if (not small or total - total != 0.0) and not np.isfinite(arr).all():
-                    raise ValueError(f"field {name!r}: contains NaN or inf")
-            lo = (min(vals) if small else arr.min()) if ge is not None else None
-            hi = (max(vals) if small else arr.max()) if le is not None else None
-            if ge is not None and lo < ge:
-                raise ValueError(f"field {name!r}: value {lo!r} is below the minimum {ge}")
-            if le is not None and hi > le:
-                raise ValueError(f"field {name!r}: value {hi!r} is above the maximum {le}")
+        def tail(raw: str) -> list[str]:
+            args = (q, finite, m.ge, m.le, GE, LE, raw, dtype.itemsize)
+            if not (finite or m.ge is not None or m.le is not None):
+                return []
+            if size is not None:        # size known here: the branch is taken now, not per message
+                return _value_checks(*args, small=size <= 64, one_d=len(shape) == 1) if size else []
+            return (["size = arr.size", "if size:", "    if size <= 64:"]
+                    + ["        " + s for s in _value_checks(*args, small=True, one_d=False)]
+                    + ["    else:"]
+                    + ["        " + s for s in _value_checks(*args, small=False, one_d=False)])
 
-    return check
+        lines.append(f"    v = msg.{name}")
+        lines.append("    if _type(v) is _nd:  # constructed in this process")
+        lines.append("        arr = v")
+        lines.append(f"        if arr.dtype is not {DT} and arr.dtype != {DT}:")
+        lines.append(f"            raise ValueError(f\"field {q}: dtype {{arr.dtype}} where {{{DT}}} is required\")")
+        lines.append(f"        if arr.shape != {SH}:")
+        lines.append(f"            _check_shape({q}, arr.shape, {SH})")
+        lines += ["        " + s for s in tail("arr.tobytes()")]
+        lines.append("    elif _type(v) is _AW:  # just decoded: check the wire form, build the array once")
+        lines.append(f"        if v.dtype != {DS}:")
+        lines.append(f"            raise ValueError(f\"field {q}: dtype {{_npdtype(v.dtype)}} where {{{DT}}} is required\")")
+        if fixed is not None:
+            build = (f"_frombuffer(v.data, {DT})" if len(shape) == 1 else f"_nd({FX}, {DT}, v.data)")
+            lines.append(f"        if v.shape == {FX} and len(v.data) == {size * dtype.itemsize}:")
+            lines.append(f"            arr = {build}")
+            lines.append("        else:")
+            lines.append(f"            _check_shape({q}, tuple(v.shape), {SH})")
+            lines.append(f"            arr = _wire_to_array({q}, v)")
+        else:
+            lines.append(f"        _check_shape({q}, tuple(v.shape), {SH})")
+            lines.append(f"        arr = _wire_to_array({q}, v)")
+        lines.append(f"        _force_setattr(msg, {q}, arr)")
+        lines += ["        " + s for s in tail("v.data")]
+        lines.append("    elif v is not None:")
+        lines.append(f"        raise ValueError(f\"field {q}: expected a numpy array, got {{_type(v).__name__}}\")")
+    if len(lines) == 1:
+        return None
+    exec(compile("\n".join(lines), f"<array checks>", "exec"), ns)
+    return ns["check"]
+
+
+def _value_checks(q: str, finite: bool, ge, le, GE: str, LE: str, raw: str, itemsize: int, *,
+                  small: bool, one_d: bool) -> list[str]:
+    """Lines checking finiteness and bounds of ``arr``, a valid array of its field."""
+    out = []
+    if small and (ge is not None or le is not None or finite):
+        if ge is None and le is None:
+            # finiteness alone, of a short float array, from its bytes: NaN and ±inf have every
+            # exponent bit set, so the byte holding the sign and the exponent's top 7 bits (the
+            # last of each little-endian element) is 0x7f or 0xff; where no such byte occurs every
+            # value is finite, and where one does (also |x| ≥ 2^1023, 2^127 for float32) numpy
+            # decides. Exact, and ~3× faster than summing the values as Python floats.
+            out.append(f"hb = {raw}[{itemsize - 1}::{itemsize}]")
+            out.append("if (0x7F in hb or 0xFF in hb) and not _isfinite(arr).all():")
+            out.append(f"    raise ValueError(\"field {q}: contains NaN or inf\")")
+            return out
+        out.append("vals = arr.tolist()" if one_d else "vals = arr.ravel().tolist()")
+    if finite:
+        if small:   # a sum that is finite proves every term finite; if not, numpy decides (overflow)
+            out.append("total = _sum(vals)")
+            out.append("if total - total != 0.0 and not _isfinite(arr).all():")
+        else:
+            out.append("if not _isfinite(arr).all():")
+        out.append(f"    raise ValueError(\"field {q}: contains NaN or inf\")")
+    if ge is not None:
+        out.append(f"lo = _min(vals)" if small else "lo = arr.min()")
+        out.append(f"if lo < {GE}:")
+        out.append(f"    raise ValueError(f\"field {q}: value {{lo!r}} is below the minimum {{{GE}}}\")")
+    if le is not None:
+        out.append(f"hi = _max(vals)" if small else "hi = arr.max()")
+        out.append(f"if hi > {LE}:")
+        out.append(f"    raise ValueError(f\"field {q}: value {{hi!r}} is above the maximum {{{LE}}}\")")
+    return out
 
 
 def _check_shape(name: str, got: tuple, shape: tuple) -> None:
@@ -352,6 +410,7 @@ def _enc_hook(obj: Any) -> Any:
 
 
 _header_decoder = msgspec.msgpack.Decoder(Header)
+_decode_header = _header_decoder.decode
 _encoder = msgspec.msgpack.Encoder(enc_hook=_enc_hook)
 _AT = re.compile(r" - at `\$\.([A-Za-z_][A-Za-z_0-9]*)[^`]*`")
 _MISSING = re.compile(r"^Object missing required field `([A-Za-z_][A-Za-z_0-9]*)`")
@@ -429,8 +488,17 @@ def decode(payload: bytes, key: str | None = None,
     SchemaError naming key, schema, field and problem.
     """
     try:
-        hdr = read_header(payload)
-        cls = lookup(hdr.schema, hdr.v)
+        # the common case inline (read_header and lookup are the same steps with their errors)
+        try:
+            hdr = _decode_header(payload) if len(payload) <= MAX_PAYLOAD_BYTES else None
+        except (msgspec.MsgspecError, RecursionError, UnicodeDecodeError):
+            hdr = None
+        if hdr is None:
+            read_header(payload)   # raises the SchemaError that says what is wrong
+        versions = _REGISTRY.get(hdr.schema)
+        cls = versions.get(hdr.v) if versions is not None else None
+        if cls is None:
+            cls = lookup(hdr.schema, hdr.v)   # raises: unknown schema or version
         if expect is not None and cls not in expect:
             allowed = ", ".join(f"{c.SCHEMA} v{c.VERSION}" for c in expect)
             raise SchemaError(f"this key carries {allowed}", schema=hdr.schema)
@@ -475,12 +543,95 @@ def header_prefix(cls: type, src: str) -> bytes:
 
 def encode_with(prefix: bytes, msg: Any, seq: int, t_src: int, t_pub: int) -> bytes:
     """:func:`encode` with the header's constant part already packed (the publisher's hot path)."""
-    if seq < 0 or t_src < 0 or t_pub < 0:
-        raise ValueError(f"header seq/t_src/t_pub must be ≥ 0, got {seq}/{t_src}/{t_pub}")
+    return _ENCODERS.get(type(msg), _encode_general)(prefix, msg, seq, t_src, t_pub)
+
+
+def encoder(cls: type) -> Callable[[bytes, Any, int, int, int], bytes]:
+    """``enc(prefix, msg, seq, t_src, t_pub)``, :func:`encode_with` for messages of exactly ``cls``.
+
+    A publisher looks it up once; the message must be an instance of ``cls`` itself (the publisher
+    checks that before calling).
+    """
+    return _ENCODERS.get(cls, _encode_general)
+
+
+def _header_ints(seq: int, t_src: int, t_pub: int) -> bytes:
+    """The header's seq, t_src, t_pub entries; ValueError when one is negative."""
+    try:
+        return _HEADER_INTS.pack(b"\xa3seq", 0xCF, seq, b"\xa5t_src", 0xCF, t_src, b"\xa5t_pub", 0xCF, t_pub)
+    except struct.error:   # also what a negative number gives: say which rule it breaks
+        if seq < 0 or t_src < 0 or t_pub < 0:
+            raise ValueError(f"header seq/t_src/t_pub must be ≥ 0, got {seq}/{t_src}/{t_pub}") from None
+        raise
+
+
+def _compile_encoder(specs: tuple[FieldSpec, ...]) -> Callable[[bytes, Any, int, int, int], bytes]:
+    """``enc(prefix, msg, seq, t_src, t_pub)``: the whole message, header and body, as msgpack bytes.
+
+    Generated per schema, byte for byte what msgspec writes for the Struct (one map, fields in
+    declaration order) after the header: each field's key is packed once here, a scalar value by
+    the same encoder (a run of three or more as one tuple, whose array body is the map's body),
+    and an array of fixed dtype and shape as its wire map's constant start (``dtype``, ``shape``,
+    the ``data`` key and bin length) followed by ``tobytes()``, with no dict built and no hook
+    called. Anything else (an array of another dtype or shape, ``None``, a wrong type) takes the
+    general path, which encodes the Struct through msgspec and the hook.
+    """
+    n = 6 + len(specs)
+    head = bytes((0x80 | n,)) if n < 16 else b"\xde" + n.to_bytes(2, "big")
+    ns: dict[str, Any] = {"_join": b"".join, "_enc": _encoder.encode, "_type": type,
+                          "_nd": np.ndarray, "_general": _encode_general, "_HEAD": head,
+                          "_pack": _HEADER_INTS.pack, "_StructError": struct.error,
+                          "_header_ints": _header_ints}
+    loads: list[str] = []
+    conds: list[str] = []
+    parts = ["_HEAD", "prefix", "ints"]
+    run: list[FieldSpec] = []
+
+    def flush() -> None:
+        if len(run) >= 3:
+            items = ", ".join(f"{s.name!r}, msg.{s.name}" for s in run)
+            parts.append(f"_enc(({items},))[{1 if 2 * len(run) < 16 else 3}:]")
+        else:
+            for s in run:
+                ns[f"_K_{s.name}"] = _encoder.encode(s.name)
+                parts.extend((f"_K_{s.name}", f"_enc(msg.{s.name})"))
+        run.clear()
+
+    for i, spec in enumerate(specs):
+        m = spec.meta
+        if spec.type is np.ndarray and None not in m.shape:
+            flush()
+            dtype = _DTYPES.get(np.dtype(m.dtype).str, np.dtype(m.dtype))
+            shape = tuple(m.shape)
+            whole = _encoder.encode(encode_array(np.zeros(shape, dtype)))
+            K, P, DT, SH = f"_K_{spec.name}", f"_P{i}", f"_DT{i}", f"_SH{i}"
+            ns.update({K: _encoder.encode(spec.name), DT: dtype, SH: shape,
+                       P: whole[:len(whole) - math.prod(shape) * dtype.itemsize]})
+            loads.append(f"    a{i} = msg.{spec.name}\n")
+            conds.append(f"_type(a{i}) is _nd and a{i}.dtype is {DT} and a{i}.shape == {SH}")
+            parts.extend((K, P, f"a{i}.tobytes()"))
+        else:
+            run.append(spec)
+    flush()
+    body = f"    return _join(({', '.join(parts)},))"
+    if conds:
+        body = ("".join(loads) + f"    if {' and '.join(conds)}:\n    " + body
+                + "\n    return _general(prefix, msg, seq, t_src, t_pub)")
+    # the header's ints in one struct call; struct's range error becomes _header_ints' ValueError
+    ints = ("    try:\n"
+            "        ints = _pack(b'\\xa3seq', 0xCF, seq, b'\\xa5t_src', 0xCF, t_src, b'\\xa5t_pub', 0xCF, t_pub)\n"
+            "    except _StructError:\n"
+            "        ints = _header_ints(seq, t_src, t_pub)\n")
+    exec(compile(f"def enc(prefix, msg, seq, t_src, t_pub):\n{ints}{body}\n", "<encoder>", "exec"), ns)
+    return ns["enc"]
+
+
+def _encode_general(prefix: bytes, msg: Any, seq: int, t_src: int, t_pub: int) -> bytes:
+    """Header and body of any message, the body encoded as a Struct by msgspec (arrays by the hook)."""
+    ints = _header_ints(seq, t_src, t_pub)
     n_b, body = _map_body(_encoder.encode(msg))
     n = 6 + n_b
     head = bytes((0x80 | n,)) if n < 16 else b"\xde" + n.to_bytes(2, "big")
-    ints = _HEADER_INTS.pack(b"\xa3seq", 0xCF, seq, b"\xa5t_src", 0xCF, t_src, b"\xa5t_pub", 0xCF, t_pub)
     return b"".join((head, prefix, ints, body))
 
 
