@@ -342,7 +342,7 @@ def _value_checks(q: str, finite: bool, ge, le, GE: str, LE: str, raw: str, item
     """Lines checking finiteness and bounds of ``arr``, a valid array of its field."""
     out = []
     if small and (ge is not None or le is not None or finite):
-        if ge is None and le is None:
+        if ge is None and le is None and itemsize in (4, 8):   # float32, float64 only
             # finiteness alone, of a short float array, from its bytes: NaN and ±inf have every
             # exponent bit set, so the byte holding the sign and the exponent's top 7 bits (the
             # last of each little-endian element) is 0x7f or 0xff; where no such byte occurs every

@@ -193,3 +193,28 @@ def test_every_schema_documents_units_and_meaning():
             assert f.meta.doc, f"{cls.SCHEMA}.{f.name} has no doc"
             if f.type is np.ndarray and f.meta.dtype.startswith("float") and "quaternion" not in f.meta.doc:
                 assert f.meta.unit or f.name in ("values",), f"{cls.SCHEMA}.{f.name} has no unit"
+
+
+@pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])
+def test_the_byte_level_finiteness_check_misses_no_nan_or_inf(bad):
+    """Short float arrays are checked from their bytes (NaN and ±inf have every exponent bit
+    set): every position, float64 and float32 (the force frame), built here and decoded; the
+    largest finite values pass."""
+    for i in range(16):
+        v = np.linspace(-1, 1, 16)
+        v[i] = bad
+        with pytest.raises(ValueError, match="NaN or inf"):
+            S.Tick(n=0, values=v)
+    big = np.full(16, np.finfo(np.float64).max)
+    big[::2] *= -1
+    assert np.array_equal(S.Tick(n=0, values=big).values, big)
+    vals32 = np.array([[0.5, 3e38, -3e38], [0, 1, 2], [3, 4, 5]], "<f4")
+    good = S.encode(S.GloveFrame(angles=vals32), src="t", seq=0, t_src=1, t_pub=1)
+    d = msgpack.unpackb(good, raw=False)
+    for i in range(9):
+        arr = vals32.copy()
+        arr.flat[i] = bad
+        d["angles"]["data"] = arr.tobytes()
+        with pytest.raises(S.SchemaError, match="NaN"):
+            S.decode(msgpack.packb(d), "pad/sensor/glove", (S.GloveFrame,))
+    assert S.decode(good, "pad/sensor/glove", (S.GloveFrame,))[1].angles[0, 2] == np.float32(-3e38)
