@@ -125,18 +125,25 @@ def cmd_up(args) -> int:
         graph = load_graph(args.graph)
     except GraphError as e:
         raise UserError(str(e)) from None
-    summary = run_graph(graph, endpoint=args.endpoint, table=not args.no_table and sys.stdout.isatty())
+    security = _security(args, args.trusted)
+    tls = [a for flag, v in (("--tls-ca", args.tls_ca), ("--tls-cert", args.tls_cert),
+                             ("--tls-key", args.tls_key)) if v for a in (flag, str(Path(v).resolve()))]
+    summary = run_graph(graph, endpoint=args.endpoint, security=security, actor_args=tuple(tls),
+                        table=not args.no_table and sys.stdout.isatty())
     if args.json:
         _print_json_last(summary)
     failed = [n for n, a in summary["actors"].items() if a["exit_code"] not in (0, -15, None)]
     return 1 if failed else 0
 
 
-def run_graph(graph, *, endpoint: str | None = None, table: bool = False) -> dict:
-    """Run a graph to its end, with a live status table on a terminal; Ctrl-C stops it."""
+def run_graph(graph, *, endpoint: str | None = None, table: bool = False,
+              security: dict | None = None, actor_args: tuple[str, ...] = ()) -> dict:
+    """Run a graph to its end, with a live status table on a terminal; Ctrl-C stops it.
+    ``security``: the launcher's own TLS/ACL settings; ``actor_args``: extra `pad actor` flags
+    for every actor it starts (the same TLS files)."""
     from pad.launcher import LaunchError, Launcher, status_table
 
-    launcher = Launcher(graph, endpoint=endpoint)
+    launcher = Launcher(graph, endpoint=endpoint, security=security, actor_args=actor_args)
     live = None
     if table:
         from rich.live import Live
@@ -702,6 +709,14 @@ def build_parser() -> argparse.ArgumentParser:
                                       "$PAD_ENDPOINT, or tcp/127.0.0.1:7447)")
     p.add_argument("--no-table", action="store_true", help="no live status table")
     p.add_argument("--json", action="store_true", help="print a JSON summary as the last line")
+    p.add_argument("--tls-ca", metavar="PEM", help="mutual TLS on a tls/ --endpoint: the CA "
+                                                   "certificate (with --tls-cert, --tls-key), "
+                                                   "used by the launcher and every actor it starts")
+    p.add_argument("--tls-cert", metavar="PEM", help="mutual TLS: the local processes' certificate")
+    p.add_argument("--tls-key", metavar="PEM", help="mutual TLS: its private key")
+    p.add_argument("--trusted", default="", metavar="CN,CN",
+                   help="with TLS: only certificates with these common names may publish on the "
+                        "command keys through the launcher's router (as `pad router --trusted`)")
     p.set_defaults(fn=cmd_up)
 
     p = sub.add_parser("router", help="run a Zenoh router for a graph spread over machines")

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import json
 import logging
+import dataclasses
 import os
 import signal
 import subprocess
@@ -79,8 +80,11 @@ def actor_command(spec: ActorSpec, endpoint: str, wait_for_start: bool = True) -
 
 class Launcher:
     def __init__(self, graph: Graph, *, endpoint: str | None = None,
-                 on_update: Callable[["Launcher"], None] | None = None):
+                 on_update: Callable[["Launcher"], None] | None = None,
+                 security: dict | None = None, actor_args: tuple[str, ...] = ()):
         self.graph = graph
+        self.security = dict(security or {})   # BusConfig extra: TLS and ACL of its router
+        self.actor_args = tuple(actor_args)    # appended to each actor's command (TLS files)
         self.endpoint = endpoint or graph.endpoint or default_endpoint()
         self.children = {s.name: Child(s) for s in graph.actors}
         self.on_update = on_update
@@ -110,7 +114,8 @@ class Launcher:
     def _spawn(self, child: Child) -> None:
         # PAD_RESTARTS tells an actor it is a restart (the recorder then resumes its file)
         env = dict(os.environ, PYTHONUNBUFFERED="1", PAD_RESTARTS=str(child.restarts))
-        child.proc = subprocess.Popen(actor_command(child.spec, self.endpoint), env=env,
+        child.proc = subprocess.Popen([*actor_command(child.spec, self.endpoint),
+                                       *self.actor_args], env=env,
                                       stdin=subprocess.DEVNULL, start_new_session=True)
         child.exit_code = None
         child.started_at = time.monotonic()
@@ -134,7 +139,8 @@ class Launcher:
     def run(self) -> dict:
         """Bring the graph up, supervise it until it ends, and return a summary."""
         try:
-            self.session = open_session(BusConfig.for_router(listen=(self.endpoint,)))
+            self.session = open_session(dataclasses.replace(
+                BusConfig.for_router(listen=(self.endpoint,)), extra=self.security))
         except ConnectionError as e:
             raise LaunchError(f"{e} — is another graph running on {self.endpoint}? "
                               "Use --endpoint or set PAD_ENDPOINT.") from None

@@ -160,3 +160,35 @@ def test_only_the_compilers_certificate_moves_the_robot(pki):
                     p.wait(20)
                 except subprocess.TimeoutExpired:
                     p.kill()
+
+
+def test_pad_up_runs_a_graph_over_mutual_tls(pki, tmp_path):
+    """`pad up --endpoint tls/… --tls-ca --tls-cert --tls-key`: the launcher's router takes only
+    TLS links, every actor it starts gets the same certificate, and the graph runs as over tcp
+    (that a router refuses a link without a certificate of the CA is the test above)."""
+    from tests.conftest import free_port
+
+    ep = f"tls/127.0.0.1:{free_port()}"
+    report = tmp_path / "counter.json"
+    graph = tmp_path / "g.toml"
+    graph.write_text(f"""
+[graph]
+stop_when = ["ticker"]
+drain_s = 0.5
+[actors.counter]
+params = {{ key = "pad/test/**", out = "{report}" }}
+[actors.ticker]
+params = {{ rate_hz = 200, count = 400 }}
+""")
+    pem, key = pki["router"]
+    r = subprocess.run([sys.executable, "-m", "pad.cli", "up", str(graph), "--endpoint", ep,
+                        "--no-table", "--json", "--tls-ca", pki["ca"], "--tls-cert", pem,
+                        "--tls-key", key, "--trusted", "compiler"],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr[-2000:]
+    stats = json.loads(report.read_text())["streams"]["pad/test/tick ticker"]
+    assert stats["received"] == 400 and stats["gaps"] == 0
+    # half the TLS flags: a one-line error, no traceback
+    bad = subprocess.run([sys.executable, "-m", "pad.cli", "up", str(graph), "--endpoint", ep,
+                          "--tls-ca", pki["ca"]], capture_output=True, text=True, timeout=60)
+    assert bad.returncode != 0 and "go together" in bad.stderr and "Traceback" not in bad.stderr
