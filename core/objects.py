@@ -755,8 +755,9 @@ def recognize_with_memory(scene_xyz: np.ndarray, scene_rgb: np.ndarray,
 SAME_SHARE = 0.1      # one point set in two scans: counts differ by at most this share, …
 SAME_CENTROID = 0.003 # [m] … centroids by at most this, …
 SAME_DISTANCE = 0.006 # [m] … and SAME_NEAR of either's points lie within this of the other's
-SAME_NEAR = 0.98      #     (measured: a resting block's two scans 0.99–1.0 at 2 mm depth noise;
-                      #     a nut set on a 400-point block adds 6 % of points beyond it)
+SAME_NEAR = 0.98      #     (a resting block's two scans in the demo: 0.99–1.0, at 2 mm depth
+                      #     noise; a 30-point nut set on a 400-point block adds 7 % of points
+                      #     beyond it: test_same_points_tells_a_rescan_from_a_changed_set)
 
 
 def _same_points(a: np.ndarray, b: np.ndarray) -> bool:
