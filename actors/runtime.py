@@ -370,7 +370,8 @@ async def serve(run: RunFn, cfg: Any, *, name: str, kind: str, bus: BusConfig,
     closes drops what its links still carry (measured: half of a source's last 1.2 MB never
     reached a slow recorder). With ``linger`` (the launcher passes it) the actor reports state
     'done' and keeps its session until it is told to stop, which the launcher does once the whole
-    graph is quiescent; without it, it waits :data:`LINGER_S` before closing.
+    graph is quiescent — meanwhile what still arrives is decoded (bad messages rejected and
+    counted) and dropped; without it, it waits :data:`LINGER_S` before closing.
     """
     session = open_session(bus)
     try:
@@ -406,7 +407,12 @@ async def serve(run: RunFn, cfg: Any, *, name: str, kind: str, bus: BusConfig,
             node.state = "done"
             node._status.put(node.status())
             if linger:
-                await node._stop.wait()
+                # done, but its session stays up until the graph stops: whatever still arrives
+                # is decoded and dropped, so a bad message is rejected and counted as ever
+                # (a flood outlasting the actor's work is not lost from the counts)
+                while not node._stop.is_set():
+                    node.pending()
+                    await node.sleep(0.1)
             else:
                 await node.sleep(LINGER_S)
     finally:
