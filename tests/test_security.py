@@ -145,6 +145,10 @@ def test_only_the_compilers_certificate_moves_the_robot(pki):
                 time.sleep(0.2)
         finally:
             compiler.close()
+        # the executor's heartbeat comes once a second: the one after the step says it came in
+        deadline = time.monotonic() + 10
+        while time.monotonic() < deadline and status["executor"].msgs_in < 1:
+            time.sleep(0.2)
         with lock:
             assert seen, "the compiler's step never reached the robot"
             assert status["executor"].msgs_in >= 1 and steps == [1]
