@@ -225,21 +225,7 @@ class Node:
         """Wait for the launcher's go; False if stopped first. ``--no-wait`` skips the wait."""
         await self.ready()
         if self._wait_for_start:
-            got = asyncio.Event()
-            loop = asyncio.get_running_loop()
-
-            def on_token(sample: zenoh.Sample) -> None:
-                if sample.kind == zenoh.SampleKind.PUT:
-                    loop.call_soon_threadsafe(got.set)
-
-            sub = self.session.liveliness().declare_subscriber(keys.STARTED, on_token, history=True)
-            try:
-                stop = asyncio.ensure_future(self._stop.wait())
-                go = asyncio.ensure_future(got.wait())
-                await asyncio.wait({stop, go}, return_when=asyncio.FIRST_COMPLETED)
-                stop.cancel(), go.cancel()
-            finally:
-                sub.undeclare()
+            await self._await_tokens(keys.STARTED)
         self.state = "running"
         return not self._stop.is_set()
 
@@ -254,19 +240,27 @@ class Node:
         """Wait until each of ``actors`` has declared its models ready; False if stopped first.
         (Liveliness with history: a token declared before the wait counts.)"""
         want = {a for a in actors if a}
-        if not want:
-            return not self._stop.is_set()
+        if want:
+            await self._await_tokens(keys.MODELS.format(actor="*"), want)
+        return not self._stop.is_set()
+
+    async def _await_tokens(self, key_expr: str, names: set[str] | None = None) -> None:
+        """Until a liveliness token on ``key_expr`` is up (with ``names``: one for each name, the
+        key's last segment) or the actor is stopped. History counts: tokens declared before."""
         loop = asyncio.get_running_loop()
         have: set[str] = set()
         got = asyncio.Event()
 
+        def arrived(name: str) -> None:
+            have.add(name)
+            if names is None or names <= have:
+                got.set()
+
         def on_token(sample: zenoh.Sample) -> None:
             if sample.kind == zenoh.SampleKind.PUT:
-                name = str(sample.key_expr).rsplit("/", 1)[-1]
-                loop.call_soon_threadsafe(lambda: (have.add(name), want <= have and got.set()))
+                loop.call_soon_threadsafe(arrived, str(sample.key_expr).rsplit("/", 1)[-1])
 
-        sub = self.session.liveliness().declare_subscriber(keys.MODELS.format(actor="*"),
-                                                           on_token, history=True)
+        sub = self.session.liveliness().declare_subscriber(key_expr, on_token, history=True)
         try:
             stop = asyncio.ensure_future(self._stop.wait())
             go = asyncio.ensure_future(got.wait())
@@ -274,7 +268,6 @@ class Node:
             stop.cancel(), go.cancel()
         finally:
             sub.undeclare()
-        return not self._stop.is_set()
 
     @property
     def stopping(self) -> bool:
