@@ -81,7 +81,9 @@ async def run(node: Node, cfg: Config) -> None:
                                         tool=s.tool or "", part2=s.part2 or "",
                                         t_start=cfg.t0_ns + int(s.t0 * 1e9),
                                         t_end=cfg.t0_ns + int(s.t1 * 1e9)), t_src=t_src)
-        if cfg.speed:
+        if cfg.speed and body.catching_up:   # a restart regenerating what was sent: no pause
+            t_wall0 = loop_time() - (i + 1) / tl.rate / cfg.speed
+        elif cfg.speed:
             await node.sleep(t_wall0 + (i + 1) / tl.rate / cfg.speed - loop_time())
         elif i % 64 == 0:
             await node.sleep(0)

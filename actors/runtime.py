@@ -19,6 +19,16 @@ A :class:`Node` is the actor's handle on the bus:
 
 The runner publishes a heartbeat on ``pad/status/<actor>`` every 0.5 s and a last one on stop,
 then undeclares everything and closes the session.
+
+**A restarted actor rebuilds its state** (``PAD_RESTARTS`` > 0, set by the launcher): in
+``ready()`` it asks the recorder for the history of the keys it subscribes and for how many
+messages its killed predecessor published (:mod:`pad.bus.history`). ``messages()`` then yields
+the recorded inputs first, then what arrived live meanwhile (held, not queued, so Zenoh's thread
+never blocks on it), then the inbox, dropping any live message the history already held (same
+key, source and sequence number). Its publishers regenerate the first outputs unpublished
+(``Publisher.suppress``), so nothing downstream sees a message twice or misses one. While it
+replays, ``sources_finished`` stays False and rejections are counted but not reported again.
+With no recorder in the graph it starts empty, as before, and says so.
 """
 from __future__ import annotations
 
@@ -26,14 +36,17 @@ import asyncio
 import logging
 import os
 import signal
+import threading
 import time
+from collections import deque
 from dataclasses import dataclass
-from typing import Any, AsyncIterator, Callable
+from typing import Any, AsyncIterator, Callable, Iterator
 
 import zenoh
 
 from pad import schemas as S
 from pad.bus import BusConfig, Publisher, keys, open_session, replaced_keys
+from pad.bus import history as H
 
 from .inbox import POLICIES, Inbox
 
@@ -43,6 +56,10 @@ HEARTBEAT_S = 0.5
 _RAW = ("raw",)  # inbox tag: deliver bytes undecoded
 _STATUS_PREFIX = keys.STATUS.format(actor="")
 STOP_GRACE_S = 5.0
+#: actors that do not rebuild by replaying their inputs: the recorder resumes its own file, the
+#: replayer is itself a replay
+NO_REBUILD = ("recorder", "replayer")
+HISTORY_TIMEOUT_S = 60.0
 LINGER_S = 2.0   # [s] a finished actor not under a launcher keeps its session this long
 
 
@@ -52,6 +69,19 @@ class Counters:
     msgs_out: int = 0
     rejected: int = 0
     degraded: int = 0   # times an input was declared missing (pad/degraded/<actor>)
+
+
+@dataclass
+class Rebuild:
+    """How a restarted actor rebuilt its state (logged when its replay is done)."""
+
+    state: str = "asking"   # asking → replaying → done (or "none": no recorder answered)
+    replayed: int = 0       # recorded inputs fed through the actor again
+    held: int = 0           # live messages that arrived while it asked and replayed
+    duplicates: int = 0     # live messages the history already had, dropped
+    outputs: int = 0        # outputs its predecessor had published (regenerated unpublished)
+    took_s: float = 0.0     # [s] restart → its history replayed
+    caught_up_s: float | None = None   # [s] restart → every earlier output regenerated
 
 
 class Node:
@@ -66,7 +96,7 @@ class Node:
         self._token: Any = None
         self._models_token: Any = None
         self._finished_sub: Any = None
-        self.sources_finished = False
+        self._sources_finished = False
         self._replaced = replaced_keys(session)
         self._stop = asyncio.Event()
         self._wait_for_start = wait_for_start
@@ -76,6 +106,18 @@ class Node:
         #: how often the launcher has restarted this actor (0: its first start, or not launched)
         self.restarts = int(os.environ.get("PAD_RESTARTS", "0") or 0)
         self._degraded: Publisher | None = None
+        self._sub_tags: list[tuple[str, Any]] = []
+        #: the state rebuild of a restarted actor (None on a first start)
+        self.rebuild: Rebuild | None = (Rebuild() if self.restarts and kind not in NO_REBUILD
+                                        else None)
+        self._holding = self.rebuild is not None   # live samples go to _held, not the inbox
+        self._held: deque = deque()
+        self._hold_lock = threading.Lock()
+        self._replay: deque = deque()
+        self._replayed_seq: dict[tuple[str, str], int] = {}
+        self._rebuild_t0 = 0.0
+        self._own: dict[str, int] | None = None   # a restart's earlier outputs not yet matched
+        self._from_history = False   # the sample being taken is a replayed one
         self._errors = Publisher(session, keys.ERROR.format(actor=name), S.Rejection, name)
         self._status = Publisher(session, keys.STATUS.format(actor=name), S.Status, name,
                                  lossless=False)
@@ -92,6 +134,18 @@ class Node:
             raise ValueError(f"policy {policy!r} is not one of {', '.join(POLICIES)}")
         push, inbox = self.inbox.push, self.inbox
         tag = _RAW if raw else schemas
+        self._sub_tags.append((key, tag))
+        if self._holding:   # a restart: held until the history is replayed
+            held, lock = self._held, self._hold_lock
+            _push = push
+
+            def push(item, policy):
+                if self._holding:
+                    with lock:
+                        if self._holding:
+                            held.append(item)
+                            return
+                _push(item, policy)
 
         if raw:   # stamp the arrival here, not when the actor gets to it (the recorder's clock)
             def on_sample(sample: zenoh.Sample) -> None:
@@ -119,6 +173,15 @@ class Node:
 
         self._subs.append(self.session.declare_subscriber(key, on_sample))
 
+    def queries(self, key: str) -> "asyncio.Queue[zenoh.Query]":
+        """Declare a queryable on ``key``: its queries are queued for the actor's loop (which
+        replies with ``query.reply(query.key_expr, payload)``; the query ends when dropped)."""
+        loop = asyncio.get_running_loop()
+        queue: asyncio.Queue = asyncio.Queue()
+        self._subs.append(self.session.declare_queryable(
+            key, lambda q: loop.call_soon_threadsafe(queue.put_nowait, q)))
+        return queue
+
     async def messages(self, idle_s: float | None = None
                        ) -> AsyncIterator[tuple[str | None, S.Header | None, Any]]:
         """Decoded messages in arrival order, until stop (the queue is drained first).
@@ -129,7 +192,7 @@ class Node:
         inbox = self.inbox
         while True:
             try:
-                item = inbox.get_nowait()
+                item = self._next_item()
             except IndexError:
                 if self._stop.is_set():
                     return
@@ -144,15 +207,37 @@ class Node:
         """Every message queued now, decoded (invalid ones rejected and counted), without
         waiting — for an actor that publishes for a while without reading: its inbox keeps
         moving, so Zenoh's thread never blocks on it for long."""
-        out = []
+        return list(self.drain())
+
+    def drain(self) -> Iterator[tuple[str, S.Header | None, Any]]:
+        """:meth:`pending` one at a time (for a raw subscriber, ``last_arrival_ns`` is each
+        one's own arrival)."""
         while True:
             try:
-                item = self.inbox.get_nowait()
+                item = self._next_item()
             except IndexError:
-                return out
+                return
             got = self._take(*item)
             if got is not None:
-                out.append(got)
+                yield got
+
+    def _next_item(self):
+        """The next sample to take: a restart's recorded inputs, then the live ones held
+        meanwhile, then the inbox; IndexError when there is none."""
+        if self.rebuild is not None and self._holding:
+            if self._replay:
+                self.rebuild.replayed += 1
+                self._from_history = True
+                return self._replay.popleft()
+            self._from_history = False
+            if self.rebuild.state == "replaying":
+                with self._hold_lock:
+                    if self._held:
+                        self.rebuild.held += 1
+                        return self._held.popleft()
+                    self._holding = False
+                self._rebuilt()
+        return self.inbox.get_nowait()
 
     def _take(self, key: str, payload: Any, expect: Any):
         if expect is _RAW:
@@ -166,13 +251,21 @@ class Node:
         except S.SchemaError as e:
             self.reject(e)
             return None
+        if self._replayed_seq and not self._from_history:   # live: did the history have it already?
+            last = self._replayed_seq.get((key, hdr.src))
+            if last is not None and hdr.seq <= last:
+                self.rebuild.duplicates += 1
+                return None
         if not key.startswith(_STATUS_PREFIX):
             self.counters.msgs_in += 1
         return key, hdr, msg
 
     def reject(self, e: S.SchemaError) -> None:
-        """Count a bad message and report it on ``pad/error/<actor>``; never raises."""
+        """Count a bad message and report it on ``pad/error/<actor>``; never raises. (A restart
+        replaying its history counts the bad messages again but does not report them twice.)"""
         self.counters.rejected += 1
+        if self.rebuild is not None and self._from_history:
+            return
         try:
             self._errors.put(S.Rejection(key=e.key or "", claimed_schema=e.schema or "",
                                          field=e.field or "", problem=e.problem[:1000],
@@ -200,6 +293,8 @@ class Node:
     def publisher(self, key: str, schema: type, *, lossless: bool = True) -> Publisher:
         pub = Publisher(self.session, key, schema, self.name, lossless=lossless,
                         replaced=self._replaced, on_put=self._count_out)
+        if self._own is not None:
+            pub.suppress = self._own.pop(key, 0)
         self._pubs.append(pub)
         return pub
 
@@ -207,14 +302,80 @@ class Node:
         self.counters.msgs_out += 1
 
     # --- life cycle ----------------------------------------------------------------------------
+    @property
+    def sources_finished(self) -> bool:
+        """The launcher's ``pad/control/finished`` is up — and this actor is not still
+        replaying its history after a restart (its held-back work is not complete yet)."""
+        return self._sources_finished and (self.rebuild is None or not self._holding)
+
+    async def _ask_history(self) -> None:
+        """A restart: fetch the recorded inputs and the predecessor's output counts."""
+        rb = self.rebuild
+        self._rebuild_t0 = time.monotonic()
+        exprs = [k for k, tag in self._sub_tags if tag is not _RAW]
+        try:
+            h = await asyncio.get_running_loop().run_in_executor(
+                None, H.ask, self.session, self.name, exprs, HISTORY_TIMEOUT_S)
+        except H.HistoryError as e:
+            log.error("%s: restart %d: %s; starting with empty state", self.name, self.restarts, e)
+            h = None
+        if h is None:
+            log.warning("%s: restart %d: no recorder answered for the history; its state starts "
+                        "empty and what was published while it was down is lost",
+                        self.name, self.restarts)
+            rb.state = "none"
+            with self._hold_lock:
+                self._holding = False
+                held = list(self._held)
+                self._held.clear()
+            for item in held:   # nothing to replay: what came meanwhile is simply first
+                self.inbox.push(item, "block")
+            return
+        tags = self._sub_tags
+        for key, payload in h.rows:
+            tag = next((t for e, t in tags if t is not _RAW and keys.glob_match(key, e)), None)
+            if tag is None:
+                continue
+            self._replay.append((key, payload, tag))
+            try:
+                hdr = S.read_header(payload)
+            except S.SchemaError:
+                continue
+            k = (key, hdr.src)
+            self._replayed_seq[k] = max(hdr.seq, self._replayed_seq.get(k, -1))
+        rb.outputs = sum(h.own.values())
+        self._own = dict(h.own)
+        for pub in self._pubs:
+            pub.suppress = self._own.pop(pub.key, 0)
+        rb.state = "replaying"
+        if not self._sub_tags:   # a source: nothing to replay, only outputs to regenerate
+            self._holding = False
+            rb.state = "done"
+        log.warning("%s: restart %d: rebuilding its state from %d recorded inputs (history "
+                    "fetched in %.2f s); %d earlier outputs to regenerate unpublished",
+                    self.name, self.restarts, len(self._replay), h.took_s, rb.outputs)
+
+    def _rebuilt(self) -> None:
+        rb = self.rebuild
+        rb.state = "done"
+        rb.took_s = time.monotonic() - self._rebuild_t0
+        pending = sum(p.suppress for p in self._pubs) + sum((self._own or {}).values())
+        log.warning("%s: restart %d: state rebuilt in %.2f s: %d recorded inputs replayed, %d "
+                    "live ones held meanwhile; %d of %d earlier outputs regenerated so far",
+                    self.name, self.restarts, rb.took_s, rb.replayed, rb.held,
+                    rb.outputs - pending, rb.outputs)
+
     async def ready(self) -> None:
-        """Announce that every subscription is declared (liveliness token ``pad/alive/<name>``)."""
+        """Announce that every subscription is declared (liveliness token ``pad/alive/<name>``);
+        a restarted actor first fetches its history (see the module's docstring)."""
+        if self.rebuild is not None and self.rebuild.state == "asking":
+            await self._ask_history()
         if self._token is None:
             loop = asyncio.get_running_loop()
 
             def on_finished(sample: zenoh.Sample) -> None:
                 if sample.kind == zenoh.SampleKind.PUT:
-                    loop.call_soon_threadsafe(setattr, self, "sources_finished", True)
+                    loop.call_soon_threadsafe(setattr, self, "_sources_finished", True)
 
             self._finished_sub = self.session.liveliness().declare_subscriber(
                 keys.FINISHED, on_finished, history=True)
@@ -293,11 +454,26 @@ class Node:
                         uptime_s=time.monotonic() - self._t0, msgs_in=self.counters.msgs_in,
                         msgs_out=self.counters.msgs_out, rejected=self.counters.rejected,
                         dropped=self.inbox.dropped, replaced=muted, queue_depth=len(self.inbox),
-                        queue_capacity=self.inbox.capacity)
+                        queue_capacity=self.inbox.capacity, **self._rebuild_figures())
+
+    def _rebuild_figures(self) -> dict:
+        rb = self.rebuild
+        if rb is None:
+            return {}
+        return {"rebuilt_s": rb.took_s if rb.state == "done" else -1.0,
+                "caught_up_s": -1.0 if rb.caught_up_s is None else rb.caught_up_s}
 
     async def heartbeat(self) -> None:
         while not self._stop.is_set():
             self._status.put(self.status())
+            rb = self.rebuild
+            if (rb is not None and rb.caught_up_s is None and self._own is not None
+                    and not any(p.suppress for p in self._pubs)
+                    and not any(self._own.values())):
+                rb.caught_up_s = time.monotonic() - self._rebuild_t0
+                log.warning("%s: restart %d: caught up %.2f s after asking for its history: "
+                            "all %d outputs of its predecessor regenerated, publishing on",
+                            self.name, self.restarts, rb.caught_up_s, rb.outputs)
             await self.sleep(HEARTBEAT_S)
 
     def close(self) -> None:

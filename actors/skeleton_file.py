@@ -47,7 +47,9 @@ async def run(node: Node, cfg: Config) -> None:
     loop_time = asyncio.get_running_loop().time
     t_wall0 = loop_time()
     for i in range(len(joints)):
-        if cfg.speed and not await node.sleep(t_wall0 + times[i] / cfg.speed - loop_time()):
+        if cfg.speed and pub.catching_up:   # a restart regenerating what was sent: no pause
+            t_wall0 = loop_time() - times[i] / cfg.speed
+        elif cfg.speed and not await node.sleep(t_wall0 + times[i] / cfg.speed - loop_time()):
             return
         if node.stopping:
             return

@@ -41,7 +41,9 @@ async def run(node: Node, cfg: Config) -> None:
     while not node.stopping and (cfg.count == 0 or n < cfg.count):
         pub.put(S.Tick(n=n, values=rng.standard_normal(16)))
         n += 1
-        if period:
+        if period and pub.catching_up:   # a restart regenerating what was sent: no pause
+            t_next = loop_time()
+        elif period:
             t_next += period
             if not await node.sleep(t_next - loop_time()):
                 break

@@ -23,6 +23,8 @@ STATUS_ALL = "pad/status/*"
 ERROR = "pad/error/{actor}"
 ERROR_ALL = "pad/error/*"
 DEGRADED = "pad/degraded/{actor}"
+HISTORY = "pad/history/{actor}"      # queryable of the recorder: a restarted actor's inputs (bus.history)
+HISTORY_ALL = "pad/history/*"
 
 
 @dataclass(frozen=True)

@@ -144,6 +144,9 @@ class Publisher:
         self._encode = S.encoder(schema)
         self.seq = 0
         self.muted = 0
+        #: messages still to regenerate without publishing: a restarted actor's outputs that its
+        #: killed predecessor already published (bus.history); their sequence numbers are kept
+        self.suppress = 0
         self._replaced = replaced
         self._on_put = on_put
         self._pub = session.declare_publisher(
@@ -156,10 +159,15 @@ class Publisher:
     def put(self, msg: Any, t_src: int | None = None) -> bool:
         """Publish ``msg`` (an instance of the schema); ``t_src`` [ns] defaults to now.
 
-        Returns False (and counts it) when a replay stands in for this key.
+        Returns False (and counts it) when a replay stands in for this key. A message a killed
+        predecessor already published (``suppress``) takes its sequence number, unpublished.
         """
         if type(msg) is not self.schema:
             raise TypeError(f"{self.key} carries {self.schema.SCHEMA}, not {type(msg).__name__}")
+        if self.suppress:
+            self.suppress -= 1
+            self.seq += 1
+            return True
         if self._replaced is not None and self.key in self._replaced:
             self.muted += 1
             return False
@@ -170,6 +178,12 @@ class Publisher:
         if self._on_put is not None:
             self._on_put()
         return True
+
+    @property
+    def catching_up(self) -> bool:
+        """True while the restarted actor is regenerating what was already published (a paced
+        source does not sleep then)."""
+        return self.suppress > 0
 
     def put_bytes(self, payload: bytes) -> None:
         """Publish already-encoded bytes unchanged (replay)."""

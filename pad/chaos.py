@@ -234,3 +234,129 @@ def sensor_faults(seed: int, out: Path, faults: str = SENSOR_FAULTS, silence: st
                  and res["silence_reported"] and faulty["steps"] == clean["steps"]
                  and Path(faulty["script"]).is_file())
     return res
+
+
+# --- kill -9 each actor --------------------------------------------------------------------------
+
+class Killer:
+    """``kill -9`` one actor of a launcher's graph ``at_s`` seconds after the sources' go (a
+    daemon thread; the launcher restarts the actor by its policy)."""
+
+    def __init__(self, actor: str, at_s: float):
+        self.actor, self.at_s = actor, at_s
+        self.result: dict = {"actor": actor, "at_s": at_s, "killed": False,
+                             "why": "the graph ended first"}
+        self._thread: threading.Thread | None = None
+
+    @classmethod
+    def parse(cls, spec: str, actors) -> "Killer":
+        """``ACTOR@SECONDS`` → a killer; a clear error for a bad spec or an unknown actor."""
+        from pad.errors import UserError
+
+        name, sep, when = spec.partition("@")
+        try:
+            at_s = float(when)
+        except ValueError:
+            at_s = -1.0
+        if not sep or at_s < 0:
+            raise UserError(f"--kill {spec}: write ACTOR@SECONDS, e.g. registrar@15")
+        if name not in actors:
+            raise UserError(f"--kill {spec}: no actor {name!r} in the graph (it has "
+                            f"{', '.join(actors)})")
+        return cls(name, at_s)
+
+    def arm(self, launcher) -> None:
+        self._thread = threading.Thread(target=self._run, args=(launcher,), daemon=True,
+                                        name=f"kill {self.actor}")
+        self._thread.start()
+
+    def _run(self, launcher) -> None:
+        import os
+        import signal
+
+        while launcher.started_at is None or time.monotonic() < launcher.started_at + self.at_s:
+            if launcher._stop.is_set():
+                return
+            time.sleep(0.02)
+        child = launcher.children[self.actor]
+        proc = child.proc
+        if child.done or proc is None or proc.poll() is not None:
+            self.result["why"] = "its work was done before the kill time"
+            return
+        os.kill(proc.pid, signal.SIGKILL)
+        self.result.update(killed=True, why="", pid=proc.pid)
+
+    def report(self, summary: dict) -> dict:
+        """The kill and the victim's recovery, from the launcher's summary."""
+        r = dict(self.result)
+        a = summary["actors"][self.actor]
+        r.update(restarts=a["restarts"], restart_s=a["restart_s"], rebuilt_s=a.get("rebuilt_s"),
+                 caught_up_s=a.get("caught_up_s"))
+        r["text"] = (f"{self.actor} at {self.at_s:g} s (pid {r.get('pid')}); restarted "
+                     f"{r['restarts']}×, back in {', '.join(f'{x:.2f}' for x in r['restart_s'])} s,"
+                     f" state rebuilt in {r['rebuilt_s']} s, caught up in {r['caught_up_s']} s"
+                     if r["killed"] else f"{self.actor} not killed: {r['why']}")
+        return r
+
+
+def kills(seed: int, out: Path, actors: list[str] | None = None, at: float = 0.4,
+          progress=None) -> dict:
+    """``pad chaos kill``: the demo as fast as possible once clean, then once per actor with
+    that actor killed (``kill -9``) at ``at`` × the clean run's perception time after the go;
+    each a ``pad demo --json`` of its own. Passed when every killed actor was restarted once,
+    nothing else restarted or died, and the script file is byte-identical to the clean one."""
+    import json
+    import subprocess
+    import sys
+
+    from pad.demo import bundled_graph
+
+    say = progress or (lambda text: None)
+    names = [a.name for a in bundled_graph("pad-demo").actors]
+    actors = actors or names
+    for a in actors:
+        if a not in names:
+            from pad.errors import UserError
+
+            raise UserError(f"--actors: no actor {a!r} in the demo graph ({', '.join(names)})")
+
+    def demo(folder: Path, *extra: str) -> dict:
+        cmd = [sys.executable, "-m", "pad.cli", "demo", "--speed", "max", "--seed", str(seed),
+               "--out", str(folder), "--json", *extra]
+        r = subprocess.run(cmd, capture_output=True, text=True, timeout=900)
+        try:
+            return json.loads(r.stdout.strip().splitlines()[-1])
+        except (ValueError, IndexError):
+            raise RuntimeError(f"pad demo {' '.join(extra)} failed (exit {r.returncode}): "
+                               f"{r.stderr.strip()[-500:]}") from None
+
+    say("the clean demo")
+    clean = demo(out / "clean")
+    clean_script = Path(clean["script"]).read_bytes()
+    at_s = round(at * (clean["perception_s"] or clean["wall_s"]), 1)
+    runs = {}
+    for i, a in enumerate(actors):
+        say(f"kill -9 {a} at {at_s} s ({i + 1}/{len(actors)})")
+        r = demo(out / f"kill-{a}", "--kill", f"{a}@{at_s}")
+        k = r["killed"]
+        same = Path(r["script"]).is_file() and Path(r["script"]).read_bytes() == clean_script
+        runs[a] = {"killed": k["killed"], "why": k["why"], "restarts": r["restarts"],
+                   "restart_s": k["restart_s"], "rebuilt_s": k["rebuilt_s"],
+                   "caught_up_s": k["caught_up_s"], "same_script": same,
+                   "steps_right": r["steps_right"], "executed": r["executed"]["done"],
+                   "died": r["died"], "wall_s": r["wall_s"]}
+        runs[a]["ok"] = (same and not r["died"] and r["restarts"] == (1 if k["killed"] else 0)
+                         and r["executed"]["done"] == clean["executed"]["done"])
+    killed = [a for a, x in runs.items() if x["killed"]]
+    back = [s for x in runs.values() for s in x["restart_s"]]
+    caught = [x["caught_up_s"] for x in runs.values() if x["caught_up_s"] is not None]
+    return {"seed": seed, "kill_at_s": at_s, "clean": {"steps_right": clean["steps_right"],
+                                                       "executed": clean["executed"]["done"],
+                                                       "wall_s": clean["wall_s"],
+                                                       "perception_s": clean["perception_s"]},
+            "runs": runs, "killed": killed,
+            "not_killed": {a: x["why"] for a, x in runs.items() if not x["killed"]},
+            "same_script": sum(x["same_script"] for x in runs.values()),
+            "restart_s_max": max(back) if back else None,
+            "caught_up_s_max": max(caught) if caught else None,
+            "ok": all(x["ok"] for x in runs.values())}

@@ -137,13 +137,17 @@ def cmd_up(args) -> int:
 
 
 def run_graph(graph, *, endpoint: str | None = None, table: bool = False,
-              security: dict | None = None, actor_args: tuple[str, ...] = ()) -> dict:
+              security: dict | None = None, actor_args: tuple[str, ...] = (),
+              on_launch=None) -> dict:
     """Run a graph to its end, with a live status table on a terminal; Ctrl-C stops it.
     ``security``: the launcher's own TLS/ACL settings; ``actor_args``: extra `pad actor` flags
-    for every actor it starts (the same TLS files)."""
+    for every actor it starts (the same TLS files); ``on_launch(launcher)`` is called before it
+    runs (fault injection: `pad demo --kill`)."""
     from pad.launcher import LaunchError, Launcher, status_table
 
     launcher = Launcher(graph, endpoint=endpoint, security=security, actor_args=actor_args)
+    if on_launch is not None:
+        on_launch(launcher)
     live = None
     if table:
         from rich.live import Live
@@ -582,6 +586,35 @@ def cmd_chaos_sensors(args) -> int:
     return 0 if res["ok"] else 1
 
 
+def cmd_chaos_kill(args) -> int:
+    from pad.chaos import kills
+
+    actors = [a.strip() for a in args.actors.split(",") if a.strip()] if args.actors else None
+    res = run_with_status("pad chaos kill", lambda progress: kills(
+        args.seed, Path(args.out), actors, args.at, progress))
+    c = _console()
+    from rich.table import Table
+
+    t = Table(title=f"kill -9 at {res['kill_at_s']} s of the demo (seed {res['seed']}): "
+                    f"clean run {res['clean']['steps_right']}/6 steps right, "
+                    f"{res['clean']['executed']} executed")
+    for col in ("actor", "killed", "restarts", "back in [s]", "rebuilt [s]", "caught up [s]",
+                "script", "executed", "ok"):
+        t.add_column(col)
+    for a, x in res["runs"].items():
+        t.add_row(a, "yes" if x["killed"] else f"no: {x['why']}", str(x["restarts"]),
+                  ", ".join(f"{v:.2f}" for v in x["restart_s"]) or "-",
+                  "-" if x["rebuilt_s"] is None else f"{x['rebuilt_s']:.2f}",
+                  "-" if x["caught_up_s"] is None else f"{x['caught_up_s']:.2f}",
+                  "identical" if x["same_script"] else "DIFFERS", str(x["executed"]),
+                  "✓" if x["ok"] else "✗")
+    c.print(t)
+    c.print(f"{res['same_script']}/{len(res['runs'])} scripts identical to the fault-free run's")
+    if args.json:
+        _print_json_last(res)
+    return 0 if res["ok"] else 1
+
+
 def cmd_chaos(args) -> int:
     from pad.chaos import flood
 
@@ -658,6 +691,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "drop=0.2,nan=0.02,dup=0.02,swap=0.02 (issue 8)")
     p.add_argument("--silence", metavar="SENSOR=SECONDS",
                    help="that sensor goes silent after so many seconds of the demonstration")
+    p.add_argument("--kill", metavar="ACTOR@SECONDS",
+                   help="kill -9 that actor so many seconds after the sources' go; the launcher "
+                        "restarts it and it rebuilds its state from the recording (issue 8)")
     p.add_argument("--replay", metavar="RECORDING",
                    help="no simulator: replay this demo recording's pad/sensor/** streams into "
                         "the recognizers, registrar and compiler and recompile its script")
@@ -685,6 +721,15 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--out", default="pad-out/chaos-sensors", help="folder for the two demos")
     q.add_argument("--json", action="store_true")
     q.set_defaults(fn=cmd_chaos_sensors)
+    q = cs.add_parser("kill", help="the demo with each actor in turn killed (kill -9) mid-run: "
+                                   "restarted, its state rebuilt, the script unchanged")
+    q.add_argument("--actors", default="", help="comma-separated actors (default: all 15)")
+    q.add_argument("--at", type=float, default=0.4,
+                   help="kill time as a fraction of the clean run's perception time")
+    q.add_argument("--seed", type=int, default=0)
+    q.add_argument("--out", default="pad-out/chaos-kill", help="folder for the demos")
+    q.add_argument("--json", action="store_true")
+    q.set_defaults(fn=cmd_chaos_kill)
 
     p = sub.add_parser("actor", help="run one actor as this process")
     p.add_argument("kind", help="actor kind (see `pad actors`)")

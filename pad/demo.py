@@ -243,9 +243,17 @@ def run_demo(args) -> int:
                          executor={"seed": args.seed}, **seeded)
         console.print(f"[bold]pad demo[/]: subject {args.subject} performs the six-step task of "
                       f"Table 5.4 ({'as fast as possible' if not speed else 'in real time'})")
+    killer = None
+    if getattr(args, "kill", None):
+        from pad.chaos import Killer
+
+        killer = Killer.parse(args.kill, [a.name for a in g.actors])
     t0 = time.monotonic()
-    summary = run_graph(g, table=console.is_terminal)
+    summary = run_graph(g, table=console.is_terminal, on_launch=killer and killer.arm)
     wall = time.monotonic() - t0
+    killed = killer.report(summary) if killer else None
+    if killed:
+        console.print(f"[yellow]kill -9[/]: {killed['text']}")
     rows = read_raw(rrd)
     counts = {}
     for r in rows:
@@ -311,7 +319,8 @@ def run_demo(args) -> int:
     n_right = sum(all(r.get(k) for k in ("action_ok", "tool_ok", "parts_ok")) for r in cmp)
     dts = [r["dt_mm"] for r in cmp if "dt_mm" in r]
     drs = [r["dr_deg"] for r in cmp if "dr_deg" in r]
-    ok = (identical and got == sent and len(steps) == 6 and restarts == 0
+    expected_restarts = 1 if killed and killed["killed"] else 0
+    ok = (identical and got == sent and len(steps) == 6 and restarts == expected_restarts
           and all(counts.get(k, 0) > 0 for k in SENSOR_KEYS) and script_path.is_file()
           and same_script is not False)
     console.print(f"steps right (action, tool, parts): {n_right}/{len(steps)}; state error "
@@ -358,6 +367,7 @@ def run_demo(args) -> int:
                                          if a["exit_code"] not in (0, -15, None)),
                           "degraded": [{"input": d.input, "problem": d.problem,
                                         "recovered": d.recovered} for d in degraded],
+                          "killed": killed,
                           "script": str(script_path)}))
     return 0 if ok else 1
 

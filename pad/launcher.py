@@ -93,6 +93,7 @@ class Launcher:
         self.session: zenoh.Session | None = None
         self.peak_pss_kb = 0       # the graph's memory: the largest sum of the actors' PSS seen
         self._memory_at = 0.0
+        self.started_at: float | None = None   # [monotonic s] the sources' go
 
     def _sample_memory(self, now: float) -> None:
         """Once a second: each local actor's high-water RSS, and the sum of their proportional
@@ -174,6 +175,7 @@ class Launcher:
                 return self.summary(time.monotonic() - t0)
             ready_s = time.monotonic() - t0
             started_token = self.session.liveliness().declare_token(keys.STARTED)
+            self.started_at = time.monotonic()
             log.info("graph %s ready in %.2f s: %d actors", self.graph.name, ready_s,
                      len(self.children))
             finished_token = self._supervise()
@@ -373,9 +375,17 @@ class Launcher:
                        "dropped": c.status.dropped if c.status else None,
                        "stalls_s": [round(x, 2) for x in c.stalls],
                        "peak_rss_mb": round(c.peak_rss_kb / 1024, 1),
-                       "unresponsive": c.unresponsive_since is not None}
+                       "unresponsive": c.unresponsive_since is not None,
+                       # a restart's state rebuild from the recorder's history (bus.history)
+                       "rebuilt_s": _figure(c.status, "rebuilt_s"),
+                       "caught_up_s": _figure(c.status, "caught_up_s")}
                 for name, c in self.children.items()},
         }
+
+
+def _figure(status: S.Status | None, name: str) -> float | None:
+    v = getattr(status, name, -1.0) if status is not None else -1.0
+    return None if v < 0 else round(v, 2)
 
 
 def process_memory_kb(pid: int) -> tuple[int, int]:

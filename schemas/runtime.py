@@ -25,6 +25,12 @@ class Status:
     replaced: Annotated[int, F(doc="own puts muted because a replay stands in for the key", ge=0)]
     queue_depth: Annotated[int, F(doc="messages waiting in the inbox now", ge=0)]
     queue_capacity: Annotated[int, F(doc="inbox bound", ge=0)]
+    rebuilt_s: Annotated[float, F(unit="s", doc="a restart: asking the recorder for its history → "
+                                  "its recorded inputs replayed (-1: not a restart, or not yet)",
+                                  ge=-1)] = -1.0
+    caught_up_s: Annotated[float, F(unit="s", doc="a restart: asking for its history → every "
+                                    "output its killed predecessor had published regenerated "
+                                    "(-1: not a restart, or not yet)", ge=-1)] = -1.0
 
 
 @message("pad.Rejection", 1)

@@ -8,6 +8,7 @@ import threading
 import time
 
 import msgpack
+import pytest
 import numpy as np
 import zenoh
 
@@ -429,3 +430,55 @@ def test_a_source_waits_for_another_actors_models(router, endpoint):
             sb.close()
 
     asyncio.run(scenario())
+
+
+@pytest.mark.parametrize("victim", ["counter", "relay", "ticker"])
+def test_a_killed_actor_rebuilds_its_state_from_the_recording(tmp_path, endpoint, victim):
+    """kill -9 mid-run (issue 8): the restarted actor asks the recorder for its history
+    (bus.history), replays its inputs and regenerates its predecessor's outputs unpublished —
+    the counter (state: what it counted) reports every tick, the relay's and the ticker's
+    downstream sees every sequence number exactly once, and the recording holds no duplicate."""
+    rrd, report = tmp_path / "rec.rrd", tmp_path / "counter.json"
+    launcher, t, out = _launch(f"""
+[graph]
+stop_when = ["ticker"]
+drain_s = 1.0
+[actors.recorder]
+params = {{ out = "{rrd}", flush_s = 0.2 }}
+[actors.ticker]
+backoff_s = 0.1
+params = {{ rate_hz = 100, count = 600 }}
+[actors.relay]
+backoff_s = 0.1
+params = {{ in_key = "pad/test/tick", out_key = "pad/test/echo" }}
+[actors.counter]
+backoff_s = 0.1
+params = {{ key = "pad/test/**", out = "{report}" }}
+""", endpoint)
+    try:
+        child = launcher.children[victim]
+        ticker = launcher.children["ticker"]
+        assert _wait(lambda: ticker.status is not None and ticker.status.msgs_out > 200, 60)
+        os.kill(child.proc.pid, signal.SIGKILL)
+        assert _wait(lambda: child.restarts == 1 and child.proc is not None, 30)
+        t.join(120)
+        assert not t.is_alive()
+    finally:
+        launcher.request_stop()
+        t.join(30)
+    actors = out["summary"]["actors"]
+    assert actors[victim]["restarts"] == 1
+    assert sum(a["restarts"] for a in actors.values()) == 1
+    streams = json.loads(report.read_text())["streams"]
+    whole = {"received": 600, "first_seq": 0, "last_seq": 599, "gaps": 0, "out_of_order": 0}
+    assert streams["pad/test/tick ticker"] == whole
+    assert streams["pad/test/echo relay"] == whole
+    rows = read_raw(rrd)
+    for key in ("pad/test/tick", "pad/test/echo"):
+        assert [r.seq for r in rows if r.key == key] == list(range(600)), key
+    # the ticks' values are the same as a fault-free run's: the restarted ticker regenerated
+    # its seeded stream rather than starting it over
+    ticks = [S.decode(r.payload)[1] for r in rows if r.key == "pad/test/tick"]
+    assert [m.n for m in ticks] == list(range(600))
+    rng = np.random.default_rng(0)
+    assert all(np.array_equal(m.values, rng.standard_normal(16)) for m in ticks)
