@@ -50,9 +50,13 @@ class BusTracker:
 
         self.timeout_s, self.t = timeout_s, 0
         self.q: queue.Queue = queue.Queue()
+        self.early: dict[int, S.MarkerPoses] = {}   # readings of a later look (a restart's replay)
         self.truth = node.publisher("pad/truth/robot/objects", S.ObjectPoses)
+        # a restart replaying its steps gets the readings of its predecessor's looks (replay):
+        # its looks then are not published again, their frames already answered
         node.on_message("pad/sensor/robot_markers",
-                        lambda hdr, msg: self.q.put((hdr.t_src, msg)), S.MarkerPoses)
+                        lambda hdr, msg: self.q.put((hdr.t_src, msg)), S.MarkerPoses,
+                        replay=True)
         # subscribed as well, so that a malformed one is rejected and counted (the loop skips
         # the valid ones: they were taken here)
         node.subscribe("pad/sensor/robot_markers", S.MarkerPoses)
@@ -70,6 +74,9 @@ class BusTracker:
             sent.add(self.t)
             self.truth.put(msg, t_src=self.t)
         got, deadline = {}, time.monotonic() + self.timeout_s
+        for t in sorted(sent & self.early.keys()):
+            m = self.early.pop(t)
+            got[t] = (m.ids, m.pos, m.quat)
         while len(got) < n and time.monotonic() < deadline:
             try:
                 t, m = self.q.get(timeout=0.1)
@@ -77,6 +84,8 @@ class BusTracker:
                 continue
             if t in sent:
                 got[t] = (m.ids, m.pos, m.quat)
+            elif t > self.t:
+                self.early[t] = m
         if len(got) < n:
             self.missing += n - len(got)
             log.warning("robot markers: %d of %d frames came back in %.0f s (is the robot "

@@ -107,6 +107,7 @@ class Node:
         self.restarts = int(os.environ.get("PAD_RESTARTS", "0") or 0)
         self._degraded: Publisher | None = None
         self._sub_tags: list[tuple[str, Any]] = []
+        self._replay_callbacks: list[tuple[str, Callable, Any]] = []
         #: the state rebuild of a restarted actor (None on a first start)
         self.rebuild: Rebuild | None = (Rebuild() if self.restarts and kind not in NO_REBUILD
                                         else None)
@@ -159,10 +160,16 @@ class Node:
         self._subs.append(self.session.declare_subscriber(key, on_sample))
 
     def on_message(self, key: str, callback: Callable[[S.Header, Any], None],
-                   *schemas: type) -> None:
+                   *schemas: type, replay: bool = False) -> None:
         """``callback(hdr, msg)`` on Zenoh's own thread for each valid sample on ``key`` — for
         what cannot wait for the actor's loop (an emergency stop while a step runs). Invalid
-        samples are ignored here; subscribe the key as well to have them counted and reported."""
+        samples are ignored here; subscribe the key as well to have them counted and reported.
+        With ``replay``, a restarted actor's callback also gets the key's recorded messages, all
+        at once before its replay begins (the robot Xtion's answers to the looks a replayed step
+        makes again; not an emergency stop, which would act before the steps it came after)."""
+        if replay:
+            self._replay_callbacks.append((key, callback, schemas or None))
+
         def on_sample(sample: zenoh.Sample) -> None:
             try:
                 hdr, msg = S.decode(sample.payload.to_bytes(), str(sample.key_expr),
@@ -333,6 +340,12 @@ class Node:
             return
         tags = self._sub_tags
         for key, payload in h.rows:
+            for expr, cb, schemas in self._replay_callbacks:
+                if keys.glob_match(key, expr):
+                    try:
+                        cb(*S.decode(payload, key, schemas))
+                    except S.SchemaError:
+                        pass
             tag = next((t for e, t in tags if t is not _RAW and keys.glob_match(key, e)), None)
             if tag is None:
                 continue
@@ -450,10 +463,13 @@ class Node:
 
     def status(self) -> S.Status:
         muted = sum(p.muted for p in self._pubs)
-        return S.Status(state=self.state, actor=self.kind, pid=os.getpid(),
+        rebuilding = self.rebuild is not None and self.rebuild.state in ("asking", "replaying")
+        return S.Status(state="rebuilding" if rebuilding else self.state, actor=self.kind, pid=os.getpid(),
                         uptime_s=time.monotonic() - self._t0, msgs_in=self.counters.msgs_in,
                         msgs_out=self.counters.msgs_out, rejected=self.counters.rejected,
-                        dropped=self.inbox.dropped, replaced=muted, queue_depth=len(self.inbox),
+                        dropped=self.inbox.dropped, replaced=muted,
+                        # a restart's replay and the live messages held meanwhile are queued too
+                        queue_depth=len(self.inbox) + len(self._replay) + len(self._held),
                         queue_capacity=self.inbox.capacity, **self._rebuild_figures())
 
     def _rebuild_figures(self) -> dict:

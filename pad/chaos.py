@@ -188,6 +188,66 @@ def flood(count: int, seed: int, out: Path, progress=None, realtime: bool = True
     return res
 
 
+# --- the demo under faults -----------------------------------------------------------------------
+
+def demo_json(folder: Path, seed: int, *extra: str) -> dict:
+    """``pad demo --speed max --json`` in a process of its own; → its JSON summary."""
+    import json
+    import subprocess
+    import sys
+
+    cmd = [sys.executable, "-m", "pad.cli", "demo", "--speed", "max", "--seed", str(seed),
+           "--out", str(folder), "--json", *extra]
+    r = subprocess.run(cmd, capture_output=True, text=True, timeout=900)
+    try:
+        return json.loads(r.stdout.strip().splitlines()[-1])
+    except (ValueError, IndexError):
+        raise RuntimeError(f"pad demo {' '.join(extra)} failed (exit {r.returncode}): "
+                           f"{r.stderr.strip()[-500:]}") from None
+
+
+def flood_demo(count: int, seed: int, out: Path, over_s: float = 30.0, progress=None) -> dict:
+    """``pad chaos flood --graph demo``: ``pad demo --speed max`` clean, then again with
+    ``count`` hostile payloads spread over its first ``over_s`` seconds, round robin over every
+    key the demo's actors read. Passed when nothing died or restarted, every payload was
+    rejected and counted by every actor that reads its key, and the script file and the robot's
+    execution are the clean run's."""
+    from pad.demo import bundled_graph
+    from pad.launcher import default_endpoint
+
+    say = progress or (lambda text: None)
+    say("the clean demo")
+    clean = demo_json(out / "clean", seed)
+    subs = subscriptions(bundled_graph("pad-demo"))
+    by_key = {spec.key: spec.schema for spec in keys.KEYS if "{" not in spec.key}
+    targets = {k: by_key[k] for k in sorted({k for ks in subs.values() for k in ks}) if k in by_key}
+    flooder = Flooder(default_endpoint(), targets, count, seed, over_s)
+    say(f"the flooded demo: {count} hostile payloads over {len(targets)} keys")
+    flooder.start()
+    flooded = demo_json(out / "flooded", seed)
+    flooder.done.wait(60)
+    expected = {name: sum(n for k, n in flooder.sent.items()
+                          if any(keys.glob_match(k, expr) for expr in subs[name]))
+                for name in subs}
+    rejected = {n: int(flooded["rejected_by"].get(n) or 0) - int(clean["rejected_by"].get(n) or 0)
+                for n in subs}
+    same = (Path(flooded["script"]).read_bytes() == Path(clean["script"]).read_bytes())
+    res = {"count": count, "graph": "pad-demo", "sent_per_key": flooder.sent,
+           "kinds": list(KINDS), "flood_s": round(flooder.took_s, 2),
+           "flooder_error": flooder.error, "rejected": rejected,
+           "expected_rejections": expected,
+           "every_rejection_counted": all(rejected[n] == expected[n] for n in subs),
+           "restarts": flooded["restarts"], "died": flooded["died"], "same_script": same,
+           "steps_right": {"clean": clean["steps_right"], "flooded": flooded["steps_right"]},
+           "executed": {"clean": clean["executed"]["done"],
+                        "flooded": flooded["executed"]["done"]},
+           "wall_s": {"clean": clean["wall_s"], "flooded": flooded["wall_s"]}}
+    res["ok"] = (flooder.error is None and res["every_rejection_counted"] and not res["died"]
+                 and res["restarts"] == 0 and same
+                 and res["executed"]["flooded"] == res["executed"]["clean"])
+    return res
+
+
 # --- sensor faults -------------------------------------------------------------------------------
 
 SENSOR_FAULTS = "drop=0.2,nan=0.02,dup=0.02,swap=0.02"
@@ -201,21 +261,10 @@ def sensor_faults(seed: int, out: Path, faults: str = SENSOR_FAULTS, silence: st
     restarted, the bad frames were rejected and counted, the silent sensor was reported on
     ``pad/degraded/<actor>``, and a script still came out (how many steps stay right is the
     measure of how gracefully recognition degrades)."""
-    import json
-    import subprocess
-    import sys
-
     say = progress or (lambda text: None)
 
     def demo(folder: Path, *extra: str) -> dict:
-        cmd = [sys.executable, "-m", "pad.cli", "demo", "--speed", "max", "--seed", str(seed),
-               "--out", str(folder), "--json", *extra]
-        r = subprocess.run(cmd, capture_output=True, text=True, timeout=900)
-        try:
-            return json.loads(r.stdout.strip().splitlines()[-1])
-        except (ValueError, IndexError):
-            raise RuntimeError(f"pad demo {' '.join(extra)} failed (exit {r.returncode}): "
-                               f"{r.stderr.strip()[-500:]}") from None
+        return demo_json(folder, seed, *extra)
 
     say("the clean demo")
     clean = demo(out / "clean")
@@ -305,10 +354,6 @@ def kills(seed: int, out: Path, actors: list[str] | None = None, at: float = 0.4
     that actor killed (``kill -9``) at ``at`` × the clean run's perception time after the go;
     each a ``pad demo --json`` of its own. Passed when every killed actor was restarted once,
     nothing else restarted or died, and the script file is byte-identical to the clean one."""
-    import json
-    import subprocess
-    import sys
-
     from pad.demo import bundled_graph
 
     say = progress or (lambda text: None)
@@ -321,14 +366,7 @@ def kills(seed: int, out: Path, actors: list[str] | None = None, at: float = 0.4
             raise UserError(f"--actors: no actor {a!r} in the demo graph ({', '.join(names)})")
 
     def demo(folder: Path, *extra: str) -> dict:
-        cmd = [sys.executable, "-m", "pad.cli", "demo", "--speed", "max", "--seed", str(seed),
-               "--out", str(folder), "--json", *extra]
-        r = subprocess.run(cmd, capture_output=True, text=True, timeout=900)
-        try:
-            return json.loads(r.stdout.strip().splitlines()[-1])
-        except (ValueError, IndexError):
-            raise RuntimeError(f"pad demo {' '.join(extra)} failed (exit {r.returncode}): "
-                               f"{r.stderr.strip()[-500:]}") from None
+        return demo_json(folder, seed, *extra)
 
     say("the clean demo")
     clean = demo(out / "clean")

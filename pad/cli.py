@@ -616,13 +616,26 @@ def cmd_chaos_kill(args) -> int:
 
 
 def cmd_chaos(args) -> int:
-    from pad.chaos import flood
+    from pad.chaos import flood, flood_demo
 
     if args.count < 1:
         raise UserError("--count must be ≥ 1")
+    c = _console()
+    if args.graph == "demo":
+        res = run_with_status("pad chaos flood --graph demo", lambda progress: flood_demo(
+            args.count, args.seed, Path(args.out), progress=progress))
+        c.print(f"{res['count']} hostile payloads over {len(res['sent_per_key'])} keys of the "
+                f"demo in {res['flood_s']} s; rejected per actor {res['rejected']} (expected "
+                f"{res['expected_rejections']}): "
+                f"{'all counted' if res['every_rejection_counted'] else 'NOT all counted'}; "
+                f"restarts {res['restarts']}, died {res['died'] or 'none'}; script "
+                f"{'identical' if res['same_script'] else 'CHANGED'}; executed "
+                f"{res['executed']['flooded']} steps (clean {res['executed']['clean']})")
+        if args.json:
+            _print_json_last(res)
+        return 0 if res["ok"] else 1
     res = run_with_status("pad chaos flood", lambda progress: flood(
         args.count, args.seed, Path(args.out), progress, args.speed == "realtime"))
-    c = _console()
     c.print(f"{res['count']} hostile payloads over {len(res['sent_per_key'])} keys in "
             f"{res['flood_s']} s; rejected per actor {res['rejected']} (expected "
             f"{res['expected_rejections']}): {'all counted' if res['every_rejection_counted'] else 'NOT all counted'}; "
@@ -705,6 +718,10 @@ def build_parser() -> argparse.ArgumentParser:
     q = cs.add_parser("flood", help="malformed payloads over every key the table-lifting graph "
                                     "reads, while it runs; compared with a clean run")
     q.add_argument("--count", type=int, default=100_000, help="hostile payloads")
+    q.add_argument("--graph", default="table-lift", choices=("table-lift", "demo"),
+                   help="table-lift: the lockstep table-lifting graph (its figures compared); "
+                        "demo: `pad demo --speed max`, the flood over its first 30 s (its "
+                        "script and execution compared)")
     q.add_argument("--speed", default="realtime", choices=("realtime", "max"),
                    help="realtime: the scene at 10 fps (78 s), the flood over its first 50 s; "
                         "max: both as fast as they go (for small counts)")

@@ -120,6 +120,7 @@ class Launcher:
                                       stdin=subprocess.DEVNULL, start_new_session=True)
         child.exit_code = None
         child.started_at = time.monotonic()
+        child.status, child.beats = None, []   # a restart's heartbeats are its own
 
     def _on_status(self, sample: zenoh.Sample) -> None:
         try:
@@ -128,6 +129,9 @@ class Launcher:
             return
         child = self.children.get(hdr.src)
         if child is not None:
+            proc = child.proc
+            if not child.spec.remote and (proc is None or proc.pid != st.pid):
+                return   # a killed predecessor's heartbeat, still in flight
             child.status = st
             now = time.monotonic()
             if child.beats and child.beats[-1][1:3] != (st.msgs_in, st.msgs_out):
@@ -259,6 +263,9 @@ class Launcher:
                 continue   # exited
             if c.status is not None and c.status.state == "done" and c.status.queue_depth == 0:
                 continue   # finished its work: a source that keeps its session open
+            if c.status is not None and c.status.state == "rebuilding":
+                busy.append(f"{c.spec.name} (restarted: rebuilding its state)")
+                continue
             recent = [b for b in c.beats if b[0] > max(now - QUIET_WINDOW_S, since)]
             if len(recent) < 2 or now - recent[-1][0] > FRESH_S:
                 busy.append(f"{c.spec.name} (no recent heartbeat: computing)")

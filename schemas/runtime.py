@@ -14,7 +14,8 @@ class Status:
 
     state: Annotated[str, F(doc="life-cycle state; 'done': finished its work, session kept open "
                                  "until the graph stops", choices=("starting", "ready", "running",
-                                                                   "done", "stopping", "stopped"))]
+                                                                   "done", "stopping", "stopped",
+                                                                   "rebuilding"))]
     actor: Annotated[str, F(doc="registered actor kind, e.g. 'recorder'")]
     pid: Annotated[int, F(doc="OS process id", ge=0)]
     uptime_s: Annotated[float, F(unit="s", doc="time since the process started", ge=0)]

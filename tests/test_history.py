@@ -1,0 +1,65 @@
+"""The recorder's history for restarted actors (bus.history): pure functions on rows."""
+from dataclasses import dataclass
+
+import numpy as np
+import pytest
+
+from pad import schemas as S
+from pad.bus import history as H
+
+
+@dataclass
+class Row:
+    key: str
+    payload: bytes
+
+
+def _tick(src: str, seq: int) -> bytes:
+    return S.encode(S.Tick(n=seq, values=np.zeros(16)), src=src, seq=seq, t_src=seq + 1,
+                    t_pub=seq + 1)
+
+
+def _src_of(payload):
+    try:
+        return S.read_header(payload).src
+    except S.SchemaError:
+        return None
+
+
+def test_select_keeps_the_subscribed_keys_in_order_and_counts_the_actors_own_outputs():
+    rows = [Row("pad/test/tick", _tick("ticker", 0)), Row("pad/test/echo", _tick("relay", 0)),
+            Row("pad/status/relay", _tick("relay", 0)), Row("pad/test/tick", b"\x00junk"),
+            Row("pad/test/tick", _tick("ticker", 1)), Row("pad/test/echo", _tick("relay", 1)),
+            Row("pad/other", _tick("ticker", 2))]
+    h = H.select(rows, ["pad/test/tick"], "relay", _src_of)
+    assert h.rows == [(r.key, r.payload) for r in (rows[0], rows[3], rows[4])]  # junk kept
+    assert h.own == {"pad/test/echo": 2}     # its heartbeat is the runtime's, not an output
+    assert H.select(rows, ["pad/test/**"], "nobody", _src_of).own == {}
+    assert len(H.select(rows, ["pad/test/**"], "x", _src_of).rows) == 5
+
+
+def test_an_answer_splits_into_parts_and_reassembles_in_any_order(monkeypatch):
+    monkeypatch.setattr(H, "PART_BYTES", 600)
+    rows = [Row("pad/test/tick", _tick("ticker", i)) for i in range(30)]
+    h = H.select(rows, ["pad/test/tick"], "relay", _src_of)
+    h.own = {"pad/test/echo": 7}
+    parts = list(H.reply_parts(h))
+    assert len(parts) > 5
+    back = H.parse_replies(reversed(parts))
+    assert back.rows == h.rows and back.own == h.own
+    with pytest.raises(H.HistoryError, match="incomplete: .* of"):
+        H.parse_replies(parts[1:])
+    empty = list(H.reply_parts(H.History()))
+    assert len(empty) == 1 and H.parse_replies(empty).rows == []
+
+
+def test_bad_requests_and_replies_say_what_is_wrong():
+    assert H.parse_request(H.request(["pad/a/**"], "x")) == (["pad/a/**"], "x")
+    with pytest.raises(H.HistoryError, match="not msgpack"):
+        H.parse_request(b"\xc1")
+    with pytest.raises(H.HistoryError, match="'src'"):
+        H.parse_request(H.request(["a"], "x").replace(b"src", b"srd"))
+    with pytest.raises(H.HistoryError, match="does not parse"):
+        H.parse_replies([b"\x93\x01"])
+    with pytest.raises(H.HistoryError, match="no history reply"):
+        H.parse_replies([])
