@@ -76,14 +76,20 @@ def _answer(query, node: Node, writer: RrdWriter, out: str) -> None:
         writer.add(key, payload, node.last_arrival_ns)
     writer.flush()
     try:
-        h = H.select(read_raw(out), exprs, src, _src_of)
-    except RecordingError as e:
+        gap = H.parse_gap(query.payload.to_bytes() if query.payload else b"")
+        rows = read_raw(out)
+        h = H.select_gap(rows, gap, _src_of) if gap else H.select(rows, exprs, src, _src_of)
+    except (RecordingError, H.HistoryError) as e:
         query.reply_err(str(e).encode())
         return
     size = 0
     for part in H.reply_parts(h):
         query.reply(query.key_expr, part)
         size += len(part)
+    if gap:
+        log.warning("recorder: sent %s %d of the messages %d-%d of %s on %s it lost, in %.2f s",
+                    src, len(h.rows), gap[2], gap[3], gap[1], gap[0], time.monotonic() - t0)
+        return
     log.warning("recorder: sent %s its history: %d messages (%.1f MB) on %s, %d of its own "
                 "outputs, in %.2f s", src, len(h.rows), size / 1e6, ", ".join(exprs) or "no key",
                 sum(h.own.values()), time.monotonic() - t0)

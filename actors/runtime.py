@@ -29,6 +29,11 @@ key, source and sequence number). Its publishers regenerate the first outputs un
 (``Publisher.suppress``), so nothing downstream sees a message twice or misses one. While it
 replays, ``sources_finished`` stays False and rejections are counted but not reported again.
 With no recorder in the graph it starts empty, as before, and says so.
+
+**A gap is filled from the recording**: when a source's sequence numbers on a lossless key jump
+(Zenoh closes a link whose blocking queue stays full too long, and what was queued is lost), the
+node asks the recorder for the missing messages and yields them before the one that showed the
+gap; what the recorder does not have either is reported on ``pad/degraded/<actor>``.
 """
 from __future__ import annotations
 
@@ -119,6 +124,11 @@ class Node:
         self._rebuild_t0 = 0.0
         self._own: dict[str, int] | None = None   # a restart's earlier outputs not yet matched
         self._from_history = False   # the sample being taken is a replayed one
+        self._front: deque = deque()   # samples to take before anything else (a gap filled)
+        self._last_seq: dict[tuple[str, str], int] = {}   # lossless (key, source) → last seq
+        self._gaps_tried: set[tuple[str, str, int, int]] = set()
+        self._gap_ok: dict[tuple[str, str], int] = {}   # (key, source) → seq taken despite a gap
+        self._no_recorder = False
         self._errors = Publisher(session, keys.ERROR.format(actor=name), S.Rejection, name)
         self._status = Publisher(session, keys.STATUS.format(actor=name), S.Status, name,
                                  lossless=False)
@@ -229,8 +239,11 @@ class Node:
                 yield got
 
     def _next_item(self):
-        """The next sample to take: a restart's recorded inputs, then the live ones held
-        meanwhile, then the inbox; IndexError when there is none."""
+        """The next sample to take: a gap's recovered messages, a restart's recorded inputs,
+        then the live ones held meanwhile, then the inbox; IndexError when there is none."""
+        if self._front:
+            self._from_history = False
+            return self._front.popleft()
         if self.rebuild is not None and self._holding:
             if self._replay:
                 self.rebuild.replayed += 1
@@ -263,9 +276,56 @@ class Node:
             if last is not None and hdr.seq <= last:
                 self.rebuild.duplicates += 1
                 return None
+        if key in keys.LOSSLESS:
+            k = (key, hdr.src)
+            last = self._last_seq.get(k)
+            if (last is not None and hdr.seq > last + 1 and self._gap_ok.get(k) != hdr.seq
+                    and self._fill_gap(key, hdr.src, last + 1, hdr.seq - 1,
+                                       (key, payload, expect))):
+                return None   # the recovered messages come first, then this one again
+            if last is None or hdr.seq > last:
+                self._last_seq[k] = hdr.seq
         if not key.startswith(_STATUS_PREFIX):
             self.counters.msgs_in += 1
         return key, hdr, msg
+
+    def _fill_gap(self, key: str, src: str, first: int, last: int, item) -> bool:
+        """Messages ``first``…``last`` of ``src`` on ``key`` never arrived: ask the recorder
+        (a few tries: it may be a moment behind) and queue what it has before ``item``. True
+        when something was queued. Each gap is asked about once."""
+        gap = (key, src, first, last)
+        if gap in self._gaps_tried or self._no_recorder:
+            if self._no_recorder and gap not in self._gaps_tried:
+                self._gaps_tried.add(gap)
+                self.degraded(f"{key} from {src}", f"{last - first + 1} messages (seq {first}–"
+                              f"{last}) were lost on the bus; no recorder to recover them from")
+            return False
+        self._gaps_tried.add(gap)
+        self._gap_ok[(key, src)] = last + 1   # what stays missing is reported once, not asked again
+        n, got = last - first + 1, []
+        for attempt in range(3):
+            try:
+                h = H.ask(self.session, self.name, [], 10.0, gap)
+            except H.HistoryError as e:
+                log.error("%s: asking the recorder for a gap on %s: %s", self.name, key, e)
+                break
+            if h is None:   # no recorder in the graph: not asked again
+                self._no_recorder = True
+                break
+            got = h.rows
+            if len(got) >= n:
+                break
+            time.sleep(0.3)
+        if len(got) < n:
+            self.degraded(f"{key} from {src}", f"{n - len(got)} of {n} messages (seq {first}–"
+                          f"{last}) were lost on the bus and are not in the recording either")
+        else:
+            log.warning("%s: %d messages (seq %d–%d) of %s on %s were lost on the bus; "
+                        "recovered from the recording", self.name, n, first, last, src, key)
+        if not got:
+            return False
+        self._front.extendleft(reversed([(k, p, item[2]) for k, p in got] + [item]))
+        return True
 
     def reject(self, e: S.SchemaError) -> None:
         """Count a bad message and report it on ``pad/error/<actor>``; never raises. (A restart

@@ -11,7 +11,13 @@ message; a restarted actor asks it (:func:`ask`) for
   outputs without publishing them, so downstream sees each message exactly once, with its
   sequence numbers continuing where the killed process stopped.
 
-Wire format (msgpack): the request is ``{"keys": [key expressions], "src": actor}``; the answer
+The same query fills a *gap*: a subscriber that sees a source's sequence numbers on a lossless
+key jump asks for just the missing ones (``"range"``) and takes them before the message that
+showed the gap — Zenoh closes a link whose blocking queue stays full too long, and what was in
+it is gone from the bus, not from the recording.
+
+Wire format (msgpack): the request is ``{"keys": [key expressions], "src": actor}`` (or, for a
+gap, ``{"keys": [], "src": actor, "range": [key, source, first seq, last seq]}``); the answer
 is one or more replies on the query's key, each ``{"part": i, "parts": n, "own": {key: count},
 "rows": [[key, payload], ...]}`` (``own`` in part 0 only), parts at most :data:`PART_BYTES` of
 payload each. Pure functions on rows; the recorder and the runtime are the shells.
@@ -45,8 +51,35 @@ class History:
     took_s: float = 0.0
 
 
-def request(key_exprs: Sequence[str], src: str) -> bytes:
-    return msgpack.packb({"keys": list(key_exprs), "src": src})
+def request(key_exprs: Sequence[str], src: str, gap: tuple[str, str, int, int] | None = None
+            ) -> bytes:
+    req = {"keys": list(key_exprs), "src": src}
+    if gap is not None:
+        req["range"] = list(gap)
+    return msgpack.packb(req)
+
+
+def parse_gap(payload: bytes | None) -> tuple[str, str, int, int] | None:
+    """The ``range`` of a gap request, or None for a restart's request."""
+    req = msgpack.unpackb(payload or b"", raw=False)
+    g = req.get("range") if isinstance(req, dict) else None
+    if g is None:
+        return None
+    if (not isinstance(g, list) or len(g) != 4 or not all(isinstance(x, str) for x in g[:2])
+            or not all(isinstance(x, int) for x in g[2:])):
+        raise HistoryError("history request 'range' must be [key, source, first seq, last seq]")
+    return g[0], g[1], g[2], g[3]
+
+
+def select_gap(rows: Iterable, gap: tuple[str, str, int, int], src_of) -> History:
+    """The recorded messages of one source on one key with sequence numbers in [first, last],
+    in order (``rows`` have ``key``, ``payload`` and ``seq``)."""
+    key, src, first, last = gap
+    out = History()
+    for r in rows:
+        if r.key == key and first <= r.seq <= last and src_of(r.payload) == src:
+            out.rows.append((r.key, r.payload))
+    return out
 
 
 def parse_request(payload: bytes | None) -> tuple[list[str], str]:
@@ -117,24 +150,37 @@ def parse_replies(payloads: Iterable[bytes]) -> History:
     return h
 
 
-def ask(session, actor: str, key_exprs: Sequence[str], timeout_s: float = 60.0) -> History | None:
-    """Ask the recorder for ``actor``'s history (blocking); None when nothing answers (no
-    recorder in the graph). Replies are consolidated by nobody: every part arrives."""
+#: [s] a session just opened may not know the recorder's queryable yet (Zenoh propagates the
+#: declaration after the link is up): a query nobody answered is asked again for this long
+UNANSWERED_RETRY_S = 3.0
+
+
+def ask(session, actor: str, key_exprs: Sequence[str], timeout_s: float = 60.0,
+        gap: tuple[str, str, int, int] | None = None) -> History | None:
+    """Ask the recorder for ``actor``'s history (blocking) — or, with ``gap``, for the missing
+    messages (key, source, first seq, last seq); None when nothing answers (no recorder in the
+    graph; known only after :data:`UNANSWERED_RETRY_S`). Replies are consolidated by nobody:
+    every part arrives."""
     import zenoh
 
     t0 = time.monotonic()
-    replies = session.get(keys.HISTORY.format(actor=actor), payload=request(key_exprs, actor),
-                          consolidation=zenoh.ConsolidationMode.NONE, timeout=timeout_s)
-    payloads, errors = [], []
-    for reply in replies:
-        if reply.ok is not None:
-            payloads.append(reply.ok.payload.to_bytes())
-        else:
-            errors.append(reply.err.payload.to_bytes().decode(errors="replace"))
-    if errors:
-        raise HistoryError(f"the recorder could not answer: {errors[0]}")
-    if not payloads:
-        return None
+    while True:
+        replies = session.get(keys.HISTORY.format(actor=actor),
+                              payload=request(key_exprs, actor, gap),
+                              consolidation=zenoh.ConsolidationMode.NONE, timeout=timeout_s)
+        payloads, errors = [], []
+        for reply in replies:
+            if reply.ok is not None:
+                payloads.append(reply.ok.payload.to_bytes())
+            else:
+                errors.append(reply.err.payload.to_bytes().decode(errors="replace"))
+        if errors:
+            raise HistoryError(f"the recorder could not answer: {errors[0]}")
+        if payloads:
+            break
+        if time.monotonic() - t0 > UNANSWERED_RETRY_S:
+            return None
+        time.sleep(0.1)
     h = parse_replies(payloads)
     h.took_s = time.monotonic() - t0
     return h

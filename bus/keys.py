@@ -76,6 +76,11 @@ KEYS: tuple[KeySpec, ...] = (
 _NAME = re.compile(r"^[A-Za-z0-9_][A-Za-z0-9_.-]*$")
 
 
+#: the data keys whose publishers lose nothing (blocking congestion control): a gap in one
+#: source's sequence numbers there is a loss, which a subscriber recovers from the recorder
+LOSSLESS = frozenset(s.key for s in KEYS if s.lossless and "{" not in s.key)
+
+
 def check_actor_name(name: str) -> str:
     """An actor instance name is one key chunk: letters, digits, ``_ . -``."""
     if not _NAME.match(name):

@@ -353,7 +353,9 @@ def kills(seed: int, out: Path, actors: list[str] | None = None, at: float = 0.4
     """``pad chaos kill``: the demo as fast as possible once clean, then once per actor with
     that actor killed (``kill -9``) at ``at`` × the clean run's perception time after the go;
     each a ``pad demo --json`` of its own. Passed when every killed actor was restarted once,
-    nothing else restarted or died, and the script file is byte-identical to the clean one."""
+    nothing else restarted or died, the script file is byte-identical to the clean one and the
+    robot's execution (each step's result and state error) the same. A source whose work is
+    done by the kill time is killed at a fifth of it instead."""
     from pad.demo import bundled_graph
 
     say = progress or (lambda text: None)
@@ -377,14 +379,21 @@ def kills(seed: int, out: Path, actors: list[str] | None = None, at: float = 0.4
         say(f"kill -9 {a} at {at_s} s ({i + 1}/{len(actors)})")
         r = demo(out / f"kill-{a}", "--kill", f"{a}@{at_s}")
         k = r["killed"]
+        if not k["killed"]:   # a source done by then (the Lazy Susan views, the demonstrator
+            early = round(at_s / 5, 1)   # at full speed) is killed earlier in its work
+            say(f"{a} was done by {at_s} s: kill -9 at {early} s")
+            r = demo(out / f"kill-{a}", "--kill", f"{a}@{early}")
+            k = r["killed"]
         same = Path(r["script"]).is_file() and Path(r["script"]).read_bytes() == clean_script
-        runs[a] = {"killed": k["killed"], "why": k["why"], "restarts": r["restarts"],
+        runs[a] = {"killed": k["killed"], "why": k["why"], "at_s": k["at_s"],
+                   "restarts": r["restarts"],
                    "restart_s": k["restart_s"], "rebuilt_s": k["rebuilt_s"],
                    "caught_up_s": k["caught_up_s"], "same_script": same,
                    "steps_right": r["steps_right"], "executed": r["executed"]["done"],
+                   "same_execution": r["executed"]["steps"] == clean["executed"]["steps"],
                    "died": r["died"], "wall_s": r["wall_s"]}
-        runs[a]["ok"] = (same and not r["died"] and r["restarts"] == (1 if k["killed"] else 0)
-                         and r["executed"]["done"] == clean["executed"]["done"])
+        runs[a]["ok"] = (same and not r["died"] and k["killed"] and r["restarts"] == 1
+                         and runs[a]["same_execution"])
     killed = [a for a, x in runs.items() if x["killed"]]
     back = [s for x in runs.values() for s in x["restart_s"]]
     caught = [x["caught_up_s"] for x in runs.values() if x["caught_up_s"] is not None]

@@ -598,15 +598,16 @@ def cmd_chaos_kill(args) -> int:
     t = Table(title=f"kill -9 at {res['kill_at_s']} s of the demo (seed {res['seed']}): "
                     f"clean run {res['clean']['steps_right']}/6 steps right, "
                     f"{res['clean']['executed']} executed")
-    for col in ("actor", "killed", "restarts", "back in [s]", "rebuilt [s]", "caught up [s]",
-                "script", "executed", "ok"):
+    for col in ("actor", "killed at [s]", "restarts", "back in [s]", "rebuilt [s]",
+                "caught up [s]", "script", "execution", "ok"):
         t.add_column(col)
     for a, x in res["runs"].items():
-        t.add_row(a, "yes" if x["killed"] else f"no: {x['why']}", str(x["restarts"]),
+        t.add_row(a, f"{x['at_s']:g}" if x["killed"] else f"no: {x['why']}", str(x["restarts"]),
                   ", ".join(f"{v:.2f}" for v in x["restart_s"]) or "-",
                   "-" if x["rebuilt_s"] is None else f"{x['rebuilt_s']:.2f}",
                   "-" if x["caught_up_s"] is None else f"{x['caught_up_s']:.2f}",
-                  "identical" if x["same_script"] else "DIFFERS", str(x["executed"]),
+                  "identical" if x["same_script"] else "DIFFERS",
+                  f"{x['executed']} steps, " + ("the same" if x["same_execution"] else "DIFFERS"),
                   "✓" if x["ok"] else "✗")
     c.print(t)
     c.print(f"{res['same_script']}/{len(res['runs'])} scripts identical to the fault-free run's")

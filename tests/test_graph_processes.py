@@ -482,3 +482,32 @@ params = {{ key = "pad/test/**", out = "{report}" }}
     assert [m.n for m in ticks] == list(range(600))
     rng = np.random.default_rng(0)
     assert all(np.array_equal(m.values, rng.standard_normal(16)) for m in ticks)
+
+
+def test_the_recorder_answers_a_gap_with_exactly_the_missing_messages(tmp_path, endpoint):
+    """A subscriber that lost messages asks the recorder for one source's sequence range on one
+    key (bus.history ``range``): it gets those, in order, the same bytes that were published."""
+    from pad.bus import history as H
+
+    rrd = tmp_path / "rec.rrd"
+    launcher, t, _ = _launch(f"""
+[actors.recorder]
+params = {{ out = "{rrd}", flush_s = 0.2 }}
+[actors.ticker]
+params = {{ rate_hz = 0, count = 300 }}
+""", endpoint)
+    s = open_session(BusConfig.for_actor(connect=(endpoint,)))
+    try:
+        rec = launcher.children["recorder"]
+        assert _wait(lambda: rec.status is not None and rec.status.msgs_in >= 300, 60)
+        h = H.ask(s, "tester", [], 10.0, gap=("pad/test/tick", "ticker", 120, 129))
+        none = H.ask(s, "tester", [], 10.0, gap=("pad/test/tick", "nobody", 0, 9))
+    finally:
+        s.close()
+        launcher.request_stop()
+        t.join(30)
+    got = [S.decode(p)[0] for _k, p in h.rows]
+    assert [(g.src, g.seq) for g in got] == [("ticker", n) for n in range(120, 130)]
+    assert [p for _k, p in h.rows] == [r.payload for r in read_raw(rrd)
+                                       if r.key == "pad/test/tick" and 120 <= r.seq <= 129]
+    assert none is not None and none.rows == []

@@ -63,3 +63,40 @@ def test_bad_requests_and_replies_say_what_is_wrong():
         H.parse_replies([b"\x93\x01"])
     with pytest.raises(H.HistoryError, match="no history reply"):
         H.parse_replies([])
+
+
+def test_a_gap_in_a_lossless_stream_is_filled_from_the_recording_before_the_next_message(
+        monkeypatch):
+    """Node: ticks 0, 1, 4 arrive (2 and 3 lost on the bus); the recorder has them, so the
+    actor sees 0, 1, 2, 3, 4; a gap the recorder cannot fill is reported once as degraded."""
+    import asyncio
+
+    from pad.actors.runtime import Node
+    from pad.bus import BusConfig, open_session
+
+    asked = []
+
+    def fake_ask(session, actor, exprs, timeout_s=60.0, gap=None):
+        asked.append(gap)
+        key, src, first, last = gap
+        have = [s for s in range(first, last + 1) if s < 10]
+        return H.History(rows=[(key, _tick(src, s)) for s in have])
+
+    monkeypatch.setattr(H, "ask", fake_ask)
+
+    async def main():
+        session = open_session(BusConfig("peer"))
+        try:
+            node = Node(session, "witness", "counter")
+            node.subscribe("pad/test/tick", S.Tick)
+            for seq in (0, 1, 4, 12):
+                node.inbox.push(("pad/test/tick", _tick("ticker", seq), (S.Tick,)))
+            return [h.seq for _k, h, _m in node.drain()], node.counters.degraded
+        finally:
+            session.close()
+
+    seqs, degraded = asyncio.run(main())
+    assert seqs == [0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 12]
+    assert asked == [("pad/test/tick", "ticker", 2, 3), ("pad/test/tick", "ticker", 5, 11),
+                     ("pad/test/tick", "ticker", 5, 11), ("pad/test/tick", "ticker", 5, 11)]
+    assert degraded == 1   # 10 and 11 are nowhere
