@@ -22,6 +22,8 @@ from pad.recording import RecordingError, RrdWriter, read_raw
 
 from .runtime import Node, log
 
+SETTLE_S = 0.5   # [s] a restart's history waits this long for its predecessor's last messages
+
 
 @dataclass(frozen=True)
 class Config:
@@ -43,6 +45,8 @@ async def run(node: Node, cfg: Config) -> None:
     writer = RrdWriter(cfg.out, cfg.recording_id or None)
     for row in earlier:
         writer.add(row.key, row.payload, row.recv_ns)
+    # what was published after the last flushed message of each source, from the actors' caches
+    seen = _fetch_missed(node, earlier, writer) if node.restarts else {}
     if earlier:
         writer.flush()
         Path(cfg.out).with_suffix(".killed.rrd").unlink(missing_ok=True)
@@ -52,7 +56,7 @@ async def run(node: Node, cfg: Config) -> None:
     next_flush = time.monotonic() + cfg.flush_s
     try:
         async for key, _hdr, payload in node.messages(idle_s=cfg.flush_s):
-            if key is not None:
+            if key is not None and not (seen and _already(seen, key, payload)):
                 writer.add(key, payload, node.last_arrival_ns)
             while not queries.empty():
                 _answer(queries.get_nowait(), node, writer, cfg.out)
@@ -67,16 +71,21 @@ async def run(node: Node, cfg: Config) -> None:
 def _answer(query, node: Node, writer: RrdWriter, out: str) -> None:
     """One history query: record what has arrived, flush, read the file back, reply."""
     t0 = time.monotonic()
+    request = query.payload.to_bytes() if query.payload else b""
     try:
-        exprs, src = H.parse_request(query.payload.to_bytes() if query.payload else b"")
+        exprs, src = H.parse_request(request)
+        gap = H.parse_gap(request)
     except H.HistoryError as e:
         query.reply_err(str(e).encode())
         return
     for key, _hdr, payload in node.drain():   # what came before the query is in the answer
         writer.add(key, payload, node.last_arrival_ns)
+    if gap is None:   # a restart: what its killed predecessor sent last may still be on its way
+        time.sleep(SETTLE_S)
+        for key, _hdr, payload in node.drain():
+            writer.add(key, payload, node.last_arrival_ns)
     writer.flush()
     try:
-        gap = H.parse_gap(query.payload.to_bytes() if query.payload else b"")
         rows = read_raw(out)
         h = H.select_gap(rows, gap, _src_of) if gap else H.select(rows, exprs, src, _src_of)
     except (RecordingError, H.HistoryError) as e:
@@ -93,6 +102,46 @@ def _answer(query, node: Node, writer: RrdWriter, out: str) -> None:
     log.warning("recorder: sent %s its history: %d messages (%.1f MB) on %s, %d of its own "
                 "outputs, in %.2f s", src, len(h.rows), size / 1e6, ", ".join(exprs) or "no key",
                 sum(h.own.values()), time.monotonic() - t0)
+
+
+def _fetch_missed(node: Node, earlier: list, writer: RrdWriter) -> dict:
+    """A restarted recorder: ask every actor's cache (bus.history) for what it published after
+    the last message of it the killed recording holds, and record those (in publication order)
+    before anything live. → (key, source) → the last sequence number recovered, so that the
+    same messages arriving live as well are not recorded twice."""
+    after: dict[str, dict[str, int]] = {}
+    for r in earlier:
+        src = _src_of(r.payload)
+        if src is not None and r.seq >= 0:
+            after.setdefault(src, {})[r.key] = max(r.seq, after.get(src, {}).get(r.key, -1))
+    t0 = time.monotonic()
+    try:
+        missed = H.ask_caches(node.session, after)
+    except H.HistoryError as e:
+        log.error("recorder: the actors' caches could not be read: %s", e)
+        return {}
+    rows = []
+    for src, got in missed.items():
+        for key, payload in got:
+            hdr = S.read_header(payload)
+            rows.append((hdr.t_pub, key, payload, src, hdr.seq))
+    rows.sort(key=lambda r: r[0])
+    seen: dict[tuple[str, str], int] = {}
+    now = time.time_ns()
+    for _t, key, payload, src, seq in rows:
+        writer.add(key, payload, now)
+        seen[(key, src)] = max(seq, seen.get((key, src), -1))
+    log.warning("recorder: restart %d recovered %d messages published while no recorder ran "
+                "from %d actors' caches in %.2f s", node.restarts, len(rows), len(missed),
+                time.monotonic() - t0)
+    return seen
+
+
+def _already(seen: dict, key: str, payload: bytes) -> bool:
+    """A live message the caches already gave the restarted recorder."""
+    src = _src_of(payload)
+    last = seen.get((key, src))
+    return last is not None and S.read_header(payload).seq <= last
 
 
 def _src_of(payload: bytes) -> str | None:

@@ -114,8 +114,10 @@ class Node:
         self._sub_tags: list[tuple[str, Any]] = []
         self._replay_callbacks: list[tuple[str, Callable, Any]] = []
         #: the state rebuild of a restarted actor (None on a first start)
+        #: (the launcher says PAD_HISTORY=0 when the graph has no recorder to rebuild it from)
+        self._no_recorder = os.environ.get("PAD_HISTORY", "1") == "0"
         self.rebuild: Rebuild | None = (Rebuild() if self.restarts and kind not in NO_REBUILD
-                                        else None)
+                                        and not self._no_recorder else None)
         self._holding = self.rebuild is not None   # live samples go to _held, not the inbox
         self._held: deque = deque()
         self._hold_lock = threading.Lock()
@@ -128,8 +130,10 @@ class Node:
         self._last_seq: dict[tuple[str, str], int] = {}   # lossless (key, source) → last seq
         self._gaps_tried: set[tuple[str, str, int, int]] = set()
         self._gap_ok: dict[tuple[str, str], int] = {}   # (key, source) → seq taken despite a gap
-        self._no_recorder = False
         self._errors = Publisher(session, keys.ERROR.format(actor=name), S.Rejection, name)
+        # what this actor published in the last 30 s, for a restarted recorder (bus.history);
+        # answered on Zenoh's thread, so an actor whose loop is busy still answers
+        self._cache_q = session.declare_queryable(keys.CACHE.format(actor=name), self._on_cache)
         self._status = Publisher(session, keys.STATUS.format(actor=name), S.Status, name,
                                  lossless=False)
 
@@ -305,7 +309,7 @@ class Node:
         n, got = last - first + 1, []
         for attempt in range(3):
             try:
-                h = H.ask(self.session, self.name, [], 10.0, gap)
+                h = H.ask(self.session, self.name, [], 10.0, gap, retry_s=1.0)
             except H.HistoryError as e:
                 log.error("%s: asking the recorder for a gap on %s: %s", self.name, key, e)
                 break
@@ -364,6 +368,17 @@ class Node:
             pub.suppress = self._own.pop(key, 0)
         self._pubs.append(pub)
         return pub
+
+    def _on_cache(self, query) -> None:
+        try:
+            parts = H.cache_answer(self.name, [p for p in (self._errors, *self._pubs)
+                                               if p.cache is not None],
+                                   query.payload.to_bytes() if query.payload else b"")
+        except H.HistoryError as e:
+            query.reply_err(str(e).encode())
+            return
+        for part in parts:
+            query.reply(query.key_expr, part)
 
     def _count_out(self) -> None:
         self.counters.msgs_out += 1
@@ -559,6 +574,7 @@ class Node:
         except Exception:
             pass
         self.inbox.close()
+        self._cache_q.undeclare()
         for s in self._subs:
             s.undeclare()
         for p in self._pubs:

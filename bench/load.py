@@ -12,9 +12,12 @@ its latency includes the object recognizer's.
 The baseline is N = 1 in the same run: each figure also comes as a ratio to it.
 
 N demonstrations are *sustained* when every one of them compiles its six steps and every stage
-keeps up: the low-level recognition's 95th-percentile latency under 1 s and the object
-recognizer's under two of its scan periods (4 s) — a stage that cannot keep up falls further
-behind all through the demonstration. The bottleneck is the first stage, upstream first, over
+keeps up: the object recognizer's 95th-percentile latency under two of its scan periods (4 s),
+and the low-level recognition's under that plus one scan period (5 s) — a frame waits for the
+scan at or after its time, up to one period (1 s of sensor time) until it is taken, then for
+that scan's recognition, so the action stage cannot be faster than the object stage plus a
+period (its earlier limit, 1 s, no recognizer that waits for the objects could meet). A stage
+that cannot keep up falls further behind all through the demonstration. The bottleneck is the first stage, upstream first, over
 its limit with one demonstration.
 """
 from __future__ import annotations
@@ -31,8 +34,9 @@ import numpy as np
 #: stage → (the sensor key, the result key)
 STAGES = {"actions (Kinect frame → pad/recog/low)": ("pad/sensor/skeleton", "pad/recog/low"),
           "objects (scene cloud → pad/recog/objects)": ("pad/sensor/cloud", "pad/recog/objects")}
-LIMIT_S = {"actions (Kinect frame → pad/recog/low)": 1.0,
-           "objects (scene cloud → pad/recog/objects)": 4.0}
+SCAN_PERIOD_S = 1.0   # [s] the demo's scene clouds (rgbd_rate_hz = 1)
+LIMIT_S = {"objects (scene cloud → pad/recog/objects)": 4.0,
+           "actions (Kinect frame → pad/recog/low)": 4.0 + SCAN_PERIOD_S}
 BASE_PORT = 7520
 
 

@@ -16,6 +16,11 @@ key jump asks for just the missing ones (``"range"``) and takes them before the 
 showed the gap — Zenoh closes a link whose blocking queue stays full too long, and what was in
 it is gone from the bus, not from the recording.
 
+And the other way round, for the recorder itself: every actor's lossless publishers keep their
+last 30 s (``Publisher.cache``) and the actor answers ``pad/cache/<actor>``; a restarted
+recorder asks all of them (:func:`ask_caches`) for what they published after the last message
+its killed predecessor flushed, so its file has no gap either.
+
 Wire format (msgpack): the request is ``{"keys": [key expressions], "src": actor}`` (or, for a
 gap, ``{"keys": [], "src": actor, "range": [key, source, first seq, last seq]}``); the answer
 is one or more replies on the query's key, each ``{"part": i, "parts": n, "own": {key: count},
@@ -152,14 +157,16 @@ def parse_replies(payloads: Iterable[bytes]) -> History:
 
 #: [s] a session just opened may not know the recorder's queryable yet (Zenoh propagates the
 #: declaration after the link is up): a query nobody answered is asked again for this long
-UNANSWERED_RETRY_S = 3.0
+#: (only asked at all when the graph has a recorder: the launcher's PAD_HISTORY)
+UNANSWERED_RETRY_S = 10.0
 
 
 def ask(session, actor: str, key_exprs: Sequence[str], timeout_s: float = 60.0,
-        gap: tuple[str, str, int, int] | None = None) -> History | None:
+        gap: tuple[str, str, int, int] | None = None,
+        retry_s: float = UNANSWERED_RETRY_S) -> History | None:
     """Ask the recorder for ``actor``'s history (blocking) — or, with ``gap``, for the missing
     messages (key, source, first seq, last seq); None when nothing answers (no recorder in the
-    graph; known only after :data:`UNANSWERED_RETRY_S`). Replies are consolidated by nobody:
+    graph; known only after ``retry_s``). Replies are consolidated by nobody:
     every part arrives."""
     import zenoh
 
@@ -178,9 +185,53 @@ def ask(session, actor: str, key_exprs: Sequence[str], timeout_s: float = 60.0,
             raise HistoryError(f"the recorder could not answer: {errors[0]}")
         if payloads:
             break
-        if time.monotonic() - t0 > UNANSWERED_RETRY_S:
+        if time.monotonic() - t0 > retry_s:
             return None
         time.sleep(0.1)
     h = parse_replies(payloads)
     h.took_s = time.monotonic() - t0
     return h
+
+
+# --- the publishers' caches, for a restarted recorder --------------------------------------------
+
+def cache_request(after: dict[str, dict[str, int]]) -> bytes:
+    """Ask every actor for its cached messages after ``after[actor][key]`` (all of a key, or of
+    an actor, not listed)."""
+    return msgpack.packb({"after": after})
+
+
+def cache_answer(actor: str, publishers, payload: bytes | None) -> list[bytes]:
+    """``actor``'s replies to a cache request: what its ``publishers`` (``key``,
+    ``cached_after(seq)``) still hold after the asked sequence numbers, oldest first per key."""
+    try:
+        after = msgpack.unpackb(payload or b"", raw=False)["after"].get(actor, {})
+    except Exception as e:
+        raise HistoryError(f"cache request does not parse: {type(e).__name__}: {e}") from None
+    h = History()
+    for pub in publishers:
+        h.rows.extend((pub.key, p) for p in pub.cached_after(int(after.get(pub.key, -1))))
+    return [msgpack.packb({**msgpack.unpackb(part, raw=False), "src": actor})
+            for part in reply_parts(h)]
+
+
+def parse_cache_replies(payloads: Iterable[bytes]) -> dict[str, list[tuple[str, bytes]]]:
+    """Every actor's answer (each complete, in parts as :func:`parse_replies`) by actor."""
+    by_src: dict[str, list[bytes]] = {}
+    for p in payloads:
+        try:
+            src = msgpack.unpackb(p, raw=False)["src"]
+        except Exception as e:
+            raise HistoryError(f"cache reply does not parse: {type(e).__name__}: {e}") from None
+        by_src.setdefault(src, []).append(p)
+    return {src: parse_replies(ps).rows for src, ps in by_src.items()}
+
+
+def ask_caches(session, after: dict[str, dict[str, int]], timeout_s: float = 10.0
+               ) -> dict[str, list[tuple[str, bytes]]]:
+    """Ask every running actor (blocking) for what it published after ``after``."""
+    import zenoh
+
+    replies = session.get(keys.CACHE_ALL, payload=cache_request(after),
+                          consolidation=zenoh.ConsolidationMode.NONE, timeout=timeout_s)
+    return parse_cache_replies(r.ok.payload.to_bytes() for r in replies if r.ok is not None)

@@ -25,6 +25,8 @@ ERROR_ALL = "pad/error/*"
 DEGRADED = "pad/degraded/{actor}"
 HISTORY = "pad/history/{actor}"      # queryable of the recorder: a restarted actor's inputs (bus.history)
 HISTORY_ALL = "pad/history/*"
+CACHE = "pad/cache/{actor}"          # queryable of every actor: its last 30 s of lossless output
+CACHE_ALL = "pad/cache/*"
 
 
 @dataclass(frozen=True)

@@ -12,6 +12,7 @@ import json
 import os
 import threading
 import time
+from collections import deque
 from dataclasses import dataclass, field
 from typing import Any, Callable
 
@@ -26,6 +27,11 @@ MSGPACK = zenoh.Encoding("application/msgpack")
 BLOCK_CLOSE_US = 60_000_000   # [µs] see to_zenoh()  # Zenoh 1.10 has no predefined constant for it
 ENV_ENDPOINT = "PAD_ENDPOINT"   # overrides the default endpoint (tests run graphs side by side)
 _time_ns = time.time_ns
+_monotonic = time.monotonic
+#: a lossless publisher keeps what it published in the last CACHE_S seconds (at most
+#: CACHE_BYTES), so a recorder restarted after a kill can fetch what it missed (bus.history)
+CACHE_S = 30.0
+CACHE_BYTES = 64_000_000
 
 
 def default_endpoint() -> str:
@@ -155,6 +161,21 @@ class Publisher:
             reliability=zenoh.Reliability.RELIABLE if lossless else zenoh.Reliability.BEST_EFFORT,
             encoding=MSGPACK)
         self._put = self._pub.put
+        #: (monotonic s, seq, payload) of the last CACHE_S seconds; None for a lossy key
+        self.cache: deque | None = deque() if lossless else None
+        self._cache_bytes = 0
+
+    def _remember(self, seq: int, payload: bytes) -> None:
+        cache, now = self.cache, _monotonic()
+        cache.append((now, seq, payload))
+        self._cache_bytes += len(payload)
+        while cache and (cache[0][0] < now - CACHE_S or self._cache_bytes > CACHE_BYTES):
+            self._cache_bytes -= len(cache.popleft()[2])
+
+    def cached_after(self, seq: int) -> list[bytes]:
+        """The cached payloads with a sequence number above ``seq``, in order (safe from
+        another thread: the copy is one C-level pass under the GIL)."""
+        return [p for _t, s, p in list(self.cache or ()) if s > seq]
 
     def put(self, msg: Any, t_src: int | None = None) -> bool:
         """Publish ``msg`` (an instance of the schema); ``t_src`` [ns] defaults to now.
@@ -173,7 +194,10 @@ class Publisher:
             return False
         now = _time_ns()
         seq = self.seq
-        self._put(self._encode(self._prefix, msg, seq, now if t_src is None else t_src, now))
+        payload = self._encode(self._prefix, msg, seq, now if t_src is None else t_src, now)
+        self._put(payload)
+        if self.cache is not None:
+            self._remember(seq, payload)
         self.seq = seq + 1
         if self._on_put is not None:
             self._on_put()

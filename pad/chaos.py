@@ -355,7 +355,7 @@ def kills(seed: int, out: Path, actors: list[str] | None = None, at: float = 0.4
     each a ``pad demo --json`` of its own. Passed when every killed actor was restarted once,
     nothing else restarted or died, the script file is byte-identical to the clean one and the
     robot's execution (each step's result and state error) the same. A source whose work is
-    done by the kill time is killed at a fifth of it instead."""
+    done by the kill time is killed at a fifth of it instead (and so on, down to 0.1 s)."""
     from pad.demo import bundled_graph
 
     say = progress or (lambda text: None)
@@ -379,9 +379,10 @@ def kills(seed: int, out: Path, actors: list[str] | None = None, at: float = 0.4
         say(f"kill -9 {a} at {at_s} s ({i + 1}/{len(actors)})")
         r = demo(out / f"kill-{a}", "--kill", f"{a}@{at_s}")
         k = r["killed"]
-        if not k["killed"]:   # a source done by then (the Lazy Susan views, the demonstrator
-            early = round(at_s / 5, 1)   # at full speed) is killed earlier in its work
-            say(f"{a} was done by {at_s} s: kill -9 at {early} s")
+        early = at_s
+        while not k["killed"] and early > 0.2:   # a source done by then (the Lazy Susan views,
+            early = round(early / 5, 1)          # the demonstrator at full speed) is killed
+            say(f"{a} was done by then: kill -9 at {early} s")   # earlier in its work
             r = demo(out / f"kill-{a}", "--kill", f"{a}@{early}")
             k = r["killed"]
         same = Path(r["script"]).is_file() and Path(r["script"]).read_bytes() == clean_script

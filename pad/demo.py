@@ -200,6 +200,12 @@ def run_demo(args) -> int:
         subject_set(args.subject)
     except ValueError as e:
         raise UserError(str(e)) from None
+    killer = None
+    if getattr(args, "kill", None):   # checked before any training: a typo costs nothing
+        from pad.chaos import Killer
+
+        killer = Killer.parse(args.kill, [a.name for a in bundled_graph(
+            "pad-recompile" if args.replay else "pad-demo").actors])
     speed = 0.0 if args.speed == "max" else 1.0
     model = Path(args.model)
     stale = _stale_default_model(model, args)
@@ -243,11 +249,6 @@ def run_demo(args) -> int:
                          executor={"seed": args.seed}, **seeded)
         console.print(f"[bold]pad demo[/]: subject {args.subject} performs the six-step task of "
                       f"Table 5.4 ({'as fast as possible' if not speed else 'in real time'})")
-    killer = None
-    if getattr(args, "kill", None):
-        from pad.chaos import Killer
-
-        killer = Killer.parse(args.kill, [a.name for a in g.actors])
     t0 = time.monotonic()
     summary = run_graph(g, table=console.is_terminal, on_launch=killer and killer.arm)
     wall = time.monotonic() - t0

@@ -114,7 +114,10 @@ class Launcher:
     # --- processes -------------------------------------------------------------------------------
     def _spawn(self, child: Child) -> None:
         # PAD_RESTARTS tells an actor it is a restart (the recorder then resumes its file)
-        env = dict(os.environ, PYTHONUNBUFFERED="1", PAD_RESTARTS=str(child.restarts))
+        # PAD_HISTORY: whether a recorder is there to rebuild a restart's state from (bus.history)
+        history = any(s.kind == "recorder" for s in self.graph.actors)
+        env = dict(os.environ, PYTHONUNBUFFERED="1", PAD_RESTARTS=str(child.restarts),
+                   PAD_HISTORY="1" if history else "0")
         child.proc = subprocess.Popen([*actor_command(child.spec, self.endpoint),
                                        *self.actor_args], env=env,
                                       stdin=subprocess.DEVNULL, start_new_session=True)

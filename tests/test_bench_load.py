@@ -35,3 +35,9 @@ def test_the_bottleneck_is_the_first_stage_upstream_over_its_limit():
                        "actions (Kinect frame → pad/recog/low)": 21.0}).startswith("objects")
     assert bottleneck({"objects (scene cloud → pad/recog/objects)": 1.0,
                        "actions (Kinect frame → pad/recog/low)": 0.2}) is None
+    # the action stage waits for the scan at or after a frame: the object stage's limit plus
+    # one scan period is its own
+    assert bottleneck({"objects (scene cloud → pad/recog/objects)": 2.7,
+                       "actions (Kinect frame → pad/recog/low)": 4.6}) is None
+    assert bottleneck({"objects (scene cloud → pad/recog/objects)": 2.7,
+                       "actions (Kinect frame → pad/recog/low)": 5.2}).startswith("actions")

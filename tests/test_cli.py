@@ -36,6 +36,15 @@ def test_unknown_actor_and_bad_parameter():
     _one_line_error(run_pad("actor", "relay", "--param", "schema=pad.Nope"), "unknown schema 'pad.Nope'")
 
 
+def test_bad_fault_injection_options_name_the_mistake(tmp_path):
+    out = str(tmp_path / "d")
+    _one_line_error(run_pad("demo", "--out", out, "--kill", "objects"), "ACTOR@SECONDS")
+    _one_line_error(run_pad("demo", "--out", out, "--kill", "warpdrive@3"),
+                    "no actor 'warpdrive'", "registrar")
+    _one_line_error(run_pad("chaos", "kill", "--actors", "objects,nope", "--out", out),
+                    "no actor 'nope'")
+
+
 def test_missing_and_corrupt_rrd(tmp_path):
     _one_line_error(run_pad("rrd", "info", str(tmp_path / "no.rrd")), "no.rrd", "no such file")
     bad = tmp_path / "bad.rrd"

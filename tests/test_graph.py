@@ -62,6 +62,16 @@ def test_quiescence_needs_fresh_equal_heartbeats():
     assert not la._quiescent(now)
     c.beats = [(now - 0.7, 6, 6, 0), (now - 0.2, 6, 6, 3)]           # holds work back
     assert not la._quiescent(now)
+    # a restart asking the recorder for its history looks idle but is not (bus.history)
+    from pad import schemas as S
+
+    c.beats = [(now - 1.2, 0, 0, 0), (now - 0.7, 0, 0, 0), (now - 0.2, 0, 0, 0)]
+    c.status = S.Status(state="rebuilding", actor="counter", pid=1, uptime_s=2.0, msgs_in=0,
+                        msgs_out=0, rejected=0, dropped=0, replaced=0, queue_depth=0,
+                        queue_capacity=4096)
+    assert la._busy(now) == ["counter (restarted: rebuilding its state)"]
+    c.status = None
+    assert la._quiescent(now)
 
 
 def test_finish_ignores_leaves_named_actors_out_of_the_first_quiet_test():

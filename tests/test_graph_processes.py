@@ -318,8 +318,8 @@ params = {{ key = "pad/sensor/**", out = "{report}" }}
 
 def test_a_recorder_killed_mid_run_is_restarted_and_resumes_its_file(tmp_path, endpoint):
     """kill -9 of the recorder under the launcher (issue 8): the restarted recorder copies what
-    its predecessor flushed into the file and carries on — nothing before the last flush is lost,
-    and what is missing is only what was published while no recorder ran."""
+    its predecessor flushed into the file, fetches from the actors' caches what was published
+    after that (while no recorder ran), and carries on — nothing is lost, nothing doubled."""
     rrd = tmp_path / "rec.rrd"
     launcher, t, out = _launch(f"""
 [graph]
@@ -349,11 +349,8 @@ params = {{ rate_hz = 200, count = 1600 }}
     assert out["summary"]["actors"]["recorder"]["restarts"] == 1
     seqs = [r.seq for r in read_raw(rrd) if r.key == "pad/test/tick"]
     assert seqs[:len(flushed)] == flushed and flushed[0] == 0     # the killed part, kept
-    assert seqs == sorted(seqs) and seqs[-1] == 1599              # and the rest, in order
-    lost = sorted(set(range(1600)) - set(seqs))
-    assert lost, "a restart takes time: some ticks were published with no recorder"
-    assert lost[0] > flushed[-1] and lost[-1] - lost[0] + 1 == len(lost)   # one gap, after it
-    assert len(lost) < 200 * (time.monotonic() - t_kill)
+    assert seqs == list(range(1600))      # and the rest, in order: the gap filled from the cache
+    assert time.monotonic() - t_kill > 0.5   # (a restart takes time: ~100 ticks had no recorder)
     assert not rrd.with_suffix(".killed.rrd").exists()
 
 

@@ -76,7 +76,7 @@ def test_a_gap_in_a_lossless_stream_is_filled_from_the_recording_before_the_next
 
     asked = []
 
-    def fake_ask(session, actor, exprs, timeout_s=60.0, gap=None):
+    def fake_ask(session, actor, exprs, timeout_s=60.0, gap=None, retry_s=0.0):
         asked.append(gap)
         key, src, first, last = gap
         have = [s for s in range(first, last + 1) if s < 10]

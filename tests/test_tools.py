@@ -171,3 +171,20 @@ def test_chaos_flood_rejects_and_counts_everything_and_changes_nothing(tmp_path,
 def test_chaos_flood_100k(tmp_path, endpoint):
     res = _chaos_flood(tmp_path, 100_000, "realtime")
     assert res["ok"] is True, res
+
+
+@pytest.mark.slow
+def test_chaos_kill_of_the_object_recognizer_and_the_executor_leaves_script_and_execution(
+        tmp_path):
+    """Issue 8: kill -9 mid-demo of the two actors with the most state (the object recognizer:
+    templates, scene memory, tracks; the executor: the robot's world): restarted, rebuilt from
+    the recording, the script byte-identical and the execution the same as the clean run's."""
+    r = run_pad("chaos", "kill", "--actors", "objects,executor", "--out", str(tmp_path),
+                "--json", timeout=1800)
+    assert r.returncode in (0, 1) and r.stdout.strip(), r.stdout + r.stderr
+    res = json.loads(r.stdout.strip().splitlines()[-1])
+    for name, run in res["runs"].items():
+        assert run["killed"] and run["restarts"] == 1, (name, run)
+        assert run["same_script"] and run["same_execution"], (name, run)
+        assert run["rebuilt_s"] is not None, (name, run)
+    assert res["ok"] is True and r.returncode == 0
