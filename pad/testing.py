@@ -19,6 +19,7 @@ from pad.bus import keys
 class _FakePublisher:
     def __init__(self, node: "FakeNode", key: str, schema: type):
         self.node, self.key, self.schema, self.seq, self.muted = node, key, schema, 0, 0
+        self.catching_up = False   # (a test double is never a restart regenerating its outputs)
 
     def put(self, msg: Any, t_src: int | None = None) -> bool:
         if type(msg) is not self.schema:
@@ -47,8 +48,8 @@ class FakeNode:
         self.sources_finished = False
         self._callbacks: list[tuple[str, tuple[type, ...], Any]] = []
 
-    def on_message(self, key: str, callback, *schemas: type) -> None:
-        self._callbacks.append((key, schemas, callback))
+    def on_message(self, key: str, callback, *schemas: type, replay: bool = False) -> None:
+        self._callbacks.append((key, schemas, callback))   # (a test double never restarts)
 
     def subscribe(self, key: str, *schemas: type, policy: str = "block", raw: bool = False) -> None:
         self._subs.append((key, schemas, raw))
