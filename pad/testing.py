@@ -86,6 +86,12 @@ class FakeNode:
     def pending(self) -> list:
         return []   # scripted inputs arrive through messages() only
 
+    def drain(self):
+        return iter(())
+
+    def queries(self, key: str) -> asyncio.Queue:
+        return asyncio.Queue()   # nobody asks a test double for its history
+
     def reject(self, e: S.SchemaError) -> None:
         self.counters.rejected += 1
         self.rejections.append(e)
