@@ -181,7 +181,7 @@ def _stale_default_model(model: Path, args) -> str:
 def run_demo(args) -> int:
     from pad.cli import UserError, _console, run_graph
     from pad.core.anthropometry import subject_set
-    from pad.recording import read_raw
+    from pad.recording import read_raw, valid_rows
 
     console = _console()
     pipeline = args.task or args.pipeline
@@ -255,7 +255,7 @@ def run_demo(args) -> int:
     killed = killer.report(summary) if killer else None
     if killed:
         console.print(f"[yellow]kill -9[/]: {killed['text']}")
-    rows = read_raw(rrd)
+    rows = valid_rows(read_raw(rrd))   # (a flood's hostile payloads are in the file, raw)
     counts = {}
     for r in rows:
         counts[r.key] = counts.get(r.key, 0) + 1

@@ -241,6 +241,24 @@ def read_raw(path: str | Path) -> list[RawRow]:
     return rows
 
 
+def valid_rows(rows: list[RawRow]) -> list[RawRow]:
+    """The rows a subscriber would have accepted: the payload decodes, with the schema its key
+    carries (:data:`pad.bus.keys.KEYS`). The recorder keeps everything raw — a flood's hostile
+    payloads too — so a report read from a recording filters first."""
+    from pad.bus import keys
+
+    schema_of = {s.key: s.schema for s in keys.KEYS if "{" not in s.key}
+    out = []
+    for r in rows:
+        want = schema_of.get(r.key)
+        try:
+            S.decode(r.payload, r.key, (want,) if want else None)
+        except S.SchemaError:
+            continue
+        out.append(r)
+    return out
+
+
 @dataclass(frozen=True)
 class KeyInfo:
     key: str
