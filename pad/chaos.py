@@ -191,7 +191,8 @@ def flood(count: int, seed: int, out: Path, progress=None, realtime: bool = True
 # --- the demo under faults -----------------------------------------------------------------------
 
 def demo_json(folder: Path, seed: int, *extra: str) -> dict:
-    """``pad demo --speed max --json`` in a process of its own; → its JSON summary."""
+    """``pad demo --speed max --json`` in a process of its own; → its JSON summary (its log is
+    kept as ``demo.log`` in ``folder``: the actors' warnings say what they recovered)."""
     import json
     import subprocess
     import sys
@@ -199,6 +200,8 @@ def demo_json(folder: Path, seed: int, *extra: str) -> dict:
     cmd = [sys.executable, "-m", "pad.cli", "demo", "--speed", "max", "--seed", str(seed),
            "--out", str(folder), "--json", *extra]
     r = subprocess.run(cmd, capture_output=True, text=True, timeout=900)
+    folder.mkdir(parents=True, exist_ok=True)
+    (folder / "demo.log").write_text(r.stderr)
     try:
         return json.loads(r.stdout.strip().splitlines()[-1])
     except (ValueError, IndexError):
