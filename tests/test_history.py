@@ -68,7 +68,8 @@ def test_bad_requests_and_replies_say_what_is_wrong():
 def test_a_gap_in_a_lossless_stream_is_filled_from_the_recording_before_the_next_message(
         monkeypatch):
     """Node: ticks 0, 1, 4 arrive (2 and 3 lost on the bus); the recorder has them, so the
-    actor sees 0, 1, 2, 3, 4; a gap the recorder cannot fill is reported once as degraded."""
+    actor sees 0, 1, 2, 3, 4; a gap the recorder cannot fill is reported once as degraded; a
+    sequence number seen already is a repeat and dropped."""
     import asyncio
 
     from pad.actors.runtime import Node
@@ -89,9 +90,11 @@ def test_a_gap_in_a_lossless_stream_is_filled_from_the_recording_before_the_next
         try:
             node = Node(session, "witness", "counter")
             node.subscribe("pad/test/tick", S.Tick)
-            for seq in (0, 1, 4, 12):
+            for seq in (0, 1, 4, 12, 12, 3):   # 12 and 3 again: repeats, dropped
                 node.inbox.push(("pad/test/tick", _tick("ticker", seq), (S.Tick,)))
-            return [h.seq for _k, h, _m in node.drain()], node.counters.degraded
+            got = [h.seq for _k, h, _m in node.drain()]
+            assert node.counters.repeats == 2
+            return got, node.counters.degraded
         finally:
             session.close()
 
