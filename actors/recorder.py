@@ -18,6 +18,7 @@ from pathlib import Path
 from pad import schemas as S
 from pad.bus import history as H
 from pad.bus import keys
+from pad.bus.session import CACHE_S
 from pad.recording import RecordingError, RrdWriter, read_raw
 
 from .runtime import Node, log
@@ -54,12 +55,20 @@ async def run(node: Node, cfg: Config) -> None:
                     node.restarts, len(earlier), cfg.out)
     await node.ready()
     next_flush = time.monotonic() + cfg.flush_s
+    forget_at = time.monotonic() + 2 * CACHE_S   # no live copy of a cached message comes later
+
+    def record(key: str, payload: bytes) -> None:
+        if not (seen and _already(seen, key, payload)):
+            writer.add(key, payload, node.last_arrival_ns)
+
     try:
         async for key, _hdr, payload in node.messages(idle_s=cfg.flush_s):
-            if key is not None and not (seen and _already(seen, key, payload)):
-                writer.add(key, payload, node.last_arrival_ns)
+            if key is not None:
+                record(key, payload)
+            if seen and time.monotonic() > forget_at:
+                seen.clear()
             while not queries.empty():
-                _answer(queries.get_nowait(), node, writer, cfg.out)
+                _answer(queries.get_nowait(), node, record, writer, cfg.out)
                 next_flush = time.monotonic() + cfg.flush_s
             if time.monotonic() >= next_flush:
                 writer.flush()
@@ -68,7 +77,7 @@ async def run(node: Node, cfg: Config) -> None:
         writer.close()
 
 
-def _answer(query, node: Node, writer: RrdWriter, out: str) -> None:
+def _answer(query, node: Node, record, writer: RrdWriter, out: str) -> None:
     """One history query: record what has arrived, flush, read the file back, reply."""
     t0 = time.monotonic()
     request = query.payload.to_bytes() if query.payload else b""
@@ -79,11 +88,11 @@ def _answer(query, node: Node, writer: RrdWriter, out: str) -> None:
         query.reply_err(str(e).encode())
         return
     for key, _hdr, payload in node.drain():   # what came before the query is in the answer
-        writer.add(key, payload, node.last_arrival_ns)
+        record(key, payload)
     if gap is None:   # a restart: what its killed predecessor sent last may still be on its way
         time.sleep(SETTLE_S)
         for key, _hdr, payload in node.drain():
-            writer.add(key, payload, node.last_arrival_ns)
+            record(key, payload)
     writer.flush()
     try:
         rows = read_raw(out)
