@@ -114,8 +114,9 @@ def select(rows: Iterable, key_exprs: Sequence[str], src: str, src_of) -> Histor
     return out
 
 
-def reply_parts(h: History) -> Iterator[bytes]:
-    """``h`` packed as the answer's replies (at least one, so an empty history is an answer)."""
+def reply_parts(h: History, **extra) -> Iterator[bytes]:
+    """``h`` packed as the answer's replies (at least one, so an empty history is an answer);
+    ``extra`` fields go into each (a cache answer's ``src``)."""
     parts: list[list] = [[]]
     size = 0
     for key, payload in h.rows:
@@ -126,7 +127,7 @@ def reply_parts(h: History) -> Iterator[bytes]:
         size += len(payload)
     for i, rows in enumerate(parts):
         yield msgpack.packb({"part": i, "parts": len(parts), "own": h.own if i == 0 else {},
-                             "rows": rows})
+                             "rows": rows, **extra})
 
 
 def parse_replies(payloads: Iterable[bytes]) -> History:
@@ -211,8 +212,7 @@ def cache_answer(actor: str, publishers, payload: bytes | None) -> list[bytes]:
     h = History()
     for pub in publishers:
         h.rows.extend((pub.key, p) for p in pub.cached_after(int(after.get(pub.key, -1))))
-    return [msgpack.packb({**msgpack.unpackb(part, raw=False), "src": actor})
-            for part in reply_parts(h)]
+    return list(reply_parts(h, src=actor))
 
 
 def parse_cache_replies(payloads: Iterable[bytes]) -> dict[str, list[tuple[str, bytes]]]:

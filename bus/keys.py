@@ -81,6 +81,8 @@ _NAME = re.compile(r"^[A-Za-z0-9_][A-Za-z0-9_.-]*$")
 #: the data keys whose publishers lose nothing (blocking congestion control): a gap in one
 #: source's sequence numbers there is a loss, which a subscriber recovers from the recorder
 LOSSLESS = frozenset(s.key for s in KEYS if s.lossless and "{" not in s.key)
+#: each fixed data key → the schema it carries
+SCHEMA_OF = {s.key: s.schema for s in KEYS if "{" not in s.key}
 
 
 def check_actor_name(name: str) -> str:

@@ -13,6 +13,7 @@ restarted, every hostile payload was rejected and counted by every actor that re
 from __future__ import annotations
 
 import asyncio
+import functools
 import threading
 import time
 from pathlib import Path
@@ -51,6 +52,18 @@ def hostile_payloads(rng: np.random.Generator, key: str, schema: type):
         yield deep
         yield claim[: len(claim) // 2]
         cycle += 1
+
+
+def flood_targets(subs: dict[str, list[str]]) -> dict[str, type]:
+    """Every data key some actor subscribes (from :func:`subscriptions`) → its schema."""
+    return {k: keys.SCHEMA_OF[k] for k in sorted({k for ks in subs.values() for k in ks})
+            if k in keys.SCHEMA_OF}
+
+
+def expected_rejections(subs: dict[str, list[str]], sent: dict[str, int]) -> dict[str, int]:
+    """Actor → how many of the hostile payloads ``sent`` (per key) it reads, so must reject."""
+    return {name: sum(n for k, n in sent.items() if any(keys.glob_match(k, e) for e in exprs))
+            for name, exprs in subs.items()}
 
 
 def subscriptions(graph) -> dict[str, list[str]]:
@@ -147,8 +160,7 @@ def flood(count: int, seed: int, out: Path, progress=None, realtime: bool = True
     clean = lift_report(read_raw(out / "clean" / "r.rrd"))
     g = graph(out / "flooded")
     subs = subscriptions(g)
-    by_key = {spec.key: spec.schema for spec in keys.KEYS if "{" not in spec.key}
-    targets = {k: by_key[k] for k in sorted({k for ks in subs.values() for k in ks}) if k in by_key}
+    targets = flood_targets(subs)
     from pad.launcher import default_endpoint
 
     endpoint = g.endpoint or default_endpoint()
@@ -158,9 +170,7 @@ def flood(count: int, seed: int, out: Path, progress=None, realtime: bool = True
     summary = run_graph(g)
     flooder.done.wait(60)
     flooded = lift_report(read_raw(out / "flooded" / "r.rrd"))
-    expected = {name: sum(n for k, n in flooder.sent.items()
-                          if any(keys.glob_match(k, expr) for expr in subs[name]))
-                for name in subs}
+    expected = expected_rejections(subs, flooder.sent)
     actors = summary["actors"]
     rejected = {name: int(actors[name]["rejected"] or 0) for name in subs}
     clean_rej = {name: int(clean_summary["actors"][name]["rejected"] or 0) for name in subs}
@@ -190,7 +200,7 @@ def flood(count: int, seed: int, out: Path, progress=None, realtime: bool = True
 
 # --- the demo under faults -----------------------------------------------------------------------
 
-def demo_json(folder: Path, seed: int, *extra: str) -> dict:
+def demo_json(folder: Path, *extra: str, seed: int) -> dict:
     """``pad demo --speed max --json`` in a process of its own; → its JSON summary (its log is
     kept as ``demo.log`` in ``folder``: the actors' warnings say what they recovered)."""
     import json
@@ -220,18 +230,15 @@ def flood_demo(count: int, seed: int, out: Path, over_s: float = 30.0, progress=
 
     say = progress or (lambda text: None)
     say("the clean demo")
-    clean = demo_json(out / "clean", seed)
+    clean = demo_json(out / "clean", seed=seed)
     subs = subscriptions(bundled_graph("pad-demo"))
-    by_key = {spec.key: spec.schema for spec in keys.KEYS if "{" not in spec.key}
-    targets = {k: by_key[k] for k in sorted({k for ks in subs.values() for k in ks}) if k in by_key}
+    targets = flood_targets(subs)
     flooder = Flooder(default_endpoint(), targets, count, seed, over_s)
     say(f"the flooded demo: {count} hostile payloads over {len(targets)} keys")
     flooder.start()
-    flooded = demo_json(out / "flooded", seed)
+    flooded = demo_json(out / "flooded", seed=seed)
     flooder.done.wait(60)
-    expected = {name: sum(n for k, n in flooder.sent.items()
-                          if any(keys.glob_match(k, expr) for expr in subs[name]))
-                for name in subs}
+    expected = expected_rejections(subs, flooder.sent)
     rejected = {n: int(flooded["rejected_by"].get(n) or 0) - int(clean["rejected_by"].get(n) or 0)
                 for n in subs}
     same = (Path(flooded["script"]).read_bytes() == Path(clean["script"]).read_bytes())
@@ -265,10 +272,7 @@ def sensor_faults(seed: int, out: Path, faults: str = SENSOR_FAULTS, silence: st
     ``pad/degraded/<actor>``, and a script still came out (how many steps stay right is the
     measure of how gracefully recognition degrades)."""
     say = progress or (lambda text: None)
-
-    def demo(folder: Path, *extra: str) -> dict:
-        return demo_json(folder, seed, *extra)
-
+    demo = functools.partial(demo_json, seed=seed)
     say("the clean demo")
     clean = demo(out / "clean")
     say(f"the demo with sensor faults {faults}, {silence.replace('=', ' silent after ')} s")
@@ -370,9 +374,7 @@ def kills(seed: int, out: Path, actors: list[str] | None = None, at: float = 0.4
 
             raise UserError(f"--actors: no actor {a!r} in the demo graph ({', '.join(names)})")
 
-    def demo(folder: Path, *extra: str) -> dict:
-        return demo_json(folder, seed, *extra)
-
+    demo = functools.partial(demo_json, seed=seed)
     say("the clean demo")
     clean = demo(out / "clean")
     clean_script = Path(clean["script"]).read_bytes()

@@ -621,27 +621,23 @@ def cmd_chaos(args) -> int:
 
     if args.count < 1:
         raise UserError("--count must be ≥ 1")
-    c = _console()
-    if args.graph == "demo":
+    demo = args.graph == "demo"
+    if demo:
         res = run_with_status("pad chaos flood --graph demo", lambda progress: flood_demo(
             args.count, args.seed, Path(args.out), progress=progress))
-        c.print(f"{res['count']} hostile payloads over {len(res['sent_per_key'])} keys of the "
-                f"demo in {res['flood_s']} s; rejected per actor {res['rejected']} (expected "
-                f"{res['expected_rejections']}): "
-                f"{'all counted' if res['every_rejection_counted'] else 'NOT all counted'}; "
-                f"restarts {res['restarts']}, died {res['died'] or 'none'}; script "
-                f"{'identical' if res['same_script'] else 'CHANGED'}; executed "
-                f"{res['executed']['flooded']} steps (clean {res['executed']['clean']})")
-        if args.json:
-            _print_json_last(res)
-        return 0 if res["ok"] else 1
-    res = run_with_status("pad chaos flood", lambda progress: flood(
-        args.count, args.seed, Path(args.out), progress, args.speed == "realtime"))
-    c.print(f"{res['count']} hostile payloads over {len(res['sent_per_key'])} keys in "
-            f"{res['flood_s']} s; rejected per actor {res['rejected']} (expected "
-            f"{res['expected_rejections']}): {'all counted' if res['every_rejection_counted'] else 'NOT all counted'}; "
-            f"restarts {res['restarts']}, died {res['died'] or 'none'}; the run's figures "
-            f"{'unchanged' if res['figures_unchanged'] else 'CHANGED: ' + ', '.join(res['changed'])}")
+        compared = (f"script {'identical' if res['same_script'] else 'CHANGED'}; executed "
+                    f"{res['executed']['flooded']} steps (clean {res['executed']['clean']})")
+    else:
+        res = run_with_status("pad chaos flood", lambda progress: flood(
+            args.count, args.seed, Path(args.out), progress, args.speed == "realtime"))
+        compared = ("the run's figures " + ("unchanged" if res["figures_unchanged"]
+                                            else "CHANGED: " + ", ".join(res["changed"])))
+    _console().print(
+        f"{res['count']} hostile payloads over {len(res['sent_per_key'])} keys"
+        f"{' of the demo' if demo else ''} in {res['flood_s']} s; rejected per actor "
+        f"{res['rejected']} (expected {res['expected_rejections']}): "
+        f"{'all counted' if res['every_rejection_counted'] else 'NOT all counted'}; "
+        f"restarts {res['restarts']}, died {res['died'] or 'none'}; {compared}")
     if args.json:
         _print_json_last(res)
     return 0 if res["ok"] else 1

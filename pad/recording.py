@@ -247,10 +247,9 @@ def valid_rows(rows: list[RawRow]) -> list[RawRow]:
     payloads too — so a report read from a recording filters first."""
     from pad.bus import keys
 
-    schema_of = {s.key: s.schema for s in keys.KEYS if "{" not in s.key}
     out = []
     for r in rows:
-        want = schema_of.get(r.key)
+        want = keys.SCHEMA_OF.get(r.key)
         try:
             S.decode(r.payload, r.key, (want,) if want else None)
         except S.SchemaError:

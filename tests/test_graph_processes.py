@@ -85,6 +85,14 @@ def _launch(graph_text: str, endpoint: str):
     return launch_in_thread(parse_graph(graph_text, "test.toml"), endpoint)
 
 
+def _kill_and_run_out(t, child, run_s: float) -> None:
+    """kill -9 ``child``, wait for the launcher to restart it once, let the graph end."""
+    os.kill(child.proc.pid, signal.SIGKILL)
+    assert _wait(lambda: child.restarts == 1 and child.proc is not None, 30)
+    t.join(run_s)
+    assert not t.is_alive()
+
+
 def test_sigkilled_actor_is_restarted_within_2_s(endpoint):
     launcher, t, out = _launch("""
 [actors.ticker]
@@ -339,10 +347,7 @@ params = {{ rate_hz = 200, count = 1600 }}
         time.sleep(0.5)                        # > flush interval: what came so far is on disk
         flushed = [r.seq for r in read_raw(rrd) if r.key == "pad/test/tick"]
         t_kill = time.monotonic()
-        os.kill(rec.proc.pid, signal.SIGKILL)
-        assert _wait(lambda: rec.restarts == 1 and rec.proc is not None, 30)
-        t.join(90)
-        assert not t.is_alive()
+        _kill_and_run_out(t, rec, 90)
     finally:
         launcher.request_stop()
         t.join(30)
@@ -453,13 +458,9 @@ backoff_s = 0.1
 params = {{ key = "pad/test/**", out = "{report}" }}
 """, endpoint)
     try:
-        child = launcher.children[victim]
         ticker = launcher.children["ticker"]
         assert _wait(lambda: ticker.status is not None and ticker.status.msgs_out > 200, 60)
-        os.kill(child.proc.pid, signal.SIGKILL)
-        assert _wait(lambda: child.restarts == 1 and child.proc is not None, 30)
-        t.join(120)
-        assert not t.is_alive()
+        _kill_and_run_out(t, launcher.children[victim], 120)
     finally:
         launcher.request_stop()
         t.join(30)
