@@ -32,7 +32,9 @@ with the reason. Bad arguments (wrong shapes, unknown method) raise ValueError.
 """
 from __future__ import annotations
 
+import hashlib
 import time
+from collections import OrderedDict
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -122,15 +124,59 @@ def part_voxel(xyz: np.ndarray, per_object: float = 20.0) -> float:
     return pc.voxel_for(ext, per_object=per_object, lo=0.0015, hi=0.006)
 
 
-def _prepare(xyz: np.ndarray, voxel: float, role: str, check: bool = True):
-    down = pc.downsample(pc.to_o3d(xyz), voxel)
+class _Memo:
+    """The last few downsampled-with-normals clouds and FPFH features, keyed by the cloud's
+    bytes and the voxel: a part model is scanned once before the task (5.3.1) and registered
+    at every step, and one step downsamples its assembled model at the same voxel for several
+    stages; this does that work once. Callers must not modify what it returns."""
+
+    def __init__(self, size: int = 24):
+        self.size, self.items = size, OrderedDict()
+
+    def get(self, key, make):
+        if key in self.items:
+            self.items.move_to_end(key)
+            return self.items[key]
+        value = self.items[key] = make()
+        if len(self.items) > self.size:
+            self.items.popitem(last=False)
+        return value
+
+
+_MEMO = _Memo()
+
+
+def _key(xyz: np.ndarray) -> tuple:
+    a = np.ascontiguousarray(xyz)
+    return hashlib.blake2b(a.view(np.uint8), digest_size=16).digest(), a.shape, a.dtype.str
+
+
+def _prepare(xyz: np.ndarray, voxel: float, role: str, check: bool = True,
+             key: tuple | None = None, normals: bool = True):
+    """``xyz`` downsampled to ``voxel``, with ``normals`` (2.5 voxels, 30 neighbours, facing
+    up) if asked; ``key``: ``_key(xyz)``, when the caller has it."""
+    key = key or _key(xyz)
+    down = _MEMO.get(key + ("cloud", float(voxel)), lambda: pc.downsample(pc.to_o3d(xyz), voxel))
     if check and len(down.points) < MIN_POINTS:
         raise _TooFew(f"{role} cloud has {len(down.points)} points after {voxel * 1e3:.1f} mm "
                       f"downsampling, fewer than the minimum {MIN_POINTS}")
-    down.estimate_normals(o3d.geometry.KDTreeSearchParamHybrid(radius=2.5 * voxel, max_nn=30))
-    down.orient_normals_towards_camera_location(
-        np.asarray(down.get_center()) + np.array([0.0, 0.0, 10.0]))
-    return down
+    if not normals:
+        return down
+
+    def with_normals():
+        out = o3d.geometry.PointCloud(down)
+        out.estimate_normals(o3d.geometry.KDTreeSearchParamHybrid(radius=2.5 * voxel, max_nn=30))
+        out.orient_normals_towards_camera_location(
+            np.asarray(out.get_center()) + np.array([0.0, 0.0, 10.0]))
+        return out
+    return _MEMO.get(key + ("normals", float(voxel)), with_normals)
+
+
+def _features(xyz: np.ndarray, voxel: float, role: str, key: tuple | None = None):
+    """(downsampled cloud, its FPFH features of radius 5 voxels)."""
+    key = key or _key(xyz)
+    down = _prepare(xyz, voxel, role, key=key)
+    return down, _MEMO.get(key + ("fpfh", float(voxel)), lambda: pc.fpfh(down, 5.0 * voxel))
 
 
 def register(source: np.ndarray, target: np.ndarray, voxel: float | None = None, *,
@@ -177,7 +223,9 @@ def register_hypotheses(source: np.ndarray, target: np.ndarray, voxel: float | N
             voxel = part_voxel(src)
         if not voxel > 0:
             raise ValueError(f"voxel must be > 0, got {voxel}")
-        s_down, t_down = _prepare(src, voxel, "source"), _prepare(tgt, voxel, "target")
+        ks, kt = _key(src), _key(tgt)
+        s_down, t_down = (_prepare(src, voxel, "source", key=ks),
+                          _prepare(tgt, voxel, "target", key=kt))
     except _TooFew as e:
         return RegistrationFailure(str(e), method, time.perf_counter() - t0)
     T0 = np.eye(4) if init is None else np.asarray(init, float)
@@ -185,21 +233,20 @@ def register_hypotheses(source: np.ndarray, target: np.ndarray, voxel: float | N
         raise ValueError(f"init must be 4×4, got {T0.shape}")
     starts = [T0]
     if method in ("both", "ransac"):
-        radius = 5.0 * voxel
-        f_s, f_t = pc.fpfh(s_down, radius), pc.fpfh(t_down, radius)
+        (_, f_s), (_, f_t) = (_features(src, voxel, "source", ks),
+                              _features(tgt, voxel, "target", kt))
         starts = [pc.ransac_matching(np.asarray(s_down.points), np.asarray(t_down.points), f_s,
                                      f_t, 1.5 * voxel, seed=int(seed) + 7919 * h,
                                      iterations=ransac_iterations)[0]
                   for h in range(hypotheses)]
     starts = starts + [T @ np.asarray(A, float) for T in starts for A in alternatives]
-    s_fine = _prepare(src, voxel / 2, "source", check=False)
-    t_fine = _prepare(tgt, voxel / 2, "target", check=False)
+    s_fine = _prepare(src, voxel / 2, "source", check=False, key=ks, normals=False)
+    t_fine = _prepare(tgt, voxel / 2, "target", check=False, key=kt)
     if method in ("both", "icp"):
         trees = _Trees(t_down, t_fine)
         # the coarse stage for every start; only distinct, promising ones go on to the fine one
-        coarse = [_icp(s_down, t_down, s_fine, t_fine, T, voxel,
-                       icp_iterations if len(starts) == 1 else min(icp_iterations, 15),
-                       coarse=(method == "icp"), fine=False, trees=trees) for T in starts]
+        coarse = _icp_coarse(s_down, trees, starts, voxel, icp_iterations if len(starts) == 1
+                             else min(icp_iterations, 15), generous=(method == "icp"))
         coarse.sort(key=lambda r: -r[1])
         kept: list[np.ndarray] = []
         for T, f in coarse:
@@ -207,8 +254,16 @@ def register_hypotheses(source: np.ndarray, target: np.ndarray, voxel: float | N
                     np.linalg.norm(T[:3, 3] - K[:3, 3]) < 0.5 * voxel
                     and rotation_error_deg(T, K) < 2.0 for K in kept):
                 kept.append(T)
-        starts = [_icp(s_down, t_down, s_fine, t_fine, T, voxel, icp_iterations, coarse=False,
-                       fine=True, trees=trees) for T in kept]
+        # successive halving: every kept start a few fine iterations, then only those fitting
+        # within the near-tie share of the best go on (an upside-down start of a small part
+        # drifts the whole budget at ~0.7 of the best fit)
+        left = icp_iterations
+        if len(kept) > 1 and icp_iterations > PRUNE_AFTER:
+            first = _icp_fine(s_fine, trees, kept, voxel, PRUNE_AFTER)
+            top = max(f for _, f in first)
+            kept = [T for T, f in first if f >= REFINE_SHARE * top]
+            left -= PRUNE_AFTER
+        starts = [T for T, _ in _icp_fine(s_fine, trees, kept, voxel, left)]
     results, best_fit = [], 0.0
     for T in starts:
         ev = _REG.evaluate_registration(s_fine, t_fine, voxel, T)
@@ -235,6 +290,9 @@ REFINE_SHARE = 0.85 # … those fitting at least this share of the best coarse f
                     # `pad eval registration`, 0.95 lost the screw's flipped start)
 
 
+PRUNE_AFTER = 5     # fine iterations every kept start gets before the near-tie share prunes
+
+
 class _Trees:
     """KD-trees of the target clouds, built once per registration."""
 
@@ -244,30 +302,33 @@ class _Trees:
         self.down_tree, self.fine_tree = cKDTree(self.down[0]), cKDTree(self.fine[0])
 
 
-def _icp(s_down, t_down, s_fine, t_fine, T0: np.ndarray, voxel: float, iterations: int,
-         coarse: bool, fine: bool = True, trees: _Trees | None = None
-         ) -> tuple[np.ndarray, float] | np.ndarray:
-    """Point-to-plane ICP, coarse to fine: correspondences within 2 voxels on the voxel clouds
-    (``fine=False``: this stage only, returning (T, fitness)), then within 0.8 voxel on the
-    half-voxel clouds (``coarse``: first within 4 voxels, as a plain ICP with a generous radius
-    would). Numpy (:func:`pad.core.pointcloud.icp`), so a seed gives the same path every time."""
-    trees = trees or _Trees(t_down, t_fine)
-    src_down = np.asarray(s_down.points)
-    T = T0
-    if not fine:
-        fit = 0.0
-        for r in ((4.0, 2.0) if coarse else (2.0,)):
-            T, fit, _ = pc.icp(src_down, trees.down[0], T, r * voxel, tree=trees.down_tree,
-                               target_normals=trees.down[1], iterations=iterations)
-        return T, fit
-    # the half-voxel source (evenly thinned to FINE_POINTS: voxel centroids bias edges, so not
-    # the keypoints) against the dense target
-    src_fine = np.asarray(s_fine.points)
-    if len(src_fine) > FINE_POINTS:
-        src_fine = src_fine[np.linspace(0, len(src_fine) - 1, FINE_POINTS).astype(int)]
-    T, _, _ = pc.icp(src_fine, trees.fine[0], T, 0.8 * voxel, tree=trees.fine_tree,
-                     target_normals=trees.fine[1], iterations=iterations)
-    return T
+def _icp_coarse(s_down, trees: _Trees, starts: list[np.ndarray], voxel: float,
+                iterations: int, generous: bool) -> list[tuple[np.ndarray, float]]:
+    """The coarse stage of point-to-plane ICP from every start at once: correspondences within
+    2 voxels on the voxel clouds (``generous``: first within 4 voxels, as a plain ICP with a
+    generous radius would) → [(T, fitness)]."""
+    src = np.asarray(s_down.points)
+    out = [(T, 0.0) for T in starts]
+    for r in ((4.0, 2.0) if generous else (2.0,)):
+        out = [(T, fit) for T, fit, _ in pc.icp_many(
+            src, trees.down[0], [T for T, _ in out], r * voxel, tree=trees.down_tree,
+            target_normals=trees.down[1], iterations=iterations)]
+    return out
+
+
+def _icp_fine(s_fine, trees: _Trees, starts: list[np.ndarray], voxel: float, iterations: int
+              ) -> list[tuple[np.ndarray, float]]:
+    """The fine stage: the half-voxel source (evenly thinned to FINE_POINTS: voxel centroids
+    bias edges, so not the keypoints) against the dense target, within 0.8 voxel → [(T,
+    fitness)]. Numpy (:func:`pad.core.pointcloud.icp_many`), so a seed gives the same path
+    every time."""
+    src = np.asarray(s_fine.points)
+    if len(src) > FINE_POINTS:
+        src = src[np.linspace(0, len(src) - 1, FINE_POINTS).astype(int)]
+    return [(T, f) for T, f, _ in pc.icp_many(src, trees.fine[0], starts, 0.8 * voxel,
+                                              tree=trees.fine_tree,
+                                              target_normals=trees.fine[1],
+                                              iterations=iterations)]
 
 
 # --- Eq. 5.8 / 5.9: transform ↔ state -----------------------------------------------------------
@@ -484,7 +545,7 @@ def _trimmed_icp(source: np.ndarray, target: np.ndarray, T: np.ndarray, voxel: f
     """Point-to-point ICP (within 0.8 voxel, on half-voxel clouds) of only those source points
     that have a target point within ``keep_within`` voxels at ``T``: a trimmed ICP, which lets
     the visible ends of a part pin it rather than its hidden faces."""
-    tgt = pc.downsample(pc.to_o3d(target), voxel / 2)
+    tgt = _prepare(target, voxel / 2, "target", check=False, normals=False)
     placed = pc.transform(T, source)
     d, _ = cKDTree(np.asarray(tgt.points)).query(placed, distance_upper_bound=keep_within * voxel)
     kept = source[np.isfinite(d)]
@@ -508,8 +569,10 @@ def decide_reference_branch(ref: np.ndarray, assembled: np.ndarray, T: np.ndarra
     prior of :func:`_resolve_branches` (measured on the red board with a bolt: 0.983 vs 0.967)."""
     if sym.order < 2:
         return T, sym
-    src = np.asarray(pc.downsample(pc.to_o3d(ref), voxel / 2).points)
-    tgt = np.asarray(pc.downsample(pc.to_o3d(assembled), voxel / 2).points)
+    src = np.asarray(_prepare(ref, voxel / 2, "reference model", check=False,
+                              normals=False).points)
+    tgt = np.asarray(_prepare(assembled, voxel / 2, "assembled model", check=False,
+                              normals=False).points)
     tree = cKDTree(tgt)
     scored = []
     for k in range(sym.order):
@@ -636,7 +699,8 @@ def estimate_state(reference_model: np.ndarray, part_model: np.ndarray, assemble
     v_part = voxel_part or (part_voxel(part) if len(part) else 0.002)
     cut = residual if residual is not None else max(1.5 * v_part, 0.003)
     placed = np.asarray(pc.downsample(pc.to_o3d(pc.transform(r_ref.T, ref)), cut / 3).points)
-    d, _ = cKDTree(placed).query(cm, distance_upper_bound=cut + 1e-9)
+    # one query of the whole assembled model: threads halve it (the ICP's small ones they slow)
+    d, _ = cKDTree(placed).query(cm, distance_upper_bound=cut + 1e-9, workers=-1)
     rest = cm[d > cut]
     sym_p = (part_sym if part_sym is not None else
              rotational_symmetry(part, v_part) if len(part) >= MIN_POINTS else NO_SYMMETRY)

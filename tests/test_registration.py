@@ -169,6 +169,40 @@ def test_estimate_state_of_an_inserted_bolt(scanned):
     assert set(st.state) == {"D_x", "D_y", "D_z", "psi", "theta", "phi"}
 
 
+def test_icp_from_many_starts_at_once_equals_icp_from_each(scanned):
+    """:func:`pc.icp_many` (one query and one solve an iteration for all starts) gives each
+    start :func:`pc.icp`'s own result, starts that stop early included."""
+    from scipy.spatial import cKDTree
+    from pad.core import pointcloud as pc
+    v = R.part_voxel(scanned["bolt"])
+    src = np.asarray(pc.downsample(pc.to_o3d(scanned["bolt"]), v).points)
+    tgt = R._prepare(scanned["bolt"], v / 2, "target")
+    pts, nrm = np.asarray(tgt.points), np.asarray(tgt.normals)
+    rng = np.random.default_rng(2)
+    starts = [np.eye(4)] + [scans.pose(rng.normal(0, 0.003, 3), rng.normal(0, 0.2))
+                            for _ in range(4)]
+    tree = cKDTree(pts)
+    many = pc.icp_many(src, pts, starts, 2 * v, target_normals=nrm, tree=tree, iterations=15)
+    for T0, (T, fit, rmse) in zip(starts, many):
+        T1, fit1, rmse1 = pc.icp(src, pts, T0, 2 * v, target_normals=nrm, tree=tree,
+                                 iterations=15)
+        assert np.abs(T - T1).max() < 1e-9 and fit == fit1 and rmse == pytest.approx(rmse1)
+
+
+def test_prepared_clouds_are_keyed_by_content(scanned):
+    """The memo of downsampled clouds gives a copy of the same points the same cloud, and a
+    cloud differing in one coordinate its own."""
+    bolt = scanned["bolt"]
+    a = R._prepare(bolt, 0.003, "source")
+    assert R._prepare(bolt.copy(), 0.003, "source") is a
+    moved = bolt.copy()
+    moved[0, 0] += 0.01
+    b = R._prepare(moved, 0.003, "source")
+    assert b is not a and not np.array_equal(np.asarray(a.points), np.asarray(b.points))
+    assert R._prepare(bolt, 0.003, "source", normals=False).has_normals() is False
+    assert a.has_normals()
+
+
 # --- typed failures -----------------------------------------------------------------------------
 
 def test_failures_are_typed_with_a_reason(scanned):
