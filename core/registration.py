@@ -35,6 +35,7 @@ from __future__ import annotations
 import hashlib
 import time
 from collections import OrderedDict
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -235,10 +236,10 @@ def register_hypotheses(source: np.ndarray, target: np.ndarray, voxel: float | N
     if method in ("both", "ransac"):
         (_, f_s), (_, f_t) = (_features(src, voxel, "source", ks),
                               _features(tgt, voxel, "target", kt))
-        starts = [pc.ransac_matching(np.asarray(s_down.points), np.asarray(t_down.points), f_s,
-                                     f_t, 1.5 * voxel, seed=int(seed) + 7919 * h,
-                                     iterations=ransac_iterations)[0]
-                  for h in range(hypotheses)]
+        starts = [T for T, _ in _pool_map(
+            lambda h: pc.ransac_matching(np.asarray(s_down.points), np.asarray(t_down.points),
+                                         f_s, f_t, 1.5 * voxel, seed=int(seed) + 7919 * h,
+                                         iterations=ransac_iterations), range(hypotheses))]
     starts = starts + [T @ np.asarray(A, float) for T in starts for A in alternatives]
     s_fine = _prepare(src, voxel / 2, "source", check=False, key=ks, normals=False)
     t_fine = _prepare(tgt, voxel / 2, "target", check=False, key=kt)
@@ -284,6 +285,7 @@ def register_hypotheses(source: np.ndarray, target: np.ndarray, voxel: float | N
 
 
 FINE_POINTS = 800   # source points in the fine ICP stage
+COARSE_POINTS = 500 # … and in the coarse one (the keypoints evenly thinned: a nut has 840)
 MAX_REFINED = 8     # coarse results refined further (two starts and their flipped variants)
 REFINE_SHARE = 0.85 # … those fitting at least this share of the best coarse fit (the near-tie
                     # share estimate_state keeps; 0.7 refined more for the same result over
@@ -308,9 +310,11 @@ def _icp_coarse(s_down, trees: _Trees, starts: list[np.ndarray], voxel: float,
     2 voxels on the voxel clouds (``generous``: first within 4 voxels, as a plain ICP with a
     generous radius would) → [(T, fitness)]."""
     src = np.asarray(s_down.points)
+    if len(src) > COARSE_POINTS:
+        src = src[np.linspace(0, len(src) - 1, COARSE_POINTS).astype(int)]
     out = [(T, 0.0) for T in starts]
     for r in ((4.0, 2.0) if generous else (2.0,)):
-        out = [(T, fit) for T, fit, _ in pc.icp_many(
+        out = [(T, fit) for T, fit, _ in _icp_halves(
             src, trees.down[0], [T for T, _ in out], r * voxel, tree=trees.down_tree,
             target_normals=trees.down[1], iterations=iterations)]
     return out
@@ -325,10 +329,36 @@ def _icp_fine(s_fine, trees: _Trees, starts: list[np.ndarray], voxel: float, ite
     src = np.asarray(s_fine.points)
     if len(src) > FINE_POINTS:
         src = src[np.linspace(0, len(src) - 1, FINE_POINTS).astype(int)]
-    return [(T, f) for T, f, _ in pc.icp_many(src, trees.fine[0], starts, 0.8 * voxel,
+    return [(T, f) for T, f, _ in _icp_halves(src, trees.fine[0], starts, 0.8 * voxel,
                                               tree=trees.fine_tree,
                                               target_normals=trees.fine[1],
                                               iterations=iterations)]
+
+
+_POOL: ThreadPoolExecutor | None = None
+
+
+def _pool_map(fn, items) -> list:
+    """``fn`` over ``items`` on two threads: the RANSAC hypotheses and ICP starts are
+    independent, and their numpy and KD-tree work runs without the GIL (two RANSAC seeds
+    measured 1.7× faster). Each result is what ``fn`` alone gives, in order."""
+    global _POOL
+    items = list(items)
+    if len(items) < 2:
+        return [fn(x) for x in items]
+    if _POOL is None:
+        _POOL = ThreadPoolExecutor(2, thread_name_prefix="registration")
+    return list(_POOL.map(fn, items))
+
+
+def _icp_halves(src, tgt, starts: list[np.ndarray], max_distance: float, **kw) -> list:
+    """:func:`pc.icp_many` over ``starts`` split in two halves, one a thread."""
+    if len(starts) < 2:
+        return pc.icp_many(src, tgt, starts, max_distance, **kw)
+    h = (len(starts) + 1) // 2
+    a, b = _pool_map(lambda part: pc.icp_many(src, tgt, part, max_distance, **kw),
+                     [starts[:h], starts[h:]])
+    return a + b
 
 
 # --- Eq. 5.8 / 5.9: transform ↔ state -----------------------------------------------------------
