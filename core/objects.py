@@ -513,13 +513,13 @@ def _hypotheses(t: Template, cl_xyz: np.ndarray, cl_rgb: np.ndarray, cl_bins: np
         shifts = [np.zeros(3)] + ([s * 0.25 * (hi[long] - lo[long]) * np.eye(3)[long]
                                    for s in (-1, 1)] if hi[long] - lo[long] > 0.04 else [])
         starts = [S @ _translation(d) for S in starts for d in shifts]
-        score = [_start_score(t, S, scene, cfg.depth_tolerance) for S in starts]
+        score = _start_scores(t, starts, scene, cfg.depth_tolerance)
         starts = [starts[i] for i in np.argsort(score, kind="stable")[::-1][:3]]
     tgt_xyz = np.asarray(target.points)
     tree = cKDTree(tgt_xyz)
     # upright starts stay on the table (x, y, turn); the RANSAC pose is refined freely and also
     # tried set down on the table
-    refined = [(_planar_icp(t, tree, tgt_xyz, T, plane), False) for T in starts]
+    refined = [(r, False) for r in _planar_icp_many(t, tree, tgt_xyz, starts, plane)]
     if ransac_T is not None:
         refined.append((_icp(t, target, ransac_T), True))
     refined.sort(key=lambda r: -r[0][1])
@@ -540,23 +540,40 @@ def _translation(d: np.ndarray) -> np.ndarray:
     return T
 
 
-def _start_score(t: Template, T: np.ndarray, scene: _SceneDepth, tol: float) -> float:
-    """How well the scene's depth agrees with template ``t`` at pose ``T``: its keypoints that
-    face the sensor and are supported, minus twice those the sensor sees through."""
+def _start_scores(t: Template, starts: list[np.ndarray], scene: _SceneDepth, tol: float
+                  ) -> list[float]:
+    """How well the scene's depth agrees with template ``t`` at each pose of ``starts``: its
+    keypoints that face the sensor and are supported, minus twice those the sensor sees
+    through (every start's points classified in one call)."""
     step = max(1, len(t.down.points) // 300)
-    p = np.asarray(t.down.points)[::step] @ T[:3, :3].T + T[:3, 3]
-    n = np.asarray(t.down.normals)[::step] @ T[:3, :3].T
-    p = p[np.einsum("ij,ij->i", n, p) < 0]
-    cls = scene.classify(p, 2 * tol)
-    return float((cls == 0).sum() - 2 * (cls == 1).sum())
+    src, nrm = np.asarray(t.down.points)[::step], np.asarray(t.down.normals)[::step]
+    pts, owner = [], []
+    for k, T in enumerate(starts):
+        p = src @ T[:3, :3].T + T[:3, 3]
+        p = p[np.einsum("ij,ij->i", nrm @ T[:3, :3].T, p) < 0]
+        pts.append(p)
+        owner.append(np.full(len(p), k))
+    cls = scene.classify(np.concatenate(pts), 2 * tol)
+    owner = np.concatenate(owner)
+    good = np.bincount(owner[cls == 0], minlength=len(starts))
+    bad = np.bincount(owner[cls == 1], minlength=len(starts))
+    return [float(g - 2 * b) for g, b in zip(good, bad)]
 
 
 def _planar_icp(t: Template, tree: cKDTree, target: np.ndarray, T: np.ndarray,
                 plane: pc.Plane, iterations: int = 20) -> tuple[np.ndarray, float]:
+    """:func:`_planar_icp_many` from one start."""
+    return _planar_icp_many(t, tree, target, [T], plane, iterations)[0]
+
+
+def _planar_icp_many(t: Template, tree: cKDTree, target: np.ndarray, starts: list[np.ndarray],
+                     plane: pc.Plane, iterations: int = 20) -> list[tuple[np.ndarray, float]]:
     """ICP in the table's plane (x, y and the turn about the normal; the base stays on the
-    table): point-to-point correspondences within 3 then 1.2 voxels, a 2D Kabsch step each
-    iteration. Returns (pose, share of template keypoints with a correspondence within 1.2
-    voxels)."""
+    table) from each of ``starts``: point-to-point correspondences within 3 then 1.2 voxels,
+    a 2D Kabsch step each iteration, each start stopping on its own. All starts share one
+    KD-tree query and one batched solve an iteration (hand-written: a start at a time spent
+    most of the recognizer's time in Python). Returns [(pose, share of template keypoints with
+    a correspondence within 1.2 voxels)]."""
     z = plane.normal
     ex = np.cross([0.0, 1.0, 0.0], z)
     if np.linalg.norm(ex) < 1e-6:
@@ -564,30 +581,45 @@ def _planar_icp(t: Template, tree: cKDTree, target: np.ndarray, T: np.ndarray,
     ex /= np.linalg.norm(ex)
     F = np.stack([ex, np.cross(z, ex), z], 1)          # table axes in the camera frame
     src = np.asarray(t.down.points)
-    T = T.copy()
+    T = np.array([np.asarray(S, float) for S in starts]).reshape(-1, 4, 4)
+    active = np.ones(len(T), bool)
+    n = len(src)
     for it in range(iterations):
+        idx = np.flatnonzero(active)
+        if not len(idx):
+            break
         radius = (3.0 if it < iterations // 2 else 1.2) * t.voxel
-        p = src @ T[:3, :3].T + T[:3, 3]
-        d, i = tree.query(p, distance_upper_bound=radius)
-        ok = np.isfinite(d)
-        if ok.sum() < 3:
+        p = np.einsum("kij,nj->kni", T[idx, :3, :3], src) + T[idx, None, :3, 3]
+        d, i = tree.query(p.reshape(-1, 3), distance_upper_bound=radius)
+        ok = np.isfinite(d).reshape(len(idx), n)
+        i = np.minimum(i, len(target) - 1).reshape(len(idx), n)
+        few = ok.sum(1) < 3
+        active[idx[few]] = False
+        idx, p, i, ok = idx[~few], p[~few], i[~few], ok[~few]
+        if not len(idx):
             break
-        a, b = (p[ok] @ F)[:, :2], (target[i[ok]] @ F)[:, :2]
-        ca, cb = a.mean(0), b.mean(0)
-        H = (a - ca).T @ (b - cb)
+        w = ok / ok.sum(1, keepdims=True)
+        a, b = (p @ F)[..., :2], (target[i] @ F)[..., :2]
+        ca, cb = np.einsum("kn,kni->ki", w, a), np.einsum("kn,kni->ki", w, b)
+        H = np.einsum("kn,kni,knj->kij", ok.astype(float), a - ca[:, None], b - cb[:, None])
         U, _, Vt = np.linalg.svd(H)
-        D = np.diag([1.0, np.sign(np.linalg.det(Vt.T @ U.T))])
-        R2 = Vt.T @ D @ U.T
-        t2 = cb - R2 @ ca
-        step = np.eye(4)
-        step[:3, :3] = F @ np.block([[R2, np.zeros((2, 1))], [np.zeros((1, 2)), 1.0]]) @ F.T
-        step[:3, 3] = F @ np.r_[t2, 0.0]
-        T = step @ T
-        if np.abs(t2).max() < 1e-5 and abs(np.arctan2(R2[1, 0], R2[0, 0])) < 1e-5:
-            break
-    p = src @ T[:3, :3].T + T[:3, 3]
-    d, _ = tree.query(p, distance_upper_bound=1.2 * t.voxel)
-    return T, float(np.isfinite(d).mean())
+        V, Ut = np.transpose(Vt, (0, 2, 1)), np.transpose(U, (0, 2, 1))
+        D = np.tile(np.eye(2), (len(idx), 1, 1))
+        D[:, 1, 1] = np.sign(np.linalg.det(V @ Ut))
+        R2 = V @ D @ Ut
+        t2 = cb - np.einsum("kij,kj->ki", R2, ca)
+        R3 = np.zeros((len(idx), 3, 3))
+        R3[:, :2, :2], R3[:, 2, 2] = R2, 1.0
+        step = np.tile(np.eye(4), (len(idx), 1, 1))
+        step[:, :3, :3] = F @ R3 @ F.T
+        step[:, :3, 3] = t2 @ F[:, :2].T
+        T[idx] = step @ T[idx]
+        active[idx[(np.abs(t2).max(1) < 1e-5)
+                   & (np.abs(np.arctan2(R2[:, 1, 0], R2[:, 0, 0])) < 1e-5)]] = False
+    p = np.einsum("kij,nj->kni", T[:, :3, :3], src) + T[:, None, :3, 3]
+    d, _ = tree.query(p.reshape(-1, 3), distance_upper_bound=1.2 * t.voxel)
+    fit = np.isfinite(d).reshape(len(T), n).mean(1)
+    return [(T[k].copy(), float(fit[k])) for k in range(len(T))]
 
 
 def _rest_on(T: np.ndarray, plane: pc.Plane, max_tilt_deg: float = 15.0) -> np.ndarray | None:

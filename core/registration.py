@@ -35,7 +35,6 @@ from __future__ import annotations
 import hashlib
 import time
 from collections import OrderedDict
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -43,6 +42,7 @@ import open3d as o3d
 from scipy.spatial import cKDTree
 
 from . import pointcloud as pc
+from .parallel import pool_map
 
 __all__ = [
     "MIN_POINTS", "Registration", "RegistrationFailure", "Symmetry", "AssemblyState",
@@ -236,7 +236,8 @@ def register_hypotheses(source: np.ndarray, target: np.ndarray, voxel: float | N
     if method in ("both", "ransac"):
         (_, f_s), (_, f_t) = (_features(src, voxel, "source", ks),
                               _features(tgt, voxel, "target", kt))
-        starts = [T for T, _ in _pool_map(
+        # the seeds on two threads (numpy's work is outside the GIL: 1.7× for two)
+        starts = [T for T, _ in pool_map(
             lambda h: pc.ransac_matching(np.asarray(s_down.points), np.asarray(t_down.points),
                                          f_s, f_t, 1.5 * voxel, seed=int(seed) + 7919 * h,
                                          iterations=ransac_iterations), range(hypotheses))]
@@ -335,30 +336,13 @@ def _icp_fine(s_fine, trees: _Trees, starts: list[np.ndarray], voxel: float, ite
                                               iterations=iterations)]
 
 
-_POOL: ThreadPoolExecutor | None = None
-
-
-def _pool_map(fn, items) -> list:
-    """``fn`` over ``items`` on two threads: the RANSAC hypotheses and ICP starts are
-    independent, and their numpy and KD-tree work runs without the GIL (two RANSAC seeds
-    measured 1.7× faster). Each result is what ``fn`` alone gives, in order."""
-    global _POOL
-    items = list(items)
-    if len(items) < 2:
-        return [fn(x) for x in items]
-    if _POOL is None:
-        _POOL = ThreadPoolExecutor(2, thread_name_prefix="registration")
-    return list(_POOL.map(fn, items))
-
-
 def _icp_halves(src, tgt, starts: list[np.ndarray], max_distance: float, **kw) -> list:
-    """:func:`pc.icp_many` over ``starts`` split in two halves, one a thread."""
-    if len(starts) < 2:
-        return pc.icp_many(src, tgt, starts, max_distance, **kw)
+    """:func:`pc.icp_many` over ``starts`` split in halves, one a thread (the KD-tree queries
+    run outside the GIL)."""
     h = (len(starts) + 1) // 2
-    a, b = _pool_map(lambda part: pc.icp_many(src, tgt, part, max_distance, **kw),
-                     [starts[:h], starts[h:]])
-    return a + b
+    halves = [starts[:h], starts[h:]] if len(starts) > 1 else [starts]
+    return [r for part in pool_map(lambda part: pc.icp_many(src, tgt, part, max_distance, **kw),
+                                   halves) for r in part]
 
 
 # --- Eq. 5.8 / 5.9: transform ↔ state -----------------------------------------------------------

@@ -1,0 +1,42 @@
+"""Independent pieces of one computation on two threads (the machine PAD is built for has two
+cores). For work whose numpy, scipy KD-tree and Open3D parts run without the GIL: RANSAC
+hypotheses, ICP starts, an object's templates tried on one cluster. Each result is what the
+function alone gives, in the order of the items, so threading never changes an answer."""
+from __future__ import annotations
+
+import os
+import threading
+from concurrent.futures import ThreadPoolExecutor
+from typing import Callable, Iterable, TypeVar
+
+__all__ = ["pool_map", "THREADS"]
+
+T = TypeVar("T")
+R = TypeVar("R")
+
+#: worker threads (``PAD_THREADS`` overrides; 1 runs everything on the caller's thread)
+THREADS = max(1, int(os.environ.get("PAD_THREADS", "2") or 2))
+
+_POOL: ThreadPoolExecutor | None = None
+_LOCK = threading.Lock()
+_INSIDE = threading.local()
+
+
+def pool_map(fn: Callable[[T], R], items: Iterable[T]) -> list[R]:
+    """``[fn(x) for x in items]``, on :data:`THREADS` threads. A call from inside a pooled
+    function runs on its own thread (no pool waits on itself)."""
+    items = list(items)
+    if len(items) < 2 or THREADS < 2 or getattr(_INSIDE, "on", False):
+        return [fn(x) for x in items]
+    global _POOL
+    with _LOCK:
+        if _POOL is None:
+            _POOL = ThreadPoolExecutor(THREADS, thread_name_prefix="pad-core")
+
+    def run(x):
+        _INSIDE.on = True
+        try:
+            return fn(x)
+        finally:
+            _INSIDE.on = False
+    return list(_POOL.map(run, items))

@@ -1,0 +1,28 @@
+"""core/parallel.pool_map: results in order, nested calls inline, errors raised."""
+import threading
+
+import pytest
+
+from pad.core.parallel import pool_map
+
+
+def test_results_come_in_the_order_of_the_items():
+    assert pool_map(lambda x: x * x, range(20)) == [x * x for x in range(20)]
+    assert pool_map(lambda x: x, []) == [] and pool_map(lambda x: x + 1, [1]) == [2]
+
+
+def test_a_pooled_function_that_maps_again_runs_on_its_own_thread():
+    def outer(x):
+        me = threading.get_ident()
+        inner = pool_map(lambda y: threading.get_ident(), range(3))
+        return set(inner) == {me}
+    assert all(pool_map(outer, range(4)))
+
+
+def test_an_error_in_one_item_is_raised():
+    def f(x):
+        if x == 3:
+            raise ValueError("item 3")
+        return x
+    with pytest.raises(ValueError, match="item 3"):
+        pool_map(f, range(6))
