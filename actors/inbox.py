@@ -7,13 +7,17 @@ deque and the loop is woken only when it is actually waiting, so a busy actor pa
 Overflow policy, per subscription, when the inbox holds ``capacity`` items:
 
 - ``block``: the Zenoh thread waits for room. With blocking congestion control on the publisher
-  this is back-pressure end to end: nothing is lost, the publisher slows down.
+  this is back-pressure end to end: nothing is lost, the publisher slows down — as long as the
+  actor takes from its inbox within Zenoh's link lease (10 s): a thread blocked longer reads
+  nothing from the link, the lease lapses and the link closes with what was in flight
+  (``blocked_s`` is the longest wait, in each heartbeat).
 - ``drop_oldest`` / ``drop_newest``: discard one sample and count it in ``dropped``.
 """
 from __future__ import annotations
 
 import asyncio
 import threading
+import time
 from collections import deque
 from typing import Any
 
@@ -26,6 +30,7 @@ class Inbox:
             raise ValueError(f"inbox capacity must be ≥ 1, got {capacity}")
         self.capacity = capacity
         self.dropped = 0
+        self.blocked_s = 0.0    # [s] the longest a pusher (Zenoh's thread) waited for room
         self._items: deque = deque()
         self._room = threading.Condition(threading.Lock())
         self._loop: asyncio.AbstractEventLoop | None = None
@@ -43,9 +48,11 @@ class Inbox:
         items = self._items
         if len(items) >= self.capacity:
             if policy == "block":
+                t0 = time.monotonic()
                 with self._room:
                     while len(items) >= self.capacity and not self._closed:
                         self._room.wait(0.1)
+                self.blocked_s = max(self.blocked_s, time.monotonic() - t0)
             elif policy == "drop_oldest":
                 try:
                     items.popleft()

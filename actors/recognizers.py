@@ -270,7 +270,7 @@ async def run_objects(node: Node, cfg: ObjectsConfig) -> None:
             rmse=np.array([t.rmse for t in live], float), vocabulary=list(ctx.classes),
             posterior=post, fresh=fresh), t_src=hdr.t_src)
 
-    async for key, hdr, msg in node.messages():
+    def handle(key, hdr, msg):
         if msg.mode == "template":
             # the Lazy Susan protocol of 4.3.1: views at equal turns, 2 or 4 by symmetry
             try:
@@ -279,21 +279,28 @@ async def run_objects(node: Node, cfg: ObjectsConfig) -> None:
                 lib.add_view(msg.label, msg.xyz, msg.rgb, msg.T_world_camera, T_wo)
             except ValueError as e:
                 node.reject(S.SchemaError(str(e), key=key, schema=msg.SCHEMA, field="label"))
-                continue
+                return
             views.setdefault(msg.label, set()).add(msg.view)
             if complete():
                 node.models_ready()     # a demonstrator waiting for the templates may begin
-                for item in waiting:   # one scene at a time, the loop free in between (the
-                    scene(*item)       # heartbeat goes on while the backlog is worked off)
-                    await node.sleep(0)
-                waiting.clear()
-            continue
-        if not complete():   # the Lazy Susan views are still coming: scenes wait for them
-            waiting.append((key, hdr, msg))
-            if len(waiting) == 10:   # say so once, and what is missing
+            return
+        if not complete() or waiting:   # the Lazy Susan views are still coming, or scenes
+            waiting.append((key, hdr, msg))   # held for them are still being worked off
+            if len(waiting) == 10 and not complete():   # say so once, and what is missing
                 missing = [n for n, k in wanted.items() if len(views.get(n, ())) < k]
                 node.reject(S.SchemaError(
                     f"10 scene clouds held: no Lazy Susan views yet of {', '.join(missing)} "
                     "(parameter 'templates' lists them)", key=key, schema=msg.SCHEMA))
-            continue
+            return
         scene(key, hdr, msg)
+
+    async for key, hdr, msg in node.messages():
+        handle(key, hdr, msg)
+        # the held scenes one at a time, the inbox taken between them: a backlog of tens of
+        # seconds must not stall Zenoh's thread on a full inbox (its lease would lapse and the
+        # link close, losing what was in flight) nor the heartbeat
+        while waiting and complete():
+            scene(*waiting.pop(0))
+            for item in node.drain():
+                handle(*item)
+            await node.sleep(0)

@@ -558,7 +558,8 @@ class Node:
                         dropped=self.inbox.dropped, replaced=muted,
                         # a restart's replay and the live messages held meanwhile are queued too
                         queue_depth=len(self.inbox) + len(self._replay) + len(self._held),
-                        queue_capacity=self.inbox.capacity, **self._rebuild_figures())
+                        queue_capacity=self.inbox.capacity,
+                        blocked_s=round(self.inbox.blocked_s, 3), **self._rebuild_figures())
 
     def _rebuild_figures(self) -> dict:
         rb = self.rebuild

@@ -248,6 +248,8 @@ def flood_demo(count: int, seed: int, out: Path, over_s: float = 30.0, progress=
            "expected_rejections": expected,
            "every_rejection_counted": all(rejected[n] == expected[n] for n in subs),
            "restarts": flooded["restarts"], "died": flooded["died"], "same_script": same,
+           # the longest Zenoh's thread waited on a full inbox, per actor (a link lapses at 10 s)
+           "zenoh_blocked_s": {n: s for n, s in flooded.get("blocked_s", {}).items() if s},
            "steps_right": {"clean": clean["steps_right"], "flooded": flooded["steps_right"]},
            "executed": {"clean": clean["executed"]["done"],
                         "flooded": flooded["executed"]["done"]},

@@ -625,8 +625,12 @@ def cmd_chaos(args) -> int:
     if demo:
         res = run_with_status("pad chaos flood --graph demo", lambda progress: flood_demo(
             args.count, args.seed, Path(args.out), progress=progress))
+        blocked = res["zenoh_blocked_s"]
+        worst = max(blocked, key=blocked.get) if blocked else None
         compared = (f"script {'identical' if res['same_script'] else 'CHANGED'}; executed "
-                    f"{res['executed']['flooded']} steps (clean {res['executed']['clean']})")
+                    f"{res['executed']['flooded']} steps (clean {res['executed']['clean']}); "
+                    + (f"Zenoh's thread blocked on a full inbox at most {blocked[worst]} s "
+                       f"({worst})" if worst else "no inbox ever full"))
     else:
         res = run_with_status("pad chaos flood", lambda progress: flood(
             args.count, args.seed, Path(args.out), progress, args.speed == "realtime"))

@@ -364,6 +364,7 @@ def run_demo(args) -> int:
                                        "steps": execution},
                           "rejected": rejected, "restarts": restarts, "recording": str(rrd),
                           "rejected_by": {n: a["rejected"] for n, a in summary["actors"].items()},
+                          "blocked_s": {n: a["blocked_s"] for n, a in summary["actors"].items()},
                           "died": sorted(n for n, a in summary["actors"].items()
                                          if a["exit_code"] not in (0, -15, None)),
                           "degraded": [{"input": d.input, "problem": d.problem,

@@ -388,7 +388,8 @@ class Launcher:
                        "unresponsive": c.unresponsive_since is not None,
                        # a restart's state rebuild from the recorder's history (bus.history)
                        "rebuilt_s": _figure(c.status, "rebuilt_s"),
-                       "caught_up_s": _figure(c.status, "caught_up_s")}
+                       "caught_up_s": _figure(c.status, "caught_up_s"),
+                       "blocked_s": _figure(c.status, "blocked_s")}
                 for name, c in self.children.items()},
         }
 

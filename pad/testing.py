@@ -33,9 +33,14 @@ class _FakePublisher:
 
 
 class FakeNode:
-    def __init__(self, inputs: list[tuple[str, Any]], name: str = "fake"):
+    def __init__(self, inputs: list[tuple[str, Any]], name: str = "fake",
+                 drain_takes_all: bool = False):
         self.name = name
         self.inputs = inputs
+        # drain()/pending() take every scripted input not yet read, as if it had all arrived
+        # while the actor was busy (else they return nothing: inputs come through messages())
+        self.drain_takes_all = drain_takes_all
+        self._script = self._scripted()
         self.outputs: dict[str, list[tuple[S.Header, Any]]] = defaultdict(list)
         self.rejections: list[S.SchemaError] = []
         self.degradations: list[tuple[str, str, bool]] = []
@@ -84,10 +89,10 @@ class FakeNode:
         return not self._stop
 
     def pending(self) -> list:
-        return []   # scripted inputs arrive through messages() only
+        return list(self.drain())
 
     def drain(self):
-        return iter(())
+        return self._script if self.drain_takes_all else iter(())
 
     def queries(self, key: str) -> asyncio.Queue:
         return asyncio.Queue()   # nobody asks a test double for its history
@@ -101,6 +106,11 @@ class FakeNode:
         self.degradations.append((what, problem, recovered))
 
     async def messages(self, idle_s: float | None = None):
+        for item in self._script:
+            yield item
+        self._stop = True
+
+    def _scripted(self):
         for seq, (key, item, *when) in enumerate(self.inputs):
             t_src = when[0] if when else seq
             sub = next((s for s in self._subs if keys.glob_match(key, s[0])), None)
@@ -126,11 +136,11 @@ class FakeNode:
                 continue
             self.counters.msgs_in += 1
             yield key, hdr, msg
-        self._stop = True
 
 
-def run_actor(run, cfg, inputs: list[tuple[str, Any]], name: str = "fake") -> FakeNode:
+def run_actor(run, cfg, inputs: list[tuple[str, Any]], name: str = "fake",
+              drain_takes_all: bool = False) -> FakeNode:
     """Run an actor to completion on scripted inputs; returns the node with its outputs."""
-    node = FakeNode(inputs, name)
+    node = FakeNode(inputs, name, drain_takes_all)
     asyncio.run(run(node, cfg))
     return node

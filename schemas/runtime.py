@@ -32,6 +32,9 @@ class Status:
     caught_up_s: Annotated[float, F(unit="s", doc="a restart: asking for its history → every "
                                     "output its killed predecessor had published regenerated "
                                     "(-1: not a restart, or not yet)", ge=-1)] = -1.0
+    blocked_s: Annotated[float, F(unit="s", doc="the longest Zenoh's thread waited for room in "
+                                  "the full inbox (blocking policy); beyond the link lease, 10 s, "
+                                  "the link closes", ge=0)] = 0.0
 
 
 @message("pad.Rejection", 1)

@@ -1,9 +1,11 @@
 """Actors on scripted inputs (FakeNode), no bus: relay and counter behave, bad input is rejected."""
+import asyncio
+
 import numpy as np
 
 from pad import schemas as S
 from pad.actors import counter, relay
-from pad.testing import run_actor
+from pad.testing import FakeNode, run_actor
 
 
 def ticks(n):
@@ -28,3 +30,39 @@ def test_counter_finds_gaps(tmp_path):
     import json
     stats = json.loads(out.read_text())["streams"]["pad/test/tick src"]
     assert stats["received"] == 4 and stats["gaps"] == 1
+
+
+def test_object_recognizer_works_off_scenes_held_for_the_templates_in_order():
+    """Scene clouds that come before the Lazy Susan views are held; once the views are in they
+    are recognized oldest first, and what arrives meanwhile — taken from the inbox between held
+    scenes, as a busy actor must (Zenoh's thread blocks on a full inbox) — waits behind them;
+    a bad payload among it is rejected and counted."""
+    from pad.actors import recognizers, sensors
+    from pad.sims import rgbd
+
+    views = run_actor(sensors.run_rgbd, sensors.Config(rgbd_mode="template",
+                                                       objects="red board"), [])
+    templates = [("pad/sensor/templates", m) for _, m in views.outputs["pad/sensor/cloud"]]
+    cam = rgbd.RGBDCamera(320, 240)
+    T_wc = rgbd.scene_camera()
+    try:
+        cam.add_object("red board")
+        cam.place("red board", [0.52, 0.06, rgbd.TABLE_HEIGHT], [0, 0, 0.34, 0.94])
+        xyz, rgb = cam.capture(T_wc, np.random.default_rng(1))
+    finally:
+        cam.close()
+    scene = S.PointCloud(xyz=xyz, rgb=rgb, T_world_camera=T_wc, mode="scene", view=0)
+    s = int(3e9)        # 3 s of sensor time apart: every scene is a scan of its own
+    inputs = ([("pad/sensor/cloud", scene, 1 * s), ("pad/sensor/cloud", scene, 2 * s)]
+              + [(k, m, 2 * s + i + 1) for i, (k, m) in enumerate(templates)]
+              + [("pad/sensor/cloud", scene, 3 * s), ("pad/sensor/cloud", b"\x00junk", 3 * s + 1),
+                 ("pad/sensor/cloud", scene, 4 * s)])
+    node = FakeNode(inputs, drain_takes_all=True)
+    out = node.outputs["pad/recog/objects"]
+    rejected_after, reject = [], node.reject
+    node.reject = lambda e: (rejected_after.append(len(out)), reject(e))
+    asyncio.run(recognizers.run_objects(node, recognizers.ObjectsConfig(templates="red board")))
+    assert [h.t_src for h, _ in out] == [1 * s, 2 * s, 3 * s, 4 * s]
+    assert [(m.fresh, m.classes) for _, m in out] == [(True, ["red board"])] * 4
+    # the junk was taken from the inbox right after the first held scene, not after the backlog
+    assert rejected_after == [1] and node.counters.rejected == 1

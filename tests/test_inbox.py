@@ -36,6 +36,20 @@ def test_block_waits_for_room_and_loses_nothing():
     assert got == list(range(1000)) and box.dropped == 0
 
 
+def test_block_records_the_longest_wait_for_room():
+    """``blocked_s``: how long the pushing thread (Zenoh's) waited on a full inbox — the figure
+    to hold against Zenoh's link lease."""
+    box = Inbox(1)
+    box.push(0)
+    assert box.blocked_s == 0.0
+    t = threading.Thread(target=lambda: box.push(1, "block"))
+    t.start()
+    time.sleep(0.3)
+    assert box.get_nowait() == 0
+    t.join(5)
+    assert box.get_nowait() == 1 and 0.25 <= box.blocked_s < 5
+
+
 def test_wait_wakes_when_an_item_arrives_from_another_thread():
     box = Inbox(4)
 
