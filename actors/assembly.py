@@ -83,6 +83,31 @@ async def run_scanner(node: Node, cfg: ScannerConfig) -> None:
     pub = node.publisher("pad/sensor/model", S.ModelCloud)
     node.subscribe("pad/control/scan", S.ScanRequest)
     node.subscribe("pad/truth/objects", S.ObjectPoses)
+    # the scene's recent history: a request scans the assembly as it was at the step's end
+    # (the request's source time), not as it is when the request arrives seconds later
+    history: deque = deque(maxlen=int(HISTORY_S * 25))
+    requests: list = []         # scan requests that came while the part models were scanned
+
+    def take(hdr, msg) -> None:
+        if isinstance(msg, S.ObjectPoses):
+            history.append((hdr.t_src, msg))
+        else:
+            requests.append((hdr, msg))
+
+    def scan_assembly(hdr, msg) -> None:
+        if not history:
+            return
+        then = next((m for t, m in history if t >= hdr.t_src), history[-1][1])
+        try:
+            parts = _attached(msg.reference, then.names, then.pos, then.quat)
+        except ValueError as e:
+            node.reject(S.SchemaError(str(e), key="pad/control/scan", schema=msg.SCHEMA,
+                                      field="reference"))
+            return
+        scan = scans.scan_assembly(msg.reference, parts, rng, cam)
+        pub.put(S.ModelCloud(kind="assembly", name=msg.reference, step=msg.step,
+                             xyz=scan.xyz.astype(np.float32)), t_src=hdr.t_src)
+
     try:
         if not await node.started():
             return
@@ -90,25 +115,16 @@ async def run_scanner(node: Node, cfg: ScannerConfig) -> None:
             scan = scans.scan_part(name, rng, cam)
             pub.put(S.ModelCloud(kind="part", name=name, step=-1,
                                  xyz=scan.xyz.astype(np.float32)))
-        # the scene's recent history: a request scans the assembly as it was at the step's end
-        # (the request's source time), not as it is when the request arrives seconds later
-        history: deque = deque(maxlen=int(HISTORY_S * 25))
+            for _key, hdr, msg in node.drain():   # the inbox taken between scans: seconds of
+                take(hdr, msg)                    # scanning must not block Zenoh's thread
+            await node.sleep(0)
+        for hdr, msg in requests:
+            scan_assembly(hdr, msg)
         async for _key, hdr, msg in node.messages():
             if isinstance(msg, S.ObjectPoses):
                 history.append((hdr.t_src, msg))
-                continue
-            if not history:
-                continue
-            then = next((m for t, m in history if t >= hdr.t_src), history[-1][1])
-            try:
-                parts = _attached(msg.reference, then.names, then.pos, then.quat)
-            except ValueError as e:
-                node.reject(S.SchemaError(str(e), key="pad/control/scan", schema=msg.SCHEMA,
-                                          field="reference"))
-                continue
-            scan = scans.scan_assembly(msg.reference, parts, rng, cam)
-            pub.put(S.ModelCloud(kind="assembly", name=msg.reference, step=msg.step,
-                                 xyz=scan.xyz.astype(np.float32)), t_src=hdr.t_src)
+            else:
+                scan_assembly(hdr, msg)
     finally:
         cam.close()
 

@@ -66,3 +66,26 @@ def test_object_recognizer_works_off_scenes_held_for_the_templates_in_order():
     assert [(m.fresh, m.classes) for _, m in out] == [(True, ["red board"])] * 4
     # the junk was taken from the inbox right after the first held scene, not after the backlog
     assert rejected_after == [1] and node.counters.rejected == 1
+
+
+def test_scanner_answers_a_request_that_came_during_the_part_scans():
+    """The scanner takes its inbox between the part models' scans (seconds of work must not
+    block Zenoh's thread on a full inbox); a scan request taken then is answered after the
+    models, with the assembly as it was at the request's time."""
+    from pad.actors import assembly
+
+    def poses(z):
+        return S.ObjectPoses(names=["red board", "bolt"],
+                             pos=np.array([[0.5, 0.0, 0.8], [0.543, 0.0, 0.8 + z]]),
+                             quat=np.array([[0, 0, 0, 1.0]] * 2))
+    inputs = [("pad/truth/objects", poses(0.054), 10), ("pad/truth/objects", poses(0.054), 20),
+              ("pad/control/scan", S.ScanRequest(step=0, reference="red board"), 20),
+              ("pad/truth/objects", poses(0.5), 30)]      # the bolt taken away later
+    node = run_actor(assembly.run_scanner, assembly.ScannerConfig(parts="red board,bolt"),
+                     inputs, drain_takes_all=True)
+    out = node.outputs["pad/sensor/model"]
+    assert [(m.kind, m.name, m.step) for _, m in out] == [
+        ("part", "red board", -1), ("part", "bolt", -1), ("assembly", "red board", 0)]
+    assert out[2][0].t_src == 20
+    top = out[2][1].xyz[:, 2].max() - out[2][1].xyz[:, 2].min()
+    assert top > 0.05          # the bolt is on the board in the scan: as at t = 20, not t = 30
