@@ -216,3 +216,18 @@ def test_manipulated_object_under_the_hand_and_held_while_away():
     assert (k[:25] == -1).all() and (k[25:] == 0).all()
     with pytest.raises(ValueError, match="objects must be"):
         manipulated_objects(hand, objects[:, :, :2])
+
+
+def test_delta_features_are_each_features_rate_of_change():
+    """``skeleton_real.with_deltas``: (T, F) → (T, 2F), the second half the central-difference
+    rate [unit/s]; a push and a pull (the same postures in opposite orders) differ in it."""
+    from pad.evals.skeleton_real import RATE_HZ, _cols, with_deltas
+    t = np.arange(30) / RATE_HZ
+    push = np.c_[np.linspace(0, 1, 30), np.sin(t)]
+    D = with_deltas(push)
+    assert D.shape == (30, 4) and np.array_equal(_cols(D, False), push)
+    assert np.allclose(D[1:-1, 2], RATE_HZ / 29) and np.allclose(D[5:-5, 3], np.cos(t[5:-5]),
+                                                                    atol=0.01)
+    pull = push[::-1]
+    assert np.allclose(with_deltas(pull)[:, 2], -RATE_HZ / 29)
+    assert with_deltas(push[:1]).shape == (1, 4)

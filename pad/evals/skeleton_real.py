@@ -12,8 +12,9 @@ by the model with the highest mean log-likelihood over its sliding windows (wind
 online recognizer's view) or by the whole sequence's likelihood.
 
 Rows: the dissertation's setting (10 states, 8 symbols, windows) as is, and a setting chosen by
-leave-one-subject-out cross-validation *on the training subjects only* (states, symbols, scoring)
-and then tested once on the test subjects — the test subjects never choose anything.
+leave-one-subject-out cross-validation *on the training subjects only* (states, symbols, scoring,
+and whether each feature's rate of change is added: :func:`with_deltas`) and then tested once
+on the test subjects — the test subjects never choose anything.
 """
 from __future__ import annotations
 
@@ -60,6 +61,14 @@ def resample(frame_ids: np.ndarray, X: np.ndarray, rate: float = RATE_HZ) -> np.
     return np.stack([np.interp(grid, t, X[:, j]) for j in range(X.shape[1])], -1)
 
 
+def with_deltas(X: np.ndarray, rate: float = RATE_HZ) -> np.ndarray:
+    """(T, F) features → (T, 2F): each with its rate of change [unit/s] (central differences) —
+    the delta features of speech HMMs: a push and a pull pass through the same postures in
+    opposite orders, which a discrete HMM on postures alone tells apart only by its
+    transitions."""
+    return np.hstack([X, np.gradient(X, axis=0) * rate]) if len(X) > 1 else np.hstack([X, 0 * X])
+
+
 def load_utkinect(path: Path, arms_only: bool = False) -> list[tuple[int, str, np.ndarray]]:
     """(subject number, action, (T, F) features) of every labelled action in UTKinect."""
     labels_file = path / "actionLabel.txt"
@@ -95,12 +104,20 @@ def classify(bank: ActionHMMs, X: np.ndarray, scoring: str = "windows") -> int:
     return int(windowed_forward(E, start, bank._trans, len(X))[0][:bank.n_actions].argmax())
 
 
-GRID = [(s, k, sc) for s in (5, 10) for k in (8, 16) for sc in ("windows", "sequence")]
+#: the cross-validation grid: states, symbols (the codebook: 8 is the dissertation's, for
+#: 8 arm angles; 13 body features and their deltas may want more), scoring, delta features
+GRID = [(s, k, sc, d) for d in (False, True) for s in (5, 10) for k in (8, 16, 32, 64)
+        for sc in ("windows", "sequence")]
 
 
 def _fit(train, n_states, n_symbols, emission, seed):
     return ActionHMMs(n_states=n_states, n_symbols=n_symbols, emission=emission, seed=seed,
                       n_iter=30).fit({a: [x for x in v if len(x) >= 15] for a, v in train.items()})
+
+
+def _cols(X: np.ndarray, deltas: bool) -> np.ndarray:
+    """The features of a (T, 2F) ``with_deltas`` array: all, or the first F (no deltas)."""
+    return X if deltas else X[:, :X.shape[1] // 2]
 
 
 def choose_by_cv(data, actions, emission, seed, progress) -> tuple[tuple, dict]:
@@ -114,16 +131,16 @@ def choose_by_cv(data, actions, emission, seed, progress) -> tuple[tuple, dict]:
         accs = []
         for held in subjects:
             progress(f"cross-validation {g}: holding out subject {held}")
-            tr = {a: [x for s, b, x in data if b == a and s % 2 == 1 and s != held]
+            tr = {a: [_cols(x, g[3]) for s, b, x in data if b == a and s % 2 == 1 and s != held]
                   for a in actions}
             bank = _fit(tr, g[0], g[1], emission, seed)
-            te = [(b, x) for s, b, x in data if s == held]
+            te = [(b, _cols(x, g[3])) for s, b, x in data if s == held]
             accs.append(np.mean([classify(bank, x, g[2]) == bank.actions.index(b)
                                  for b, x in te]))
         scores[g] = float(np.mean(accs))
-    best = max(scores, key=scores.get)
-    return best, {f"{s} states, {k} symbols, {sc}": round(v, 3)
-                  for (s, k, sc), v in scores.items()}
+    best = max(scores, key=scores.get)   # the first of equals: the simpler, without deltas
+    return best, {f"{s} states, {k} symbols, {sc}{', deltas' if d else ''}": round(v, 3)
+                  for (s, k, sc, d), v in scores.items()}
 
 
 def evaluate(path: str | Path, dataset: str = "utkinect", seed: int = 0,
@@ -135,24 +152,27 @@ def evaluate(path: str | Path, dataset: str = "utkinect", seed: int = 0,
     results = {}
     for variant, arms_only in (("arm angles (dissertation's features)", True),
                                ("arm + leg/trunk angles", False)):
-        data = load_utkinect(path, arms_only)
+        data = [(s, a, with_deltas(x)) for s, a, x in load_utkinect(path, arms_only)]
         actions = tuple(sorted({a for _, a, _ in data}))
-        train = {a: [x for s, b, x in data if b == a and s % 2 == 1] for a in actions}
-        test = [(b, x) for s, b, x in data if s % 2 == 0]
-        truth = [actions.index(b) for b, _ in test]
         for emission in ("categorical", "gaussian"):
-            settings = [((10, 8, "windows"), "dissertation's setting", None)]
+            settings = [((10, 8, "windows", False), "dissertation's setting", None)]
             if not arms_only and emission == "categorical":
                 best, cv = choose_by_cv(data, actions, emission, seed, progress)
                 settings.append((best, "chosen by cross-validation on the training subjects",
                                  cv))
-            for (n_states, n_symbols, scoring), how, cv_scores in settings:
-                progress(f"{variant}, {emission}: {n_states} states, {n_symbols} symbols")
+            for (n_states, n_symbols, scoring, deltas), how, cv_scores in settings:
+                progress(f"{variant}, {emission}: {n_states} states, {n_symbols} symbols"
+                         f"{', deltas' if deltas else ''}")
+                train = {a: [_cols(x, deltas) for s, b, x in data if b == a and s % 2 == 1]
+                         for a in actions}
+                test = [(b, _cols(x, deltas)) for s, b, x in data if s % 2 == 0]
+                truth = [actions.index(b) for b, _ in test]
                 bank = _fit(train, n_states, n_symbols, emission, seed)
                 dec = [classify(bank, x, scoring) for _, x in test]
                 conf = report.confusion(truth, dec, len(actions))
                 row = report.summary(conf, actions)
                 row.update({"n_states": n_states, "scoring": scoring, "how": how,
+                            "delta_features": deltas,
                             **({"n_symbols": n_symbols} if emission == "categorical" else {}),
                             **({"cross_validation": cv_scores} if cv_scores else {})})
                 results[f"{variant}, {emission} HMM, {how}"] = row
