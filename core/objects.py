@@ -571,9 +571,9 @@ def _planar_icp_many(t: Template, tree: cKDTree, target: np.ndarray, starts: lis
     """ICP in the table's plane (x, y and the turn about the normal; the base stays on the
     table) from each of ``starts``: point-to-point correspondences within 3 then 1.2 voxels,
     a 2D Kabsch step each iteration, each start stopping on its own. All starts share one
-    KD-tree query and one batched solve an iteration (hand-written: a start at a time spent
-    most of the recognizer's time in Python). Returns [(pose, share of template keypoints with
-    a correspondence within 1.2 voxels)]."""
+    KD-tree query and one batched solve an iteration (hand-written: no library batches ICP over
+    starts; the recognizer gained ~5 %, its KD-tree queries dominate). Returns [(pose, share of
+    template keypoints with a correspondence within 1.2 voxels)]."""
     z = plane.normal
     ex = np.cross([0.0, 1.0, 0.0], z)
     if np.linalg.norm(ex) < 1e-6:
