@@ -519,7 +519,7 @@ def _hypotheses(t: Template, cl_xyz: np.ndarray, cl_rgb: np.ndarray, cl_bins: np
     tree = cKDTree(tgt_xyz)
     # upright starts stay on the table (x, y, turn); the RANSAC pose is refined freely and also
     # tried set down on the table
-    refined = [(r, False) for r in _planar_icp_many(t, tree, tgt_xyz, starts, plane)]
+    refined = [(_planar_icp(t, tree, tgt_xyz, T, plane), False) for T in starts]
     if ransac_T is not None:
         refined.append((_icp(t, target, ransac_T), True))
     refined.sort(key=lambda r: -r[0][1])
@@ -562,18 +562,10 @@ def _start_scores(t: Template, starts: list[np.ndarray], scene: _SceneDepth, tol
 
 def _planar_icp(t: Template, tree: cKDTree, target: np.ndarray, T: np.ndarray,
                 plane: pc.Plane, iterations: int = 20) -> tuple[np.ndarray, float]:
-    """:func:`_planar_icp_many` from one start."""
-    return _planar_icp_many(t, tree, target, [T], plane, iterations)[0]
-
-
-def _planar_icp_many(t: Template, tree: cKDTree, target: np.ndarray, starts: list[np.ndarray],
-                     plane: pc.Plane, iterations: int = 20) -> list[tuple[np.ndarray, float]]:
     """ICP in the table's plane (x, y and the turn about the normal; the base stays on the
-    table) from each of ``starts``: point-to-point correspondences within 3 then 1.2 voxels,
-    a 2D Kabsch step each iteration, each start stopping on its own. All starts share one
-    KD-tree query and one batched solve an iteration (hand-written: no library batches ICP over
-    starts; the recognizer gained ~5 %, its KD-tree queries dominate). Returns [(pose, share of
-    template keypoints with a correspondence within 1.2 voxels)]."""
+    table): point-to-point correspondences within 3 then 1.2 voxels, a 2D Kabsch step each
+    iteration. Returns (pose, share of template keypoints with a correspondence within 1.2
+    voxels)."""
     z = plane.normal
     ex = np.cross([0.0, 1.0, 0.0], z)
     if np.linalg.norm(ex) < 1e-6:
@@ -581,45 +573,30 @@ def _planar_icp_many(t: Template, tree: cKDTree, target: np.ndarray, starts: lis
     ex /= np.linalg.norm(ex)
     F = np.stack([ex, np.cross(z, ex), z], 1)          # table axes in the camera frame
     src = np.asarray(t.down.points)
-    T = np.array([np.asarray(S, float) for S in starts]).reshape(-1, 4, 4)
-    active = np.ones(len(T), bool)
-    n = len(src)
+    T = T.copy()
     for it in range(iterations):
-        idx = np.flatnonzero(active)
-        if not len(idx):
-            break
         radius = (3.0 if it < iterations // 2 else 1.2) * t.voxel
-        p = np.einsum("kij,nj->kni", T[idx, :3, :3], src) + T[idx, None, :3, 3]
-        d, i = tree.query(p.reshape(-1, 3), distance_upper_bound=radius)
-        ok = np.isfinite(d).reshape(len(idx), n)
-        i = np.minimum(i, len(target) - 1).reshape(len(idx), n)
-        few = ok.sum(1) < 3
-        active[idx[few]] = False
-        idx, p, i, ok = idx[~few], p[~few], i[~few], ok[~few]
-        if not len(idx):
+        p = src @ T[:3, :3].T + T[:3, 3]
+        d, i = tree.query(p, distance_upper_bound=radius)
+        ok = np.isfinite(d)
+        if ok.sum() < 3:
             break
-        w = ok / ok.sum(1, keepdims=True)
-        a, b = (p @ F)[..., :2], (target[i] @ F)[..., :2]
-        ca, cb = np.einsum("kn,kni->ki", w, a), np.einsum("kn,kni->ki", w, b)
-        H = np.einsum("kn,kni,knj->kij", ok.astype(float), a - ca[:, None], b - cb[:, None])
+        a, b = (p[ok] @ F)[:, :2], (target[i[ok]] @ F)[:, :2]
+        ca, cb = a.mean(0), b.mean(0)
+        H = (a - ca).T @ (b - cb)
         U, _, Vt = np.linalg.svd(H)
-        V, Ut = np.transpose(Vt, (0, 2, 1)), np.transpose(U, (0, 2, 1))
-        D = np.tile(np.eye(2), (len(idx), 1, 1))
-        D[:, 1, 1] = np.sign(np.linalg.det(V @ Ut))
-        R2 = V @ D @ Ut
-        t2 = cb - np.einsum("kij,kj->ki", R2, ca)
-        R3 = np.zeros((len(idx), 3, 3))
-        R3[:, :2, :2], R3[:, 2, 2] = R2, 1.0
-        step = np.tile(np.eye(4), (len(idx), 1, 1))
-        step[:, :3, :3] = F @ R3 @ F.T
-        step[:, :3, 3] = t2 @ F[:, :2].T
-        T[idx] = step @ T[idx]
-        active[idx[(np.abs(t2).max(1) < 1e-5)
-                   & (np.abs(np.arctan2(R2[:, 1, 0], R2[:, 0, 0])) < 1e-5)]] = False
-    p = np.einsum("kij,nj->kni", T[:, :3, :3], src) + T[:, None, :3, 3]
-    d, _ = tree.query(p.reshape(-1, 3), distance_upper_bound=1.2 * t.voxel)
-    fit = np.isfinite(d).reshape(len(T), n).mean(1)
-    return [(T[k].copy(), float(fit[k])) for k in range(len(T))]
+        D = np.diag([1.0, np.sign(np.linalg.det(Vt.T @ U.T))])
+        R2 = Vt.T @ D @ U.T
+        t2 = cb - R2 @ ca
+        step = np.eye(4)
+        step[:3, :3] = F @ np.block([[R2, np.zeros((2, 1))], [np.zeros((1, 2)), 1.0]]) @ F.T
+        step[:3, 3] = F @ np.r_[t2, 0.0]
+        T = step @ T
+        if np.abs(t2).max() < 1e-5 and abs(np.arctan2(R2[1, 0], R2[0, 0])) < 1e-5:
+            break
+    p = src @ T[:3, :3].T + T[:3, 3]
+    d, _ = tree.query(p, distance_upper_bound=1.2 * t.voxel)
+    return T, float(np.isfinite(d).mean())
 
 
 def _rest_on(T: np.ndarray, plane: pc.Plane, max_tilt_deg: float = 15.0) -> np.ndarray | None:

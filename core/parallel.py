@@ -1,7 +1,9 @@
 """Independent pieces of one computation on two threads (the machine PAD is built for has two
-cores). For work whose numpy, scipy KD-tree and Open3D parts run without the GIL: RANSAC
-hypotheses, ICP starts, an object's templates tried on one cluster. Each result is what the
-function alone gives, in the order of the items, so threading never changes an answer."""
+cores). For work whose numpy and scipy KD-tree parts run without the GIL: the registration's
+RANSAC hypotheses and ICP starts (`pad bench registration` measures them against one thread;
+an object's templates tried on one cluster measured no faster, so they stay on one). Each result
+is what the function alone gives, in the order of the items, so threading never changes an
+answer."""
 from __future__ import annotations
 
 import os
@@ -14,8 +16,18 @@ __all__ = ["pool_map", "THREADS"]
 T = TypeVar("T")
 R = TypeVar("R")
 
+def _threads(text: str) -> int:
+    try:
+        n = int(text)
+    except ValueError:
+        n = 0
+    if n < 1:
+        raise ValueError(f"PAD_THREADS must be a whole number ≥ 1, got {text!r}")
+    return n
+
+
 #: worker threads (``PAD_THREADS`` overrides; 1 runs everything on the caller's thread)
-THREADS = max(1, int(os.environ.get("PAD_THREADS", "2") or 2))
+THREADS = _threads(os.environ.get("PAD_THREADS") or "2")
 
 _POOL: ThreadPoolExecutor | None = None
 _LOCK = threading.Lock()

@@ -34,7 +34,7 @@ __all__ = [
     "Plane", "to_o3d", "from_o3d", "transform", "crop_distant", "find_plane", "above_plane",
     "extract_above_plane", "cluster", "estimate_normals", "voxel_for", "downsample", "fpfh",
     "color_histograms", "color_fpfh", "color_bins", "rgb_to_hsv", "settle", "icp",
-    "icp_many", "ransac_matching",
+    "ransac_matching",
 ]
 
 # Open3D warns on stdout (e.g. "too few correspondences after mutual filter, fall back"): the
@@ -335,73 +335,6 @@ def icp(source: np.ndarray, target: np.ndarray, T: np.ndarray, max_distance: flo
     if ok.any():
         fit, rmse = float(ok.mean()), float(np.sqrt(np.mean(d[ok] ** 2)))
     return settle(T), round(fit, 9), round(rmse, 12)
-
-
-def icp_many(source: np.ndarray, target: np.ndarray, starts: list[np.ndarray],
-             max_distance: float, *, target_normals: np.ndarray, tree: cKDTree | None = None,
-             iterations: int = 30, tol: float = 1e-5
-             ) -> list[tuple[np.ndarray, float, float]]:
-    """Point-to-plane :func:`icp` from each 4×4 of ``starts`` at once: one KD-tree query and
-    one batched 6×6 solve an iteration for all starts not yet converged, each start stopping
-    by :func:`icp`'s own criteria, so each result equals :func:`icp`'s from that start.
-    Hand-written because neither Open3D nor scipy batches ICP over starts (the multi-start
-    registration of a small symmetric part refines eight; batched 10–20 % faster). Returns
-    [(T, fitness, inlier RMSE [m])] in the order of ``starts``."""
-    src = np.asarray(source, float)
-    tgt = np.asarray(target, float)
-    tree = tree or cKDTree(tgt)
-    normals = np.asarray(target_normals, float)
-    T = np.array([np.asarray(t, float) for t in starts]).reshape(-1, 4, 4)
-    k, n = len(T), len(src)
-    last = np.full((k, 2), -1.0)
-    active = np.ones(k, bool)
-
-    def query(idx):
-        p = np.einsum("kij,nj->kni", T[idx, :3, :3], src) + T[idx, None, :3, 3]
-        d, j = tree.query(p.reshape(-1, 3), distance_upper_bound=max_distance)
-        return p, d.reshape(len(idx), n), j.reshape(len(idx), n)
-
-    for _ in range(int(iterations)):
-        idx = np.flatnonzero(active)
-        if not len(idx):
-            break
-        p, d, j = query(idx)
-        ok = np.isfinite(d)
-        cnt = ok.sum(1)
-        d0 = np.where(ok, d, 0.0)
-        fit = cnt / n
-        rmse = np.sqrt((d0 ** 2).sum(1) / np.maximum(cnt, 1))
-        settled = ((np.abs(fit - last[idx, 0]) < 1e-6)
-                   & (np.abs(rmse - last[idx, 1]) < 1e-3 * np.maximum(rmse, 1e-9)))
-        stop = (cnt < 6) | settled
-        last[idx] = np.stack([fit, rmse], 1)
-        active[idx[stop]] = False
-        go = ~stop
-        if not go.any():
-            break
-        idx, p, j, ok = idx[go], p[go], j[go], ok[go]
-        q = tgt[np.where(ok, j, 0)]
-        nrm = normals[np.where(ok, j, 0)] * ok[..., None]      # rows without a match count 0
-        r = np.einsum("kni,kni->kn", nrm, p - q)
-        J = np.concatenate([np.cross(p, nrm), nrm], axis=2)
-        Jt = np.transpose(J, (0, 2, 1))
-        H, g = Jt @ J + 1e-12 * np.eye(6), -(Jt @ r[..., None])
-        x = np.linalg.solve(H, g)[..., 0]
-        for b, i in enumerate(idx):
-            step = np.eye(4)
-            step[:3, :3] = _rodrigues(x[b, :3])
-            step[:3, 3] = x[b, 3:]
-            T[i] = step @ T[i]
-            if np.abs(step[:3, 3]).max() < tol and np.abs(step[:3, :3] - np.eye(3)).max() < tol:
-                active[i] = False
-    _, d, _ = query(np.arange(k))
-    out = []
-    for i in range(k):
-        ok = np.isfinite(d[i])
-        fit, rmse = (float(ok.mean()), float(np.sqrt(np.mean(d[i][ok] ** 2)))) if ok.any() \
-            else (0.0, 0.0)
-        out.append((settle(T[i]), round(fit, 9), round(rmse, 12)))
-    return out
 
 
 def _kabsch_batch(P: np.ndarray, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -236,7 +236,7 @@ def register_hypotheses(source: np.ndarray, target: np.ndarray, voxel: float | N
     if method in ("both", "ransac"):
         (_, f_s), (_, f_t) = (_features(src, voxel, "source", ks),
                               _features(tgt, voxel, "target", kt))
-        # the seeds on two threads (numpy's work is outside the GIL: 1.7× for two)
+        # the seeds on two threads (numpy's work is outside the GIL: `pad bench registration`)
         starts = [T for T, _ in pool_map(
             lambda h: pc.ransac_matching(np.asarray(s_down.points), np.asarray(t_down.points),
                                          f_s, f_t, 1.5 * voxel, seed=int(seed) + 7919 * h,
@@ -315,7 +315,7 @@ def _icp_coarse(s_down, trees: _Trees, starts: list[np.ndarray], voxel: float,
         src = src[np.linspace(0, len(src) - 1, COARSE_POINTS).astype(int)]
     out = [(T, 0.0) for T in starts]
     for r in ((4.0, 2.0) if generous else (2.0,)):
-        out = [(T, fit) for T, fit, _ in _icp_halves(
+        out = [(T, fit) for T, fit, _ in _icp_starts(
             src, trees.down[0], [T for T, _ in out], r * voxel, tree=trees.down_tree,
             target_normals=trees.down[1], iterations=iterations)]
     return out
@@ -325,24 +325,21 @@ def _icp_fine(s_fine, trees: _Trees, starts: list[np.ndarray], voxel: float, ite
               ) -> list[tuple[np.ndarray, float]]:
     """The fine stage: the half-voxel source (evenly thinned to FINE_POINTS: voxel centroids
     bias edges, so not the keypoints) against the dense target, within 0.8 voxel → [(T,
-    fitness)]. Numpy (:func:`pad.core.pointcloud.icp_many`), so a seed gives the same path
-    every time."""
+    fitness)]. Numpy (:func:`pad.core.pointcloud.icp`), so a seed gives the same path every
+    time."""
     src = np.asarray(s_fine.points)
     if len(src) > FINE_POINTS:
         src = src[np.linspace(0, len(src) - 1, FINE_POINTS).astype(int)]
-    return [(T, f) for T, f, _ in _icp_halves(src, trees.fine[0], starts, 0.8 * voxel,
+    return [(T, f) for T, f, _ in _icp_starts(src, trees.fine[0], starts, 0.8 * voxel,
                                               tree=trees.fine_tree,
                                               target_normals=trees.fine[1],
                                               iterations=iterations)]
 
 
-def _icp_halves(src, tgt, starts: list[np.ndarray], max_distance: float, **kw) -> list:
-    """:func:`pc.icp_many` over ``starts`` split in halves, one a thread (the KD-tree queries
-    run outside the GIL)."""
-    h = (len(starts) + 1) // 2
-    halves = [starts[:h], starts[h:]] if len(starts) > 1 else [starts]
-    return [r for part in pool_map(lambda part: pc.icp_many(src, tgt, part, max_distance, **kw),
-                                   halves) for r in part]
+def _icp_starts(src, tgt, starts: list[np.ndarray], max_distance: float, **kw) -> list:
+    """:func:`pc.icp` from each of ``starts``, on two threads (the KD-tree queries run outside
+    the GIL); each result is the one-thread one, in order."""
+    return pool_map(lambda T: pc.icp(src, tgt, T, max_distance, **kw), starts)
 
 
 # --- Eq. 5.8 / 5.9: transform ↔ state -----------------------------------------------------------

@@ -670,6 +670,10 @@ def cmd_bench(args) -> int:
         from pad.bench.load import main as bench_load
 
         return bench_load(args)
+    if args.bench_cmd == "registration":
+        from pad.bench.registration import main as bench_registration
+
+        return bench_registration(args)
     if args.bench_cmd == "recognition":
         from pad.bench.recognition import main as bench_recognition
 
@@ -911,6 +915,12 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--repeats", type=int, default=3, help="training session repeats")
     q.add_argument("--frames", type=int, default=4000, help="frames through the stack")
     q.add_argument("--baseline-frames", type=int, default=600, help="frames through hmmlearn")
+    q.add_argument("--json", action="store_true")
+    q.set_defaults(fn=cmd_bench)
+    q = bs.add_parser("registration", help="the nut's state estimate, multi-start ICP and "
+                                           "RANSAC seeds against one thread / one start")
+    q.add_argument("--seed", type=int, default=0)
+    q.add_argument("--repeats", type=int, default=5, help="alternating rounds (median)")
     q.add_argument("--json", action="store_true")
     q.set_defaults(fn=cmd_bench)
     q = bs.add_parser("load", help="parallel real-time demonstrations: how many one machine "

@@ -216,20 +216,3 @@ def test_same_points_tells_a_rescan_from_a_changed_set():
     assert not OB._same_points(block, rescan + [0.01, 0, 0])     # moved 1 cm
     assert not OB._same_points(block, rescan[:300])              # a part hidden
 
-
-def test_planar_icp_from_many_starts_equals_each_start_alone(world):
-    """The in-plane ICP batched over starts (one query an iteration) gives each start the
-    pose and fit it gets alone."""
-    from scipy.spatial import cKDTree
-    cam, lib = world
-    t = lib.template("red board")
-    rng = np.random.default_rng(3)
-    plane = pc.Plane(np.array([0.0, 0.0, 1.0]), 0.0, 0)
-    target = np.asarray(t.down.points) + rng.normal(0, 0.001, (len(t.down.points), 3))
-    tree = cKDTree(target)
-    starts = [scans.pose([*rng.normal(0, 0.01, 2), 0.0], rng.normal(0, 0.3)) for _ in range(4)]
-    many = OB._planar_icp_many(t, tree, target, starts, plane)
-    for S, (T, fit) in zip(starts, many):
-        T1, fit1 = OB._planar_icp_many(t, tree, target, [S], plane)[0]
-        assert np.abs(T - T1).max() < 1e-9 and fit == fit1
-    assert max(f for _, f in many) > 0.9       # at least one start found the board again

@@ -169,9 +169,9 @@ def test_estimate_state_of_an_inserted_bolt(scanned):
     assert set(st.state) == {"D_x", "D_y", "D_z", "psi", "theta", "phi"}
 
 
-def test_icp_from_many_starts_at_once_equals_icp_from_each(scanned):
-    """:func:`pc.icp_many` (one query and one solve an iteration for all starts) gives each
-    start :func:`pc.icp`'s own result, starts that stop early included."""
+def test_icp_from_many_starts_on_threads_equals_icp_from_each(scanned):
+    """The registration's ICP starts run on two threads (``_icp_starts``); each start's result
+    is :func:`pc.icp`'s from that start, in order."""
     from scipy.spatial import cKDTree
     from pad.core import pointcloud as pc
     v = R.part_voxel(scanned["bolt"])
@@ -182,7 +182,7 @@ def test_icp_from_many_starts_at_once_equals_icp_from_each(scanned):
     starts = [np.eye(4)] + [scans.pose(rng.normal(0, 0.003, 3), rng.normal(0, 0.2))
                             for _ in range(4)]
     tree = cKDTree(pts)
-    many = pc.icp_many(src, pts, starts, 2 * v, target_normals=nrm, tree=tree, iterations=15)
+    many = R._icp_starts(src, pts, starts, 2 * v, target_normals=nrm, tree=tree, iterations=15)
     for T0, (T, fit, rmse) in zip(starts, many):
         T1, fit1, rmse1 = pc.icp(src, pts, T0, 2 * v, target_normals=nrm, tree=tree,
                                  iterations=15)
@@ -231,3 +231,14 @@ def test_bad_arguments_raise():
         R.register(pts, pts, method="sac")
     with pytest.raises(ValueError, match="hypotheses"):
         R.register(pts, pts, hypotheses=0)
+
+
+def test_registration_benchmark_compares_like_with_like():
+    """``pad bench registration``: each threaded figure against its one-thread baseline gives
+    the identical result (the timings themselves are the benchmark's, not asserted)."""
+    from pad.bench.registration import measure
+    res = measure(seed=0, repeats=1)
+    assert set(res["figures"]) == {"state estimate, nut's step [s]", "ICP from 8 starts [s]",
+                                   "RANSAC, 2 seeds [s]"}
+    assert all(f["same_result"] and f["ours_s"] > 0 and f["baseline_s"] > 0
+               for f in res["figures"].values())
