@@ -18,8 +18,9 @@ from pad.sims import catalog
 
 
 #: the training protocol's revision, kept in the model's meta: ``pad demo`` retrains a default
-#: model made under an older one (2: inserting is trained with the bolt and with the screw)
-PROTOCOL = 2
+#: model made under an older one (2: inserting is trained with the bolt and with the screw;
+#: 3: the simulator keeps a tool in the hand and a long part within reach)
+PROTOCOL = 3
 
 
 def is_current(meta: dict) -> bool:

@@ -140,8 +140,10 @@ class _Builder:
         poses = {k: np.broadcast_to(self.pos[k], (n, 3)).copy() for k in self.names}
         if self.carrying is not None:
             poses[self.carrying] = palms + self.carry_offset
+        held = self.names.index(self.carrying) if self.carrying is not None else -1
         self.chunks.append(dict(palm=palms, R=Rs, overlay=overlay, fingers=fingers, force=force,
                                 pos=np.stack([poses[k] for k in self.names], 1),
+                                carried=np.full(n, held),
                                 yaw=np.tile([self.yaw[k] for k in self.names], (n, 1))))
         if self.carrying is not None:
             self.pos[self.carrying] = poses[self.carrying][-1].copy()
@@ -215,8 +217,12 @@ def layout_for(steps: list[Step], side: int, style_stand_off: float,
     # rows across the acting hand's side, each object turned to face the subject (its x axis
     # radial, a tool's handle towards them) and spaced by its footprint so that nothing overlaps:
     # 4 cm between neighbours, a row as deep as its deepest object + 4 cm; the short objects
-    # (parts, breakfast things) in the front row, the long tools behind them, handles forward
-    order = sorted(names, key=lambda n: (catalog.get(n).size[0] > 0.16, names.index(n)))
+    # (parts, breakfast things) and every part, long or not, in the front row, the long tools
+    # (and the cereal box) behind them, handles forward: a long board behind the tools lay beyond
+    # the subjects' reach (the arm's IK missed the saw strokes on it by 13-19 cm for three of
+    # the four test subjects of ch. 4)
+    order = sorted(names, key=lambda n: (catalog.get(n).kind != "part"
+                                         and catalog.get(n).size[0] > 0.16, names.index(n)))
     spot: dict[str, tuple[float, float]] = {}
     y_edge, x_row, depth, budget = 0.06 * reach, x0, 0.0, 0.62 * reach
     for name in order:
@@ -359,8 +365,15 @@ def _solve(b: _Builder, model: HumanModel, subject: Subject, side: int, rate: fl
     q_act = CubicSpline(keys, q_keys, axis=0)(np.arange(n))
     q_act = np.clip(q_act + d["overlay"], ARM_LIMITS[:, 0], ARM_LIMITS[:, 1])
     # what the hand really did, against what was asked (position of the palm before overlays)
-    res = np.linalg.norm(model.arm_fk(np.clip(q_act - d["overlay"], ARM_LIMITS[:, 0],
-                                              ARM_LIMITS[:, 1]), side).palm - d["palm"], axis=1)
+    miss = model.arm_fk(np.clip(q_act - d["overlay"], ARM_LIMITS[:, 0], ARM_LIMITS[:, 1]),
+                        side).palm - d["palm"]
+    res = np.linalg.norm(miss, axis=1)
+    # an object in the hand goes where the hand went: where the arm cannot follow the asked path
+    # (a saw stroke beyond a short subject's reach misses it by up to 0.2 m) the tool stays in
+    # the hand instead of going on along the path without it
+    pos = d["pos"].copy()
+    held = np.flatnonzero(d["carried"] >= 0)
+    pos[held, d["carried"][held]] += miss[held]
     t = np.arange(n) / rate
     ph = rng.uniform(0, 2 * np.pi, 8)
     q_other = model.rest + 0.02 * np.sin(0.5 * t[:, None] + ph[None, :])
@@ -368,7 +381,7 @@ def _solve(b: _Builder, model: HumanModel, subject: Subject, side: int, rate: fl
     q_right, q_left = (q_act, q_other) if side == 1 else (q_other, q_act)
     fingers = np.clip(d["fingers"], FINGER_LIMITS[:, 0], FINGER_LIMITS[:, 1])
     return Timeline(subject, side, rate, q_right, q_left, fingers,
-                    np.clip(d["force"], 0.0, None), b.names, d["pos"], d["yaw"], b.segments, res)
+                    np.clip(d["force"], 0.0, None), b.names, pos, d["yaw"], b.segments, res)
 
 
 # --- the dissertation's scenarios ----------------------------------------------------------------

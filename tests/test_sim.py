@@ -112,6 +112,46 @@ def test_pad_actions_sessions_insert_both_parts_of_table_5_4():
     assert {s.target for s in steps if s.action == "aligning"} == {"nut"}
 
 
+def _sawing_session(subject_id: str, seed: int):
+    steps = [sc.Step("sawing", "long board", "saw"), sc.Step("rasping", "long board",
+                                                             "wood planer")]
+    return steps, AN.subject_set(subject_id)[0]
+
+
+def test_the_work_lies_in_the_front_row():
+    """A long board used to land behind the tools, beyond the subjects' reach: the arm's IK then
+    missed the saw strokes on it by 13-19 cm (three of the four test subjects of ch. 4)."""
+    subj = AN.subject_set("fine:5")[0]
+    steps, side = sc.steps_for("pad-actions", np.random.default_rng(1), 1)
+    lay = sc.layout_for(steps, side, subj.style.stand_off, np.random.default_rng(1),
+                        reach=subj.height_m / 1.75)
+    near = {o: p[0] - catalog.get(o).size[0] / 2 for o, (p, _) in lay.items()}
+    assert near["long board"] <= min(near.values()) + 0.031    # in the front row (± jitter)
+    tl = sc.render(steps, subj, 1, side=side)                   # (was 0.19 m on the saw)
+    for s in tl.segments:
+        i0, i1 = int(np.ceil(s.t0 * tl.rate)), int(s.t1 * tl.rate)
+        assert tl.ik_residual[i0:i1].max() < 0.04, s.action
+
+
+def test_a_tool_in_the_hand_goes_where_the_hand_goes(monkeypatch):
+    """Where the arm cannot follow the asked path, the tool stays in the hand: its offset from
+    the palm the arm reached is that of the grasp (before: the saw went on along the path,
+    up to 0.2 m from the hand)."""
+    steps, subj = _sawing_session("fine:5", 13)
+    far = {"saw": (np.array([0.45, 0.30, sc.TABLE_HEIGHT]), 0.3),
+           "wood planer": (np.array([0.45, 0.42, sc.TABLE_HEIGHT]), 0.3),
+           "long board": (np.array([0.75, 0.20, sc.TABLE_HEIGHT]), 0.2)}
+    monkeypatch.setattr(sc, "layout_for", lambda *a, **k: {k_: (p.copy(), y)
+                                                          for k_, (p, y) in far.items()})
+    tl = sc.render(steps, subj, 13)
+    assert tl.ik_residual.max() > 0.05        # the path is out of reach: the arm misses it
+    palm = HumanModel(subj).arm_fk(tl.q_acting(), tl.side).palm
+    for s in tl.segments:
+        i0, i1 = int(np.ceil(s.t0 * tl.rate)), int(s.t1 * tl.rate)
+        d = np.linalg.norm(palm[i0:i1] - tl.obj_pos[i0:i1, tl.objects.index(s.tool)], axis=1)
+        assert d.max() - d.min() < 0.02, (s.action, d.min(), d.max())
+
+
 def test_clutter_copies_never_swallow_a_part():
     """Look-alike red boards are placed only where their footprint overlaps nothing (a nut
     inside a board is never seen)."""
