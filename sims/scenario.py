@@ -369,8 +369,11 @@ def _solve(b: _Builder, model: HumanModel, subject: Subject, side: int, rate: fl
                         side).palm - d["palm"]
     res = np.linalg.norm(miss, axis=1)
     # an object in the hand goes where the hand went: where the arm cannot follow the asked path
-    # (a saw stroke beyond a short subject's reach misses it by up to 0.2 m) the tool stays in
-    # the hand instead of going on along the path without it
+    # (a saw stroke beyond the subject's reach missed it by up to 0.2 m) the tool stays in the
+    # hand instead of going on along the path without it. Known limit: in the 9-action sessions
+    # the long tools' homes in the back row are beyond reach too (the grasp missed by 0.08-0.3 m
+    # for subject 1, up to 0.6 m for others), so such a tool joins the hand at pick-up and
+    # returns to its home at put-down by that miss; the six-step task misses by < 3 mm
     pos = d["pos"].copy()
     held = np.flatnonzero(d["carried"] >= 0)
     pos[held, d["carried"][held]] += miss[held]
