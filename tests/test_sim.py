@@ -112,12 +112,6 @@ def test_pad_actions_sessions_insert_both_parts_of_table_5_4():
     assert {s.target for s in steps if s.action == "aligning"} == {"nut"}
 
 
-def _sawing_session(subject_id: str, seed: int):
-    steps = [sc.Step("sawing", "long board", "saw"), sc.Step("rasping", "long board",
-                                                             "wood planer")]
-    return steps, AN.subject_set(subject_id)[0]
-
-
 def test_the_work_lies_in_the_front_row():
     """A long board used to land behind the tools, beyond the subjects' reach: the arm's IK then
     missed the saw strokes on it by 13-19 cm (three of the four test subjects of ch. 4)."""
@@ -137,7 +131,9 @@ def test_a_tool_in_the_hand_goes_where_the_hand_goes(monkeypatch):
     """Where the arm cannot follow the asked path, the tool stays in the hand: its offset from
     the palm the arm reached is that of the grasp (before: the saw went on along the path,
     up to 0.2 m from the hand)."""
-    steps, subj = _sawing_session("fine:5", 13)
+    steps = [sc.Step("sawing", "long board", "saw"),
+             sc.Step("rasping", "long board", "wood planer")]
+    subj = AN.subject_set("fine:5")[0]
     far = {"saw": (np.array([0.45, 0.30, sc.TABLE_HEIGHT]), 0.3),
            "wood planer": (np.array([0.45, 0.42, sc.TABLE_HEIGHT]), 0.3),
            "long board": (np.array([0.75, 0.20, sc.TABLE_HEIGHT]), 0.2)}
