@@ -114,9 +114,14 @@ params = { key = "pad/test/**" }
         old_pid = launcher.children["ticker"].proc.pid
         t_kill = time.monotonic()
         os.kill(old_pid, signal.SIGKILL)
-        assert _wait(lambda: any(k == zenoh.SampleKind.PUT for k, _ in events), 10)
-        back = next(ts for k, ts in events if k == zenoh.SampleKind.PUT) - t_kill
-        assert launcher.children["ticker"].proc.pid != old_pid
+        # the restarted actor's token is the last PUT once the launcher holds a new process:
+        # the subscriber may still be told of the old token late (a PUT the old process made
+        # before the kill once passed for the restart, with the old pid still in place)
+        child = launcher.children["ticker"]
+        assert _wait(lambda: child.proc is not None and child.proc.pid != old_pid and any(
+            k == zenoh.SampleKind.PUT and ts > t_kill for k, ts in events), 10)
+        time.sleep(0.2)
+        back = max(ts for k, ts in events if k == zenoh.SampleKind.PUT) - t_kill
         assert launcher.children["ticker"].restarts == 1
         assert back < 2.0, f"restarted after {back:.2f} s"
         tok.undeclare()
