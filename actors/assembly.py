@@ -86,7 +86,7 @@ async def run_scanner(node: Node, cfg: ScannerConfig) -> None:
     # the scene's recent history: a request scans the assembly as it was at the step's end
     # (the request's source time), not as it is when the request arrives seconds later
     history: deque = deque(maxlen=int(HISTORY_S * 25))
-    requests: list = []         # scan requests that came while the part models were scanned
+    requests: list = []         # scan requests not yet answered (in order)
 
     def take(hdr, msg) -> None:
         if isinstance(msg, S.ObjectPoses):
@@ -118,13 +118,12 @@ async def run_scanner(node: Node, cfg: ScannerConfig) -> None:
             for _key, hdr, msg in node.drain():   # the inbox taken between scans: seconds of
                 take(hdr, msg)                    # scanning must not block Zenoh's thread
             await node.sleep(0)
-        for hdr, msg in requests:
-            scan_assembly(hdr, msg)
+        while requests:
+            scan_assembly(*requests.pop(0))
         async for _key, hdr, msg in node.messages():
-            if isinstance(msg, S.ObjectPoses):
-                history.append((hdr.t_src, msg))
-            else:
-                scan_assembly(hdr, msg)
+            take(hdr, msg)
+            while requests:
+                scan_assembly(*requests.pop(0))
     finally:
         cam.close()
 

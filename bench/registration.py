@@ -19,21 +19,14 @@ import numpy as np
 
 def nut_step(seed: int):
     """(reference model CP3, nut model, assembled model CM4, estimate_state keywords) of the
-    six-step task's step 4, built as ``pad eval registration`` builds it."""
+    six-step task's step 4, built as ``pad eval registration`` builds its first repetition."""
     from pad.core import registration as REG
-    from pad.core.anthropometry import FINE_SUBJECTS
-    from pad.evals.registration import STEP_MODELS
+    from pad.evals.registration import STEP_MODELS, task_setup
     from pad.sims import scans
-    from pad.sims import scenario as sc
 
     cam = scans.scanner_camera()
     try:
-        rng = np.random.default_rng([seed, 5, 0])
-        tl = sc.render(sc.pad_task(), FINE_SUBJECTS[0], seed=int(rng.integers(1 << 30)))
-        truths = scans.step_truths(tl)
-        models = {n: scans.scan_part(n, rng, cam).xyz for n in ("red board", "bolt", "nut",
-                                                                 "screw")}
-        syms = {n: REG.rotational_symmetry(m) for n, m in models.items()}
+        rng, truths, models, syms = task_setup(seed, 0, cam)
         v_ref = REG.part_voxel(models["red board"])
         prev, cp3 = None, None
         for i, truth in enumerate(truths[:4]):
@@ -98,28 +91,23 @@ def measure(seed: int = 0, repeats: int = 5, progress=lambda s: None) -> dict:
         return pc.ransac_matching(src, tgt, f_s, f_t, 1.5 * v, seed=seed + 7919 * h,
                                   iterations=50_000)[0]
 
-    # name → (PAD, its threads, the baseline, its threads, how each is done)
-    pairs = {
-        "state estimate, nut's step [s]": (estimate, 2, estimate, 1, "2 threads", "1 thread"),
-        "ICP from 8 starts [s]": (icp, 2, icp, 1, "2 threads", "1 thread"),
-        "RANSAC, 2 seeds [s]": (lambda: parallel.pool_map(ransac, range(2)), 2,
-                                lambda: [ransac(h) for h in range(2)], 1,
-                                "2 threads", "1 thread"),
-    }
+    # each figure: the same function on two threads (PAD) and on one (the baseline)
+    cases = {"state estimate, nut's step [s]": estimate, "ICP from 8 starts [s]": icp,
+             "RANSAC, 2 seeds [s]": lambda: parallel.pool_map(ransac, range(2))}
     figures, threads = {}, parallel.THREADS
     try:
-        for name, (ours, n_ours, base, n_base, ours_how, base_how) in pairs.items():
-            progress(f"{name}: {ours_how} against {base_how}, {repeats} rounds")
+        for name, fn in cases.items():
+            progress(f"{name}: 2 threads against 1, {repeats} rounds")
             t_ours, t_base, same = [], [], True
             for _ in range(repeats):          # alternating, so a drift hits both alike
-                parallel.THREADS = n_ours
-                a, x = _timed(ours)
-                parallel.THREADS = n_base
-                b, y = _timed(base)
+                parallel.THREADS = 2
+                a, x = _timed(fn)
+                parallel.THREADS = 1          # pool_map then runs the items one after another
+                b, y = _timed(fn)
                 t_ours.append(a)
                 t_base.append(b)
                 same &= all(np.array_equal(p, q) for p, q in zip(x, y))
-            figures[name] = {"ours": ours_how, "baseline": base_how,
+            figures[name] = {"ours": "2 threads", "baseline": "1 thread",
                              "ours_s": round(float(np.median(t_ours)), 4),
                              "baseline_s": round(float(np.median(t_base)), 4),
                              "speedup": round(float(np.median(t_base) / np.median(t_ours)), 2),

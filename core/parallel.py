@@ -16,6 +16,7 @@ __all__ = ["pool_map", "THREADS"]
 T = TypeVar("T")
 R = TypeVar("R")
 
+
 def _threads(text: str) -> int:
     try:
         n = int(text)

@@ -127,9 +127,9 @@ def part_voxel(xyz: np.ndarray, per_object: float = 20.0) -> float:
 
 class _Memo:
     """The last few downsampled clouds (with normals where asked) and FPFH features, keyed by
-    the cloud's bytes and the voxel (one registration thread uses it): a part model is scanned once before the task (5.3.1) and registered
-    at every step, and one step downsamples its assembled model at the same voxel for several
-    stages; this does that work once. Callers must not modify what it returns."""
+    the cloud's bytes and the voxel (one registration thread uses it): a part model is scanned
+    once before the task (5.3.1) and registered at every step, and one step downsamples its
+    assembled model at the same voxel for several stages; this does that work once. Callers must not modify what it returns."""
 
     def __init__(self, size: int = 24):
         self.size, self.items = size, OrderedDict()

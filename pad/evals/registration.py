@@ -82,6 +82,17 @@ def _state_dict(T: np.ndarray) -> dict:
             "theta_deg": _r(np.degrees(s["theta"]), 2), "phi_deg": _r(np.degrees(s["phi"]), 2)}
 
 
+def task_setup(seed: int, rep: int, cam):
+    """One repetition's set-up: (rng, the step truths, the part models scanned on the Lazy
+    Susan, their rotational symmetries). The rng goes on to scan the assembled models."""
+    rng = np.random.default_rng([seed, 5, rep])
+    subject = FINE_SUBJECTS[rep % len(FINE_SUBJECTS)]
+    tl = sc.render(sc.pad_task(), subject, seed=int(rng.integers(1 << 30)))
+    truths = scans.step_truths(tl)
+    models = {n: scans.scan_part(n, rng, cam).xyz for n in ("red board", "bolt", "nut", "screw")}
+    return rng, truths, models, {n: REG.rotational_symmetry(m) for n, m in models.items()}
+
+
 def six_step(seed: int, repetitions: int, progress: Callable[[str], None] = lambda s: None
              ) -> dict:
     """The six-step task of Table 5.4, ``repetitions`` times (see the module docstring)."""
@@ -96,15 +107,8 @@ def six_step(seed: int, repetitions: int, progress: Callable[[str], None] = lamb
     n_points: list[int] = []
     try:
         for rep in range(repetitions):
-            rng = np.random.default_rng([seed, 5, rep])
-            subject = FINE_SUBJECTS[rep % len(FINE_SUBJECTS)]
-            progress(f"six-step task {rep + 1}/{repetitions}: rendering")
-            tl = sc.render(sc.pad_task(), subject, seed=int(rng.integers(1 << 30)))
-            truths = scans.step_truths(tl)
-            progress(f"six-step task {rep + 1}/{repetitions}: scanning the part models")
-            models = {n: scans.scan_part(n, rng, cam).xyz for n in ("red board", "bolt", "nut",
-                                                                     "screw")}
-            syms = {n: REG.rotational_symmetry(m) for n, m in models.items()}
+            progress(f"six-step task {rep + 1}/{repetitions}: rendering, scanning the parts")
+            rng, truths, models, syms = task_setup(seed, rep, cam)
             n_points += [len(m) for m in models.values()]
             carried: dict[str, np.ndarray] = {}
             prev: REG.AssemblyState | None = None
