@@ -478,6 +478,39 @@ def cmd_sim(args) -> int:
     return 0
 
 
+def cmd_sim_reach(args) -> int:
+    from pad.core.anthropometry import subject_set
+    from pad.sims.reach import reach_report
+
+    try:
+        subjects = subject_set(args.subjects)
+    except ValueError as e:
+        raise UserError(str(e)) from None
+    advance, close = _progress(len(subjects), f"rendering {args.scenario} sessions")
+    try:
+        res = reach_report(args.scenario, subjects, args.repeats, args.seed, progress=advance)
+    except ValueError as e:
+        raise UserError(str(e)) from None
+    finally:
+        close()
+    from rich.table import Table
+
+    t = Table(title=f"{args.scenario}: the arm's worst IK miss (mm) during the action · on the "
+                    "way to it (reach, grasp, carry)")
+    t.add_column("action")
+    for sid, r in res.items():
+        t.add_column(f"subject {sid} ({r['height_cm']:.0f} cm)")
+    for a in sorted({a for r in res.values() for a in r["actions"]}):
+        cells = [(lambda m: "" if m is None else f"{m['action']['max_mm']:.0f} · "
+                  f"{m['approach']['max_mm']:.0f}")(r["actions"].get(a)) for r in res.values()]
+        t.add_row(a, *cells)
+    _console().print(t)
+    if args.json:
+        _print_json_last({"scenario": args.scenario, "subjects": res, "repeats": args.repeats,
+                          "seed": args.seed})
+    return 0
+
+
 def cmd_dataset(args) -> int:
     from pad.core.anthropometry import subject_set
     from pad.sims.dataset import generate
@@ -856,6 +889,17 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--png", default="pad-out/separability.png", help="confusion matrices picture")
     q.add_argument("--json", action="store_true")
     q.set_defaults(fn=cmd_sim)
+
+    q = ss.add_parser("reach", help="how far each subject's arm misses the asked hand path")
+    q.add_argument("--scenario", default="fine", help="pad | four-step | fine | pad-actions | "
+                                                      "breakfast")
+    q.add_argument("--subjects", default="fine", help="breakfast | fine | random:N:SEED; the "
+                                                     "first as a training session, the others "
+                                                     "as test sessions")
+    q.add_argument("--repeats", type=int, default=2, help="repeats of the scenario's actions")
+    q.add_argument("--seed", type=int, default=0)
+    q.add_argument("--json", action="store_true")
+    q.set_defaults(fn=cmd_sim_reach)
 
     p = sub.add_parser("dataset", help="simulated training and test sets")
     ds = p.add_subparsers(dest="dataset_cmd", required=True)

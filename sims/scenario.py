@@ -374,6 +374,7 @@ def _solve(b: _Builder, model: HumanModel, subject: Subject, side: int, rate: fl
     # the long tools' homes in the back row are beyond reach too (the grasp missed by 0.08-0.3 m
     # for subject 1, up to 0.6 m for others), so such a tool joins the hand at pick-up and
     # returns to its home at put-down by that miss; the six-step task misses by < 3 mm
+    # (``pad sim reach`` prints these misses per subject and action)
     pos = d["pos"].copy()
     held = np.flatnonzero(d["carried"] >= 0)
     pos[held, d["carried"][held]] += miss[held]

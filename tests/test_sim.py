@@ -362,3 +362,22 @@ def test_confusion_matrices_come_as_a_picture(tmp_path):
 
     png = confusion_grid(tmp_path / "c.png", [("a/b", ["a", "b"], np.array([[3, 1], [0, 4]]))])
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 2000
+
+
+def test_reach_report_sees_the_six_step_task_within_reach_and_a_far_layout_out_of_it(
+        monkeypatch):
+    """``pad sim reach``: the six-step task's hand path is reached to a few mm; the same steps
+    with the board moved beyond the arm show a miss of decimetres, during the actions."""
+    from pad.sims.reach import reach_report, session_misses
+
+    subj = AN.subject_set("fine:1")
+    res = reach_report("pad", subj, 1, 0)["1"]
+    assert set(res["actions"]) == {"inserting", "hammering", "wrenching", "aligning", "screwing"}
+    assert res["worst_mm"] < 5
+    steps = [sc.Step("hammering", "long board", "hammer")]
+    real = sc.layout_for
+    monkeypatch.setattr(sc, "layout_for", lambda *a, **k: {
+        n: ((np.array([0.95, 0.3, sc.TABLE_HEIGHT]), y) if n == "long board" else (p, y))
+        for n, (p, y) in real(*a, **k).items()})
+    far = session_misses(sc.render(steps, subj[0], 3))["hammering"]
+    assert min(far["action"]) > 0.1
