@@ -412,7 +412,13 @@ def _verify(T: np.ndarray, t: Template, cl_xyz: np.ndarray, cl_bins: np.ndarray,
     # (on the surface: within 2.5 σ or 0.6 voxel — the template is sampled at half a voxel)
     on = d < max(2.5 * cfg.sigma, 0.6 * t.voxel)
     ext = np.isfinite(tree.query(cl_xyz, distance_upper_bound=EXTENSION)[0])
-    cand = np.flatnonzero(same & ext & ~on)
+    # … beyond the template's box: a face the Lazy Susan saw only at a grazing angle is sparse
+    # in the template, and the scene's points on it are no sign of a bigger object (a saw's
+    # handle end seen head-on: 593 such points, 'explained' 0.88, in a clean scene)
+    lo, hi = t.bounds
+    loc = (cl_xyz - tr) @ R
+    beyond = ~np.all((loc >= lo) & (loc <= hi), axis=1)
+    cand = np.flatnonzero(same & ext & ~on & beyond)
     if len(cand):
         front = _in_front(p[vis], cl_xyz[cand], scene.pixel, cfg.depth_tolerance)
         cand = cand[~front]
@@ -431,11 +437,28 @@ def _verify(T: np.ndarray, t: Template, cl_xyz: np.ndarray, cl_bins: np.ndarray,
     return _Hypothesis(T, score, fitness, visible, explained, colour, rmse, used, ok)
 
 
+def _seen_over(t: Template, T: np.ndarray, c: np.ndarray, z: np.ndarray) -> np.ndarray:
+    """``T`` moved in the table's plane so that the centroid of the template's points that
+    face the sensor lies over ``c``, the cluster's centroid: the sensor sees an object's near
+    side, so the cluster's centroid is not over the object's middle (a 28 cm cereal box seen
+    from 45° above: 3 cm off — enough for its upright starts at the right turn to score worse
+    than wrong ones, and the box went undetected in a clean scene)."""
+    R = T[:3, :3]
+    p = t.xyz @ R.T + T[:3, 3]
+    seen = np.einsum("ij,ij->i", t.normals @ R.T, p) < 0
+    if not seen.any():
+        return T
+    d = c - p[seen].mean(0)
+    out = T.copy()
+    out[:3, 3] += d - (d @ z) * z
+    return out
+
+
 def _upright_starts(t: Template, cl_xyz: np.ndarray, plane: pc.Plane,
                     yaws: int) -> list[np.ndarray]:
-    """Poses with the template's z along the table normal, its centroid over the cluster's
-    centroid (both dropped onto the table), turned by ``yaws`` steps (a quarter as many, at
-    least one, for a template of a symmetric object: a cup's handle still needs a turn)."""
+    """Poses with the template's z along the table normal, turned by ``yaws`` steps (a quarter
+    as many, at least one, for a template of a symmetric object: a cup's handle still needs a
+    turn), over the cluster (:func:`_seen_over`)."""
     z = plane.normal
     c = cl_xyz.mean(0)
     base = c - (plane.height(c[None])[0]) * z          # the centroid dropped onto the table
@@ -454,7 +477,45 @@ def _upright_starts(t: Template, cl_xyz: np.ndarray, plane: pc.Plane,
         T = np.eye(4)
         T[:3, :3] = np.stack([x, y, z], 1)
         T[:3, 3] = base - T[:3, :3] @ mid
-        out.append(T)
+        out.append(_seen_over(t, T, c, z))
+    return out
+
+
+ELONGATED = 2.0   # a template this many times longer than wide (in the table's plane) …
+
+
+def _axis_starts(t: Template, cl_xyz: np.ndarray, plane: pc.Plane) -> list[np.ndarray]:
+    """… is also started with its long axis along the cluster's (both ways round): the yaw
+    grid of :func:`_upright_starts` is up to 22.5° off, and an 18 cm wrench turned that much
+    supports so little of the scene that ICP slides it along itself (3 cm off, not verified,
+    in a clean scene). Principal axes of the template's and the cluster's points in the plane;
+    none if either is not elongated."""
+    def axis(xy):
+        w, v = np.linalg.eigh(np.cov(xy.T))
+        return np.arctan2(v[1, 1], v[0, 1]), np.sqrt(w[1] / max(w[0], 1e-12))
+
+    if len(cl_xyz) < 3:
+        return []
+    phi_t, ratio_t = axis(t.xyz[:, :2])
+    z = plane.normal
+    x0 = np.cross([0.0, 1.0, 0.0], z)
+    if np.linalg.norm(x0) < 1e-6:
+        x0 = np.cross([1.0, 0.0, 0.0], z)
+    x0 /= np.linalg.norm(x0)
+    y0 = np.cross(z, x0)
+    c = cl_xyz.mean(0)
+    phi_c, ratio_c = axis(np.stack([(cl_xyz - c) @ x0, (cl_xyz - c) @ y0], 1))
+    if ratio_t < ELONGATED or ratio_c < ELONGATED:
+        return []
+    base = c - (plane.height(c[None])[0]) * z
+    mid = np.array([*t.xyz[:, :2].mean(0), 0.0])
+    out = []
+    for a in (phi_c - phi_t, phi_c - phi_t + np.pi):
+        x = np.cos(a) * x0 + np.sin(a) * y0
+        T = np.eye(4)
+        T[:3, :3] = np.stack([x, np.cross(z, x), z], 1)
+        T[:3, 3] = base - T[:3, :3] @ mid
+        out.append(_seen_over(t, T, c, z))
     return out
 
 
@@ -496,6 +557,7 @@ def _hypotheses(t: Template, cl_xyz: np.ndarray, cl_rgb: np.ndarray, cl_bins: np
     starts = _upright_starts(t, cl_xyz[anchor], plane, cfg.upright_yaws)
     if np.linalg.norm(cl_xyz[anchor].mean(0) - pts.mean(0)) > 0.01:   # pieces of one object
         starts += _upright_starts(t, pts, plane, cfg.upright_yaws)
+    starts += _axis_starts(t, cl_xyz[anchor], plane)
     ransac_T = None
     if feats is not None:
         T_r, fit = pc.ransac_matching(np.asarray(t.down.points), np.asarray(target.points),
@@ -519,12 +581,24 @@ def _hypotheses(t: Template, cl_xyz: np.ndarray, cl_rgb: np.ndarray, cl_bins: np
     tree = cKDTree(tgt_xyz)
     # upright starts stay on the table (x, y, turn); the RANSAC pose is refined freely and also
     # tried set down on the table
-    refined = [(_planar_icp(t, tree, tgt_xyz, T, plane), False) for T in starts]
+    refined = []
+    for T in starts:
+        T, fit = _planar_icp(t, tree, tgt_xyz, T, plane)
+        refined.append(((T, fit), False))
+        slid = _slide(t, T, scene, cfg)
+        if slid is not T:       # both: a partly hidden tool can slide onto a neighbour
+            refined.append((_planar_icp(t, tree, tgt_xyz, slid, plane), False))
     if ransac_T is not None:
         refined.append((_icp(t, target, ransac_T), True))
     refined.sort(key=lambda r: -r[0][1])
+    # verify the best-fitting *different* poses: starts that converged to one pose (a G clamp's
+    # yaw step and its axis start) would otherwise crowd out the right one
+    distinct: list = []
+    for r in refined:
+        if not any(_same_pose(r[0][0], q[0][0]) for q in distinct):
+            distinct.append(r)
     best = None
-    for (T, _), free6 in refined[:2]:            # verify the two best-fitting
+    for (T, _), free6 in distinct[:VERIFIED]:
         for T_h in ((T, _rest_on(T, plane)) if free6 else (T,)):
             if T_h is None:
                 continue
@@ -532,6 +606,34 @@ def _hypotheses(t: Template, cl_xyz: np.ndarray, cl_rgb: np.ndarray, cl_bins: np
             if best is None or (h.ok, h.score) > (best.ok, best.score):
                 best = h
     return best
+
+
+VERIFIED = 3   # distinct refined poses verified per template and region
+
+
+def _same_pose(A: np.ndarray, B: np.ndarray, dist: float = 0.005, angle_deg: float = 5.0
+               ) -> bool:
+    """Two poses within ``dist`` and ``angle_deg`` of each other."""
+    cos = (np.trace(A[:3, :3].T @ B[:3, :3]) - 1) / 2
+    return (np.linalg.norm(A[:3, 3] - B[:3, 3]) < dist
+            and cos > np.cos(np.radians(angle_deg)))
+
+
+SLIDE = np.linspace(-0.06, 0.06, 25)   # [m] shifts along a long template's axis, 5 mm apart
+
+
+def _slide(t: Template, T: np.ndarray, scene: _SceneDepth, cfg: RecognizerConfig) -> np.ndarray:
+    """Pose ``T`` of a long template moved along its long axis to where the scene's depth
+    supports it best (:func:`_start_scores`). Seen along its axis, a long tool's points
+    barely pin ICP down that way: a saw with its handle's end towards the camera settled 5 cm
+    off and failed verification (visible 0.66) while the pose 5 cm on passed."""
+    lo, hi = t.bounds
+    long = int(np.argmax(hi[:2] - lo[:2]))
+    if hi[long] - lo[long] <= 0.1:
+        return T
+    cands = [T @ _translation(d * np.eye(3)[long]) for d in SLIDE]
+    score = _start_scores(t, cands, scene, cfg.depth_tolerance)
+    return cands[int(np.argmax(score))] if max(score) > score[len(SLIDE) // 2] else T
 
 
 def _translation(d: np.ndarray) -> np.ndarray:

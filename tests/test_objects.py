@@ -7,7 +7,7 @@ from pad.core import pointcloud as pc
 from pad.evals import objects as EO
 from pad.sims import rgbd, scans
 
-NAMES = ("red board", "bolt", "hammer", "screwdriver")
+NAMES = ("red board", "bolt", "hammer", "screwdriver", "wrench", "saw", "cereal box")
 
 
 @pytest.fixture(scope="module")
@@ -31,8 +31,8 @@ def test_templates_follow_the_view_protocol(world):
     assert board.size[:2] == pytest.approx([0.12, 0.08], abs=0.01)   # in the object's frame
     top = board.xyz[board.xyz[:, 2] > 0.015, 2]
     assert np.median(top) == pytest.approx(0.02, abs=0.0015)                # its top face
-    with pytest.raises(ValueError, match="no template for 'saw'"):
-        lib.template("saw")
+    with pytest.raises(ValueError, match="no template for 'drill'"):
+        lib.template("drill")
 
 
 def test_recognizes_the_object_in_a_clean_scene(world):
@@ -54,11 +54,71 @@ def test_recognizes_the_object_in_a_clean_scene(world):
     assert abs(d.T_world_object[2, 3] - rgbd.TABLE_HEIGHT) < 0.005
 
 
+@pytest.mark.parametrize("name, pos, yaw", [
+    # an 18 mm-thin wrench turned between the upright starts' 45° yaw steps: ICP from the
+    # nearest step slid it 3 cm along itself; a start along the cluster's long axis finds it
+    ("wrench", [0.5215, 0.2328, rgbd.TABLE_HEIGHT], 1.4774),
+    # a saw with its handle's end towards the camera: a face the turntable saw only at a grazing
+    # angle, whose scene points were taken for a bigger look-alike beyond the template; and
+    # seen along its axis, ICP left it 5 cm off that way
+    ("saw", [0.4302, -0.0599, rgbd.TABLE_HEIGHT], -2.967),
+    # a tall box: its upright starts were put over the centroid of its seen near side, 3 cm
+    # off its middle, and at the right turn scored worse than at wrong ones
+    ("cereal box", [0.498, 0.016, rgbd.TABLE_HEIGHT], np.radians(-96.9))])
+def test_recognizes_long_objects_whatever_their_turn(world, name, pos, yaw):
+    cam, lib = world
+    T_wc = rgbd.scene_camera()
+    hits = 0
+    for k in range(3):
+        cam.place(name, pos, [0, 0, np.sin(yaw / 2), np.cos(yaw / 2)])
+        try:
+            xyz, rgb = cam.capture(T_wc, np.random.default_rng([5, k]))
+        finally:
+            cam.hide(name)
+        dets = OB.recognize(xyz, rgb, T_wc, lib, seed=k)
+        hits += [d.name for d in dets] == [name] and _near(dets[0], pos, 0.02)
+    assert hits == 3
+
+
+def test_upright_starts_put_the_seen_side_over_the_cluster():
+    """:func:`_seen_over`: a box seen from one side is placed so that its sensor-facing points'
+    centroid lies over the cluster's, in the table's plane (not its middle over that
+    centroid)."""
+    g = np.linspace(-0.5, 0.5, 11)
+    faces = []
+    for axis in range(3):                       # a 0.2 × 0.1 × 0.3 box's six faces
+        for sign in (-1, 1):
+            u, v = np.meshgrid(g, g)
+            p = np.zeros((u.size, 3))
+            p[:, axis] = 0.5 * sign
+            p[:, [a for a in range(3) if a != axis]] = np.stack([u.ravel(), v.ravel()], 1)
+            n = np.zeros_like(p)
+            n[:, axis] = sign
+            faces.append((p, n))
+    half = np.array([0.2, 0.1, 0.3])
+    xyz = np.concatenate([p for p, _ in faces]) * half + [0, 0, 0.15]
+    normals = np.concatenate([n for _, n in faces])
+    t = OB.Template("box", xyz, np.zeros((len(xyz), 3), np.uint8), normals, 0.01, 4,
+                    np.ones(pc.COLOR_DIM) / pc.COLOR_DIM, False)
+    z = np.array([0.0, -np.sqrt(0.5), -np.sqrt(0.5)])      # table normal in the camera frame
+    T_true = np.eye(4)
+    T_true[:3, :3] = np.stack([[1.0, 0, 0], np.cross(z, [1.0, 0, 0]), z], 1)
+    T_true[:3, 3] = [0.02, 0.3, 0.9]
+    p = xyz @ T_true[:3, :3].T + T_true[:3, 3]
+    seen = np.einsum("ij,ij->i", normals @ T_true[:3, :3].T, p) < 0
+    c = p[seen].mean(0)
+    wrong = T_true.copy()
+    wrong[:3, 3] = c - (c - T_true[:3, 3]) @ z * z    # the middle over the seen centroid
+    T = OB._seen_over(t, wrong, c, z)
+    assert np.linalg.norm(T[:3, 3] - T_true[:3, 3]) < 0.01 < np.linalg.norm(wrong[:3, 3] - T_true[:3, 3])
+
+
 def test_recognizes_the_board_among_look_alikes_and_clutter(world):
     """Fig. 5.7 (c, d): red blocks of other sizes are not taken for the red board."""
     cam, lib = world
     for k in range(2):
-        scene = EO.make_scene(cam, "red board", "clutter", np.random.default_rng([3, k]), NAMES)
+        scene = EO.make_scene(cam, "red board", "clutter", np.random.default_rng([3, k]),
+                               NAMES[:4])
         dets = OB.recognize(scene.xyz, scene.rgb, scene.T_world_camera, lib, seed=0)
         decision, _ = EO._decide(scene, dets)
         assert decision == "red board"
@@ -71,7 +131,7 @@ def test_recognizes_the_board_among_look_alikes_and_clutter(world):
 
 def test_recognizes_a_partly_hidden_object(world):
     cam, lib = world
-    scene = EO.make_scene(cam, "hammer", "occlusion", np.random.default_rng([4, 0]), NAMES)
+    scene = EO.make_scene(cam, "hammer", "occlusion", np.random.default_rng([4, 0]), NAMES[:4])
     assert 0.05 < scene.occluded < 0.5
     dets = OB.recognize(scene.xyz, scene.rgb, scene.T_world_camera, lib, seed=0)
     assert EO._decide(scene, dets)[0] == "hammer"
