@@ -454,31 +454,37 @@ def _seen_over(t: Template, T: np.ndarray, c: np.ndarray, z: np.ndarray) -> np.n
     return out
 
 
-def _upright_starts(t: Template, cl_xyz: np.ndarray, plane: pc.Plane,
-                    yaws: int) -> list[np.ndarray]:
-    """Poses with the template's z along the table normal, turned by ``yaws`` steps (a quarter
-    as many, at least one, for a template of a symmetric object: a cup's handle still needs a
-    turn), over the cluster (:func:`_seen_over`)."""
+def _table_axes(plane: pc.Plane) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(x0, y0, z): two axes in the table's plane and its normal, in the camera frame."""
     z = plane.normal
-    c = cl_xyz.mean(0)
-    base = c - (plane.height(c[None])[0]) * z          # the centroid dropped onto the table
     x0 = np.cross([0.0, 1.0, 0.0], z)
     if np.linalg.norm(x0) < 1e-6:
         x0 = np.cross([1.0, 0.0, 0.0], z)
     x0 /= np.linalg.norm(x0)
-    y0 = np.cross(z, x0)
+    return x0, np.cross(z, x0), z
+
+
+def _upright(t: Template, a: float, cl_xyz: np.ndarray, plane: pc.Plane) -> np.ndarray:
+    """The template upright on the table, turned by ``a`` from the table's x0 axis, over the
+    cluster (:func:`_seen_over`)."""
+    x0, y0, z = _table_axes(plane)
+    c = cl_xyz.mean(0)
+    base = c - (plane.height(c[None])[0]) * z          # the centroid dropped onto the table
     mid = np.array([*t.xyz[:, :2].mean(0), 0.0])
-    out = []
+    x = np.cos(a) * x0 + np.sin(a) * y0
+    T = np.eye(4)
+    T[:3, :3] = np.stack([x, np.cross(z, x), z], 1)
+    T[:3, 3] = base - T[:3, :3] @ mid
+    return _seen_over(t, T, c, z)
+
+
+def _upright_starts(t: Template, cl_xyz: np.ndarray, plane: pc.Plane,
+                    yaws: int) -> list[np.ndarray]:
+    """Poses with the template's z along the table normal, turned by ``yaws`` steps (a quarter
+    as many, at least one, for a template of a symmetric object: a cup's handle still needs a
+    turn), over the cluster (:func:`_upright`)."""
     n = max(1, yaws // 4) if t.symmetric else yaws
-    for k in range(n):
-        a = 2 * np.pi * k / n
-        x = np.cos(a) * x0 + np.sin(a) * y0
-        y = np.cross(z, x)
-        T = np.eye(4)
-        T[:3, :3] = np.stack([x, y, z], 1)
-        T[:3, 3] = base - T[:3, :3] @ mid
-        out.append(_seen_over(t, T, c, z))
-    return out
+    return [_upright(t, 2 * np.pi * k / n, cl_xyz, plane) for k in range(n)]
 
 
 ELONGATED = 2.0   # a template this many times longer than wide (in the table's plane) …
@@ -497,26 +503,12 @@ def _axis_starts(t: Template, cl_xyz: np.ndarray, plane: pc.Plane) -> list[np.nd
     if len(cl_xyz) < 3:
         return []
     phi_t, ratio_t = axis(t.xyz[:, :2])
-    z = plane.normal
-    x0 = np.cross([0.0, 1.0, 0.0], z)
-    if np.linalg.norm(x0) < 1e-6:
-        x0 = np.cross([1.0, 0.0, 0.0], z)
-    x0 /= np.linalg.norm(x0)
-    y0 = np.cross(z, x0)
+    x0, y0, _ = _table_axes(plane)
     c = cl_xyz.mean(0)
     phi_c, ratio_c = axis(np.stack([(cl_xyz - c) @ x0, (cl_xyz - c) @ y0], 1))
     if ratio_t < ELONGATED or ratio_c < ELONGATED:
         return []
-    base = c - (plane.height(c[None])[0]) * z
-    mid = np.array([*t.xyz[:, :2].mean(0), 0.0])
-    out = []
-    for a in (phi_c - phi_t, phi_c - phi_t + np.pi):
-        x = np.cos(a) * x0 + np.sin(a) * y0
-        T = np.eye(4)
-        T[:3, :3] = np.stack([x, np.cross(z, x), z], 1)
-        T[:3, 3] = base - T[:3, :3] @ mid
-        out.append(_seen_over(t, T, c, z))
-    return out
+    return [_upright(t, a, cl_xyz, plane) for a in (phi_c - phi_t, phi_c - phi_t + np.pi)]
 
 
 def _icp(t: Template, target: o3d.geometry.PointCloud,
@@ -529,6 +521,34 @@ def _icp(t: Template, target: o3d.geometry.PointCloud,
     T, fit, _ = pc.icp(src, tgt, T, 1.2 * t.voxel, tree=tree,
                        target_normals=np.asarray(target.normals), tukey=t.voxel)
     return T, fit
+
+
+VERIFIED = 3   # distinct refined poses verified per template and region
+
+
+def _same_pose(A: np.ndarray, B: np.ndarray, dist: float = 0.005, angle_deg: float = 5.0
+               ) -> bool:
+    """Two poses within ``dist`` and ``angle_deg`` of each other."""
+    cos = (np.trace(A[:3, :3].T @ B[:3, :3]) - 1) / 2
+    return (np.linalg.norm(A[:3, 3] - B[:3, 3]) < dist
+            and cos > np.cos(np.radians(angle_deg)))
+
+
+SLIDE = np.linspace(-0.06, 0.06, 25)   # [m] shifts along a long template's axis, 5 mm apart
+
+
+def _slide(t: Template, T: np.ndarray, scene: _SceneDepth, cfg: RecognizerConfig) -> np.ndarray:
+    """Pose ``T`` of a long template moved along its long axis to where the scene's depth
+    supports it best (:func:`_start_scores`). Seen along its axis, a long tool's points
+    barely pin ICP down that way: a saw with its handle's end towards the camera settled 5 cm
+    off and failed verification (visible 0.66) while the pose 5 cm on passed."""
+    lo, hi = t.bounds
+    long = int(np.argmax(hi[:2] - lo[:2]))
+    if hi[long] - lo[long] <= 0.1:
+        return T
+    cands = [T @ _translation(d * np.eye(3)[long]) for d in SLIDE]
+    score = _start_scores(t, cands, scene, cfg.depth_tolerance)
+    return cands[int(np.argmax(score))] if max(score) > score[len(SLIDE) // 2] else T
 
 
 def _hypotheses(t: Template, cl_xyz: np.ndarray, cl_rgb: np.ndarray, cl_bins: np.ndarray,
@@ -606,34 +626,6 @@ def _hypotheses(t: Template, cl_xyz: np.ndarray, cl_rgb: np.ndarray, cl_bins: np
             if best is None or (h.ok, h.score) > (best.ok, best.score):
                 best = h
     return best
-
-
-VERIFIED = 3   # distinct refined poses verified per template and region
-
-
-def _same_pose(A: np.ndarray, B: np.ndarray, dist: float = 0.005, angle_deg: float = 5.0
-               ) -> bool:
-    """Two poses within ``dist`` and ``angle_deg`` of each other."""
-    cos = (np.trace(A[:3, :3].T @ B[:3, :3]) - 1) / 2
-    return (np.linalg.norm(A[:3, 3] - B[:3, 3]) < dist
-            and cos > np.cos(np.radians(angle_deg)))
-
-
-SLIDE = np.linspace(-0.06, 0.06, 25)   # [m] shifts along a long template's axis, 5 mm apart
-
-
-def _slide(t: Template, T: np.ndarray, scene: _SceneDepth, cfg: RecognizerConfig) -> np.ndarray:
-    """Pose ``T`` of a long template moved along its long axis to where the scene's depth
-    supports it best (:func:`_start_scores`). Seen along its axis, a long tool's points
-    barely pin ICP down that way: a saw with its handle's end towards the camera settled 5 cm
-    off and failed verification (visible 0.66) while the pose 5 cm on passed."""
-    lo, hi = t.bounds
-    long = int(np.argmax(hi[:2] - lo[:2]))
-    if hi[long] - lo[long] <= 0.1:
-        return T
-    cands = [T @ _translation(d * np.eye(3)[long]) for d in SLIDE]
-    score = _start_scores(t, cands, scene, cfg.depth_tolerance)
-    return cands[int(np.argmax(score))] if max(score) > score[len(SLIDE) // 2] else T
 
 
 def _translation(d: np.ndarray) -> np.ndarray:
