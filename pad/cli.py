@@ -500,10 +500,12 @@ def cmd_sim_reach(args) -> int:
     t.add_column("action")
     for sid, r in res.items():
         t.add_column(f"subject {sid} ({r['height_cm']:.0f} cm)")
+
+    def cell(m: dict | None) -> str:
+        return "" if m is None else f"{m['action']['max_mm']:.0f} · {m['approach']['max_mm']:.0f}"
+
     for a in sorted({a for r in res.values() for a in r["actions"]}):
-        cells = [(lambda m: "" if m is None else f"{m['action']['max_mm']:.0f} · "
-                  f"{m['approach']['max_mm']:.0f}")(r["actions"].get(a)) for r in res.values()]
-        t.add_row(a, *cells)
+        t.add_row(a, *(cell(r["actions"].get(a)) for r in res.values()))
     _console().print(t)
     if args.json:
         _print_json_last({"scenario": args.scenario, "subjects": res, "repeats": args.repeats,

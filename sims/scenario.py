@@ -373,7 +373,8 @@ def _solve(b: _Builder, model: HumanModel, subject: Subject, side: int, rate: fl
     # hand instead of going on along the path without it. Known limit: in the 9-action sessions
     # the long tools' homes in the back row are beyond reach too (the grasp missed by 0.08-0.3 m
     # for subject 1, up to 0.6 m for others), so such a tool joins the hand at pick-up and
-    # returns to its home at put-down by that miss; the six-step task misses by < 3 mm
+    # returns to its home at put-down by that miss; the six-step task misses by < 3 mm for
+    # subject 1 (124 mm on the 155 cm subject 2's way to the screwdriver)
     # (``pad sim reach`` prints these misses per subject and action)
     pos = d["pos"].copy()
     held = np.flatnonzero(d["carried"] >= 0)

@@ -366,8 +366,8 @@ def test_confusion_matrices_come_as_a_picture(tmp_path):
 
 def test_reach_report_sees_the_six_step_task_within_reach_and_a_far_layout_out_of_it(
         monkeypatch):
-    """``pad sim reach``: the six-step task's hand path is reached to a few mm; the same steps
-    with the board moved beyond the arm show a miss of decimetres, during the actions."""
+    """``pad sim reach``: the six-step task's hand path is reached to a few mm; hammering on a
+    board moved beyond the arm shows a miss of decimetres during the action."""
     from pad.sims.reach import reach_report, session_misses
 
     subj = AN.subject_set("fine:1")
