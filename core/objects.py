@@ -415,10 +415,10 @@ def _verify(T: np.ndarray, t: Template, cl_xyz: np.ndarray, cl_bins: np.ndarray,
     # … beyond the template's box: a face the Lazy Susan saw only at a grazing angle is sparse
     # in the template, and the scene's points on it are no sign of a bigger object (a saw's
     # handle end seen head-on: 593 such points, 'explained' 0.88, in a clean scene)
+    cand = np.flatnonzero(same & ext & ~on)
     lo, hi = t.bounds
-    loc = (cl_xyz - tr) @ R
-    beyond = ~np.all((loc >= lo) & (loc <= hi), axis=1)
-    cand = np.flatnonzero(same & ext & ~on & beyond)
+    loc = (cl_xyz[cand] - tr) @ R
+    cand = cand[~np.all((loc >= lo) & (loc <= hi), axis=1)]
     if len(cand):
         front = _in_front(p[vis], cl_xyz[cand], scene.pixel, cfg.depth_tolerance)
         cand = cand[~front]

@@ -42,19 +42,17 @@ def session_misses(tl: sc.Timeline) -> dict[str, dict[str, list[float]]]:
 def reach_report(scenario: str, subjects: tuple[Subject, ...], repeats: int, seed: int,
                  progress: Callable[[str], None] = lambda s: None) -> dict:
     """Per subject: per action the median and worst miss during it and on the way to it [mm],
-    from one session each, seeded as the evaluations seed theirs (the first subject's training
-    session ``seed·1000 + 1``, the others' test sessions ``seed·1000 + 10 + i``)."""
+    from one session each, seeded as the evaluations seed theirs (:func:`scenario.session_seed`:
+    the first subject's training session, the others' test sessions)."""
     if repeats < 1:
         raise ValueError(f"repeats must be ≥ 1, got {repeats}")
     if not subjects:
         raise ValueError("reach needs at least one subject")
     out = {}
     for i, subj in enumerate(subjects):
-        s = seed * 1000 + (1 if i == 0 else 10 + i - 1)
+        s = sc.session_seed(seed, "train") if i == 0 else sc.session_seed(seed, "test", i - 1)
         progress(f"{scenario}: subject {subj.id}")
-        rng = np.random.default_rng(s)
-        steps, side = sc.steps_for(scenario, rng, repeats)
-        misses = session_misses(sc.render(steps, subj, s, side=side))
+        misses = session_misses(sc.session(scenario, subj, repeats, s))
         out[subj.id] = {
             "height_cm": round(subj.height_m * 100, 1),
             "actions": {a: {k: {"median_mm": round(1000 * float(np.median(v)), 1),

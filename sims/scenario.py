@@ -371,10 +371,10 @@ def _solve(b: _Builder, model: HumanModel, subject: Subject, side: int, rate: fl
     # an object in the hand goes where the hand went: where the arm cannot follow the asked path
     # (a saw stroke beyond the subject's reach missed it by up to 0.2 m) the tool stays in the
     # hand instead of going on along the path without it. Known limit: in the 9-action sessions
-    # the long tools' homes in the back row are beyond reach too (the grasp missed by 0.08-0.3 m
-    # for subject 1, up to 0.6 m for others), so such a tool joins the hand at pick-up and
-    # returns to its home at put-down by that miss; the six-step task misses by < 3 mm for
-    # subject 1 (124 mm on the 155 cm subject 2's way to the screwdriver)
+    # the long tools' homes in the back row are beyond reach too (the way to them missed by
+    # 0.08-0.28 m for subject 1, up to 0.7 m for others), so such a tool joins the hand at
+    # pick-up and returns to its home at put-down by that miss; the six-step task misses by
+    # < 3 mm for subject 1 (124 mm on the 155 cm subject 2's way to the screwdriver)
     # (``pad sim reach`` prints these misses per subject and action)
     pos = d["pos"].copy()
     held = np.flatnonzero(d["carried"] >= 0)
@@ -484,6 +484,23 @@ def steps_for(name: str, rng: np.random.Generator, repeats: int = 1) -> tuple[li
     if name == "breakfast":
         return [s for _ in range(repeats) for s in breakfast_routine(rng)], 1
     raise ValueError(f"unknown scenario {name!r} (known: {', '.join(SCENARIOS)})")
+
+
+def session_seed(seed: int, role: str, i: int = 0) -> int:
+    """The seed of one session of an evaluation run with ``seed``: the training subject's
+    ``"train"`` session, its ``"held"``-out one, or test subject ``i``'s ``"test"`` session."""
+    offsets = {"train": 1, "held": 2, "test": 10 + i}
+    if role not in offsets:
+        raise ValueError(f"role must be one of {', '.join(offsets)}, got {role!r}")
+    return seed * 1000 + offsets[role]
+
+
+def session(scenario: str, subject: Subject, repeats: int, seed: int) -> Timeline:
+    """One session of a named scenario (:func:`steps_for`) performed by ``subject``; its steps
+    and its performance drawn from one ``seed``."""
+    rng = np.random.default_rng(seed)
+    steps, side = steps_for(scenario, rng, repeats)
+    return render(steps, subject, seed, side=side)
 
 
 def kinect_joints(tl: Timeline) -> np.ndarray:

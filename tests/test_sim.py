@@ -381,3 +381,7 @@ def test_reach_report_sees_the_six_step_task_within_reach_and_a_far_layout_out_o
         for n, (p, y) in real(*a, **k).items()})
     far = session_misses(sc.render(steps, subj[0], 3))["hammering"]
     assert min(far["action"]) > 0.1
+    assert [sc.session_seed(2, r) for r in ("train", "held")] == [2001, 2002]
+    assert sc.session_seed(2, "test", 3) == 2013
+    with pytest.raises(ValueError, match="role must be one of"):
+        sc.session_seed(0, "calibration")

@@ -29,6 +29,7 @@ from pad.core.hmm import ActionHMMs
 from pad.core.sequence import SequenceHMM
 from pad.sims import actions as A
 from pad.sims import catalog
+from pad.sims import scenario as sc
 
 from . import report
 from .recordings import Recording, record_many
@@ -57,9 +58,9 @@ class Setup:
 # --- data --------------------------------------------------------------------------------------
 
 def _record(setup: Setup) -> tuple[Recording, Recording, list[Recording]]:
-    jobs = [(setup.scenario, setup.train_subject, setup.train_repeats, setup.seed * 1000 + 1),
-            (setup.scenario, setup.train_subject, setup.train_repeats, setup.seed * 1000 + 2)]
-    jobs += [(setup.scenario, s, setup.test_repeats, setup.seed * 1000 + 10 + i)
+    jobs = [(setup.scenario, setup.train_subject, setup.train_repeats,
+             sc.session_seed(setup.seed, role)) for role in ("train", "held")]
+    jobs += [(setup.scenario, s, setup.test_repeats, sc.session_seed(setup.seed, "test", i))
              for i, s in enumerate(setup.test_subjects)]
     recs = record_many(jobs, progress=lambda d, n: setup.progress(
         f"simulating sessions {d}/{n}"))

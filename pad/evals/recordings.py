@@ -57,9 +57,7 @@ class Recording:
 
 
 def record(scenario: str, subject: Subject, repeats: int, seed: int) -> Recording:
-    rng = np.random.default_rng(seed)
-    steps, side = sc.steps_for(scenario, rng, repeats)
-    tl = sc.render(steps, subject, seed, side=side)
+    tl = sc.session(scenario, subject, repeats, seed)
     kin, glove, force = M.KinectModel(), M.GloveModel(), M.ForceModel()
     ratio = int(round(tl.rate / kin.rate_hz))
     srng = np.random.default_rng([seed, 7])
