@@ -460,6 +460,21 @@ def breakfast_routine(rng: np.random.Generator, max_steps: int = 12) -> list[Ste
     return out
 
 
+def breakfast_session(rng: np.random.Generator, each: int) -> list[Step]:
+    """Breakfast routines, one after another, until every action of ch. 3 has been performed at
+    least ``each`` times — 3.4.1: each subject "was asked to do breakfast routine several times
+    until enough actions were collected for each action type". A fixed number of routines
+    leaves the rare ones short: shake, which follows pour(milk box) 3 times in 10, came twice
+    in 12 routines."""
+    out: list[Step] = []
+    counts = dict.fromkeys(A.BREAKFAST_ACTIONS, 0)
+    while min(counts.values()) < each:
+        for step in breakfast_routine(rng):
+            out.append(step)
+            counts[step.action] += 1
+    return out
+
+
 SCENARIOS = ("pad", "four-step", "fine", "pad-actions", "breakfast")
 
 
@@ -467,7 +482,8 @@ def steps_for(name: str, rng: np.random.Generator, repeats: int = 1) -> tuple[li
     """(steps, acting side) of a named scenario.
 
     ``pad``: Table 5.4; ``four-step``: ch. 6; ``fine``: the 7 actions of ch. 4, ``pad-actions``:
-    the 9 of 5.4.2 (each ``repeats`` times, shuffled); ``breakfast``: ``repeats`` routines of ch. 3.
+    the 9 of 5.4.2 (each ``repeats`` times, shuffled); ``breakfast``: routines of ch. 3 until each
+    of its actions has been performed at least ``repeats`` times (:func:`breakfast_session`).
     The dissertation's glove and force sensors were on the left hand (4.4.1), its breakfast
     actions right-handed (3.4).
     """
@@ -482,7 +498,7 @@ def steps_for(name: str, rng: np.random.Generator, repeats: int = 1) -> tuple[li
     if name == "pad-actions":
         return fine_session(A.PAD_ACTIONS, repeats, rng), -1
     if name == "breakfast":
-        return [s for _ in range(repeats) for s in breakfast_routine(rng)], 1
+        return breakfast_session(rng, repeats), 1
     raise ValueError(f"unknown scenario {name!r} (known: {', '.join(SCENARIOS)})")
 
 

@@ -112,6 +112,19 @@ def test_pad_actions_sessions_insert_both_parts_of_table_5_4():
     assert {s.target for s in steps if s.action == "aligning"} == {"nut"}
 
 
+def test_breakfast_sessions_run_until_every_action_is_performed_often_enough():
+    """3.4.1: routines "until enough actions were collected for each action type" — a fixed
+    number of routines left shake, the rare one, with 2 of 82 test executions."""
+    from collections import Counter
+
+    steps, side = sc.steps_for("breakfast", np.random.default_rng(3), repeats=3)
+    counts = Counter(s.action for s in steps)
+    assert side == 1 and set(counts) == set(A.BREAKFAST_ACTIONS)
+    assert min(counts.values()) == 3 == counts["shake"]    # it stops once the rarest has 3
+    again, _ = sc.steps_for("breakfast", np.random.default_rng(3), repeats=3)
+    assert again == steps
+
+
 def test_the_work_lies_in_the_front_row():
     """A long board used to land behind the tools, beyond the subjects' reach: the arm's IK then
     missed the saw strokes on it by 13-19 cm (three of the four test subjects of ch. 4)."""

@@ -23,14 +23,14 @@ def add_parsers(sub, fn) -> None:
         q.add_argument("--json", action="store_true")
         q.set_defaults(fn=fn)
 
-    def common(q, subjects: str, train: int, test: int):
+    def common(q, subjects: str, train: int, test: int, unit: str = "repeats of the session"):
         q.add_argument("--test-subjects", default=subjects,
                        help=f"test subjects: a table with ids ({subjects}) or random:N "
                             "(new subjects drawn from --seed)")
         q.add_argument("--train-repeats", type=int, default=train,
-                       help="repeats of the session by the training subject (subject 1)")
+                       help=f"{unit} by the training subject (subject 1)")
         q.add_argument("--test-repeats", type=int, default=test,
-                       help="repeats of the session by each test subject")
+                       help=f"{unit} by each test subject")
         q.add_argument("--emission", choices=("categorical", "gaussian"), default="categorical",
                        help="low-level HMM emissions (the dissertation's: categorical)")
         q.add_argument("--objects", default=str(OBJECT_CONFUSION),
@@ -39,7 +39,7 @@ def add_parsers(sub, fn) -> None:
         finish(q)
 
     common(es.add_parser("breakfast", help="ch. 3: Tables 3.3-3.5, Fig. 3.14"),
-           "breakfast:2,3,4", 10, 4)
+           "breakfast:2,3,4", 6, 3, unit="routines until each action is performed this often")
     common(es.add_parser("fine", help="ch. 4: Tables 4.3, 4.5-4.7, Fig. 4.17"),
            "fine:2,3,4,5", 10, 4)
     common(es.add_parser("pad-actions", help="5.4.2: Tables 5.2, 5.3"), "fine:2,3,4,5", 10, 4)
