@@ -237,21 +237,24 @@ def evaluate_breakfast(object_context: ObjectContext, train_repeats: int = 6,
         return L, post, det, obj_dec
 
     def mid_pairs(rec, post, det, obj_dec):
-        """The mid level's (action, object) decision for each execution, −1 = not detected."""
+        """The mid level's (action, object) decision for each execution, None = not detected.
+        A pair the training never saw (fill on the cup) is a detection all the same: it stays
+        an observation for the high level to correct, not a "not detected"."""
         out = []
         for s in rec.segments:
             a = segment_vote(post.argmax(1), det, s, W)
             if a < 0:
-                out.append(-1)
+                out.append(None)
                 continue
             sl = _window_range(s, W)
             o = rec.objects[int(np.bincount(obj_dec[sl][obj_dec[sl] >= 0]).argmax())]
-            pair = (acts[a], o)
-            out.append(pairs.index(pair) if pair in pairs else -1)
+            out.append((acts[a], o))
         return out
 
-    # high-level HMM: transitions from the training routine, emissions from held-out data
-    hh = SequenceHMM(pairs, list(range(len(pairs))) + [-1])
+    # high-level HMM: transitions from the training routine, emissions from held-out data;
+    # its states are the pairs the training saw, its observations every pair the mid level
+    # can decide, and "not detected"
+    hh = SequenceHMM(pairs, [(a, o) for o in objects for a in acts] + [None])
     hh.fit_transitions([[(s.action, s.target) for s in train.segments
                          if (s.action, s.target) in pairs]])
     L, post, det, od = levels(held)
@@ -265,25 +268,34 @@ def evaluate_breakfast(object_context: ObjectContext, train_repeats: int = 6,
                                                          cache[id(r)][2]), W)
     mid, mid_s = _score_segments(tests, acts, lambda r: (cache[id(r)][1].argmax(1),
                                                          cache[id(r)][2]), W)
-    truth, dec, high_s = [], [], {}
+    truth, dec, high_s = [], {"online": [], "viterbi": []}, {}
     for r in tests:
         _, post, det, od = cache[id(r)]
         obs = mid_pairs(r, post, det, od)
-        filt = hh.filter([hh.observations.index(o) for o in obs])
-        d = [acts.index(pairs[int(p.argmax())][0]) if o != -1 else -1
-             for p, o in zip(filt, obs)]
+        o_idx = [hh.observations.index(o) for o in obs]
         t = [acts.index(s.action) for s in r.segments]
         truth += t
-        dec += d
-        high_s.setdefault(r.subject, []).append(np.mean(np.asarray(t) == np.asarray(d)))
-    high = report.summary(report.confusion(truth, dec, len(acts)), acts)
+        # online: each execution's decision from the executions so far (Fig. 3.9); offline: the
+        # most likely sequence of the finished session (an unseen execution stays unseen)
+        states = {"online": [int(p.argmax()) for p in hh.filter(o_idx)],
+                  "viterbi": hh.viterbi(o_idx)}
+        for how, st in states.items():
+            d = [acts.index(pairs[k][0]) if o is not None else -1 for k, o in zip(st, obs)]
+            dec[how] += d
+            high_s.setdefault(r.subject, {}).setdefault(how, []).append(
+                np.mean(np.asarray(t) == np.asarray(d)))
+    high = {how: report.summary(report.confusion(truth, d, len(acts)), acts)
+            for how, d in dec.items()}
     per_subject = {s: {"low-level HMMs": low_s[s], "Bayesian model": mid_s[s],
-                       "high-level HMM": round(float(np.mean(high_s[s])), 3)} for s in low_s}
+                       "high-level HMM": round(float(np.mean(high_s[s]["online"])), 3),
+                       "high-level HMM, Viterbi": round(float(np.mean(high_s[s]["viterbi"])), 3)}
+                   for s in low_s}
     return {"evaluation": "breakfast", "train_subject": setup.train_subject.id,
             "test_subjects": [s.id for s in setup.test_subjects], "seed": seed,
             "emission": emission, "window": W,
             "levels": {"low-level HMMs (Table 3.3)": low, "Bayesian model (Table 3.4)": mid,
-                       "high-level HMM (Table 3.5)": high},
+                       "high-level HMM (Table 3.5)": high["online"],
+                       "high-level HMM, Viterbi over the finished session": high["viterbi"]},
             "p_action_given_object (Table 3.1)": {
                 o: {a: round(float(om.p_a_given_o[i, j]), 3) for j, a in enumerate(acts)}
                 for i, o in enumerate(objects)},
@@ -305,7 +317,7 @@ def select(train: Recording, actions) -> tuple[dict[str, list[str]], tuple[int, 
     return per_action, union, rho
 
 
-def evaluate_assembly(scenario: str, object_context: ObjectContext, train_repeats: int = 8,
+def evaluate_assembly(scenario: str, object_context: ObjectContext, train_repeats: int = 10,
                       test_repeats: int = 4, test_subjects: str = "fine:2,3,4,5",
                       seed: int = 0, emission: str = "categorical",
                       progress: Callable[[str], None] = lambda s: None) -> dict:

@@ -1,0 +1,48 @@
+"""The action evaluations end to end, small: ``pad eval breakfast | fine`` as a user runs them."""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+
+from .conftest import run_pad
+
+
+def _last_json(r) -> dict:
+    assert r.returncode == 0, r.stdout + r.stderr
+    return json.loads(r.stdout.strip().splitlines()[-1])
+
+
+def test_eval_breakfast_small_gives_every_level_with_its_pictures(tmp_path):
+    res = _last_json(run_pad("eval", "breakfast", "--train-repeats", "2", "--test-repeats", "1",
+                             "--test-subjects", "breakfast:3", "--out", str(tmp_path), "--json",
+                             timeout=600))
+    levels = res["levels"]
+    assert set(levels) == {"low-level HMMs (Table 3.3)", "Bayesian model (Table 3.4)",
+                           "high-level HMM (Table 3.5)",
+                           "high-level HMM, Viterbi over the finished session"}
+    for name, t in levels.items():
+        conf = np.asarray(t["confusion"])
+        assert conf.shape == (6, 7), name                 # six actions + "not detected"
+        assert conf.sum() == t["n"] and 0.0 <= t["mean_accuracy"] <= 1.0
+    # "until each action is performed this often": every action is in the test session
+    assert (np.asarray(levels["low-level HMMs (Table 3.3)"]["confusion"]).sum(1) >= 1).all()
+    assert set(res["per_subject (Fig. 3.14)"]["3"]) == {
+        "low-level HMMs", "Bayesian model", "high-level HMM", "high-level HMM, Viterbi"}
+    assert len(res["png"]) == 2 and all(p.endswith(".png") for p in res["png"])
+    assert all((tmp_path / p.split("/")[-1]).is_file() for p in res["png"])
+
+
+def test_eval_fine_small_reports_the_fusion_tables_and_rejects_bad_options(tmp_path):
+    res = _last_json(run_pad("eval", "fine", "--train-repeats", "2", "--test-repeats", "1",
+                             "--test-subjects", "fine:3", "--out", str(tmp_path), "--json",
+                             timeout=600))
+    assert "Type 6: feature-level fusion + Bayesian model" in res["levels"]
+    assert res["feature_selection (Table 4.3)"]["union"]
+    t = res["levels"]["Type 6: feature-level fusion + Bayesian model"]
+    assert np.asarray(t["confusion"]).shape == (7, 8) and t["n"] == 7
+    bad = run_pad("eval", "fine", "--train-repeats", "0")
+    assert bad.returncode == 2 and "--train-repeats must be ≥ 1" in bad.stderr
+    assert "Traceback" not in bad.stderr
+    missing = run_pad("eval", "breakfast", "--objects", str(tmp_path / "none.json"))
+    assert missing.returncode == 2 and "none.json: no object confusion file" in missing.stderr
