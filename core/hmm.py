@@ -341,6 +341,26 @@ class ActionHMMs:
         S = np.asarray(scores)
         return np.where(self.detected(S), S[..., :self.n_actions].argmax(-1), -1)
 
+    def sequence_scores(self, X: np.ndarray, scoring: str = "windows") -> np.ndarray:
+        """(n_actions,) the score of an isolated sequence under each action model: the mean
+        log-likelihood of its sliding windows (``"windows"``, the online recognizer's view; the
+        sequence must be a window long) or the whole sequence's log-likelihood from the start
+        distribution (``"sequence"``, any length)."""
+        self._check_fitted()
+        X = np.asarray(X, float)
+        if scoring == "windows":
+            if len(X) < self.window:
+                raise ValueError(f"a sequence of {len(X)} frames is shorter than a window "
+                                 f"({self.window})")
+            return self.score_windows(X).mean(0)[:self.n_actions]
+        if scoring == "sequence":
+            if len(X) == 0:
+                raise ValueError("an empty sequence has no likelihood")
+            start = np.stack([m.startprob for m in self.models])
+            return windowed_forward(self.emission_log(X), start, self._trans,
+                                    len(X))[0][:self.n_actions]
+        raise ValueError(f"scoring must be 'windows' or 'sequence', got {scoring!r}")
+
     def online(self) -> "OnlineScorer":
         return OnlineScorer(self)
 
@@ -416,6 +436,41 @@ class ActionHMMs:
                                      f" but frames have {expect_features} features")
             self.models.append(m)
         return self
+
+
+class ActionHMMEnsemble:
+    """``n_models`` banks of one setting, fitted by EM from as many seeds; a sequence scores under
+    an action the sum of its members' log-likelihoods (a product of experts). EM from a single
+    start is a lottery on small real data: one setting trained with seeds 0–4 scored 0.80–0.90
+    on UTKinect's test subjects, and which of two near-tied settings cross-validation prefers
+    moved with it. No library offers this for HMMs (hmmlearn keeps one start), so it is a loop.
+    Members are seeded ``seed · n_models + i``, so ensembles of different seeds share none."""
+
+    def __init__(self, n_models: int = 5, seed: int = 0, **bank_params):
+        if n_models < 1:
+            raise ValueError(f"n_models must be ≥ 1, got {n_models}")
+        self.n_models, self.seed, self.bank_params = n_models, seed, bank_params
+        self.banks: list[ActionHMMs] = []
+
+    def fit(self, segments: dict[str, list[np.ndarray]],
+            background: list[np.ndarray] | None = None) -> "ActionHMMEnsemble":
+        self.banks = [ActionHMMs(seed=self.seed * self.n_models + i, **self.bank_params)
+                      .fit(segments, background) for i in range(self.n_models)]
+        return self
+
+    @property
+    def actions(self) -> tuple[str, ...]:
+        return self.banks[0].actions
+
+    @property
+    def window(self) -> int:
+        return self.banks[0].window
+
+    def sequence_scores(self, X: np.ndarray, scoring: str = "windows") -> np.ndarray:
+        """(n_actions,) Σ over the members of :meth:`ActionHMMs.sequence_scores`."""
+        if not self.banks:
+            raise RuntimeError("the ensemble is not fitted (call fit)")
+        return np.sum([b.sequence_scores(X, scoring) for b in self.banks], 0)
 
 
 class ModelFileError(ValueError):

@@ -8,7 +8,7 @@ from hmmlearn import hmm
 from pad.core import bayes, fusion
 from pad.core.context import manipulated_objects
 from pad.core.features import FEATURES, GROUPS, FeatureAssembler, feature_indices, feature_stream
-from pad.core.hmm import ActionHMMs, ModelFileError, windowed_forward
+from pad.core.hmm import ActionHMMEnsemble, ActionHMMs, ModelFileError, windowed_forward
 from pad.core.sequence import SequenceHMM
 
 
@@ -109,6 +109,37 @@ def test_model_file_errors_name_the_file(tmp_path, toy_bank):
     bank.save(good)
     with pytest.raises(ModelFileError, match="uses feature 2 but frames have 2 features"):
         ActionHMMs.load(good, expect_features=2)
+
+
+def test_sequence_scores_and_the_ensemble_of_em_runs(toy_bank):
+    """A sequence's score: its windows' mean, or the forward pass over all of it from the start
+    distribution; an ensemble's is the sum of its members', seeded seed·n + i."""
+    bank, ex, _ = toy_bank
+    x = ex("b")
+    assert np.allclose(bank.sequence_scores(x, "windows"), bank.score_windows(x).mean(0)[:2])
+    m = bank.models[1]
+    h = hmm.CategoricalHMM(m.transmat.shape[0], n_features=bank.n_symbols)
+    h.startprob_, h.transmat_, h.emissionprob_ = m.startprob, m.transmat, m.emissionprob
+    assert bank.sequence_scores(x, "sequence")[1] == pytest.approx(
+        h.score(m.symbols(x).reshape(-1, 1)), abs=1e-9)
+    with pytest.raises(ValueError, match="scoring must be 'windows' or 'sequence'"):
+        bank.sequence_scores(x, "frames")
+    with pytest.raises(ValueError, match="shorter than a window"):
+        bank.sequence_scores(x[:5])
+    assert bank.sequence_scores(x[:5], "sequence").shape == (2,)   # any length
+
+    segs, _, _ = _toy(np.random.default_rng(0))
+    params = dict(n_states=4, n_symbols=6)
+    ens = ActionHMMEnsemble(3, seed=2, **params).fit(segs)
+    members = [ActionHMMs(seed=6 + i, **params).fit(segs) for i in range(3)]
+    assert ens.actions == ("a", "b") and ens.window == 15
+    want = np.sum([b.sequence_scores(x, "sequence") for b in members], 0)
+    assert np.allclose(ens.sequence_scores(x, "sequence"), want)
+    assert ens.sequence_scores(x).argmax() == 1 and ens.sequence_scores(ex("a")).argmax() == 0
+    with pytest.raises(ValueError, match="n_models must be ≥ 1"):
+        ActionHMMEnsemble(0)
+    with pytest.raises(RuntimeError, match="not fitted"):
+        ActionHMMEnsemble().sequence_scores(x)
 
 
 def test_bank_input_errors():

@@ -14,17 +14,21 @@ online recognizer's view) or by the whole sequence's likelihood.
 Rows: the dissertation's setting (10 states, 8 symbols, windows) as is, and a setting chosen by
 leave-one-subject-out cross-validation *on the training subjects only* (states, symbols, scoring,
 and whether each feature's rate of change is added: :func:`with_deltas`) and then tested once
-on the test subjects — the test subjects never choose anything.
+on the test subjects — the test subjects never choose anything. In the cross-validated setting,
+in the cross-validation and in its test alike, each action model is an ensemble of
+:data:`ENSEMBLE` EM runs (:class:`pad.core.hmm.ActionHMMEnsemble`): with one run, EM's start
+moved the test figure by ±0.05 and which near-tied setting won the cross-validation with it.
 """
 from __future__ import annotations
 
+import os
 import re
 from pathlib import Path
 from typing import Callable
 
 import numpy as np
 
-from pad.core.hmm import ActionHMMs, windowed_forward
+from pad.core.hmm import ActionHMMEnsemble, ActionHMMs
 from pad.core.kinect import arm_angles, torso_frame
 from pad.core.skeleton_io import SkeletonFileError, read, read_utkinect_labels
 
@@ -93,26 +97,29 @@ def load_utkinect(path: Path, arms_only: bool = False) -> list[tuple[int, str, n
     return out
 
 
-def classify(bank: ActionHMMs, X: np.ndarray, scoring: str = "windows") -> int:
-    """Index of the best model for an isolated sequence (−1 if shorter than a window)."""
-    if len(X) < bank.window:
+def classify(model: ActionHMMs | ActionHMMEnsemble, X: np.ndarray,
+             scoring: str = "windows") -> int:
+    """Index of the best model for an isolated sequence (−1, not detected, if it is shorter
+    than a window and scored by its windows; a whole-sequence likelihood needs no window)."""
+    if scoring == "windows" and len(X) < model.window:
         return -1
-    if scoring == "windows":
-        return int(bank.score_windows(X).mean(0)[:bank.n_actions].argmax())
-    E = bank.emission_log(X)
-    start = np.stack([m.startprob for m in bank.models])
-    return int(windowed_forward(E, start, bank._trans, len(X))[0][:bank.n_actions].argmax())
+    return int(model.sequence_scores(X, scoring).argmax())
 
 
 #: the cross-validation grid: states, symbols (the codebook: 8 is the dissertation's, for
 #: 8 arm angles; 13 body features and their deltas may want more), scoring, delta features
 GRID = [(s, k, sc, d) for d in (False, True) for s in (5, 10) for k in (8, 16, 32, 64)
         for sc in ("windows", "sequence")]
+#: EM runs per model in the cross-validated setting (:class:`ActionHMMEnsemble`)
+ENSEMBLE = 5
 
 
-def _fit(train, n_states, n_symbols, emission, seed):
-    return ActionHMMs(n_states=n_states, n_symbols=n_symbols, emission=emission, seed=seed,
-                      n_iter=30).fit({a: [x for x in v if len(x) >= 15] for a, v in train.items()})
+def _fit(train, n_states, n_symbols, emission, seed, n_models: int = 1):
+    segs = {a: [x for x in v if len(x) >= 15] for a, v in train.items()}
+    params = dict(n_states=n_states, n_symbols=n_symbols, emission=emission, n_iter=30)
+    if n_models == 1:
+        return ActionHMMs(seed=seed, **params).fit(segs)
+    return ActionHMMEnsemble(n_models, seed, **params).fit(segs)
 
 
 def _cols(X: np.ndarray, deltas: bool) -> np.ndarray:
@@ -120,24 +127,42 @@ def _cols(X: np.ndarray, deltas: bool) -> np.ndarray:
     return X if deltas else X[:, :X.shape[1] // 2]
 
 
-def choose_by_cv(data, actions, emission, seed, progress) -> tuple[tuple, dict]:
+def _cv_score(data, actions, g, emission, seed, n_models) -> float:
+    """Leave-one-subject-out accuracy of grid point ``g`` over the training (odd) subjects."""
+    accs = []
+    for held in sorted({s for s, _, _ in data if s % 2 == 1}):
+        tr = {a: [_cols(x, g[3]) for s, b, x in data if b == a and s % 2 == 1 and s != held]
+              for a in actions}
+        model = _fit(tr, g[0], g[1], emission, seed, n_models)
+        te = [(b, _cols(x, g[3])) for s, b, x in data if s == held]
+        accs.append(np.mean([classify(model, x, g[2]) == model.actions.index(b)
+                             for b, x in te]))
+    return float(np.mean(accs))
+
+
+def choose_by_cv(data, actions, emission, seed, progress, n_models: int = ENSEMBLE,
+                 workers: int | None = None) -> tuple[tuple, dict]:
     """Leave-one-subject-out over the training (odd) subjects: the grid point with the best
-    mean accuracy."""
-    subjects = sorted({s for s, _, _ in data if s % 2 == 1})
-    scores = {}
-    for g in GRID:
-        if emission == "gaussian" and g[1] != GRID[0][1]:
-            continue
-        accs = []
-        for held in subjects:
-            progress(f"cross-validation {g}: holding out subject {held}")
-            tr = {a: [_cols(x, g[3]) for s, b, x in data if b == a and s % 2 == 1 and s != held]
-                  for a in actions}
-            bank = _fit(tr, g[0], g[1], emission, seed)
-            te = [(b, _cols(x, g[3])) for s, b, x in data if s == held]
-            accs.append(np.mean([classify(bank, x, g[2]) == bank.actions.index(b)
-                                 for b, x in te]))
-        scores[g] = float(np.mean(accs))
+    mean accuracy; grid points on ``workers`` processes (each result is what one process
+    alone gives)."""
+    grid = [g for g in GRID if emission != "gaussian" or g[1] == GRID[0][1]]
+    workers = workers or min(len(grid), os.cpu_count() or 1)
+    scores: dict[tuple, float] = {}
+    if workers <= 1:
+        for n, g in enumerate(grid):
+            scores[g] = _cv_score(data, actions, g, emission, seed, n_models)
+            progress(f"cross-validation {n + 1}/{len(grid)}")
+    else:
+        import multiprocessing as mp
+        from concurrent.futures import ProcessPoolExecutor, as_completed
+
+        with ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn")) as ex:
+            futs = {ex.submit(_cv_score, data, actions, g, emission, seed, n_models): g
+                    for g in grid}
+            for n, fut in enumerate(as_completed(futs)):
+                scores[futs[fut]] = fut.result()
+                progress(f"cross-validation {n + 1}/{len(grid)}")
+    scores = {g: scores[g] for g in grid}          # in the grid's order, whatever finished first
     best = max(scores, key=scores.get)   # the first of equals: the simpler, without deltas
     return best, {f"{s} states, {k} symbols, {sc}{', deltas' if d else ''}": round(v, 3)
                   for (s, k, sc, d), v in scores.items()}
@@ -155,24 +180,24 @@ def evaluate(path: str | Path, dataset: str = "utkinect", seed: int = 0,
         data = [(s, a, with_deltas(x)) for s, a, x in load_utkinect(path, arms_only)]
         actions = tuple(sorted({a for _, a, _ in data}))
         for emission in ("categorical", "gaussian"):
-            settings = [((10, 8, "windows", False), "dissertation's setting", None)]
+            settings = [((10, 8, "windows", False), "dissertation's setting", None, 1)]
             if not arms_only and emission == "categorical":
                 best, cv = choose_by_cv(data, actions, emission, seed, progress)
                 settings.append((best, "chosen by cross-validation on the training subjects",
-                                 cv))
-            for (n_states, n_symbols, scoring, deltas), how, cv_scores in settings:
+                                 cv, ENSEMBLE))
+            for (n_states, n_symbols, scoring, deltas), how, cv_scores, k in settings:
                 progress(f"{variant}, {emission}: {n_states} states, {n_symbols} symbols"
                          f"{', deltas' if deltas else ''}")
                 train = {a: [_cols(x, deltas) for s, b, x in data if b == a and s % 2 == 1]
                          for a in actions}
                 test = [(b, _cols(x, deltas)) for s, b, x in data if s % 2 == 0]
                 truth = [actions.index(b) for b, _ in test]
-                bank = _fit(train, n_states, n_symbols, emission, seed)
-                dec = [classify(bank, x, scoring) for _, x in test]
+                model = _fit(train, n_states, n_symbols, emission, seed, k)
+                dec = [classify(model, x, scoring) for _, x in test]
                 conf = report.confusion(truth, dec, len(actions))
                 row = report.summary(conf, actions)
                 row.update({"n_states": n_states, "scoring": scoring, "how": how,
-                            "delta_features": deltas,
+                            "delta_features": deltas, "em_runs_per_model": k,
                             **({"n_symbols": n_symbols} if emission == "categorical" else {}),
                             **({"cross_validation": cv_scores} if cv_scores else {})})
                 results[f"{variant}, {emission} HMM, {how}"] = row
