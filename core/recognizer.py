@@ -7,8 +7,9 @@ posterior (Eq. 4.6-4.9, or 3.3-3.4 with one object), and the step segmentation o
 action starts when the HMMs detect one for ``min_on`` windows in a row and has finished when
 they have all been "very small" for ``min_off`` windows in a row. A finished step carries its
 decision (the most frequent posterior decision over its windows), part, tool, time span and the
-confidences behind them. With a high-level sequence HMM in the model, the step decision is also
-filtered through it (3.3.4).
+confidences behind them. The high-level sequence HMM (3.3.4) is not a stage here yet: PAD's
+training sessions perform the actions in shuffled order, which leaves it no order to learn; it
+is evaluated offline (``pad eval breakfast``, :mod:`pad.core.sequence`).
 
 No bus, no clock: the actor feeds frames in and publishes what comes out.
 """
