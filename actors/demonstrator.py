@@ -25,7 +25,7 @@ class Config:
     scenario: str = "pad"            # pad | four-step | fine | pad-actions | breakfast
     subject: str = "fine:1"          # breakfast:ID, fine:ID or random:N:SEED (first subject used)
     seed: int = 0
-    repeats: int = 1                 # each action at least this often (every scenario but pad)
+    repeats: int = 1                 # each action at least this often (fine, pad-actions, breakfast)
     speed: float = 1.0               # × real time; 0 = as fast as possible
     t0_ns: int = 1_700_000_000_000_000_000   # [ns] sensor clock at the scenario start
     wait_for_models: str = ""        # comma-separated actors whose pre-task models (the Lazy Susan

@@ -460,16 +460,21 @@ class ActionHMMEnsemble:
 
     @property
     def actions(self) -> tuple[str, ...]:
-        return self.banks[0].actions
+        return self._first.actions
 
     @property
     def window(self) -> int:
-        return self.banks[0].window
+        return self._first.window
+
+    @property
+    def _first(self) -> ActionHMMs:
+        if not self.banks:
+            raise RuntimeError("the ensemble is not fitted (call fit)")
+        return self.banks[0]
 
     def sequence_scores(self, X: np.ndarray, scoring: str = "windows") -> np.ndarray:
         """(n_actions,) Σ over the members of :meth:`ActionHMMs.sequence_scores`."""
-        if not self.banks:
-            raise RuntimeError("the ensemble is not fitted (call fit)")
+        self._first
         return np.sum([b.sequence_scores(X, scoring) for b in self.banks], 0)
 
 

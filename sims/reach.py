@@ -5,8 +5,9 @@ the path lies beyond a subject's arm the IK misses it (:attr:`Timeline.ik_residu
 position error [m]). An object in the hand follows the reached palm, so a miss does not lose the
 tool, but it does bend the motion: a saw stroke out of reach becomes a stroke in the air. This
 report renders sessions with an evaluation's scenario, subjects and session seeds (``pad eval
-fine`` / ``pad-actions`` / ``breakfast``; with ``repeats`` of the actions, where the evaluations
-use 10 for the training subject and 4 for each test subject) and prints, per subject and action,
+fine`` / ``pad-actions`` / ``breakfast``; each action performed at least ``repeats`` times,
+where the evaluations use 10 and 4 — breakfast 6 and 3 — for the training subject and each test
+subject) and prints, per subject and action,
 the worst miss *during* the action and *on the way to it* (the reach, the grasp of its tool or
 part, the carry), so that a layout or a subject that the arm cannot serve shows as a number.
 """

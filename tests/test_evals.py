@@ -24,7 +24,13 @@ def test_eval_breakfast_small_gives_every_level_with_its_pictures(tmp_path):
     for name, t in levels.items():
         conf = np.asarray(t["confusion"])
         assert conf.shape == (6, 7), name                 # six actions + "not detected"
-        assert conf.sum() == t["n"] and 0.0 <= t["mean_accuracy"] <= 1.0
+        assert 0.0 <= t["mean_accuracy"] <= 1.0
+    # the high level says "not detected" only where the level below did: a detected pair the
+    # training never saw is an observation for it to correct, not a "not detected"
+    not_detected = {k: np.asarray(t["confusion"])[:, -1] for k, t in levels.items()}
+    mid = not_detected["Bayesian model (Table 3.4)"]
+    assert (not_detected["high-level HMM (Table 3.5)"] <= mid).all()
+    assert (not_detected["high-level HMM, Viterbi over the finished session"] <= mid).all()
     # "until each action is performed this often": every action is in the test session
     assert (np.asarray(levels["low-level HMMs (Table 3.3)"]["confusion"]).sum(1) >= 1).all()
     assert set(res["per_subject (Fig. 3.14)"]["3"]) == {

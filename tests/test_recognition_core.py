@@ -116,8 +116,12 @@ def test_sequence_scores_and_the_ensemble_of_em_runs(toy_bank):
     distribution; an ensemble's is the sum of its members', seeded seed·n + i."""
     bank, ex, _ = toy_bank
     x = ex("b")
-    assert np.allclose(bank.sequence_scores(x, "windows"), bank.score_windows(x).mean(0)[:2])
     m = bank.models[1]
+    sym = m.symbols(x).reshape(-1, 1)
+    h = hmm.CategoricalHMM(m.transmat.shape[0], n_features=bank.n_symbols)
+    h.startprob_, h.transmat_, h.emissionprob_ = m.window_start, m.transmat, m.emissionprob
+    per_window = [h.score(sym[n:n + bank.window]) for n in range(len(x) - bank.window + 1)]
+    assert bank.sequence_scores(x, "windows")[1] == pytest.approx(np.mean(per_window), abs=1e-9)
     h = hmm.CategoricalHMM(m.transmat.shape[0], n_features=bank.n_symbols)
     h.startprob_, h.transmat_, h.emissionprob_ = m.startprob, m.transmat, m.emissionprob
     assert bank.sequence_scores(x, "sequence")[1] == pytest.approx(
@@ -138,8 +142,9 @@ def test_sequence_scores_and_the_ensemble_of_em_runs(toy_bank):
     assert ens.sequence_scores(x).argmax() == 1 and ens.sequence_scores(ex("a")).argmax() == 0
     with pytest.raises(ValueError, match="n_models must be ≥ 1"):
         ActionHMMEnsemble(0)
-    with pytest.raises(RuntimeError, match="not fitted"):
-        ActionHMMEnsemble().sequence_scores(x)
+    for unfitted in (lambda e: e.sequence_scores(x), lambda e: e.window):
+        with pytest.raises(RuntimeError, match="not fitted"):
+            unfitted(ActionHMMEnsemble())
 
 
 def test_bank_input_errors():

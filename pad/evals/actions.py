@@ -247,8 +247,11 @@ def evaluate_breakfast(object_context: ObjectContext, train_repeats: int = 6,
                 out.append(None)
                 continue
             sl = _window_range(s, W)
-            o = rec.objects[int(np.bincount(obj_dec[sl][obj_dec[sl] >= 0]).argmax())]
-            out.append((acts[a], o))
+            seen = obj_dec[sl][obj_dec[sl] >= 0]
+            if len(seen) == 0:            # detected, but no object under the hand: no pair
+                out.append(None)
+                continue
+            out.append((acts[a], rec.objects[int(np.bincount(seen).argmax())]))
         return out
 
     # high-level HMM: transitions from the training routine, emissions from held-out data;

@@ -143,8 +143,8 @@ def _cv_score(data, actions, g, emission, seed, n_models) -> float:
 def choose_by_cv(data, actions, emission, seed, progress, n_models: int = ENSEMBLE,
                  workers: int | None = None) -> tuple[tuple, dict]:
     """Leave-one-subject-out over the training (odd) subjects: the grid point with the best
-    mean accuracy; grid points on ``workers`` processes (each result is what one process
-    alone gives)."""
+    mean accuracy; grid points on ``workers`` processes (default one per core; each result is
+    what one process alone gives, and k-means runs on one thread in each)."""
     grid = [g for g in GRID if emission != "gaussian" or g[1] == GRID[0][1]]
     workers = workers or min(len(grid), os.cpu_count() or 1)
     scores: dict[tuple, float] = {}
