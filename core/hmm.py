@@ -474,7 +474,7 @@ class ActionHMMEnsemble:
 
     def sequence_scores(self, X: np.ndarray, scoring: str = "windows") -> np.ndarray:
         """(n_actions,) Σ over the members of :meth:`ActionHMMs.sequence_scores`."""
-        self._first
+        self._first                      # raises when not fitted
         return np.sum([b.sequence_scores(X, scoring) for b in self.banks], 0)
 
 
