@@ -1,9 +1,10 @@
 """Independent pieces of one computation on two threads (the machine PAD is built for has two
 cores). For work whose numpy and scipy KD-tree parts run without the GIL: the registration's
 RANSAC hypotheses and ICP starts (`pad bench registration` measures them against one thread;
-an object's templates tried on one cluster measured no faster, so they stay on one). Each result
-is what the function alone gives, in the order of the items, so threading never changes an
-answer."""
+an object's templates tried on one cluster measured no faster, so they stay on one). Work that
+holds the GIL (rendering simulated sessions, hmmlearn's EM) goes to processes instead
+(:func:`process_map`). Each result is what the function alone gives, in the order of the items,
+so neither threads nor processes ever change an answer."""
 from __future__ import annotations
 
 import os
@@ -11,7 +12,7 @@ import threading
 from concurrent.futures import ThreadPoolExecutor
 from typing import Callable, Iterable, TypeVar
 
-__all__ = ["pool_map", "THREADS"]
+__all__ = ["pool_map", "process_map", "THREADS"]
 
 T = TypeVar("T")
 R = TypeVar("R")
@@ -53,3 +54,28 @@ def pool_map(fn: Callable[[T], R], items: Iterable[T]) -> list[R]:
         finally:
             _INSIDE.on = False
     return list(_POOL.map(run, items))
+
+
+def process_map(fn: Callable[[T], R], items: Iterable[T], workers: int | None = None,
+                progress: Callable[[int, int], None] = lambda done, total: None) -> list[R]:
+    """``[fn(x) for x in items]`` on ``workers`` processes (default: one per core, at most one
+    per item; spawned, so ``fn`` must be importable), in the order of the items whatever
+    finishes first; ``progress(done, total)`` after each."""
+    items = list(items)
+    workers = workers or min(len(items), os.cpu_count() or 1)
+    if workers <= 1:
+        out = []
+        for x in items:
+            out.append(fn(x))
+            progress(len(out), len(items))
+        return out
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    res: list = [None] * len(items)
+    with ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn")) as ex:
+        futs = {ex.submit(fn, x): i for i, x in enumerate(items)}
+        for n, fut in enumerate(as_completed(futs)):
+            res[futs[fut]] = fut.result()
+            progress(n + 1, len(items))
+    return res

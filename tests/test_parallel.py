@@ -1,9 +1,11 @@
-"""core/parallel.pool_map: results in order, nested calls inline, errors raised."""
+"""core/parallel: pool_map (threads) and process_map: results in order, nested calls inline,
+errors raised."""
+import math
 import threading
 
 import pytest
 
-from pad.core.parallel import pool_map
+from pad.core.parallel import pool_map, process_map
 
 
 def test_results_come_in_the_order_of_the_items():
@@ -26,3 +28,14 @@ def test_an_error_in_one_item_is_raised():
         return x
     with pytest.raises(ValueError, match="item 3"):
         pool_map(f, range(6))
+
+
+def test_process_map_gives_the_serial_results_in_order_with_progress():
+    items = [30, 3, 25, 1, 12, 7]        # uneven work: later items finish first
+    seen = []
+    got = process_map(math.factorial, items, workers=2, progress=lambda d, n: seen.append((d, n)))
+    assert got == [math.factorial(x) for x in items] == process_map(math.factorial, items, 1)
+    assert seen == [(k, 6) for k in range(1, 7)]
+    assert process_map(math.factorial, []) == []
+    with pytest.raises(ValueError):
+        process_map(math.factorial, [3, -1], workers=2)

@@ -8,8 +8,6 @@ segments in frames. Rendering is the slow part (≈20× real time per core), so
 """
 from __future__ import annotations
 
-import os
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from typing import Callable
 
@@ -17,6 +15,7 @@ import numpy as np
 
 from pad.core.anthropometry import Subject
 from pad.core.features import feature_stream
+from pad.core.parallel import process_map
 from pad.sims import scenario as sc
 from pad.sims import sensors as M
 
@@ -83,18 +82,4 @@ def record_many(jobs: list[tuple[str, Subject, int, int]], workers: int | None =
                 progress: Callable[[int, int], None] = lambda done, total: None
                 ) -> list[Recording]:
     """Render ``(scenario, subject, repeats, seed)`` jobs, in order, on ``workers`` processes."""
-    workers = workers or min(len(jobs), os.cpu_count() or 1)
-    out: list[Recording | None] = [None] * len(jobs)
-    if workers <= 1:
-        for i, j in enumerate(jobs):
-            out[i] = record(*j)
-            progress(i + 1, len(jobs))
-        return out  # type: ignore[return-value]
-    import multiprocessing as mp
-    with ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn")) as ex:
-        futs = {ex.submit(_job, j): i for i, j in enumerate(jobs)}
-        from concurrent.futures import as_completed
-        for n, fut in enumerate(as_completed(futs)):
-            out[futs[fut]] = fut.result()
-            progress(n + 1, len(jobs))
-    return out  # type: ignore[return-value]
+    return process_map(_job, jobs, workers, progress)

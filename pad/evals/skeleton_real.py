@@ -21,7 +21,6 @@ moved the test figure by ±0.05 and which near-tied setting won the cross-valida
 """
 from __future__ import annotations
 
-import os
 import re
 from pathlib import Path
 from typing import Callable
@@ -29,6 +28,7 @@ from typing import Callable
 import numpy as np
 
 from pad.core.hmm import ActionHMMEnsemble, ActionHMMs
+from pad.core.parallel import process_map
 from pad.core.kinect import arm_angles, torso_frame
 from pad.core.skeleton_io import SkeletonFileError, read, read_utkinect_labels
 
@@ -114,12 +114,11 @@ GRID = [(s, k, sc, d) for d in (False, True) for s in (5, 10) for k in (8, 16, 3
 ENSEMBLE = 5
 
 
-def _fit(train, n_states, n_symbols, emission, seed, n_models: int = 1):
-    segs = {a: [x for x in v if len(x) >= 15] for a, v in train.items()}
-    params = dict(n_states=n_states, n_symbols=n_symbols, emission=emission, n_iter=30)
-    if n_models == 1:
-        return ActionHMMs(seed=seed, **params).fit(segs)
-    return ActionHMMEnsemble(n_models, seed, **params).fit(segs)
+def _fit(train, n_states, n_symbols, emission, seed, n_models: int = 1) -> ActionHMMEnsemble:
+    """``n_models`` EM runs per action (one: a single bank, seeded ``seed``)."""
+    return ActionHMMEnsemble(n_models, seed, n_states=n_states, n_symbols=n_symbols,
+                             emission=emission, n_iter=30).fit(
+        {a: [x for x in v if len(x) >= 15] for a, v in train.items()})
 
 
 def _cols(X: np.ndarray, deltas: bool) -> np.ndarray:
@@ -127,8 +126,9 @@ def _cols(X: np.ndarray, deltas: bool) -> np.ndarray:
     return X if deltas else X[:, :X.shape[1] // 2]
 
 
-def _cv_score(data, actions, g, emission, seed, n_models) -> float:
+def _cv_score(job) -> float:
     """Leave-one-subject-out accuracy of grid point ``g`` over the training (odd) subjects."""
+    data, actions, g, emission, seed, n_models = job
     accs = []
     for held in sorted({s for s, _, _ in data if s % 2 == 1}):
         tr = {a: [_cols(x, g[3]) for s, b, x in data if b == a and s % 2 == 1 and s != held]
@@ -146,23 +146,9 @@ def choose_by_cv(data, actions, emission, seed, progress, n_models: int = ENSEMB
     mean accuracy; grid points on ``workers`` processes (default one per core; each result is
     what one process alone gives, and k-means runs on one thread in each)."""
     grid = [g for g in GRID if emission != "gaussian" or g[1] == GRID[0][1]]
-    workers = workers or min(len(grid), os.cpu_count() or 1)
-    scores: dict[tuple, float] = {}
-    if workers <= 1:
-        for n, g in enumerate(grid):
-            scores[g] = _cv_score(data, actions, g, emission, seed, n_models)
-            progress(f"cross-validation {n + 1}/{len(grid)}")
-    else:
-        import multiprocessing as mp
-        from concurrent.futures import ProcessPoolExecutor, as_completed
-
-        with ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn")) as ex:
-            futs = {ex.submit(_cv_score, data, actions, g, emission, seed, n_models): g
-                    for g in grid}
-            for n, fut in enumerate(as_completed(futs)):
-                scores[futs[fut]] = fut.result()
-                progress(f"cross-validation {n + 1}/{len(grid)}")
-    scores = {g: scores[g] for g in grid}          # in the grid's order, whatever finished first
+    accs = process_map(_cv_score, [(data, actions, g, emission, seed, n_models) for g in grid],
+                       workers, lambda d, n: progress(f"cross-validation {d}/{n}"))
+    scores = dict(zip(grid, accs))
     best = max(scores, key=scores.get)   # the first of equals: the simpler, without deltas
     return best, {f"{s} states, {k} symbols, {sc}{', deltas' if d else ''}": round(v, 3)
                   for (s, k, sc, d), v in scores.items()}
