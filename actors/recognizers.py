@@ -3,7 +3,8 @@
 ``actions``: keys in ``pad/sensor/skeleton``, ``pad/sensor/glove``, ``pad/sensor/force``,
 ``pad/recog/objects``; keys out ``pad/recog/low`` (every window's HMM scores),
 ``pad/recog/mid`` (the Bayesian posterior with part and tool) and ``pad/recog/step`` (each step
-when it has finished). A bad frame (NaN joints, wrong shape, time going backwards) is rejected
+when it has finished, decided by the high-level HMM when the model has one, the Bayesian
+model's decision beside it). A bad frame (NaN joints, wrong shape, time going backwards) is rejected
 with the reason on ``pad/error/<actor>`` and the actor carries on.
 
 ``objects``: keys in ``pad/sensor/templates`` (Lazy Susan views) and ``pad/sensor/cloud`` (scene
@@ -33,7 +34,11 @@ class ActionsConfig:
     kinect_pose: str = "sim"    # T_world_kinect: "sim" (the simulated Kinect's) or 16 numbers
     min_on: int = 5             # windows detected in a row to start a step
     min_off: int = 10           # windows not detected in a row to end it
+    min_windows: int = 0        # fewest windows a step lasts (shorter: a spurious detection,
+    #                             dropped); 0 = the model's HMM window (15)
     reference: str = ""         # the part the assembly is built on (P2): never a step's P1
+    high_level: bool = True     # filter the steps through the model's high-level HMM (3.3.4),
+    #                             if it has one; off: the steps are the Bayesian model's
     sync: str = "objects,glove,force,skeleton"   # streams merged in sensor time (leave out
     #                             the ones the graph does not have; their order breaks ties)
     max_wait_s: float = 0.0     # [s, wall] a message waits at most this long for the other
@@ -51,6 +56,8 @@ class ActionsConfig:
     def __post_init__(self):
         self.pose()
         self.streams()
+        if self.min_windows < 0:
+            raise ValueError(f"min_windows must be ≥ 0 windows, got {self.min_windows}")
         if self.silent_after_s < 0:
             raise ValueError(f"silent_after_s must be ≥ 0 s, got {self.silent_after_s}")
 
@@ -88,7 +95,8 @@ async def run_actions(node: Node, cfg: ActionsConfig) -> None:
     node.subscribe("pad/recog/objects", S.ObjectDetections)
     model = RecognizerModel.load(cfg.model)
     try:
-        rec = OnlineActionRecognizer(model, cfg.pose(), cfg.min_on, cfg.min_off, cfg.reference)
+        rec = OnlineActionRecognizer(model, cfg.pose(), cfg.min_on, cfg.min_off, cfg.reference,
+                                     cfg.high_level, cfg.min_windows or None)
     except ValueError as e:
         raise ValueError(f"actions: parameter 'reference': {e}") from None
     actions = list(rec.model.actions)
@@ -103,7 +111,9 @@ async def run_actions(node: Node, cfg: ActionsConfig) -> None:
                 index=step.index, action=step.action, part=step.part, tool=step.tool or "",
                 t_start=step.t_start_ns, t_end=step.t_end_ns, windows=step.windows,
                 low_level=step.low_level, confidence=step.confidence, actions=actions,
-                posterior=np.array(step.posterior)), t_src=t_src)
+                posterior=np.array(step.posterior), mid_action=step.mid_level[0],
+                mid_part=step.mid_level[1], mid_tool=step.mid_level[2],
+                high_level_p=step.high_level_p), t_src=t_src)
 
     import time
 

@@ -5,11 +5,15 @@ the low-level window scores of every action HMM and the threshold model, P(ψ_a 
 manipulated part and the tool in use from the hand and the object detections, the Bayesian
 posterior (Eq. 4.6-4.9, or 3.3-3.4 with one object), and the step segmentation of 5.4.2: an
 action starts when the HMMs detect one for ``min_on`` windows in a row and has finished when
-they have all been "very small" for ``min_off`` windows in a row. A finished step carries its
+they have all been "very small" for ``min_off`` windows in a row; a step over fewer than
+``min_windows`` windows (default: one HMM window, 15 frames) is a spurious detection and dropped.
+A finished step carries its
 decision (the most frequent posterior decision over its windows), part, tool, time span and the
-confidences behind them. The high-level sequence HMM (3.3.4) is not a stage here yet: PAD's
-training sessions perform the actions in shuffled order, which leaves it no order to learn; it
-is evaluated offline (``pad eval breakfast``, :mod:`pad.core.sequence`).
+confidences behind them. When the model has a high-level sequence HMM (3.3.4; PAD's states are
+the (action, part, tool) triples of assembly steps, trained by ``pad train`` from assembly
+routines), each finished step is one forward-filtering step of it (the "Bayesian filtering" of
+Fig. 3.9): the step's decision becomes the most probable triple given every step so far, and
+the Bayesian model's own decision is kept beside it (``Step.mid_level``).
 
 No bus, no clock: the actor feeds frames in and publishes what comes out.
 """
@@ -26,6 +30,7 @@ from .bayes import PartToolActionModel, class_posterior, normalise
 from .context import DwellTracker, manipulated_objects
 from .features import FEATURES, FeatureAssembler
 from .hmm import ActionHMMs, ModelFileError
+from .sequence import SequenceHMM, product_alphabet
 
 MODEL_FORMAT = "pad.RecognizerModel"
 MODEL_VERSION = 1
@@ -47,13 +52,24 @@ class RecognizerModel:
     p_decided: np.ndarray                   # (C, C) P(decided | true) of the object recognizer
     side: int = -1
     meta: dict = field(default_factory=dict)
+    #: the high-level HMM over (action, part, tool) triples ('' = none), observations every
+    #: triple of actions × (parts, '') × (tools, ''); None = no high-level stage
+    high_level: SequenceHMM | None = None
 
     def save(self, folder: str | Path) -> Path:
         folder = Path(folder)
         folder.mkdir(parents=True, exist_ok=True)
         self.bank.save(folder / "action_hmms.npz")
         np.savez(folder / "priors.npz", p_a_given_pt=self.p_a_given_pt, p_decided=self.p_decided)
-        (folder / "model.json").write_text(json.dumps({
+        hl = None
+        if self.high_level is not None:
+            h = self.high_level
+            np.savez(folder / "high_level.npz", startprob=h.startprob, transmat=h.transmat,
+                     emissionprob=h.emissionprob)
+            hl = {"states": [list(st) for st in h.states]}
+        elif (folder / "high_level.npz").exists():
+            (folder / "high_level.npz").unlink()
+        (folder / "model.json").write_text(json.dumps({"high_level": hl, 
             "format": MODEL_FORMAT, "version": MODEL_VERSION, "actions": list(self.actions),
             "parts": list(self.parts), "tools": list(self.tools),
             "object_classes": list(self.object_classes), "side": self.side,
@@ -90,8 +106,45 @@ class RecognizerModel:
         if p_apt.shape != want:
             raise ModelFileError(f"{folder / 'priors.npz'}: P(A | P, T) has shape "
                                  f"{p_apt.shape}, model.json says {want}")
-        return cls(bank, tuple(h["actions"]), tuple(h["parts"]), tuple(h["tools"]), p_apt,
-                   tuple(h["object_classes"]), p_dec, int(h["side"]), h.get("meta", {}))
+        model = cls(bank, tuple(h["actions"]), tuple(h["parts"]), tuple(h["tools"]), p_apt,
+                    tuple(h["object_classes"]), p_dec, int(h["side"]), h.get("meta", {}))
+        if h.get("high_level"):
+            model.high_level = _load_high_level(folder / "high_level.npz", h["high_level"],
+                                                model)
+        return model
+
+    def observation_alphabet(self) -> list[tuple[str, str, str]]:
+        """The high-level HMM's observations: every (action, part, tool) a step can decide."""
+        return product_alphabet(self.actions, self.parts + ("",),
+                                tuple(t for t in self.tools if t is not None) + ("",))
+
+
+def _load_high_level(path: Path, head: dict, model: RecognizerModel) -> SequenceHMM:
+    states = [tuple(st) for st in head.get("states", [])]
+    obs = model.observation_alphabet()
+    bad = [st for st in states if len(st) != 3 or tuple(st) not in obs]
+    if not states or bad:
+        raise ModelFileError(f"{path.parent / 'model.json'}: high_level states must be "
+                             f"(action, part, tool) triples of the model's actions, parts and "
+                             f"tools; got {bad or 'none'}")
+    try:
+        with np.load(path) as z:
+            arrays = {k: np.asarray(z[k], float) for k in ("startprob", "transmat",
+                                                           "emissionprob")}
+    except (OSError, KeyError, ValueError) as e:
+        raise ModelFileError(f"{path}: {e}") from None
+    n, k = len(states), len(obs)
+    for key, shape in (("startprob", (n,)), ("transmat", (n, n)), ("emissionprob", (n, k))):
+        if arrays[key].shape != shape:
+            raise ModelFileError(f"{path}: {key} has shape {arrays[key].shape}, the model's "
+                                 f"{n} states and {k} observations need {shape}")
+        rows = arrays[key].reshape(-1, shape[-1]).sum(1)
+        if not np.all(np.isfinite(arrays[key])) or not np.allclose(rows, 1.0, atol=1e-6):
+            raise ModelFileError(f"{path}: {key} rows must be finite probabilities summing to 1")
+    hmm = SequenceHMM(states, obs)
+    hmm.startprob, hmm.transmat, hmm.emissionprob = (arrays["startprob"], arrays["transmat"],
+                                                     arrays["emissionprob"])
+    return hmm
 
 
 @dataclass
@@ -122,17 +175,29 @@ class Step:
     low_level: str              # the HMMs' own most frequent decision
     confidence: float           # share of the step's windows that voted for ``action``
     posterior: tuple[float, ...]  # mean Bayesian posterior over the step, model.actions order
+    mid_level: tuple[str, str, str] = ("", "", "")   # the Bayesian model's (action, part, tool)
+    high_level_p: float = -1.0  # P(decided triple | the steps so far); −1: no high-level stage
 
 
 class OnlineActionRecognizer:
     """Feed sensor frames in time order; :meth:`skeleton` returns a :class:`FrameOutput`."""
 
     def __init__(self, model: RecognizerModel, T_world_kinect: np.ndarray, min_on: int = 5,
-                 min_off: int = 10, reference: str = ""):
+                 min_off: int = 10, reference: str = "", high_level: bool = True,
+                 min_windows: int | None = None):
         """``reference``: the part the assembly is built on (P2 of Eq. 5.7, the red board of
         Table 5.4), when known: a step's part P1 is the part put on it, never the reference
-        itself, so the reference is not a candidate for the manipulated part."""
+        itself, so the reference is not a candidate for the manipulated part.
+        ``high_level``: filter the steps through the model's high-level HMM, if it has one.
+        ``min_windows``: the fewest windows a step is decided over (None: the HMMs' window
+        length — a step that does not fill one window of its own is not an action; measured
+        on 8 held-out assembly routines of subject 1, the spurious ones last 1–3 windows and
+        the real ones 41 or more)."""
         self.model = model
+        self.sequence = model.high_level if high_level else None
+        self._obs = ({o: i for i, o in enumerate(self.sequence.observations)}
+                     if self.sequence is not None else {})
+        self._p_high: np.ndarray | None = None
         if reference and reference not in model.parts:
             raise ValueError(f"reference {reference!r} is not one of the model's parts "
                              f"({', '.join(model.parts)})")
@@ -146,6 +211,9 @@ class OnlineActionRecognizer:
         self.prior = PartToolActionModel(model.actions, model.parts, model.tools)
         self.prior.table = model.p_a_given_pt
         self.min_on, self.min_off = min_on, min_off
+        self.min_windows = model.bank.window if min_windows is None else int(min_windows)
+        if self.min_windows < 1:
+            raise ValueError(f"min_windows must be ≥ 1, got {min_windows}")
         self._objects: dict[str, tuple] = {}   # label → (previous, now, class, first seen)
         self._part_tracker = DwellTracker()
         self._scan = 0
@@ -323,7 +391,7 @@ class OnlineActionRecognizer:
 
     def _close(self) -> Step | None:
         cur, self._current, self._off = self._current, None, 0
-        if not cur:
+        if not cur or len(cur) < self.min_windows:
             return None
         A = self.model.actions
         votes = Counter(A[int(p.argmax())] for _, p, _, _, _, _ in cur)
@@ -336,8 +404,25 @@ class OnlineActionRecognizer:
             cur) else ""
         low = Counter(c[5] for c in cur).most_common(1)[0][0]
         mean_post = np.mean([c[1] for c in cur], 0)
-        step = Step(self._steps, action, part[0][0] if part else "", tool, cur[0][0], cur[-1][4],
-                    len(cur), low, round(n / len(cur), 3),
-                    tuple(round(float(v), 4) for v in mean_post))
+        mid = (action, part[0][0] if part else "", tool)
+        final, p_final = self._high_level(mid)
+        share = n / len(cur) if final[0] == action else votes[final[0]] / len(cur)
+        step = Step(self._steps, final[0], final[1], final[2], cur[0][0], cur[-1][4],
+                    len(cur), low, round(share, 3),
+                    tuple(round(float(v), 4) for v in mean_post), mid, p_final)
         self._steps += 1
         return step
+
+    # --- the high level (3.3.4) ------------------------------------------------------------------
+    def _high_level(self, mid: tuple[str, str, str]) -> tuple[tuple[str, str, str], float]:
+        """One forward-filtering step of the high-level HMM with the mid level's triple as the
+        observation: the most probable state and its posterior (the mid level's triple and −1
+        when there is no stage)."""
+        if self.sequence is None:
+            return mid, -1.0
+        o = self._obs.get(mid)
+        if o is None:    # a part or tool the alphabet lacks ('' action: nothing decided)
+            return mid, -1.0
+        self._p_high = self.sequence.step(self._p_high, o)
+        k = int(self._p_high.argmax())
+        return tuple(self.sequence.states[k]), round(float(self._p_high[k]), 4)

@@ -6,9 +6,15 @@ transition matrix A_h is counted from the training action sequences; the emissio
 P(mid-level decision | true pair), measured on held-out training data. Online, forward filtering
 (the "Bayesian filtering" of Fig. 3.9) turns each new mid-level decision into a posterior over
 the pairs; over a finished sequence, Viterbi gives the most likely sequence of pairs.
+
+PAD's steps (5.4.2) are decided as (action, part, tool) triples, so its states are triples and so
+are its observations: :meth:`SequenceHMM.fit_factored_emissions` counts B_h per component (the
+action, the part, the tool decided, each given the true triple) and multiplies them, because a
+held-out session of a few dozen steps cannot fill a table over every combination of the three.
 """
 from __future__ import annotations
 
+import itertools
 from typing import Hashable, Iterable, Sequence
 
 import numpy as np
@@ -53,6 +59,39 @@ class SequenceHMM:
         self.emissionprob = (B + alpha) / (B + alpha).sum(1, keepdims=True)
         return self
 
+    def fit_factored_emissions(self, pairs: Iterable[tuple[Hashable, tuple]], alpha: float = 0.1
+                               ) -> "SequenceHMM":
+        """B_h for tuple observations (e.g. (action, part, tool)) as the product of each
+        component's P(o_j | true state), counted from (true state, decision) pairs of held-out
+        data and additively smoothed over that component's values; the observation alphabet
+        must be the full product of the components' values (:func:`product_alphabet`)."""
+        obs = self.observations
+        if not obs or not all(isinstance(o, tuple) for o in obs):
+            raise ValueError("factored emissions need tuple observations (product_alphabet)")
+        width = len(obs[0])
+        values = [tuple(dict.fromkeys(o[j] for o in obs)) for j in range(width)]
+        if len(obs) != int(np.prod([len(v) for v in values])):
+            raise ValueError("the observation alphabet is not the product of its components' "
+                             "values (build it with product_alphabet)")
+        counts = [np.zeros((len(self.states), len(v))) for v in values]
+        for s, o in pairs:
+            if len(o) != width:
+                raise ValueError(f"observation {o!r} has {len(o)} components, the alphabet "
+                                 f"{width}")
+            i = self.states.index(s)
+            for j, v in enumerate(o):
+                if v not in values[j]:
+                    raise ValueError(f"observation {o!r}: component {j} value {v!r} is not in "
+                                     f"the alphabet ({values[j]})")
+                counts[j][i, values[j].index(v)] += 1
+        probs = [(c + alpha) / (c + alpha).sum(1, keepdims=True) for c in counts]
+        idx = [[values[j].index(o[j]) for o in obs] for j in range(width)]
+        B = np.ones((len(self.states), len(obs)))
+        for j in range(width):
+            B *= probs[j][:, idx[j]]
+        self.emissionprob = B
+        return self
+
     def filter(self, observations: Sequence[int]) -> np.ndarray:
         """(T, n) forward-filtered posteriors P(state_t | o_1..o_t)."""
         out = np.empty((len(observations), len(self.states)))
@@ -85,3 +124,9 @@ class SequenceHMM:
         for t in range(T - 1, 0, -1):
             path.append(int(back[t, path[-1]]))
         return path[::-1]
+
+
+def product_alphabet(*components: Sequence[Hashable]) -> list[tuple]:
+    """Every combination of the components' values, in a fixed order (the last varies fastest):
+    the observation alphabet of :meth:`SequenceHMM.fit_factored_emissions`."""
+    return list(itertools.product(*components))

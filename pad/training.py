@@ -2,8 +2,11 @@
 
 The action HMMs (feature-level fusion: the union of each action's selected features, Eq. 4.3),
 the threshold model from the stretches between actions, P(A | P, T) counted from the session, and
-the object recognizer's measured confusion, bundled as a :class:`pad.core.recognizer.
-RecognizerModel` folder (``model.json`` + ``action_hmms.npz`` + ``priors.npz``).
+the object recognizer's measured confusion, and the high-level HMM of 3.3.4 over (action, part,
+tool) triples — A_h counted from assembly routines (:func:`pad.sims.scenario.assembly_routine`;
+orders only), B_h from the online recognizer's steps on held-out routines of subject 1 —
+bundled as a :class:`pad.core.recognizer.RecognizerModel` folder (``model.json`` +
+``action_hmms.npz`` + ``priors.npz`` + ``high_level.npz``).
 """
 from __future__ import annotations
 
@@ -13,14 +16,19 @@ from typing import Callable
 from pad.core.anthropometry import subject_set
 from pad.core.hmm import ActionHMMs
 from pad.core.recognizer import RecognizerModel
+from pad.core.sequence import SequenceHMM
 from pad.sims import actions as A
 from pad.sims import catalog
 
 
 #: the training protocol's revision, kept in the model's meta: ``pad demo`` retrains a default
 #: model made under an older one (2: inserting is trained with the bolt and with the screw;
-#: 3: the simulator keeps a tool in the hand and a long part within reach)
-PROTOCOL = 3
+#: 3: the simulator keeps a tool in the hand and a long part within reach; 4: the high-level HMM)
+PROTOCOL = 4
+#: assembly routines the high level's transitions are counted from (orders only), and those
+#: the training subject performs for its emissions
+ROUTINES = 500
+HELD_ROUTINES = 8
 
 
 def is_current(meta: dict) -> bool:
@@ -57,5 +65,53 @@ def train_pad_model(out: str | Path, object_confusion: str, repeats: int = 6, se
                           "repeats": repeats,
                                   "seed": seed, "object_confusion": ctx_file,
                                   "selected_features": per_action})
+    progress(f"the high-level HMM: transitions from {ROUTINES} assembly routines, emissions "
+             f"from the steps recognized in {HELD_ROUTINES} held-out ones")
+    model.high_level = train_high_level(model, seed, progress=progress)
     model.save(out)
     return model
+
+
+def train_high_level(model: RecognizerModel, seed: int, routines: int = ROUTINES,
+                     held_routines: int = HELD_ROUTINES, reference: str = "red board",
+                     progress: Callable[[str], None] = lambda s: None) -> SequenceHMM:
+    """λ_h of 3.3.4 for PAD's steps: states the (action, part, tool) triples of assembly steps,
+    π_h and A_h counted from ``routines`` assembly routines drawn from ``seed`` (their orders
+    only), B_h the factored confusion of the online recognizer's mid-level triples on
+    ``held_routines`` assembly routines performed by the training subject (rendered, seeds of
+    the held-out role; each true step against the recognized step overlapping it most). The
+    reference part is never a step's part, so a step on it is observed with the part ''."""
+    import numpy as np
+
+    from pad.evals.online import answering, recognize, triple
+    from pad.evals.recordings import record_many
+    from pad.sims.scenario import assembly_routine, session_seed
+
+    def state(seg):
+        return (seg.action, "" if seg.target == reference else seg.target, seg.tool or "")
+
+    rng = np.random.default_rng([session_seed(seed, "train"), 7])
+    seqs = [[state(s) for s in assembly_routine(rng)] for _ in range(routines)]
+    states = sorted({st for q in seqs for st in q})
+    hmm = SequenceHMM(states, model.observation_alphabet()).fit_transitions(seqs)
+    jobs = [("assembly", subject_set("fine:1")[0], 1, routine_seed(seed, "held", 0, r))
+            for r in range(held_routines)]
+    recs = record_many(jobs, progress=lambda d, n: progress(f"rendered {d}/{n} held-out "
+                                                              "assembly routines"))
+    pairs = []
+    for (*_, s), rec in zip(jobs, recs):
+        steps = [st for _, st in recognize(model, rec, s, reference, high_level=False)]
+        pairs += [(state(seg), triple(st, "mid"))
+                  for seg, st in zip(rec.segments, answering(rec, steps))
+                  if st is not None and state(seg) in states]
+    return hmm.fit_factored_emissions(pairs)
+
+
+def routine_seed(seed: int, role: str, subject: int, routine: int) -> int:
+    """The seed of assembly routine ``routine`` of a run with ``seed``: the training subject's
+    held-out ones (``"held"``) or test subject ``subject``'s (``"test"``); < 1000 a subject."""
+    if not 0 <= routine < 1000:
+        raise ValueError(f"routine must be in 0..999, got {routine}")
+    from pad.sims.scenario import session_seed
+
+    return session_seed(seed, role, subject) * 1000 + routine

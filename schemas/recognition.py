@@ -59,7 +59,9 @@ class ActionPosterior:
 
 @message("pad.RecognizedStep", 1)
 class RecognizedStep:
-    """A finished step (5.4.2: all HMMs low again): action, part, tool, when, how sure."""
+    """A finished step (5.4.2: all HMMs low again): action, part, tool, when, how sure. The
+    decision is the last configured level's: the high-level HMM's (3.3.4) when the model has one,
+    else the Bayesian model's; the levels below are kept beside it."""
 
     index: Annotated[int, F(doc="0, 1, 2, … in the order the steps ended", ge=0)]
     action: Annotated[str, F(doc="the decided action")]
@@ -74,6 +76,14 @@ class RecognizedStep:
     actions: Annotated[list[str], F(doc="order of posterior")]
     posterior: Annotated[np.ndarray, F(unit="1", dtype="float64", shape=(None,), ge=0.0, le=1.0,
                                        doc="mean Bayesian posterior over the step")]
+    mid_action: Annotated[str, F(doc="the Bayesian model's action (Eq. 4.6-4.9), before the "
+                                     "high level; '' from a sender without the field")] = ""
+    mid_part: Annotated[str, F(doc="the part the Bayesian model's step was on")] = ""
+    mid_tool: Annotated[str, F(doc="the tool of the Bayesian model's step; '' = N/A")] = ""
+    high_level_p: Annotated[float, F(unit="1", ge=-1.0, le=1.0,
+                                     doc="P(action, part, tool | the steps so far), the high-"
+                                         "level HMM's forward filter (Fig. 3.9); -1 = no "
+                                         "high-level stage")] = -1.0
 
 
 @message("pad.ModelCloud", 1)

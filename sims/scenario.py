@@ -475,7 +475,67 @@ def breakfast_session(rng: np.random.Generator, each: int) -> list[Step]:
     return out
 
 
-SCENARIOS = ("pad", "four-step", "fine", "pad-actions", "breakfast")
+#: assembly operations of the PAD actions (5.4.2) as chains whose order is fixed by the work —
+#: a bolt is inserted before it is hammered and hammered before it is wrenched, a screw inserted
+#: before it is driven, a board sawn before its edge is planed — with the chance that a routine
+#: includes each chain, and what must be done first: the board is clamped (fixing) before
+#: anything is assembled on it, the nut aligned once the bolt is in. Table 5.4's task is one of
+#: the routines it draws. A habit, not a rule of the dissertation (ch. 5 trained no high level):
+#: the simulated assemblers finish the chain they are on 7 times in 10 when they can.
+ASSEMBLY_CHAINS = {
+    "clamp": ((("fixing", "red board"),), 0.4, ()),
+    "board": ((("sawing", "long board"), ("rasping", "long board")), 0.4, ()),
+    "drill": ((("drilling", "blue board"),), 0.3, ()),
+    "bolt": ((("inserting", "bolt"), ("hammering", "bolt"), ("wrenching", "bolt")), 0.8,
+             ("clamp",)),
+    "nut": ((("aligning", "nut"),), 0.6, ("clamp", ("bolt", 1))),
+    "screw": ((("inserting", "screw"), ("screwing", "screw")), 0.8, ("clamp",)),
+}
+KEEP_ON_CHAIN = 0.7
+ON_THE_REFERENCE = ("bolt", "nut", "screw")
+
+
+def assembly_routine(rng: np.random.Generator) -> list[Step]:
+    """One assembly drawn from :data:`ASSEMBLY_CHAINS`: each chain included with its chance (the
+    nut only with the bolt; at least one of the bolt and the screw), then, step by step, the
+    next operation of a chain whose prerequisites are done (a chain name: all of it; (name, n):
+    its first n operations) — the chain of the previous step with :data:`KEEP_ON_CHAIN`, else
+    any ready one alike. The parts go onto the red board (Table 5.4's reference)."""
+    names = list(ASSEMBLY_CHAINS)
+    while True:
+        chosen = [n for n in names if rng.random() < ASSEMBLY_CHAINS[n][1]]
+        if "nut" in chosen and "bolt" not in chosen:
+            chosen.remove("nut")
+        if "bolt" in chosen or "screw" in chosen:
+            break
+    done = dict.fromkeys(chosen, 0)
+
+    def ready(n: str) -> bool:
+        ops, _, needs = ASSEMBLY_CHAINS[n]
+        if done[n] >= len(ops):
+            return False
+        for need in needs:
+            name, upto = need if isinstance(need, tuple) else (need, None)
+            if name in done:
+                full = len(ASSEMBLY_CHAINS[name][0])
+                if done[name] < (full if upto is None else upto):
+                    return False
+        return True
+
+    out, last = [], None
+    while any(ready(n) for n in chosen):
+        cands = [n for n in chosen if ready(n)]
+        n = last if last in cands and rng.random() < KEEP_ON_CHAIN else cands[
+            int(rng.integers(len(cands)))]
+        action, target = ASSEMBLY_CHAINS[n][0][done[n]]
+        done[n] += 1
+        last = n
+        out.append(Step(action, target, A.get(action).tool,
+                        "red board" if target in ON_THE_REFERENCE else None))
+    return out
+
+
+SCENARIOS = ("pad", "four-step", "fine", "pad-actions", "breakfast", "assembly")
 
 
 def steps_for(name: str, rng: np.random.Generator, repeats: int = 1) -> tuple[list[Step], int]:
@@ -483,7 +543,9 @@ def steps_for(name: str, rng: np.random.Generator, repeats: int = 1) -> tuple[li
 
     ``pad``: Table 5.4; ``four-step``: ch. 6; ``fine``: the 7 actions of ch. 4, ``pad-actions``:
     the 9 of 5.4.2 (each ``repeats`` times, shuffled); ``breakfast``: routines of ch. 3 until each
-    of its actions has been performed at least ``repeats`` times (:func:`breakfast_session`).
+    of its actions has been performed at least ``repeats`` times (:func:`breakfast_session`);
+    ``assembly``: one assembly routine of the PAD actions (:func:`assembly_routine`; ``repeats``
+    must be 1: a routine changes the parts, a second would start on a built assembly).
     The dissertation's glove and force sensors were on the left hand (4.4.1), its breakfast
     actions right-handed (3.4).
     """
@@ -499,6 +561,10 @@ def steps_for(name: str, rng: np.random.Generator, repeats: int = 1) -> tuple[li
         return fine_session(A.PAD_ACTIONS, repeats, rng), -1
     if name == "breakfast":
         return breakfast_session(rng, repeats), 1
+    if name == "assembly":
+        if repeats != 1:
+            raise ValueError(f"an assembly session is one routine (repeats 1), got {repeats}")
+        return assembly_routine(rng), -1
     raise ValueError(f"unknown scenario {name!r} (known: {', '.join(SCENARIOS)})")
 
 

@@ -52,3 +52,28 @@ def test_eval_fine_small_reports_the_fusion_tables_and_rejects_bad_options(tmp_p
     assert "Traceback" not in bad.stderr
     missing = run_pad("eval", "breakfast", "--objects", str(tmp_path / "none.json"))
     assert missing.returncode == 2 and "none.json: no object confusion file" in missing.stderr
+
+
+def test_eval_routines_small_scores_every_level_on_assembly_routines(tmp_path):
+    model = tmp_path / "model"
+    r = run_pad("train", "--repeats", "2", "--out", str(model), timeout=600)
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert (model / "high_level.npz").is_file()
+    res = _last_json(run_pad("eval", "routines", "--model", str(model), "--routines", "2",
+                             "--test-subjects", "fine:3", "--out", str(tmp_path), "--json",
+                             timeout=600))
+    levels = res["levels"]
+    assert list(levels) == ["Bayesian model", "high-level HMM (online filter)",
+                            "high-level HMM, Viterbi"]
+    n = res["steps"]
+    assert n >= 4 and all(t["n"] == n for t in levels.values())   # the same steps, each level
+    for t in levels.values():
+        assert np.asarray(t["confusion"]).shape == (9, 10) and 0 <= t["mean_accuracy"] <= 1
+    assert set(res["steps_right_action_part_tool"]) == set(levels)
+    assert set(res["per_subject"]["3"]) == set(levels)
+    assert all((tmp_path / p.split("/")[-1]).is_file() for p in res["png"])
+    bad = run_pad("eval", "routines", "--model", str(model), "--routines", "0")
+    assert bad.returncode == 2 and "--routines must be in 1..999" in bad.stderr
+    missing = run_pad("eval", "routines", "--model", str(tmp_path / "none"))
+    assert missing.returncode == 2 and "no such model file" in missing.stderr
+    assert "Traceback" not in bad.stderr + missing.stderr

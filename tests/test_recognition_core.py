@@ -215,6 +215,34 @@ def test_sequence_hmm_corrects_with_the_habitual_order():
     assert np.allclose(f.sum(1), 1.0) and f[0].argmax() in (0, 1) and f[1].argmax() == 1
 
 
+def test_factored_emissions_multiply_each_components_confusion():
+    """PAD's B_h over (action, part, tool) triples: each component counted given the true
+    state, smoothed over that component's values, and multiplied."""
+    from pad.core.sequence import product_alphabet
+
+    states = [("saw", "board"), ("hammer", "bolt")]
+    obs = product_alphabet(("saw", "hammer"), ("board", "bolt", ""))
+    assert len(obs) == 6 and obs[0] == ("saw", "board") and obs[-1] == ("hammer", "")
+    hh = SequenceHMM(states, obs)
+    # the sawing's part is mostly mistaken for the bolt; the action never is
+    pairs = [(states[0], ("saw", "bolt"))] * 3 + [(states[0], ("saw", "board"))] + [
+        (states[1], ("hammer", "bolt"))] * 4
+    hh.fit_factored_emissions(pairs, alpha=0.5)
+    B = hh.emissionprob
+    assert np.allclose(B.sum(1), 1.0)
+    p_action = (4 + 0.5) / (4 + 1.0)
+    p_part = (3 + 0.5) / (4 + 1.5)
+    assert np.isclose(B[0, obs.index(("saw", "bolt"))], p_action * p_part)
+    # the part's confusion does not make a sawing look like a hammering: the action decides
+    assert B[0, obs.index(("saw", "bolt"))] > 5 * B[1, obs.index(("saw", "bolt"))]
+    with pytest.raises(ValueError, match="component 1 value 'nut'"):
+        hh.fit_factored_emissions([(states[0], ("saw", "nut"))])
+    with pytest.raises(ValueError, match="not the product"):
+        SequenceHMM(states, obs[:-1]).fit_factored_emissions(pairs)
+    with pytest.raises(ValueError, match="tuple observations"):
+        SequenceHMM(states, [0, 1]).fit_factored_emissions(pairs)
+
+
 def test_feature_assembler_matches_feature_stream():
     rng = np.random.default_rng(0)
     T = 30

@@ -30,9 +30,9 @@ def model_dir(tmp_path_factory):
     return d / "m"
 
 
-def feed(rec_model, rec, T_wk):
+def feed(rec_model, rec, T_wk, high_level=True):
     """Run a recording through the online recognizer as the actor would, objects from truth."""
-    r = OnlineActionRecognizer(rec_model, T_wk)
+    r = OnlineActionRecognizer(rec_model, T_wk, high_level=high_level)
     steps = []
     labels = [f"o{k}" for k in range(len(rec.objects))]
     for k in range(len(rec.X)):
@@ -61,6 +61,38 @@ def test_online_recognizer_segments_and_names_the_steps(model_dir):
     for s in steps:
         assert s.t_end_ns > s.t_start_ns and 0 < s.confidence <= 1
         assert abs(sum(s.posterior) - 1) < 1e-3
+
+
+def test_the_high_level_stage_filters_the_steps_and_can_be_switched_off(model_dir):
+    model = RecognizerModel.load(model_dir)
+    hh = model.high_level
+    assert hh is not None and len(hh.states) == 10      # the assembly steps' triples
+    assert np.allclose(hh.transmat.sum(1), 1) and np.allclose(hh.emissionprob.sum(1), 1)
+    assert len(hh.observations) == len(model.observation_alphabet())
+    rec = record("pad", subject_set("fine:3")[0], 1, 6)
+    on = feed(model, rec, camera_pose())
+    off = feed(model, rec, camera_pose(), high_level=False)
+    assert [s.mid_level for s in on] == [s.mid_level for s in off]   # the same levels below
+    for s in off:
+        assert s.high_level_p == -1.0 and (s.action, s.part, s.tool) == s.mid_level
+    for s in on:
+        assert 0.0 < s.high_level_p <= 1.0 and (s.action, s.part, s.tool) in hh.states
+    # a sequence constraint overrides a mid-level decision it makes unlikely: after inserting
+    # the bolt comes hammering it, whatever the Bayesian model decided
+    from pad.core.sequence import SequenceHMM
+
+    ins, ham = ("inserting", "bolt", ""), ("hammering", "bolt", "hammer")
+    strict = SequenceHMM([ins, ham], model.observation_alphabet())
+    strict.startprob = np.array([1.0, 0.0])
+    strict.transmat = np.array([[0.01, 0.99], [0.5, 0.5]])
+    strict.fit_factored_emissions([(ins, ins), (ham, ham)], alpha=1.0)
+    model.high_level = strict
+    r = OnlineActionRecognizer(model, camera_pose())
+    assert r._high_level(ins) == (ins, 1.0)
+    final, p = r._high_level(("wrenching", "bolt", "wrench"))
+    assert final == ham and p > 0.9
+    assert OnlineActionRecognizer(model, camera_pose(), high_level=False)._high_level(ins) == (
+        ins, -1.0)
 
 
 def test_bad_frames_are_errors_not_crashes(model_dir):
@@ -94,6 +126,18 @@ def test_model_folder_errors(model_dir, tmp_path):
     (broken / "model.json").write_text(json.dumps(h))
     with pytest.raises(ModelFileError, match="P\\(A \\| P, T\\) has shape"):
         RecognizerModel.load(broken)
+    # the high level: saved and loaded as it was, a wrong shape named with the file
+    model = RecognizerModel.load(model_dir)
+    again = RecognizerModel.load(model.save(tmp_path / "again"))
+    for key in ("startprob", "transmat", "emissionprob"):
+        assert np.array_equal(getattr(again.high_level, key), getattr(model.high_level, key))
+    assert again.high_level.states == model.high_level.states
+    z = dict(np.load(tmp_path / "again" / "high_level.npz"))
+    np.savez(tmp_path / "again" / "high_level.npz", **{**z, "transmat": z["transmat"][:-1]})
+    with pytest.raises(ModelFileError, match="high_level.npz: transmat has shape"):
+        RecognizerModel.load(tmp_path / "again")
+    model.high_level = None    # a model without the stage loads without it
+    assert RecognizerModel.load(model.save(tmp_path / "again")).high_level is None
 
 
 def test_actions_actor_rejects_bad_frames_and_publishes_levels(model_dir):

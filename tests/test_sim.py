@@ -125,6 +125,35 @@ def test_breakfast_sessions_run_until_every_action_is_performed_often_enough():
     assert again == steps
 
 
+def test_assembly_routines_keep_the_order_of_the_work():
+    """The high level's transitions are counted from these routines (pad train): a bolt is
+    inserted before it is hammered, hammered before it is wrenched; a screw inserted before it
+    is driven; a board sawn before it is planed; the clamp first; the nut only with the bolt.
+    Table 5.4's task is one of the routines, not the only one."""
+    rng = np.random.default_rng(0)
+    target = [(s.action, s.target) for s in sc.pad_task()]
+    routines = [[(s.action, s.target) for s in sc.assembly_routine(rng)] for _ in range(1000)]
+    before = [(("inserting", "bolt"), ("hammering", "bolt")),
+              (("hammering", "bolt"), ("wrenching", "bolt")),
+              (("inserting", "bolt"), ("aligning", "nut")),
+              (("inserting", "screw"), ("screwing", "screw")),
+              (("sawing", "long board"), ("rasping", "long board"))]
+    for r in routines:
+        assert len(r) == len(set(r)) and (("inserting", "bolt") in r or ("inserting", "screw") in r)
+        for a, b in before:
+            assert b not in r or (a in r and r.index(a) < r.index(b)), (a, b, r)
+        if ("fixing", "red board") in r:
+            on_board = [r.index(x) for x in r if x[1] in ("bolt", "nut", "screw")]
+            assert r.index(("fixing", "red board")) < min(on_board), r
+    assert 0 < sum(r == target for r in routines) < 50
+    assert len({tuple(r) for r in routines}) > 100
+    steps, side = sc.steps_for("assembly", np.random.default_rng(4))
+    assert side == -1 and {s.part2 for s in steps if s.target in ("bolt", "nut", "screw")} == {
+        "red board"}
+    with pytest.raises(ValueError, match="one routine"):
+        sc.steps_for("assembly", rng, repeats=2)
+
+
 def test_the_work_lies_in_the_front_row():
     """A long board used to land behind the tools, beyond the subjects' reach: the arm's IK then
     missed the saw strokes on it by 13-19 cm (three of the four test subjects of ch. 4)."""

@@ -59,6 +59,16 @@ def add_parsers(sub, fn) -> None:
     q.add_argument("--model", default="pad-out/models/pad-actions",
                    help="the action recognizer (`pad train`)")
     finish(q)
+    q = es.add_parser("routines", help="the high-level HMM on assembly routines (3.3.4 / Table "
+                                       "3.5 for PAD's steps): Bayesian model, online filter, "
+                                       "Viterbi")
+    q.add_argument("--routines", type=int, default=8, help="assembly routines per test subject")
+    q.add_argument("--test-subjects", default="fine:2,3,4,5",
+                   help="test subjects: a table with ids (fine:2,3,4,5) or random:N (new "
+                        "subjects drawn from --seed)")
+    q.add_argument("--model", default="pad-out/models/pad-actions",
+                   help="the action recognizer (`pad train`)")
+    finish(q)
     q = es.add_parser("execution", help="ch. 6: the simulated Baxter runs the four-step task's "
                                         "scripts N times each (Table 6.1)")
     q.add_argument("--runs", type=int, default=20, help="runs of each script")
@@ -227,6 +237,25 @@ def run(args, progress, print_md) -> dict:
                  f"{res['state_error_deg']['worst']} | ≤ 1 / ≤ 3 |\n"
                  f"| registration per step median / worst (s) | "
                  f"{res['registration_s']['median']} / {res['registration_s']['worst']} | ≤ 0.3 |")
+        return res
+    if cmd == "routines":
+        from .routines import evaluate_routines
+
+        res = evaluate_routines(args.model, args.routines,
+                                subjects_spec(args.test_subjects, args.seed), args.seed, progress)
+        for name, table in res["levels"].items():
+            print_md(report.markdown(table, name))
+        print_md("| level | steps with action, part and tool right |\n|---|---|\n" + "".join(
+            f"| {lv} | {v:.3f} |\n" for lv, v in res["steps_right_action_part_tool"].items()))
+        from pad.plots import confusion_grid
+
+        panels = [(name, table["classes"] + [report.NOT_DETECTED],
+                   np.asarray(table["confusion"])) for name, table in res["levels"].items()]
+        res["png"] = [str(confusion_grid(out / "routines-confusion.png", panels,
+                                         title="assembly routines: trained on subject 1, tested "
+                                               f"on {', '.join(res['test_subjects'])}")),
+                      str(report.subject_bars(res["per_subject"], "routines: action accuracy "
+                                              "per subject", out / "routines-subjects.png"))]
         return res
     if cmd == "execution":
         from .execution import evaluate_execution, markdown

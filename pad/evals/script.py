@@ -21,18 +21,16 @@ import numpy as np
 
 from pad.core.anthropometry import FINE_SUBJECTS, subject_set
 from pad.core.assembly import StateEstimator
-from pad.core.recognizer import OnlineActionRecognizer, RecognizerModel
+from pad.core.recognizer import RecognizerModel
 from pad.core.registration import axis_error_deg, rotation_error_deg
 from pad.core.script import ScriptCompiler
 from pad.sims import scans
 from pad.sims import scenario as sc
-from pad.sims.sensors import camera_pose
 
+from .online import answering, recognize, triple
 from .recordings import record
 
 REFERENCE = "red board"
-#: skeleton frames (20 Hz) between object scans: the objects actor's ``scan_every_s`` = 2 s
-SCAN_EVERY = 40
 PARTS = ("red board", "bolt", "nut", "screw")
 
 
@@ -45,28 +43,7 @@ def _truth(seed: int, subject) -> tuple:
 def run_once(model: RecognizerModel, subject, seed: int, models: dict, rng, camera) -> dict:
     rec = record("pad", subject, 1, seed)
     tl, truths = _truth(seed, subject)
-    ctx_rng = np.random.default_rng([seed, 5])
-    r = OnlineActionRecognizer(model, camera_pose(), reference="red board")
-    decided = {o: (o if o not in model.object_classes else model.object_classes[int(
-        ctx_rng.choice(len(model.object_classes),
-                       p=model.p_decided[model.object_classes.index(o)]))])
-        for o in rec.objects}
-    labels = list(rec.objects)
-    steps = []
-    for k in range(len(rec.X)):
-        for i in range(max((k - 1) * 5 + 1, 0), k * 5 + 1):
-            r.glove(rec.glove[i])
-            r.force(rec.force[i], rec.force_valid[i])
-        if k % SCAN_EVERY == 0:   # the objects actor's scans: what rests on the table
-            still = np.linalg.norm(rec.obj_pos[k] - rec.obj_pos[max(k - 10, 0)], axis=1) < 0.003
-            r.objects([o for o, s in zip(labels, still) if s],
-                      [decided[o] for o, s in zip(labels, still) if s], rec.obj_pos[k][still])
-        out = r.skeleton(rec.joints[k], rec.arm_angles[k], (k + 1) * 50_000_000)
-        if out.step is not None:
-            steps.append((k, out.step))
-    last = r.flush()
-    if last is not None:
-        steps.append((len(rec.X) - 1, last))
+    steps = recognize(model, rec, seed, REFERENCE)
     est = StateEstimator(seed)
     for name, xyz in models.items():
         est.add_model(name, xyz)
@@ -110,7 +87,13 @@ def run_once(model: RecognizerModel, subject, seed: int, models: dict, rng, came
                 row["dr_deg"] = (axis_error_deg(best.T, t.T_ref_part, [0, 0, 1]) if best.ambiguous
                                  else rotation_error_deg(best.T, t.T_ref_part))
         rows.append(row)
-    return {"subject": subject.id, "seed": seed, "steps": rows,
+    # the recognizer's own decisions, before registration: the Bayesian model's and the final
+    # (the high level's, when the model has one)
+    got = answering(rec, [st for _, st in steps])
+    levels = {lv: [st is not None and triple(st, lv) == (seg.action, seg.target if seg.target !=
+                                                          REFERENCE else "", seg.tool or "")
+                   for seg, st in zip(rec.segments, got)] for lv in ("mid", "final")}
+    return {"subject": subject.id, "seed": seed, "steps": rows, "recognized": levels,
             "recognized_steps": len(steps), "registration_s": reg_times}
 
 
@@ -145,6 +128,10 @@ def evaluate_script(model_dir: str, repeats: int = 10, seed: int = 0,
     return {"evaluation": "script", "repeats": repeats, "seed": seed,
             "steps": len(allrows), "steps_right": int(sum(r["right"] for r in allrows)),
             "share_right": round(float(np.mean([r["right"] for r in allrows])), 3),
+            "high_level": model.high_level is not None,
+            "recognized_right": {
+                lv: round(float(np.mean([x for run in runs for x in run["recognized"][lv]])), 3)
+                for lv in ("mid", "final")},
             "per_action_right": {a: round(float(np.mean(v)), 3) for a, v in per_action.items()},
             "states": len(dts),
             "state_error_mm": {"median": round(float(np.median(dts)), 2) if dts else None,

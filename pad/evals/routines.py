@@ -1,0 +1,81 @@
+"""``pad eval routines``: the online recognizer's high level on assembly routines — PAD's Table 3.5.
+
+Each test subject performs ``routines`` assembly routines drawn from the assembly chains
+(:func:`pad.sims.scenario.assembly_routine`, seeds of the test role, never the training's), each
+one demonstration from a fresh table. The trained recognizer (``pad train``: subject 1) runs
+online over each (:mod:`pad.evals.online`, the objects actor's 2 s scans); every true step is
+answered by the recognized step overlapping it most. Three levels are scored on the same steps:
+the Bayesian model's decision (mid level), the high-level HMM's online filter (what the
+``actions`` actor publishes) and Viterbi over the finished routine. A step is right when its
+action is (the confusion tables), and in the triple figures when action, part and tool all are.
+"""
+from __future__ import annotations
+
+from typing import Callable
+
+import numpy as np
+
+from pad.core.anthropometry import subject_set
+from pad.core.recognizer import RecognizerModel
+from pad.training import routine_seed
+
+from . import report
+from .online import answering, recognize, triple
+from .recordings import record_many
+
+REFERENCE = "red board"
+LEVELS = ("Bayesian model", "high-level HMM (online filter)", "high-level HMM, Viterbi")
+
+
+def _truth(seg) -> tuple[str, str, str]:
+    return (seg.action, "" if seg.target == REFERENCE else seg.target, seg.tool or "")
+
+
+def evaluate_routines(model_dir: str, routines: int = 8, test_subjects: str = "fine:2,3,4,5",
+                      seed: int = 0, progress: Callable[[str], None] = lambda s: None) -> dict:
+    model = RecognizerModel.load(model_dir)
+    if model.high_level is None:
+        raise ValueError(f"{model_dir}: the model has no high-level HMM (retrain it with "
+                         "`pad train`)")
+    if not 1 <= routines < 1000:
+        raise ValueError(f"--routines must be in 1..999, got {routines}")
+    subjects = subject_set(test_subjects)
+    hh = model.high_level
+    acts = model.actions
+    jobs = [("assembly", subj, 1, routine_seed(seed, "test", i, r))
+            for i, subj in enumerate(subjects) for r in range(routines)]
+    progress(f"rendering {len(jobs)} assembly routines ({routines} per test subject)")
+    recs = record_many(jobs, progress=lambda d, n: progress(f"rendered {d}/{n} routines"))
+    truth: list[int] = []
+    dec = {lv: [] for lv in LEVELS}
+    right3 = {lv: [] for lv in LEVELS}
+    per_subject: dict[str, dict[str, list[float]]] = {}
+    for n, ((_, subj, _, s), rec) in enumerate(zip(jobs, recs)):
+        if n % max(1, len(recs) // 10) == 0:
+            progress(f"recognizing routine {n + 1}/{len(recs)}")
+        found = [st for _, st in recognize(model, rec, s, REFERENCE)]
+        got = answering(rec, found)
+        # Viterbi over the mid level's decisions of the finished routine: every step found,
+        # as the online filter saw them
+        seq = [hh.observations.index(triple(st, "mid")) for st in found]
+        vit = {st.index: hh.states[k] for st, k in zip(found, hh.viterbi(seq))}
+        for seg, st in zip(rec.segments, got):
+            t = _truth(seg)
+            truth.append(acts.index(seg.action))
+            picks = {LEVELS[0]: triple(st, "mid") if st else None,
+                     LEVELS[1]: triple(st) if st else None,
+                     LEVELS[2]: vit[st.index] if st else None}
+            for lv, p in picks.items():
+                dec[lv].append(acts.index(p[0]) if p else -1)
+                right3[lv].append(p == t)
+                per_subject.setdefault(subj.id, {}).setdefault(lv, []).append(
+                    p is not None and p[0] == t[0])
+    levels = {lv: report.summary(report.confusion(truth, d, len(acts)), acts)
+              for lv, d in dec.items()}
+    return {"evaluation": "routines", "model": str(model_dir), "seed": seed,
+            "test_subjects": [s.id for s in subjects], "routines_per_subject": routines,
+            "steps": len(truth), "levels": levels,
+            "steps_right_action_part_tool": {lv: round(float(np.mean(v)), 3)
+                                             for lv, v in right3.items()},
+            "per_subject": {s: {lv: round(float(np.mean(v)), 3) for lv, v in d.items()}
+                            for s, d in per_subject.items()}}
