@@ -164,6 +164,12 @@ def test_actions_actor_rejects_bad_frames_and_publishes_levels(model_dir):
     assert len(low) == 200 - 14 and len(mid) == len(low)
     assert all(m.actions == low[0].actions for m in low)
     assert node.rejections and "time went backwards" in node.rejections[0].problem
+    # the steps come decided by the high level, the Bayesian model's decision beside (without
+    # the objects stream there is no part or tool: the decisions themselves mean little here)
+    steps = [m for _, m in node.outputs["pad/recog/step"]]
+    states = RecognizerModel.load(model_dir).high_level.states
+    assert steps and all(0.0 < m.high_level_p <= 1.0 and m.mid_action in m.actions
+                         and (m.action, m.part, m.tool) in states for m in steps)
 
 
 def test_context_picks_a_part_taken_right_after_the_first_scan_and_the_top_of_a_stack():
