@@ -101,8 +101,17 @@ def describe(kind: str) -> list[tuple[str, str, Any, str]]:
     import inspect
     src = inspect.getsource(cls)
     out = []
+    lines = src.splitlines()
     for f in dataclasses.fields(cls):
-        line = next((ln for ln in src.splitlines() if ln.strip().startswith(f"{f.name}:")), "")
-        comment = line.split("#", 1)[1].strip() if "#" in line else ""
+        at = next((i for i, ln in enumerate(lines) if ln.strip().startswith(f"{f.name}:")), None)
+        comment = ""
+        if at is not None and "#" in lines[at]:
+            parts = [lines[at].split("#", 1)[1].strip()]
+            # a comment carried on over the next lines ("    #   ..." alone on its line)
+            for ln in lines[at + 1:]:
+                if not ln.strip().startswith("#"):
+                    break
+                parts.append(ln.strip()[1:].strip())
+            comment = " ".join(p for p in parts if p)
         out.append((f.name, hints[f.name].__name__, f.default, comment))
     return out

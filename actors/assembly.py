@@ -166,7 +166,7 @@ async def run_registrar(node: Node, cfg: RegistrarConfig) -> None:
 
 
 async def run_compiler(node: Node, cfg: CompilerConfig) -> None:
-    from pad.core.script import ScriptCompiler
+    from pad.core.script import ScriptCompiler, decision_confidence
 
     comp = ScriptCompiler({"written_by": "pad compiler actor"})
     pub = node.publisher("pad/script/step", S.ScriptStep)
@@ -176,7 +176,7 @@ async def run_compiler(node: Node, cfg: CompilerConfig) -> None:
     async for _key, hdr, msg in node.messages():
         if isinstance(msg, S.RecognizedStep):
             done = comp.step(msg.index, msg.action, msg.tool, msg.part, "", msg.t_start,
-                             msg.t_end, msg.confidence)
+                             msg.t_end, decision_confidence(msg.confidence, msg.high_level_p))
         else:
             done = comp.state(msg.step, msg.ok, msg.reason, msg.S, msg.fitness, msg.rmse,
                               msg.ambiguous, msg.part2)

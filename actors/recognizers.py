@@ -20,7 +20,7 @@ import numpy as np
 
 from pad import schemas as S
 
-from .runtime import Node
+from .runtime import Node, log
 
 
 SYNC_STREAMS = ("objects", "glove", "force", "skeleton")
@@ -94,11 +94,14 @@ async def run_actions(node: Node, cfg: ActionsConfig) -> None:
     node.subscribe("pad/sensor/force", S.ForceFrame)
     node.subscribe("pad/recog/objects", S.ObjectDetections)
     model = RecognizerModel.load(cfg.model)
-    try:
-        rec = OnlineActionRecognizer(model, cfg.pose(), cfg.min_on, cfg.min_off, cfg.reference,
-                                     cfg.high_level, cfg.min_windows or None)
-    except ValueError as e:
-        raise ValueError(f"actions: parameter 'reference': {e}") from None
+    if cfg.reference and cfg.reference not in model.parts:
+        raise ValueError(f"actions: parameter 'reference': {cfg.reference!r} is not one of the "
+                         f"model's parts ({', '.join(model.parts)})")
+    if cfg.high_level and model.high_level is None:
+        log.warning("actions: %s has no high-level HMM: the steps are the Bayesian model's "
+                    "(retrain with `pad train` for the stage)", cfg.model)
+    rec = OnlineActionRecognizer(model, cfg.pose(), cfg.min_on, cfg.min_off, cfg.reference,
+                                 cfg.high_level, cfg.min_windows or None)
     actions = list(rec.model.actions)
     low = node.publisher("pad/recog/low", S.ActionLikelihoods)
     mid = node.publisher("pad/recog/mid", S.ActionPosterior)

@@ -55,6 +55,8 @@ class RecognizerModel:
     #: the high-level HMM over (action, part, tool) triples ('' = none), observations every
     #: triple of actions × (parts, '') × (tools, ''); None = no high-level stage
     high_level: SequenceHMM | None = None
+    #: the reference part the high level was trained with: a step on it has the part ''
+    high_level_reference: str = ""
 
     def save(self, folder: str | Path) -> Path:
         folder = Path(folder)
@@ -64,16 +66,20 @@ class RecognizerModel:
         hl = None
         if self.high_level is not None:
             h = self.high_level
+            if list(h.observations) != self.observation_alphabet():
+                raise ValueError("the high-level HMM's observations are not this model's "
+                                 "alphabet (RecognizerModel.observation_alphabet)")
             np.savez(folder / "high_level.npz", startprob=h.startprob, transmat=h.transmat,
                      emissionprob=h.emissionprob)
-            hl = {"states": [list(st) for st in h.states]}
+            hl = {"states": [list(st) for st in h.states],
+                  "reference": self.high_level_reference}
         elif (folder / "high_level.npz").exists():
             (folder / "high_level.npz").unlink()
-        (folder / "model.json").write_text(json.dumps({"high_level": hl, 
+        (folder / "model.json").write_text(json.dumps({
             "format": MODEL_FORMAT, "version": MODEL_VERSION, "actions": list(self.actions),
             "parts": list(self.parts), "tools": list(self.tools),
             "object_classes": list(self.object_classes), "side": self.side,
-            "features": list(FEATURES), "meta": self.meta}, indent=1))
+            "features": list(FEATURES), "meta": self.meta, "high_level": hl}, indent=1))
         return folder
 
     @classmethod
@@ -108,9 +114,9 @@ class RecognizerModel:
                                  f"{p_apt.shape}, model.json says {want}")
         model = cls(bank, tuple(h["actions"]), tuple(h["parts"]), tuple(h["tools"]), p_apt,
                     tuple(h["object_classes"]), p_dec, int(h["side"]), h.get("meta", {}))
-        if h.get("high_level"):
-            model.high_level = _load_high_level(folder / "high_level.npz", h["high_level"],
-                                                model)
+        if h.get("high_level") is not None:
+            model.high_level, model.high_level_reference = _load_high_level(
+                folder / "high_level.npz", h["high_level"], model)
         return model
 
     def observation_alphabet(self) -> list[tuple[str, str, str]]:
@@ -118,15 +124,38 @@ class RecognizerModel:
         return product_alphabet(self.actions, self.parts + ("",),
                                 tuple(t for t in self.tools if t is not None) + ("",))
 
+    def observation_index(self, triple: tuple[str, str, str]) -> int | None:
+        """The high level's observation for a mid-level (action, part, tool) — a step on the
+        reference part it was trained with has the part '' — or None outside its alphabet."""
+        if self.high_level is None:
+            return None
+        a, p, t = triple
+        key = (a, "" if p == self.high_level_reference else p, t)
+        if self._obs_index is None or self._obs_index[0] is not self.high_level:
+            self._obs_index = (self.high_level,
+                               {o: i for i, o in enumerate(self.high_level.observations)})
+        return self._obs_index[1].get(key)
 
-def _load_high_level(path: Path, head: dict, model: RecognizerModel) -> SequenceHMM:
-    states = [tuple(st) for st in head.get("states", [])]
+    _obs_index = None   # (the high level it was built for, observation → index)
+
+
+def _load_high_level(path: Path, head, model: RecognizerModel) -> tuple[SequenceHMM, str]:
+    where = f"{path.parent / 'model.json'}: high_level"
+    if not isinstance(head, dict) or not isinstance(head.get("states"), list):
+        raise ModelFileError(f"{where} must be null or an object with a 'states' list, got "
+                             f"{head!r:.80}")
+    ref = head.get("reference", "")
+    if not isinstance(ref, str):
+        raise ModelFileError(f"{where}.reference must be a part name, got {ref!r}")
     obs = model.observation_alphabet()
-    bad = [st for st in states if len(st) != 3 or tuple(st) not in obs]
+    known = set(obs)
+    states = [tuple(st) if isinstance(st, list) else st for st in head["states"]]
+    bad = [st for st in states if not isinstance(st, tuple) or st not in known]
     if not states or bad:
-        raise ModelFileError(f"{path.parent / 'model.json'}: high_level states must be "
-                             f"(action, part, tool) triples of the model's actions, parts and "
-                             f"tools; got {bad or 'none'}")
+        raise ModelFileError(f"{where}.states must be (action, part, tool) triples of the "
+                             f"model's actions, parts and tools; got {bad[:3] or 'none'}")
+    if len(set(states)) != len(states):
+        raise ModelFileError(f"{where}.states lists a triple twice")
     try:
         with np.load(path) as z:
             arrays = {k: np.asarray(z[k], float) for k in ("startprob", "transmat",
@@ -135,16 +164,21 @@ def _load_high_level(path: Path, head: dict, model: RecognizerModel) -> Sequence
         raise ModelFileError(f"{path}: {e}") from None
     n, k = len(states), len(obs)
     for key, shape in (("startprob", (n,)), ("transmat", (n, n)), ("emissionprob", (n, k))):
-        if arrays[key].shape != shape:
-            raise ModelFileError(f"{path}: {key} has shape {arrays[key].shape}, the model's "
+        a = arrays[key]
+        if a.shape != shape:
+            raise ModelFileError(f"{path}: {key} has shape {a.shape}, the model's "
                                  f"{n} states and {k} observations need {shape}")
-        rows = arrays[key].reshape(-1, shape[-1]).sum(1)
-        if not np.all(np.isfinite(arrays[key])) or not np.allclose(rows, 1.0, atol=1e-6):
-            raise ModelFileError(f"{path}: {key} rows must be finite probabilities summing to 1")
+        rows = a.reshape(-1, shape[-1]).sum(1)
+        if not np.all(np.isfinite(a)) or (a < 0).any() or not np.allclose(rows, 1.0,
+                                                                          atol=1e-6):
+            raise ModelFileError(f"{path}: {key} rows must be non-negative finite "
+                                 "probabilities summing to 1")
+    if not (arrays["emissionprob"] > 0).any(0).all():
+        raise ModelFileError(f"{path}: emissionprob gives an observation no state emits")
     hmm = SequenceHMM(states, obs)
     hmm.startprob, hmm.transmat, hmm.emissionprob = (arrays["startprob"], arrays["transmat"],
                                                      arrays["emissionprob"])
-    return hmm
+    return hmm, ref
 
 
 @dataclass
@@ -173,7 +207,7 @@ class Step:
     t_end_ns: int
     windows: int
     low_level: str              # the HMMs' own most frequent decision
-    confidence: float           # share of the step's windows that voted for ``action``
+    confidence: float           # share of the step's windows that voted for mid_level's action
     posterior: tuple[float, ...]  # mean Bayesian posterior over the step, model.actions order
     mid_level: tuple[str, str, str] = ("", "", "")   # the Bayesian model's (action, part, tool)
     high_level_p: float = -1.0  # P(decided triple | the steps so far); −1: no high-level stage
@@ -195,8 +229,6 @@ class OnlineActionRecognizer:
         the real ones 41 or more)."""
         self.model = model
         self.sequence = model.high_level if high_level else None
-        self._obs = ({o: i for i, o in enumerate(self.sequence.observations)}
-                     if self.sequence is not None else {})
         self._p_high: np.ndarray | None = None
         if reference and reference not in model.parts:
             raise ValueError(f"reference {reference!r} is not one of the model's parts "
@@ -386,8 +418,11 @@ class OnlineActionRecognizer:
         return self._close()
 
     def flush(self) -> Step | None:
-        """End of the demonstration: close a step that is still open."""
-        return self._close() if self._current else None
+        """End of the demonstration: close a step that is still open. The high level starts
+        the next demonstration afresh (from π_h)."""
+        step = self._close() if self._current else None
+        self._p_high = None
+        return step
 
     def _close(self) -> Step | None:
         cur, self._current, self._off = self._current, None, 0
@@ -406,9 +441,8 @@ class OnlineActionRecognizer:
         mean_post = np.mean([c[1] for c in cur], 0)
         mid = (action, part[0][0] if part else "", tool)
         final, p_final = self._high_level(mid)
-        share = n / len(cur) if final[0] == action else votes[final[0]] / len(cur)
         step = Step(self._steps, final[0], final[1], final[2], cur[0][0], cur[-1][4],
-                    len(cur), low, round(share, 3),
+                    len(cur), low, round(n / len(cur), 3),
                     tuple(round(float(v), 4) for v in mean_post), mid, p_final)
         self._steps += 1
         return step
@@ -420,8 +454,8 @@ class OnlineActionRecognizer:
         when there is no stage)."""
         if self.sequence is None:
             return mid, -1.0
-        o = self._obs.get(mid)
-        if o is None:    # a part or tool the alphabet lacks ('' action: nothing decided)
+        o = self.model.observation_index(mid)
+        if o is None:    # a part or tool the alphabet lacks: not a step it can filter
             return mid, -1.0
         self._p_high = self.sequence.step(self._p_high, o)
         k = int(self._p_high.argmax())

@@ -202,6 +202,13 @@ def _check_T(T, at: str) -> np.ndarray:
     return A
 
 
+def decision_confidence(confidence: float, high_level_p: float) -> float:
+    """A recognized step's action confidence for the script: the high-level HMM's posterior
+    when it decided the step (≥ 0), else the share of the step's windows that voted for the
+    Bayesian model's action (``pad.RecognizedStep``)."""
+    return high_level_p if high_level_p >= 0 else confidence
+
+
 class ScriptCompiler:
     """Pairs each recognized step with its assembly state into Σ_i (Eq. 5.7); never invents a
     state: a step without one is marked failed with the registrar's (or its own) reason."""

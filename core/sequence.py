@@ -70,7 +70,7 @@ class SequenceHMM:
             raise ValueError("factored emissions need tuple observations (product_alphabet)")
         width = len(obs[0])
         values = [tuple(dict.fromkeys(o[j] for o in obs)) for j in range(width)]
-        if len(obs) != int(np.prod([len(v) for v in values])):
+        if len(set(obs)) != len(obs) or set(obs) != set(itertools.product(*values)):
             raise ValueError("the observation alphabet is not the product of its components' "
                              "values (build it with product_alphabet)")
         counts = [np.zeros((len(self.states), len(v))) for v in values]
@@ -78,6 +78,8 @@ class SequenceHMM:
             if len(o) != width:
                 raise ValueError(f"observation {o!r} has {len(o)} components, the alphabet "
                                  f"{width}")
+            if s not in self.states:
+                raise ValueError(f"true state {s!r} is not one of the HMM's states")
             i = self.states.index(s)
             for j, v in enumerate(o):
                 if v not in values[j]:

@@ -80,18 +80,16 @@ def train_high_level(model: RecognizerModel, seed: int, routines: int = ROUTINES
     only), B_h the factored confusion of the online recognizer's mid-level triples on
     ``held_routines`` assembly routines performed by the training subject (rendered, seeds of
     the held-out role; each true step against the recognized step overlapping it most). The
-    reference part is never a step's part, so a step on it is observed with the part ''."""
+    reference part is never a step's part, so a step on it is observed with the part ''. Sets
+    ``model.high_level_reference`` and records the held-out steps per state in ``model.meta``."""
     import numpy as np
 
-    from pad.evals.online import answering, recognize, triple
+    from pad.evals.online import answering, recognize, triple, true_triple
     from pad.evals.recordings import record_many
     from pad.sims.scenario import assembly_routine, session_seed
 
-    def state(seg):
-        return (seg.action, "" if seg.target == reference else seg.target, seg.tool or "")
-
     rng = np.random.default_rng([session_seed(seed, "train"), 7])
-    seqs = [[state(s) for s in assembly_routine(rng)] for _ in range(routines)]
+    seqs = [[true_triple(s, reference) for s in assembly_routine(rng)] for _ in range(routines)]
     states = sorted({st for q in seqs for st in q})
     hmm = SequenceHMM(states, model.observation_alphabet()).fit_transitions(seqs)
     jobs = [("assembly", subject_set("fine:1")[0], 1, routine_seed(seed, "held", 0, r))
@@ -101,17 +99,29 @@ def train_high_level(model: RecognizerModel, seed: int, routines: int = ROUTINES
     pairs = []
     for (*_, s), rec in zip(jobs, recs):
         steps = [st for _, st in recognize(model, rec, s, reference, high_level=False)]
-        pairs += [(state(seg), triple(st, "mid"))
+        pairs += [(true_triple(seg, reference), triple(st, "mid"))
                   for seg, st in zip(rec.segments, answering(rec, steps))
-                  if st is not None and state(seg) in states]
+                  if st is not None and true_triple(seg, reference) in states]
+    counts = {"/".join(st): sum(p[0] == st for p in pairs) for st in states}
+    model.meta["high_level_held_steps"] = counts
+    missing = [k for k, v in counts.items() if v == 0]
+    if missing:
+        progress(f"warning: no held-out step of {', '.join(missing)}: its emissions are "
+                 "uniform")
+    model.high_level_reference = reference
     return hmm.fit_factored_emissions(pairs)
 
 
 def routine_seed(seed: int, role: str, subject: int, routine: int) -> int:
     """The seed of assembly routine ``routine`` of a run with ``seed``: the training subject's
-    held-out ones (``"held"``) or test subject ``subject``'s (``"test"``); < 1000 a subject."""
+    held-out ones (``"held"``, ``subject`` 0) or test subject ``subject``'s (``"test"``, by its
+    place in the test set, as :func:`pad.sims.scenario.session_seed`); distinct for every
+    seed ≥ 0, role, subject < 990 and routine < 1000."""
     if not 0 <= routine < 1000:
         raise ValueError(f"routine must be in 0..999, got {routine}")
+    if not 0 <= subject < 990 or seed < 0:
+        raise ValueError(f"routine seeds need seed ≥ 0 and fewer than 990 test subjects, got "
+                         f"seed {seed}, subject {subject}")
     from pad.sims.scenario import session_seed
 
     return session_seed(seed, role, subject) * 1000 + routine

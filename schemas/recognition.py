@@ -71,7 +71,8 @@ class RecognizedStep:
     t_end: Annotated[int, F(unit="ns", doc="last frame of the step, sensor clock", ge=0)]
     windows: Annotated[int, F(doc="sliding windows the decision is over", ge=0)]
     low_level: Annotated[str, F(doc="what the HMMs alone decided")]
-    confidence: Annotated[float, F(unit="1", doc="share of the windows that voted for the action",
+    confidence: Annotated[float, F(unit="1", doc="share of the windows that voted for the "
+                                            "Bayesian model's action (mid_action)",
                                    ge=0.0, le=1.0)]
     actions: Annotated[list[str], F(doc="order of posterior")]
     posterior: Annotated[np.ndarray, F(unit="1", dtype="float64", shape=(None,), ge=0.0, le=1.0,

@@ -481,7 +481,8 @@ def breakfast_session(rng: np.random.Generator, each: int) -> list[Step]:
 #: includes each chain, and what must be done first: the board is clamped (fixing) before
 #: anything is assembled on it, the nut aligned once the bolt is in. Table 5.4's task is one of
 #: the routines it draws. A habit, not a rule of the dissertation (ch. 5 trained no high level):
-#: the simulated assemblers finish the chain they are on 7 times in 10 when they can.
+#: the simulated assemblers go on with the chain they are on with chance KEEP_ON_CHAIN, else
+#: take any ready chain alike (that one included).
 ASSEMBLY_CHAINS = {
     "clamp": ((("fixing", "red board"),), 0.4, ()),
     "board": ((("sawing", "long board"), ("rasping", "long board")), 0.4, ()),
@@ -499,8 +500,8 @@ def assembly_routine(rng: np.random.Generator) -> list[Step]:
     """One assembly drawn from :data:`ASSEMBLY_CHAINS`: each chain included with its chance (the
     nut only with the bolt; at least one of the bolt and the screw), then, step by step, the
     next operation of a chain whose prerequisites are done (a chain name: all of it; (name, n):
-    its first n operations) — the chain of the previous step with :data:`KEEP_ON_CHAIN`, else
-    any ready one alike. The parts go onto the red board (Table 5.4's reference)."""
+    its first n operations) — the chain of the previous step with chance :data:`KEEP_ON_CHAIN`,
+    else any ready one alike (that one included). The parts go onto the red board (Table 5.4's reference)."""
     names = list(ASSEMBLY_CHAINS)
     while True:
         chosen = [n for n in names if rng.random() < ASSEMBLY_CHAINS[n][1]]

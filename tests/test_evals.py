@@ -76,4 +76,16 @@ def test_eval_routines_small_scores_every_level_on_assembly_routines(tmp_path):
     assert bad.returncode == 2 and "--routines must be in 1..999" in bad.stderr
     missing = run_pad("eval", "routines", "--model", str(tmp_path / "none"))
     assert missing.returncode == 2 and "no such model file" in missing.stderr
-    assert "Traceback" not in bad.stderr + missing.stderr
+    # the script evaluation with the stage off: the steps are the Bayesian model's
+    off = _last_json(run_pad("eval", "script", "--model", str(model), "--repeats", "1",
+                             "--no-high-level", "--out", str(tmp_path), "--json", timeout=600))
+    assert off["high_level"] is False and off["steps"] == 6
+    assert off["recognized_right"]["final"] == off["recognized_right"]["mid"]
+    from pad.core.recognizer import RecognizerModel
+
+    plain = RecognizerModel.load(model)
+    plain.high_level = None
+    plain.save(tmp_path / "plain")
+    none = run_pad("eval", "routines", "--model", str(tmp_path / "plain"))
+    assert none.returncode == 2 and "has no high-level HMM" in none.stderr
+    assert "Traceback" not in bad.stderr + missing.stderr + none.stderr

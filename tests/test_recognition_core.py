@@ -239,6 +239,10 @@ def test_factored_emissions_multiply_each_components_confusion():
         hh.fit_factored_emissions([(states[0], ("saw", "nut"))])
     with pytest.raises(ValueError, match="not the product"):
         SequenceHMM(states, obs[:-1]).fit_factored_emissions(pairs)
+    with pytest.raises(ValueError, match="not the product"):    # as long, but not the product
+        SequenceHMM(states, obs[:-1] + [obs[0]]).fit_factored_emissions(pairs)
+    with pytest.raises(ValueError, match="true state \\('drill'"):
+        hh.fit_factored_emissions([(("drill", "board"), ("saw", "board"))])
     with pytest.raises(ValueError, match="tuple observations"):
         SequenceHMM(states, [0, 1]).fit_factored_emissions(pairs)
 

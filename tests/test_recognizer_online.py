@@ -77,22 +77,38 @@ def test_the_high_level_stage_filters_the_steps_and_can_be_switched_off(model_di
         assert s.high_level_p == -1.0 and (s.action, s.part, s.tool) == s.mid_level
     for s in on:
         assert 0.0 < s.high_level_p <= 1.0 and (s.action, s.part, s.tool) in hh.states
-    # a sequence constraint overrides a mid-level decision it makes unlikely: after inserting
-    # the bolt comes hammering it, whatever the Bayesian model decided
+    # one filtering step is π_h / A_h times B_h: a transition the routines make nearly
+    # certain outweighs weak evidence against it, strong evidence outweighs it
     from pad.core.sequence import SequenceHMM
 
-    ins, ham = ("inserting", "bolt", ""), ("hammering", "bolt", "hammer")
-    strict = SequenceHMM([ins, ham], model.observation_alphabet())
-    strict.startprob = np.array([1.0, 0.0])
-    strict.transmat = np.array([[0.01, 0.99], [0.5, 0.5]])
-    strict.fit_factored_emissions([(ins, ins), (ham, ham)], alpha=1.0)
-    model.high_level = strict
-    r = OnlineActionRecognizer(model, camera_pose())
-    assert r._high_level(ins) == (ins, 1.0)
-    final, p = r._high_level(("wrenching", "bolt", "wrench"))
-    assert final == ham and p > 0.9
-    assert OnlineActionRecognizer(model, camera_pose(), high_level=False)._high_level(ins) == (
-        ins, -1.0)
+    ins, ham, wre = ("inserting", "bolt", ""), ("hammering", "bolt", "hammer"), (
+        "wrenching", "bolt", "wrench")
+    obs = model.observation_alphabet()
+    for alpha, expect in ((1.0, ham), (0.001, wre)):
+        strict = SequenceHMM([ins, ham, wre], obs)
+        strict.startprob = np.array([1.0, 0.0, 0.0])
+        strict.transmat = np.array([[0.0, 0.99, 0.01], [0.0, 0.0, 1.0], [1 / 3] * 3])
+        strict.fit_factored_emissions([(ins, ins), (ham, ham), (wre, wre)], alpha=alpha)
+        model.high_level = strict
+        r = OnlineActionRecognizer(model, camera_pose())
+        B = strict.emissionprob
+        p1 = strict.startprob * B[:, obs.index(ins)]
+        p2 = (p1 / p1.sum()) @ strict.transmat * B[:, obs.index(wre)]
+        p2 /= p2.sum()
+        assert r._high_level(ins) == (ins, 1.0)
+        # a finished step: its windows voted for wrenching the bolt
+        post = np.eye(len(model.actions))[model.actions.index("wrenching")]
+        r._current = [(k, post, "bolt", "wrench", k + 1, "wrenching") for k in range(20)]
+        step = r._close()
+        assert (step.action, step.part, step.tool) == expect == strict.states[int(p2.argmax())]
+        assert step.high_level_p == round(float(p2.max()), 4)
+        assert step.mid_level == wre and step.confidence == 1.0   # the windows' own vote
+        r._current = [(k, post, "bolt", "wrench", k + 1, "wrenching") for k in range(14)]
+        assert r._close() is None    # shorter than one HMM window: a spurious detection
+        r.flush()
+        assert r._p_high is None     # the next demonstration starts from π_h
+    off = OnlineActionRecognizer(model, camera_pose(), high_level=False)
+    assert off._high_level(ins) == (ins, -1.0)
 
 
 def test_bad_frames_are_errors_not_crashes(model_dir):
@@ -136,8 +152,27 @@ def test_model_folder_errors(model_dir, tmp_path):
     np.savez(tmp_path / "again" / "high_level.npz", **{**z, "transmat": z["transmat"][:-1]})
     with pytest.raises(ModelFileError, match="high_level.npz: transmat has shape"):
         RecognizerModel.load(tmp_path / "again")
-    model.high_level = None    # a model without the stage loads without it
+    model.high_level = None    # a model without the stage loads without it, no stale file left
     assert RecognizerModel.load(model.save(tmp_path / "again")).high_level is None
+    assert not (tmp_path / "again" / "high_level.npz").exists()
+    good = json.loads((model_dir / "model.json").read_text())
+    for bad, says in ((True, "must be null or an object"),
+                      ({"states": [["inserting", "bolt"]]}, "must be \\(action, part, tool\\)"),
+                      ({"states": [["inserting", "bolt", ""]] * 2}, "lists a triple twice")):
+        (broken / "model.json").write_text(json.dumps({**good, "high_level": bad}))
+        shutil.copy(model_dir / "high_level.npz", broken / "high_level.npz")
+        with pytest.raises(ModelFileError, match=says):
+            RecognizerModel.load(broken)
+    (broken / "model.json").write_text(json.dumps(good))
+    z = dict(np.load(model_dir / "high_level.npz"))
+    z["startprob"] = np.zeros_like(z["startprob"])
+    z["startprob"][:2] = 1.5, -0.5         # sums to 1, but a probability below 0
+    np.savez(broken / "high_level.npz", **z)
+    with pytest.raises(ModelFileError, match="non-negative finite probabilities"):
+        RecognizerModel.load(broken)
+    (broken / "high_level.npz").unlink()
+    with pytest.raises(ModelFileError, match="high_level.npz"):
+        RecognizerModel.load(broken)
 
 
 def test_actions_actor_rejects_bad_frames_and_publishes_levels(model_dir):

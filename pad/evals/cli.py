@@ -58,6 +58,8 @@ def add_parsers(sub, fn) -> None:
     q.add_argument("--repeats", type=int, default=10)
     q.add_argument("--model", default="pad-out/models/pad-actions",
                    help="the action recognizer (`pad train`)")
+    q.add_argument("--no-high-level", action="store_true",
+                   help="steps as the Bayesian model decides them (the high-level stage off)")
     finish(q)
     q = es.add_parser("routines", help="the high-level HMM on assembly routines (3.3.4 / Table "
                                        "3.5 for PAD's steps): Bayesian model, online filter, "
@@ -227,7 +229,8 @@ def run(args, progress, print_md) -> dict:
 
         if args.repeats < 1:
             raise ValueError("--repeats must be ≥ 1")
-        res = evaluate_script(args.model, args.repeats, args.seed, progress)
+        res = evaluate_script(args.model, args.repeats, args.seed, not args.no_high_level,
+                              progress)
         print_md("| figure | value | target |\n|---|---|---|\n"
                  f"| steps with action, tool and parts right | {res['steps_right']}/"
                  f"{res['steps']} ({res['share_right']:.2f}) | ≥ 0.95 |\n"

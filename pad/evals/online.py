@@ -68,6 +68,12 @@ def answering(rec: Recording, steps: list[Step]) -> list[Step | None]:
     return out
 
 
+def true_triple(seg, reference: str = "red board") -> tuple[str, str, str]:
+    """(action, part, tool) of a true segment as the high level names it: a step on the
+    reference part has the part '' (the recognizer never names the reference as the part)."""
+    return (seg.action, "" if seg.target == reference else seg.target, seg.tool or "")
+
+
 def triple(step: Step, level: str = "final") -> tuple[str, str, str]:
     """(action, part, tool) of a step at the ``final`` level (what the step decides) or the
     ``mid`` level (the Bayesian model's, before the high-level HMM)."""

@@ -20,15 +20,11 @@ from pad.core.recognizer import RecognizerModel
 from pad.training import routine_seed
 
 from . import report
-from .online import answering, recognize, triple
+from .online import answering, recognize, triple, true_triple
 from .recordings import record_many
 
 REFERENCE = "red board"
 LEVELS = ("Bayesian model", "high-level HMM (online filter)", "high-level HMM, Viterbi")
-
-
-def _truth(seg) -> tuple[str, str, str]:
-    return (seg.action, "" if seg.target == REFERENCE else seg.target, seg.tool or "")
 
 
 def evaluate_routines(model_dir: str, routines: int = 8, test_subjects: str = "fine:2,3,4,5",
@@ -40,6 +36,8 @@ def evaluate_routines(model_dir: str, routines: int = 8, test_subjects: str = "f
     if not 1 <= routines < 1000:
         raise ValueError(f"--routines must be in 1..999, got {routines}")
     subjects = subject_set(test_subjects)
+    if not subjects:
+        raise ValueError(f"--test-subjects {test_subjects!r}: no subject to test")
     hh = model.high_level
     acts = model.actions
     jobs = [("assembly", subj, 1, routine_seed(seed, "test", i, r))
@@ -55,16 +53,18 @@ def evaluate_routines(model_dir: str, routines: int = 8, test_subjects: str = "f
             progress(f"recognizing routine {n + 1}/{len(recs)}")
         found = [st for _, st in recognize(model, rec, s, REFERENCE)]
         got = answering(rec, found)
-        # Viterbi over the mid level's decisions of the finished routine: every step found,
-        # as the online filter saw them
-        seq = [hh.observations.index(triple(st, "mid")) for st in found]
-        vit = {st.index: hh.states[k] for st, k in zip(found, hh.viterbi(seq))}
+        # Viterbi over the mid level's decisions of the finished routine: every step found
+        # that the online filter saw too (one outside the alphabet it passes by; so does this)
+        seen = [(st, model.observation_index(triple(st, "mid"))) for st in found]
+        seen = [(st, o) for st, o in seen if o is not None]
+        vit = {st.index: hh.states[k] for (st, _), k in zip(seen, hh.viterbi([o for _, o in
+                                                                               seen]))}
         for seg, st in zip(rec.segments, got):
-            t = _truth(seg)
+            t = true_triple(seg, REFERENCE)
             truth.append(acts.index(seg.action))
             picks = {LEVELS[0]: triple(st, "mid") if st else None,
                      LEVELS[1]: triple(st) if st else None,
-                     LEVELS[2]: vit[st.index] if st else None}
+                     LEVELS[2]: vit.get(st.index, triple(st, "mid")) if st else None}
             for lv, p in picks.items():
                 dec[lv].append(acts.index(p[0]) if p else -1)
                 right3[lv].append(p == t)

@@ -23,11 +23,11 @@ from pad.core.anthropometry import FINE_SUBJECTS, subject_set
 from pad.core.assembly import StateEstimator
 from pad.core.recognizer import RecognizerModel
 from pad.core.registration import axis_error_deg, rotation_error_deg
-from pad.core.script import ScriptCompiler
+from pad.core.script import ScriptCompiler, decision_confidence
 from pad.sims import scans
 from pad.sims import scenario as sc
 
-from .online import answering, recognize, triple
+from .online import answering, recognize, triple, true_triple
 from .recordings import record
 
 REFERENCE = "red board"
@@ -40,10 +40,11 @@ def _truth(seed: int, subject) -> tuple:
     return tl, scans.step_truths(tl, steps)
 
 
-def run_once(model: RecognizerModel, subject, seed: int, models: dict, rng, camera) -> dict:
+def run_once(model: RecognizerModel, subject, seed: int, models: dict, rng, camera,
+             high_level: bool = True) -> dict:
     rec = record("pad", subject, 1, seed)
     tl, truths = _truth(seed, subject)
-    steps = recognize(model, rec, seed, REFERENCE)
+    steps = recognize(model, rec, seed, REFERENCE, high_level)
     est = StateEstimator(seed)
     for name, xyz in models.items():
         est.add_model(name, xyz)
@@ -51,7 +52,7 @@ def run_once(model: RecognizerModel, subject, seed: int, models: dict, rng, came
     reg_times = []
     for k, st in steps:
         comp.step(st.index, st.action, st.tool, st.part, REFERENCE, st.t_start_ns, st.t_end_ns,
-                  st.confidence)
+                  decision_confidence(st.confidence, st.high_level_p))
         # the assembled part as it was when the step ended (the scanner actor does the same:
         # the request's source time is the step's end, not when the step was recognized):
         # skeleton frame j is at (j + 1)·50 ms, truth frame 5·j at 100 Hz
@@ -90,14 +91,13 @@ def run_once(model: RecognizerModel, subject, seed: int, models: dict, rng, came
     # the recognizer's own decisions, before registration: the Bayesian model's and the final
     # (the high level's, when the model has one)
     got = answering(rec, [st for _, st in steps])
-    levels = {lv: [st is not None and triple(st, lv) == (seg.action, seg.target if seg.target !=
-                                                          REFERENCE else "", seg.tool or "")
+    levels = {lv: [st is not None and triple(st, lv) == true_triple(seg, REFERENCE)
                    for seg, st in zip(rec.segments, got)] for lv in ("mid", "final")}
     return {"subject": subject.id, "seed": seed, "steps": rows, "recognized": levels,
             "recognized_steps": len(steps), "registration_s": reg_times}
 
 
-def evaluate_script(model_dir: str, repeats: int = 10, seed: int = 0,
+def evaluate_script(model_dir: str, repeats: int = 10, seed: int = 0, high_level: bool = True,
                     progress: Callable[[str], None] = lambda s: None) -> dict:
     from pad.sims import rgbd
 
@@ -113,7 +113,7 @@ def evaluate_script(model_dir: str, repeats: int = 10, seed: int = 0,
             subj = subjects[i % len(subjects)]
             progress(f"repeat {i + 1}/{repeats}: subject {subj.id}, seed {seed + i}")
             t0 = time.perf_counter()
-            runs.append(run_once(model, subj, seed + 100 + i, models, rng, camera))
+            runs.append(run_once(model, subj, seed + 100 + i, models, rng, camera, high_level))
             runs[-1]["wall_s"] = round(time.perf_counter() - t0, 1)
     finally:
         camera.close()
@@ -128,7 +128,7 @@ def evaluate_script(model_dir: str, repeats: int = 10, seed: int = 0,
     return {"evaluation": "script", "repeats": repeats, "seed": seed,
             "steps": len(allrows), "steps_right": int(sum(r["right"] for r in allrows)),
             "share_right": round(float(np.mean([r["right"] for r in allrows])), 3),
-            "high_level": model.high_level is not None,
+            "high_level": high_level and model.high_level is not None,
             "recognized_right": {
                 lv: round(float(np.mean([x for run in runs for x in run["recognized"][lv]])), 3)
                 for lv in ("mid", "final")},
