@@ -31,8 +31,13 @@ def confusion_grid(path: str | Path, panels: list[tuple[str, list[str], np.ndarr
         ax.set_yticks(range(nr), labels[:nr], fontsize=8)
         ax.set_xlabel("decided", fontsize=8)
         ax.set_ylabel("true", fontsize=8)
-        acc = np.trace(conf[:, :nr]) / max(conf.sum(), 1)
-        ax.set_title(f"{name}\naccuracy {acc:.2f}", fontsize=9)
+        overall = np.trace(conf[:, :nr]) / max(conf.sum(), 1)
+        tested = conf.sum(1) > 0
+        per_class = np.diag(conf[:, :nr])[tested] / conf.sum(1)[tested]
+        mean = per_class.mean() if tested.any() else 0.0
+        # the tables' figure is the mean over the classes; overall is over the executions
+        ax.set_title(f"{name}\nmean over classes {mean:.2f}, overall {overall:.2f}",
+                     fontsize=9)
         for i in range(nr):
             for j in range(nc):
                 ax.text(j, i, f"{int(conf[i, j])}", ha="center", va="center", fontsize=8,
