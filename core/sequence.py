@@ -7,10 +7,10 @@ P(mid-level decision | true pair), measured on held-out training data. Online, f
 (the "Bayesian filtering" of Fig. 3.9) turns each new mid-level decision into a posterior over
 the pairs; over a finished sequence, Viterbi gives the most likely sequence of pairs.
 
-PAD's steps (5.4.2) are decided as (action, part, tool) triples, so its states are triples and so
-are its observations: :meth:`SequenceHMM.fit_factored_emissions` counts B_h per component (the
-action, the part, the tool decided, each given the true triple) and multiplies them, because a
-held-out session of a few dozen steps cannot fill a table over every combination of the three.
+The observations are tuples of what the mid level decided — (action, object) for breakfast,
+(action, part, tool) for PAD's steps (5.4.2) — and :meth:`SequenceHMM.fit_factored_emissions`
+counts B_h per component (each given the true state) and multiplies them, because a held-out
+session of a few dozen steps cannot fill a table over every combination.
 """
 from __future__ import annotations
 

@@ -26,7 +26,7 @@ from pad.core import bayes, fusion
 from pad.core.anthropometry import Subject, subject_set
 from pad.core.features import FEATURES, GROUPS, feature_indices
 from pad.core.hmm import ActionHMMs
-from pad.core.sequence import SequenceHMM
+from pad.core.sequence import SequenceHMM, product_alphabet
 from pad.sims import actions as A
 from pad.sims import catalog
 from pad.sims import scenario as sc
@@ -257,13 +257,16 @@ def evaluate_breakfast(object_context: ObjectContext, train_repeats: int = 6,
     # high-level HMM: transitions from the training routine, emissions from held-out data;
     # its states are the pairs the training saw, its observations every pair the mid level
     # can decide, and "not detected"
-    hh = SequenceHMM(pairs, [(a, o) for o in objects for a in acts] + [None])
+    # ("", "") = not detected; B_h factored, P(action | pair) · P(object | pair), as PAD's
+    # online high level: 31 cells a row smoothed at 0.5 put 15.5 pseudo-counts in each
+    hh = SequenceHMM(pairs, product_alphabet(acts + ("",), tuple(objects) + ("",)))
     hh.fit_transitions([[(s.action, s.target) for s in train.segments
                          if (s.action, s.target) in pairs]])
     L, post, det, od = levels(held)
     obs = mid_pairs(held, post, det, od)
-    hh.fit_emissions([((s.action, s.target), o) for s, o in zip(held.segments, obs)
-                      if (s.action, s.target) in pairs])
+    hh.fit_factored_emissions([((s.action, s.target), o or ("", ""))
+                               for s, o in zip(held.segments, obs)
+                               if (s.action, s.target) in pairs])
 
     cache = {id(r): levels(r) for r in tests}
     progress("scoring the test sessions")
@@ -275,7 +278,7 @@ def evaluate_breakfast(object_context: ObjectContext, train_repeats: int = 6,
     for r in tests:
         _, post, det, od = cache[id(r)]
         obs = mid_pairs(r, post, det, od)
-        o_idx = [hh.observations.index(o) for o in obs]
+        o_idx = [hh.observations.index(o or ("", "")) for o in obs]
         t = [acts.index(s.action) for s in r.segments]
         truth += t
         # online: each execution's decision from the executions so far (Fig. 3.9); offline: the
