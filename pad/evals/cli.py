@@ -257,8 +257,8 @@ def run(args, progress, print_md) -> dict:
         res["png"] = [str(confusion_grid(out / "routines-confusion.png", panels,
                                          title="assembly routines: trained on subject 1, tested "
                                                f"on {', '.join(res['test_subjects'])}")),
-                      str(report.subject_bars(res["per_subject"], "routines: action accuracy "
-                                              "per subject", out / "routines-subjects.png"))]
+                      str(report.subject_bars(res["per_subject"], "steps right (action, part, tool)",
+                                              out / "routines-subjects.png"))]
         return res
     if cmd == "execution":
         from .execution import evaluate_execution, markdown

@@ -7,7 +7,8 @@ online over each (:mod:`pad.evals.online`, the objects actor's 2 s scans); every
 answered by the recognized step overlapping it most. Three levels are scored on the same steps:
 the Bayesian model's decision (mid level), the high-level HMM's online filter (what the
 ``actions`` actor publishes) and Viterbi over the finished routine. A step is right when its
-action is (the confusion tables), and in the triple figures when action, part and tool all are.
+action is (the confusion tables), and in the triple figures (overall and per subject) when
+action, part and tool all are.
 """
 from __future__ import annotations
 
@@ -68,8 +69,7 @@ def evaluate_routines(model_dir: str, routines: int = 8, test_subjects: str = "f
             for lv, p in picks.items():
                 dec[lv].append(acts.index(p[0]) if p else -1)
                 right3[lv].append(p == t)
-                per_subject.setdefault(subj.id, {}).setdefault(lv, []).append(
-                    p is not None and p[0] == t[0])
+                per_subject.setdefault(subj.id, {}).setdefault(lv, []).append(p == t)
     levels = {lv: report.summary(report.confusion(truth, d, len(acts)), acts)
               for lv, d in dec.items()}
     return {"evaluation": "routines", "model": str(model_dir), "seed": seed,
