@@ -149,7 +149,8 @@ def _load_high_level(path: Path, head, model: RecognizerModel) -> tuple[Sequence
         raise ModelFileError(f"{where}.reference must be a part name, got {ref!r}")
     obs = model.observation_alphabet()
     known = set(obs)
-    states = [tuple(st) if isinstance(st, list) else st for st in head["states"]]
+    states = [tuple(st) if isinstance(st, list) and all(isinstance(x, str) for x in st)
+              else repr(st) for st in head["states"]]
     bad = [st for st in states if not isinstance(st, tuple) or st not in known]
     if not states or bad:
         raise ModelFileError(f"{where}.states must be (action, part, tool) triples of the "
