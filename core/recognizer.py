@@ -130,13 +130,8 @@ class RecognizerModel:
         if self.high_level is None:
             return None
         a, p, t = triple
-        key = (a, "" if p == self.high_level_reference else p, t)
-        if self._obs_index is None or self._obs_index[0] is not self.high_level:
-            self._obs_index = (self.high_level,
-                               {o: i for i, o in enumerate(self.high_level.observations)})
-        return self._obs_index[1].get(key)
-
-    _obs_index = None   # (the high level it was built for, observation → index)
+        return self.high_level.observation_index(
+            (a, "" if p == self.high_level_reference else p, t))
 
 
 def _load_high_level(path: Path, head, model: RecognizerModel) -> tuple[SequenceHMM, str]:
@@ -226,8 +221,8 @@ class OnlineActionRecognizer:
         ``high_level``: filter the steps through the model's high-level HMM, if it has one.
         ``min_windows``: the fewest windows a step is decided over (None: the HMMs' window
         length — a step that does not fill one window of its own is not an action; measured
-        on 8 held-out assembly routines of subject 1, the spurious ones last 1–3 windows and
-        the real ones 41 or more)."""
+        on 8 held-out assembly routines of subject 1 without this rule (an ad-hoc count, no
+        command prints it), the spurious ones last 1–3 windows and the real ones 41 or more)."""
         self.model = model
         self.sequence = model.high_level if high_level else None
         self._p_high: np.ndarray | None = None

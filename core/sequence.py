@@ -29,6 +29,7 @@ class SequenceHMM:
     def __init__(self, states: Sequence[Hashable], observations: Sequence[Hashable],
                  alpha: float = 0.1):
         self.states, self.observations, self.alpha = tuple(states), tuple(observations), alpha
+        self._index = {o: i for i, o in enumerate(self.observations)}
         n, k = len(self.states), len(self.observations)
         self.startprob = np.full(n, 1.0 / n)
         self.transmat = np.full((n, n), 1.0 / n)
@@ -93,6 +94,10 @@ class SequenceHMM:
             B *= probs[j][:, idx[j]]
         self.emissionprob = B
         return self
+
+    def observation_index(self, o: Hashable) -> int | None:
+        """The index of observation ``o`` in the alphabet; None if it is not in it."""
+        return self._index.get(o)
 
     def filter(self, observations: Sequence[int]) -> np.ndarray:
         """(T, n) forward-filtered posteriors P(state_t | o_1..o_t)."""

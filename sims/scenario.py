@@ -501,7 +501,8 @@ def assembly_routine(rng: np.random.Generator) -> list[Step]:
     nut only with the bolt; at least one of the bolt and the screw), then, step by step, the
     next operation of a chain whose prerequisites are done (a chain name: all of it; (name, n):
     its first n operations) — the chain of the previous step with chance :data:`KEEP_ON_CHAIN`,
-    else any ready one alike (that one included). The parts go onto the red board (Table 5.4's reference)."""
+    else any ready one alike (that one included). The parts go onto the red board (Table 5.4's
+    reference)."""
     names = list(ASSEMBLY_CHAINS)
     while True:
         chosen = [n for n in names if rng.random() < ASSEMBLY_CHAINS[n][1]]

@@ -148,6 +148,19 @@ def subjects_spec(spec: str, seed: int) -> str:
     return spec
 
 
+def _show_levels(levels: dict, path: Path, title: str, print_md) -> str:
+    """Each level's confusion as markdown, and all of them as one PNG (its path)."""
+    from pad.plots import confusion_grid
+
+    from . import report
+
+    for name, table in levels.items():
+        print_md(report.markdown(table, name))
+    panels = [(name, table["classes"] + [report.NOT_DETECTED], np.asarray(table["confusion"]))
+              for name, table in levels.items()]
+    return str(confusion_grid(path, panels, title=title))
+
+
 def run(args, progress, print_md) -> dict:
     """Run the evaluation ``args.eval_cmd``; returns its JSON-able result."""
     from . import report
@@ -169,16 +182,9 @@ def run(args, progress, print_md) -> dict:
             res = EA.evaluate_assembly(cmd, ctx, args.train_repeats, args.test_repeats, subjects,
                                        args.seed, args.emission, progress)
         res["object_confusion_file"] = ctx_file
-        pngs = []
-        for name, table in res["levels"].items():
-            print_md(report.markdown(table, name))
-        from pad.plots import confusion_grid
-
-        panels = [(name, table["classes"] + [report.NOT_DETECTED],
-                   np.asarray(table["confusion"])) for name, table in res["levels"].items()]
-        pngs.append(str(confusion_grid(out / f"{cmd}-confusion.png", panels,
-                                       title=f"{cmd}: trained on subject 1, tested on "
-                                             f"{', '.join(res['test_subjects'])}")))
+        pngs = [_show_levels(res["levels"], out / f"{cmd}-confusion.png",
+                             f"{cmd}: trained on subject 1, tested on "
+                             f"{', '.join(res['test_subjects'])}", print_md)]
         per_subject = res.get("per_subject") or res.get("per_subject (Fig. 3.14)")
         pngs.append(str(report.subject_bars(per_subject, f"{cmd}: accuracy per subject",
                                             out / f"{cmd}-subjects.png")))
@@ -246,19 +252,13 @@ def run(args, progress, print_md) -> dict:
 
         res = evaluate_routines(args.model, args.routines,
                                 subjects_spec(args.test_subjects, args.seed), args.seed, progress)
-        for name, table in res["levels"].items():
-            print_md(report.markdown(table, name))
+        res["png"] = [_show_levels(res["levels"], out / "routines-confusion.png",
+                                   "assembly routines: trained on subject 1, tested on "
+                                   f"{', '.join(res['test_subjects'])}", print_md)]
         print_md("| level | steps with action, part and tool right |\n|---|---|\n" + "".join(
             f"| {lv} | {v:.3f} |\n" for lv, v in res["steps_right_action_part_tool"].items()))
-        from pad.plots import confusion_grid
-
-        panels = [(name, table["classes"] + [report.NOT_DETECTED],
-                   np.asarray(table["confusion"])) for name, table in res["levels"].items()]
-        res["png"] = [str(confusion_grid(out / "routines-confusion.png", panels,
-                                         title="assembly routines: trained on subject 1, tested "
-                                               f"on {', '.join(res['test_subjects'])}")),
-                      str(report.subject_bars(res["per_subject"], "steps right (action, part, tool)",
-                                              out / "routines-subjects.png"))]
+        res["png"].append(str(report.subject_bars(
+            res["per_subject"], "steps right (action, part, tool)", out / "routines-subjects.png")))
         return res
     if cmd == "execution":
         from .execution import evaluate_execution, markdown

@@ -53,12 +53,19 @@ def frame_time_ns(k: int) -> int:
     return (k + 1) * 50_000_000
 
 
-def answering(rec: Recording, steps: list[Step]) -> list[Step | None]:
+def answering(rec: Recording, steps: list) -> list:
     """For each true segment of ``rec``, the recognized step overlapping it most in time (None:
     the action was not detected)."""
+    return best_overlap([(frame_time_ns(seg.f0), frame_time_ns(seg.f1 - 1))
+                         for seg in rec.segments], steps)
+
+
+def best_overlap(spans: list[tuple[int, int]], steps: list) -> list:
+    """For each true time span (t0, t1) [ns], the step (anything with ``t_start_ns`` and
+    ``t_end_ns``: a recognized step, a compiled script step) overlapping it most; None if none
+    overlaps."""
     out = []
-    for seg in rec.segments:
-        t0, t1 = frame_time_ns(seg.f0), frame_time_ns(seg.f1 - 1)
+    for t0, t1 in spans:
         best, overlap = None, 0
         for s in steps:
             o = min(t1, s.t_end_ns) - max(t0, s.t_start_ns)

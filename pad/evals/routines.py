@@ -1,4 +1,5 @@
-"""``pad eval routines``: the online recognizer's high level on assembly routines — PAD's Table 3.5.
+"""``pad eval routines``: the online recognizer's high level on assembly routines (PAD's
+Table 3.5).
 
 Each test subject performs ``routines`` assembly routines drawn from the assembly chains
 (:func:`pad.sims.scenario.assembly_routine`, seeds of the test role, never the training's), each

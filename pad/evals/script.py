@@ -27,7 +27,7 @@ from pad.core.script import ScriptCompiler, decision_confidence
 from pad.sims import scans
 from pad.sims import scenario as sc
 
-from .online import answering, recognize, triple, true_triple
+from .online import answering, best_overlap, recognize, triple, true_triple
 from .recordings import record
 
 REFERENCE = "red board"
@@ -72,13 +72,9 @@ def run_once(model: RecognizerModel, subject, seed: int, models: dict, rng, came
         comp.state(st.index, e["ok"], e["reason"], e["S"], e["fitness"], e["rmse"],
                    e["ambiguous"], REFERENCE)
     rows = []
-    for t, seg in zip(truths, tl.segments):
-        t0, t1 = int(seg.t0 * 1e9), int(seg.t1 * 1e9)
-        best, overlap = None, 0
-        for s in comp.script.steps:
-            o = min(t1, s.t_end_ns) - max(t0, s.t_start_ns)
-            if o > overlap:
-                best, overlap = s, o
+    compiled = best_overlap([(int(seg.t0 * 1e9), int(seg.t1 * 1e9)) for seg in tl.segments],
+                            comp.script.steps)
+    for t, seg, best in zip(truths, tl.segments, compiled):
         row = {"action": seg.action, "right": False}
         if best is not None:
             row["right"] = (best.action == seg.action and (best.tool or None) == seg.tool
