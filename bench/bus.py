@@ -28,6 +28,7 @@ import numpy as np
 import zenoh
 
 from pad import schemas as S
+from pad.provenance import environment
 from pad.bus import BusConfig, Publisher, open_session, raw_publisher
 
 KEY, REPLY, DONE = "pad/bench/ping", "pad/bench/pong", "pad/bench/done"
@@ -240,7 +241,7 @@ def main(args) -> int:
                   f"{res[f'rtt_pad_{kind}_p99_ms']:.3f}", "")
     console.print(t)
     if args.json:
-        print(json.dumps(res, sort_keys=True))
+        print(json.dumps({**res, "environment": environment()}, sort_keys=True))
     return 0
 
 

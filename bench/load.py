@@ -31,6 +31,8 @@ from pathlib import Path
 
 import numpy as np
 
+from pad.provenance import environment
+
 #: stage → (the sensor key, the result key)
 STAGES = {"actions (Kinect frame → pad/recog/low)": ("pad/sensor/skeleton", "pad/recog/low"),
           "objects (scene cloud → pad/recog/objects)": ("pad/sensor/cloud", "pad/recog/objects")}
@@ -164,5 +166,5 @@ def main(args) -> int:
     c.print(f"sustained in real time: {res['sustained']} demonstration(s); the stage that "
             f"falls behind first, with one: {res['bottleneck'] or 'none'}")
     if args.json:
-        print(json.dumps(res))
+        print(json.dumps({**res, "environment": environment()}))
     return 0

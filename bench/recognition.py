@@ -14,6 +14,8 @@ import time
 
 import numpy as np
 
+from pad.provenance import environment
+
 
 def main(args) -> int:
     from hmmlearn import hmm
@@ -101,5 +103,5 @@ def main(args) -> int:
     _console().print(t)
     print(f"largest log-likelihood difference between the two: {agree:.2e}")
     if args.json:
-        _print_json_last(res)
+        _print_json_last({**res, "environment": environment()})
     return 0

@@ -16,6 +16,8 @@ import time
 
 import numpy as np
 
+from pad.provenance import environment
+
 
 def nut_step(seed: int):
     """(reference model CP3, nut model, assembled model CM4, estimate_state keywords) of the
@@ -135,5 +137,5 @@ def main(args) -> int:
                   "NO")
     _console().print(t)
     if args.json:
-        _print_json_last(res)
+        _print_json_last({**res, "environment": environment()})
     return 0 if all(f["same_result"] for f in res["figures"].values()) else 1

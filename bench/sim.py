@@ -11,6 +11,8 @@ import time
 
 import numpy as np
 
+from pad.provenance import environment
+
 
 def main(args) -> int:
     from pad.cli import _console
@@ -73,5 +75,5 @@ def main(args) -> int:
           f"p95 {res['ik_palm_error_mm_p95']} mm; RGB-D frame {res['rgbd_frame_ms_320x240']} ms at "
           f"320×240, {res['rgbd_frame_ms_640x480']} ms at 640×480 (render, noise, point cloud)")
     if args.json:
-        print(json.dumps(res, sort_keys=True))
+        print(json.dumps({**res, "environment": environment()}, sort_keys=True))
     return 0

@@ -563,7 +563,9 @@ def cmd_eval(args) -> int:
     for png in res.get("png", []):
         print(f"picture: {png}")
     if args.json:
-        _print_json_last(res)
+        from pad.provenance import environment
+
+        _print_json_last({**res, "environment": environment()})
     return 0
 
 
