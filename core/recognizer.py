@@ -57,6 +57,10 @@ class RecognizerModel:
     high_level: SequenceHMM | None = None
     #: the reference part the high level was trained with: a step on it has the part ''
     high_level_reference: str = ""
+    #: what the high level is given of a step: "soft", the share of its windows deciding each
+    #: action (with the step's part and tool), or "hard", the decided triple alone; B_h was
+    #: counted the same way (a model file without the key is "hard", as models before it)
+    high_level_evidence: str = "hard"
 
     def save(self, folder: str | Path) -> Path:
         folder = Path(folder)
@@ -72,7 +76,8 @@ class RecognizerModel:
             np.savez(folder / "high_level.npz", startprob=h.startprob, transmat=h.transmat,
                      emissionprob=h.emissionprob)
             hl = {"states": [list(st) for st in h.states],
-                  "reference": self.high_level_reference}
+                  "reference": self.high_level_reference,
+                  "evidence": self.high_level_evidence}
         elif (folder / "high_level.npz").exists():
             (folder / "high_level.npz").unlink()
         (folder / "model.json").write_text(json.dumps({
@@ -115,8 +120,9 @@ class RecognizerModel:
         model = cls(bank, tuple(h["actions"]), tuple(h["parts"]), tuple(h["tools"]), p_apt,
                     tuple(h["object_classes"]), p_dec, int(h["side"]), h.get("meta", {}))
         if h.get("high_level") is not None:
-            model.high_level, model.high_level_reference = _load_high_level(
-                folder / "high_level.npz", h["high_level"], model)
+            (model.high_level, model.high_level_reference,
+             model.high_level_evidence) = _load_high_level(folder / "high_level.npz",
+                                                           h["high_level"], model)
         return model
 
     def observation_alphabet(self) -> list[tuple[str, str, str]]:
@@ -133,8 +139,25 @@ class RecognizerModel:
         return self.high_level.observation_index(
             (a, "" if p == self.high_level_reference else p, t))
 
+    def observation(self, mid: tuple[str, str, str], votes: tuple[float, ...] = ()):
+        """The high level's observation of a step: soft evidence over the triples (each action's
+        share of the step's windows, ``votes`` in :attr:`actions` order, with the step's part
+        and tool) when the model was trained so and votes are given, else the decided triple's
+        index; None when the part or tool is outside the alphabet."""
+        if self.high_level is None:
+            return None
+        idx = self.observation_index(mid)
+        if idx is None or self.high_level_evidence != "soft" or not votes:
+            return idx
+        if len(votes) != len(self.actions):
+            raise ValueError(f"votes has {len(votes)} shares for {len(self.actions)} actions")
+        _, p, t = mid
+        p = "" if p == self.high_level_reference else p
+        return self.high_level.soft({(a, p, t): w for a, w in zip(self.actions, votes) if w > 0})
 
-def _load_high_level(path: Path, head, model: RecognizerModel) -> tuple[SequenceHMM, str]:
+
+def _load_high_level(path: Path, head, model: RecognizerModel
+                     ) -> tuple[SequenceHMM, str, str]:
     where = f"{path.parent / 'model.json'}: high_level"
     if not isinstance(head, dict) or not isinstance(head.get("states"), list):
         raise ModelFileError(f"{where} must be null or an object with a 'states' list, got "
@@ -142,6 +165,9 @@ def _load_high_level(path: Path, head, model: RecognizerModel) -> tuple[Sequence
     ref = head.get("reference", "")
     if not isinstance(ref, str):
         raise ModelFileError(f"{where}.reference must be a part name, got {ref!r}")
+    evidence = head.get("evidence", "hard")
+    if evidence not in ("soft", "hard"):
+        raise ModelFileError(f"{where}.evidence must be 'soft' or 'hard', got {evidence!r}")
     obs = model.observation_alphabet()
     known = set(obs)
     states = [tuple(st) if isinstance(st, list) and all(isinstance(x, str) for x in st)
@@ -174,7 +200,7 @@ def _load_high_level(path: Path, head, model: RecognizerModel) -> tuple[Sequence
     hmm = SequenceHMM(states, obs)
     hmm.startprob, hmm.transmat, hmm.emissionprob = (arrays["startprob"], arrays["transmat"],
                                                      arrays["emissionprob"])
-    return hmm, ref
+    return hmm, ref, evidence
 
 
 @dataclass
@@ -207,6 +233,7 @@ class Step:
     posterior: tuple[float, ...]  # mean Bayesian posterior over the step, model.actions order
     mid_level: tuple[str, str, str] = ("", "", "")   # the Bayesian model's (action, part, tool)
     high_level_p: float = -1.0  # P(decided triple | the steps so far); −1: no high-level stage
+    votes: tuple[float, ...] = ()   # share of the windows deciding each action (model.actions)
 
 
 class OnlineActionRecognizer:
@@ -436,21 +463,24 @@ class OnlineActionRecognizer:
         low = Counter(c[5] for c in cur).most_common(1)[0][0]
         mean_post = np.mean([c[1] for c in cur], 0)
         mid = (action, part[0][0] if part else "", tool)
-        final, p_final = self._high_level(mid)
+        shares = tuple(round(votes[a] / len(cur), 4) for a in A)
+        final, p_final = self._high_level(mid, shares)
         step = Step(self._steps, final[0], final[1], final[2], cur[0][0], cur[-1][4],
                     len(cur), low, round(n / len(cur), 3),
-                    tuple(round(float(v), 4) for v in mean_post), mid, p_final)
+                    tuple(round(float(v), 4) for v in mean_post), mid, p_final, shares)
         self._steps += 1
         return step
 
     # --- the high level (3.3.4) ------------------------------------------------------------------
-    def _high_level(self, mid: tuple[str, str, str]) -> tuple[tuple[str, str, str], float]:
-        """One forward-filtering step of the high-level HMM with the mid level's triple as the
-        observation: the most probable state and its posterior (the mid level's triple and −1
-        when there is no stage)."""
+    def _high_level(self, mid: tuple[str, str, str], votes: tuple[float, ...] = ()
+                    ) -> tuple[tuple[str, str, str], float]:
+        """One forward-filtering step of the high-level HMM with the step as the observation
+        (:meth:`RecognizerModel.observation`: its window votes, or the mid level's triple): the
+        most probable state and its posterior (the mid level's triple and −1 when there is no
+        stage)."""
         if self.sequence is None:
             return mid, -1.0
-        o = self.model.observation_index(mid)
+        o = self.model.observation(mid, votes)
         if o is None:    # a part or tool the alphabet lacks: not a step it can filter
             return mid, -1.0
         self._p_high = self.sequence.step(self._p_high, o)

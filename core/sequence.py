@@ -11,6 +11,13 @@ The observations are tuples of what the mid level decided — (action, object) f
 (action, part, tool) for PAD's steps (5.4.2) — and :meth:`SequenceHMM.fit_factored_emissions`
 counts B_h per component (each given the true state) and multiplies them, because a held-out
 session of a few dozen steps cannot fill a table over every combination.
+
+An observation is either one decision (an index into the alphabet) or *soft evidence*: weights
+q(o) over the alphabet, e.g. the share of an execution's windows that decided each pair. Its
+likelihood is Σ_o B_h[s, o] q(o), the likelihood of one window's decision drawn at random from the
+execution (with B_h counted the same way, from window shares of held-out executions). A split
+vote (53 % pour, 47 % stir) then leaves the decision to the sequential constraint, where the
+majority alone would be taken as a confident "pour". One-hot weights are the hard decision.
 """
 from __future__ import annotations
 
@@ -51,21 +58,22 @@ class SequenceHMM:
         self.transmat = (A + self.alpha) / (A + self.alpha).sum(1, keepdims=True)
         return self
 
-    def fit_emissions(self, pairs: Iterable[tuple[Hashable, Hashable]], alpha: float = 0.5
-                      ) -> "SequenceHMM":
-        """B_h from (true state, mid-level decision) pairs of held-out training data."""
+    def fit_emissions(self, pairs: Iterable[tuple], alpha: float = 0.5) -> "SequenceHMM":
+        """B_h from (true state, mid-level decision[, weight]) of held-out training data; a
+        weight (default 1) counts a decision fractionally (soft evidence: window shares)."""
         B = np.zeros((len(self.states), len(self.observations)))
-        for s, o in pairs:
-            B[self.states.index(s), self.observations.index(o)] += 1
+        for s, o, w in map(_weighted, pairs):
+            B[self.states.index(s), self.observations.index(o)] += w
         self.emissionprob = (B + alpha) / (B + alpha).sum(1, keepdims=True)
         return self
 
-    def fit_factored_emissions(self, pairs: Iterable[tuple[Hashable, tuple]], alpha: float = 0.1
+    def fit_factored_emissions(self, pairs: Iterable[tuple], alpha: float = 0.1
                                ) -> "SequenceHMM":
         """B_h for tuple observations (e.g. (action, part, tool)) as the product of each
-        component's P(o_j | true state), counted from (true state, decision) pairs of held-out
-        data and additively smoothed over that component's values; the observation alphabet
-        must be the full product of the components' values (:func:`product_alphabet`)."""
+        component's P(o_j | true state), counted from (true state, decision[, weight]) of
+        held-out data (a weight, default 1, counts the decision fractionally) and additively
+        smoothed over that component's values; the observation alphabet must be the full
+        product of the components' values (:func:`product_alphabet`)."""
         obs = self.observations
         if not obs or not all(isinstance(o, tuple) for o in obs):
             raise ValueError("factored emissions need tuple observations (product_alphabet)")
@@ -75,7 +83,7 @@ class SequenceHMM:
             raise ValueError("the observation alphabet is not the product of its components' "
                              "values (build it with product_alphabet)")
         counts = [np.zeros((len(self.states), len(v))) for v in values]
-        for s, o in pairs:
+        for s, o, w in map(_weighted, pairs):
             if len(o) != width:
                 raise ValueError(f"observation {o!r} has {len(o)} components, the alphabet "
                                  f"{width}")
@@ -86,7 +94,7 @@ class SequenceHMM:
                 if v not in values[j]:
                     raise ValueError(f"observation {o!r}: component {j} value {v!r} is not in "
                                      f"the alphabet ({values[j]})")
-                counts[j][i, values[j].index(v)] += 1
+                counts[j][i, values[j].index(v)] += w
         probs = [(c + alpha) / (c + alpha).sum(1, keepdims=True) for c in counts]
         idx = [[values[j].index(o[j]) for o in obs] for j in range(width)]
         B = np.ones((len(self.states), len(obs)))
@@ -99,8 +107,33 @@ class SequenceHMM:
         """The index of observation ``o`` in the alphabet; None if it is not in it."""
         return self._index.get(o)
 
-    def filter(self, observations: Sequence[int]) -> np.ndarray:
-        """(T, n) forward-filtered posteriors P(state_t | o_1..o_t)."""
+    def evidence(self, o) -> np.ndarray:
+        """(n,) P(o | state): B_h's column for a decision (an index), or Σ_o B_h[:, o] q(o)
+        for soft evidence q (weights over the alphabet, normalised here)."""
+        if isinstance(o, (int, np.integer)):
+            return self.emissionprob[:, int(o)]
+        q = np.asarray(o, float)
+        if q.shape != (len(self.observations),):
+            raise ValueError(f"soft evidence has shape {q.shape}, the alphabet "
+                             f"{len(self.observations)} observations")
+        if not np.isfinite(q).all() or (q < 0).any() or q.sum() <= 0:
+            raise ValueError("soft evidence must be non-negative, finite weights with a "
+                             "positive sum")
+        return self.emissionprob @ (q / q.sum())
+
+    def soft(self, weights: dict) -> np.ndarray:
+        """Soft evidence over the alphabet from {observation: weight}."""
+        q = np.zeros(len(self.observations))
+        for o, w in weights.items():
+            i = self._index.get(o)
+            if i is None:
+                raise ValueError(f"observation {o!r} is not in the alphabet")
+            q[i] += w
+        return q
+
+    def filter(self, observations: Sequence) -> np.ndarray:
+        """(T, n) forward-filtered posteriors P(state_t | o_1..o_t); each observation a decision
+        index or soft evidence (:meth:`evidence`)."""
         out = np.empty((len(observations), len(self.states)))
         p = None
         for t, o in enumerate(observations):
@@ -108,29 +141,38 @@ class SequenceHMM:
             out[t] = p
         return out
 
-    def step(self, p_prev: np.ndarray | None, o: int) -> np.ndarray:
-        """One online filtering step: predict with A_h, correct with B_h[:, o]."""
+    def step(self, p_prev: np.ndarray | None, o) -> np.ndarray:
+        """One online filtering step: predict with A_h, correct with the evidence of ``o``."""
         pred = self.startprob if p_prev is None else p_prev @ self.transmat
-        post = pred * self.emissionprob[:, o]
+        post = pred * self.evidence(o)
         return post / post.sum()
 
-    def viterbi(self, observations: Sequence[int]) -> list[int]:
-        """Most likely state sequence (indices) for a finished observation sequence."""
+    def viterbi(self, observations: Sequence) -> list[int]:
+        """Most likely state sequence (indices) for a finished observation sequence (decision
+        indices or soft evidence)."""
         T = len(observations)
         if T == 0:
             return []
         logA = np.log(self.transmat)
-        logB = np.log(self.emissionprob)
-        delta = np.log(self.startprob) + logB[:, observations[0]]
+        delta = np.log(self.startprob) + np.log(self.evidence(observations[0]))
         back = np.zeros((T, len(self.states)), int)
         for t in range(1, T):
             cand = delta[:, None] + logA
             back[t] = cand.argmax(0)
-            delta = cand.max(0) + logB[:, observations[t]]
+            delta = cand.max(0) + np.log(self.evidence(observations[t]))
         path = [int(delta.argmax())]
         for t in range(T - 1, 0, -1):
             path.append(int(back[t, path[-1]]))
         return path[::-1]
+
+
+def _weighted(item: tuple) -> tuple:
+    """(state, observation[, weight]) → (state, observation, weight)."""
+    if len(item) == 2:
+        return (*item, 1.0)
+    if len(item) == 3 and float(item[2]) >= 0:
+        return (item[0], item[1], float(item[2]))
+    raise ValueError(f"expected (state, observation[, weight ≥ 0]), got {item!r}")
 
 
 def product_alphabet(*components: Sequence[Hashable]) -> list[tuple]:

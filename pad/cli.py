@@ -573,11 +573,12 @@ def cmd_train(args) -> int:
     from pad.training import train_pad_model
 
     model = run_with_status("pad train", lambda progress: train_pad_model(
-        args.out, args.objects, args.repeats, args.seed, progress))
+        args.out, args.objects, args.repeats, args.seed, progress, args.evidence))
     print(f"recognizer model for {len(model.actions)} actions written to {args.out}")
     if args.json:
         _print_json_last({"out": args.out, "actions": list(model.actions),
-                          "temperature": model.bank.temperature})
+                          "temperature": model.bank.temperature,
+                          "high_level_evidence": model.high_level_evidence})
     return 0
 
 
@@ -941,6 +942,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--objects", default=str(OBJECT_CONFUSION),
                    help="the object recognizer's measured confusion (JSON)")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--evidence", choices=("soft", "hard"), default="soft",
+                   help="what the high-level HMM is trained on and given of each step: the "
+                        "share of its windows deciding each action (soft) or its decided "
+                        "triple (hard)")
     p.add_argument("--json", action="store_true")
     p.set_defaults(fn=cmd_train)
 

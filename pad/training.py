@@ -23,8 +23,9 @@ from pad.sims import catalog
 
 #: the training protocol's revision, kept in the model's meta: ``pad demo`` retrains a default
 #: model made under an older one (2: inserting is trained with the bolt and with the screw;
-#: 3: the simulator keeps a tool in the hand and a long part within reach; 4: the high-level HMM)
-PROTOCOL = 4
+#: 3: the simulator keeps a tool in the hand and a long part within reach; 4: the high-level HMM;
+#: 5: its B_h counted from the held-out steps' window votes, the soft evidence it is then given)
+PROTOCOL = 5
 #: assembly routines the high level's transitions are counted from (orders only), and those
 #: the training subject performs for its emissions
 ROUTINES = 500
@@ -37,7 +38,8 @@ def is_current(meta: dict) -> bool:
 
 
 def train_pad_model(out: str | Path, object_confusion: str, repeats: int = 6, seed: int = 0,
-                    progress: Callable[[str], None] = lambda s: None) -> RecognizerModel:
+                    progress: Callable[[str], None] = lambda s: None,
+                    evidence: str = "soft") -> RecognizerModel:
     from pad.core import bayes
     from pad.evals import actions as EA
     from pad.evals.cli import load_object_context
@@ -67,21 +69,27 @@ def train_pad_model(out: str | Path, object_confusion: str, repeats: int = 6, se
                                   "selected_features": per_action})
     progress(f"the high-level HMM: transitions from {ROUTINES} assembly routines, emissions "
              f"from the steps recognized in {HELD_ROUTINES} held-out ones")
-    model.high_level = train_high_level(model, seed, progress=progress)
+    model.high_level = train_high_level(model, seed, progress=progress, evidence=evidence)
     model.save(out)
     return model
 
 
 def train_high_level(model: RecognizerModel, seed: int, routines: int = ROUTINES,
                      held_routines: int = HELD_ROUTINES, reference: str = "red board",
-                     progress: Callable[[str], None] = lambda s: None) -> SequenceHMM:
+                     progress: Callable[[str], None] = lambda s: None,
+                     evidence: str = "soft") -> SequenceHMM:
     """λ_h of 3.3.4 for PAD's steps: states the (action, part, tool) triples of assembly steps,
     π_h and A_h counted from ``routines`` assembly routines drawn from ``seed`` (their orders
     only), B_h the factored confusion of the online recognizer's mid-level triples on
     ``held_routines`` assembly routines performed by the training subject (rendered, seeds of
-    the held-out role; each true step against the recognized step overlapping it most). The
-    reference part is never a step's part, so a step on it is observed with the part ''. Sets
-    ``model.high_level_reference`` and records the held-out steps per state in ``model.meta``."""
+    the held-out role; each true step against the recognized step overlapping it most): with
+    ``evidence="soft"`` each held-out step counts the share of its windows deciding each
+    action (with its part and tool; :meth:`pad.core.sequence.SequenceHMM.evidence`), with
+    ``"hard"`` its decided triple. The reference part is never a step's part, so a step on it
+    is observed with the part ''. Sets ``model.high_level_reference`` and
+    ``model.high_level_evidence`` and records the held-out steps per state in ``model.meta``."""
+    if evidence not in ("soft", "hard"):
+        raise ValueError(f"evidence must be 'soft' or 'hard', got {evidence!r}")
     import numpy as np
 
     from pad.evals.online import answering, recognize, triple, true_triple
@@ -96,19 +104,28 @@ def train_high_level(model: RecognizerModel, seed: int, routines: int = ROUTINES
             for r in range(held_routines)]
     recs = record_many(jobs, progress=lambda d, n: progress(f"rendered {d}/{n} held-out "
                                                               "assembly routines"))
-    pairs = []
+    pairs, held = [], []
     for (*_, s), rec in zip(jobs, recs):
         steps = [st for _, st in recognize(model, rec, s, reference, high_level=False)]
-        pairs += [(true_triple(seg, reference), triple(st, "mid"))
-                  for seg, st in zip(rec.segments, answering(rec, steps))
-                  if st is not None and true_triple(seg, reference) in states]
-    counts = {"/".join(st): sum(p[0] == st for p in pairs) for st in states}
+        for seg, st in zip(rec.segments, answering(rec, steps)):
+            true = true_triple(seg, reference)
+            if st is None or true not in states:
+                continue
+            held.append(true)
+            _, part, tool = triple(st, "mid")
+            if evidence == "soft":
+                pairs += [(true, (a, part, tool), w) for a, w in zip(model.actions, st.votes)
+                          if w > 0]
+            else:
+                pairs.append((true, triple(st, "mid")))
+    counts = {"/".join(st): held.count(st) for st in states}
     model.meta["high_level_held_steps"] = counts
     missing = [k for k, v in counts.items() if v == 0]
     if missing:
         progress(f"warning: no held-out step of {', '.join(missing)}: its emissions are "
                  "uniform")
     model.high_level_reference = reference
+    model.high_level_evidence = evidence
     return hmm.fit_factored_emissions(pairs)
 
 

@@ -37,6 +37,7 @@ def test_eval_breakfast_small_gives_every_level_with_its_pictures(tmp_path):
         "low-level HMMs", "Bayesian model", "high-level HMM", "high-level HMM, Viterbi"}
     assert len(res["png"]) == 2 and all(p.endswith(".png") for p in res["png"])
     assert all((tmp_path / p.split("/")[-1]).is_file() for p in res["png"])
+    assert res["high_level_evidence"] == "soft"        # the window shares, by default
     # the figures say which stack produced them (floating point moves with numpy/BLAS builds)
     env = res["environment"]
     assert env["packages"]["numpy"] == np.__version__ and env["packages"]["hmmlearn"]

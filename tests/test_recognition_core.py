@@ -247,6 +247,46 @@ def test_factored_emissions_multiply_each_components_confusion():
         SequenceHMM(states, [0, 1]).fit_factored_emissions(pairs)
 
 
+def test_soft_evidence_is_the_expected_likelihood_of_one_windows_decision():
+    """A split vote (55 % pour, 45 % stir) leaves the decision to the sequential constraint,
+    where the majority as a hard decision overrules it; one-hot weights are the hard decision;
+    B_h counted from window shares is the expected count."""
+    states = ["pour(milk)", "stir(cup)", "pour(cup)"]
+    hh = SequenceHMM(states, ["pour", "stir"], alpha=0.01)
+    # after pouring the milk: a stir 7 times in 10, a pour into the cup 3 times
+    hh.fit_transitions([["pour(milk)", "stir(cup)"]] * 7 + [["pour(milk)", "pour(cup)"]] * 3)
+    # the trainer's mid level is right 99 times in 100
+    hh.fit_emissions([("pour(milk)", "pour")] * 99 + [("pour(milk)", "stir")]
+                     + [("stir(cup)", "stir")] * 99 + [("stir(cup)", "pour")]
+                     + [("pour(cup)", "pour")] * 99 + [("pour(cup)", "stir")], alpha=0.01)
+    B = hh.emissionprob
+    first = hh.observation_index("pour")
+    split = hh.soft({"pour": 0.55, "stir": 0.45})
+    assert np.allclose(hh.evidence(split), 0.55 * B[:, 0] + 0.45 * B[:, 1])
+    assert np.allclose(hh.evidence(hh.soft({"pour": 3.0})), B[:, 0])   # normalised, one-hot
+    hard = hh.filter([first, hh.observation_index("pour")])
+    soft = hh.filter([first, split])
+    assert states[int(hard[1].argmax())] == "pour(cup)"     # the majority overrules the habit
+    assert states[int(soft[1].argmax())] == "stir(cup)"     # the split vote does not
+    assert hh.viterbi([first, split]) == [0, 1]
+    assert np.allclose(hh.filter([hh.soft({"pour": 1.0})]), hh.filter([first]))
+    # window shares as fractional counts: ten executions voting 90 % stir give the B_h of
+    # nine decided stirs and one decided pour
+    soft_fit = SequenceHMM(states, ["pour", "stir"]).fit_emissions(
+        [("stir(cup)", "stir", 0.9), ("stir(cup)", "pour", 0.1)] * 10, alpha=0.01)
+    count_fit = SequenceHMM(states, ["pour", "stir"]).fit_emissions(
+        [("stir(cup)", "stir")] * 9 + [("stir(cup)", "pour")], alpha=0.01)
+    assert np.allclose(soft_fit.emissionprob, count_fit.emissionprob)
+    with pytest.raises(ValueError, match="shape"):
+        hh.evidence(np.ones(3))
+    with pytest.raises(ValueError, match="non-negative"):
+        hh.evidence(np.array([1.0, -0.5]))
+    with pytest.raises(ValueError, match="not in the alphabet"):
+        hh.soft({"shake": 1.0})
+    with pytest.raises(ValueError, match="weight"):
+        hh.fit_emissions([("stir(cup)", "stir", -1.0)])
+
+
 def test_feature_assembler_matches_feature_stream():
     rng = np.random.default_rng(0)
     T = 30

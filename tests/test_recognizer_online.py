@@ -67,6 +67,7 @@ def test_the_high_level_stage_filters_the_steps_and_can_be_switched_off(model_di
     model = RecognizerModel.load(model_dir)
     hh = model.high_level
     assert hh is not None and len(hh.states) == 10      # the assembly steps' triples
+    assert model.high_level_evidence == "soft"          # B_h from the held-out window votes
     assert np.allclose(hh.transmat.sum(1), 1) and np.allclose(hh.emissionprob.sum(1), 1)
     assert len(hh.observations) == len(model.observation_alphabet())
     rec = record("pad", subject_set("fine:3")[0], 1, 6)
@@ -103,6 +104,19 @@ def test_the_high_level_stage_filters_the_steps_and_can_be_switched_off(model_di
         assert (step.action, step.part, step.tool) == expect == strict.states[int(p2.argmax())]
         assert step.high_level_p == round(float(p2.max()), 4)
         assert step.mid_level == wre and step.confidence == 1.0   # the windows' own vote
+        assert step.votes == tuple(float(a == "wrenching") for a in model.actions)
+        # a split vote is soft evidence: Σ_o B_h[:, o] q(o) over the windows' decisions
+        r.flush()
+        r._high_level(ins)
+        ham_post = np.eye(len(model.actions))[model.actions.index("hammering")]
+        r._current = [(k, post if k < 11 else ham_post, "bolt", "wrench", k + 1, "wrenching")
+                      for k in range(20)]
+        split = r._close()
+        q = strict.soft({wre: 0.55, ("hammering", "bolt", "wrench"): 0.45})
+        assert np.allclose(model.observation(wre, split.votes), q)
+        p_soft = (p1 / p1.sum()) @ strict.transmat * (B @ q)
+        assert split.high_level_p == round(float(p_soft.max() / p_soft.sum()), 4)
+        assert (split.action, split.part, split.tool) == strict.states[int(p_soft.argmax())]
         r._current = [(k, post, "bolt", "wrench", k + 1, "wrenching") for k in range(14)]
         assert r._close() is None    # shorter than one HMM window: a spurious detection
         r.flush()
@@ -148,6 +162,7 @@ def test_model_folder_errors(model_dir, tmp_path):
     for key in ("startprob", "transmat", "emissionprob"):
         assert np.array_equal(getattr(again.high_level, key), getattr(model.high_level, key))
     assert again.high_level.states == model.high_level.states
+    assert again.high_level_evidence == model.high_level_evidence == "soft"
     z = dict(np.load(tmp_path / "again" / "high_level.npz"))
     np.savez(tmp_path / "again" / "high_level.npz", **{**z, "transmat": z["transmat"][:-1]})
     with pytest.raises(ModelFileError, match="high_level.npz: transmat has shape"):
@@ -158,11 +173,18 @@ def test_model_folder_errors(model_dir, tmp_path):
     good = json.loads((model_dir / "model.json").read_text())
     for bad, says in ((True, "must be null or an object"),
                       ({"states": [["inserting", "bolt"]]}, "must be \\(action, part, tool\\)"),
-                      ({"states": [["inserting", "bolt", ""]] * 2}, "lists a triple twice")):
+                      ({"states": [["inserting", "bolt", ""]] * 2}, "lists a triple twice"),
+                      ({**good["high_level"], "evidence": "fuzzy"},
+                       "evidence must be 'soft' or 'hard'")):
         (broken / "model.json").write_text(json.dumps({**good, "high_level": bad}))
         shutil.copy(model_dir / "high_level.npz", broken / "high_level.npz")
         with pytest.raises(ModelFileError, match=says):
             RecognizerModel.load(broken)
+    # a model file from before the key: its B_h was counted from decided triples
+    older = {**good, "high_level": {k: v for k, v in good["high_level"].items()
+                                    if k != "evidence"}}
+    (broken / "model.json").write_text(json.dumps(older))
+    assert RecognizerModel.load(broken).high_level_evidence == "hard"
     (broken / "model.json").write_text(json.dumps(good))
     z = dict(np.load(model_dir / "high_level.npz"))
     z["startprob"] = np.zeros_like(z["startprob"])
@@ -183,7 +205,13 @@ def test_actions_actor_rejects_bad_frames_and_publishes_levels(model_dir):
     inputs = []
     for k in range(200):
         for i in range(max((k - 1) * 5 + 1, 0), k * 5 + 1):
-            inputs.append(("pad/sensor/glove", S.GloveFrame(angles=rec.glove[i])))
+            # glove and force at 100 Hz with their sensor times, just before the skeleton frame
+            # they belong to: the actor merges the streams in sensor time, and untimed samples
+            # (the script's sequence numbers) would all come before the first frame
+            t_i = (i + 5) * 10_000_000 - 1
+            inputs.append(("pad/sensor/glove", S.GloveFrame(angles=rec.glove[i]), t_i))
+            inputs.append(("pad/sensor/force", S.ForceFrame(
+                force=rec.force[i].astype(np.float32), valid=rec.force_valid[i]), t_i))
         joints = rec.joints[k].astype(np.float32)
         inputs.append(("pad/sensor/skeleton",
                        S.SkeletonFrame(joints=joints, tracked=np.ones(20, bool),

@@ -38,8 +38,12 @@ def add_parsers(sub, fn) -> None:
                             "`pad eval objects --json`)")
         finish(q)
 
-    common(es.add_parser("breakfast", help="ch. 3: Tables 3.3-3.5, Fig. 3.14"),
-           "breakfast:2,3,4", 6, 3, unit="routines until each action is performed this often")
+    q = es.add_parser("breakfast", help="ch. 3: Tables 3.3-3.5, Fig. 3.14")
+    q.add_argument("--evidence", choices=("soft", "hard"), default="soft",
+                   help="what the high-level HMM is given of each execution: the share of its "
+                        "windows deciding each pair (soft), or the majority decision (hard, "
+                        "the dissertation's)")
+    common(q, "breakfast:2,3,4", 6, 3, unit="routines until each action is performed this often")
     common(es.add_parser("fine", help="ch. 4: Tables 4.3, 4.5-4.7, Fig. 4.17"),
            "fine:2,3,4,5", 10, 4)
     common(es.add_parser("pad-actions", help="5.4.2: Tables 5.2, 5.3"), "fine:2,3,4,5", 10, 4)
@@ -177,7 +181,7 @@ def run(args, progress, print_md) -> dict:
         subjects = subjects_spec(args.test_subjects, args.seed)
         if cmd == "breakfast":
             res = EA.evaluate_breakfast(ctx, args.train_repeats, args.test_repeats, subjects,
-                                        args.seed, args.emission, progress)
+                                        args.seed, args.emission, progress, args.evidence)
         else:
             res = EA.evaluate_assembly(cmd, ctx, args.train_repeats, args.test_repeats, subjects,
                                        args.seed, args.emission, progress)
