@@ -28,8 +28,8 @@ import numpy as np
 import zenoh
 
 from pad import schemas as S
-from pad.provenance import environment
 from pad.bus import BusConfig, Publisher, open_session, raw_publisher
+from pad.provenance import environment
 
 KEY, REPLY, DONE = "pad/bench/ping", "pad/bench/pong", "pad/bench/done"
 

@@ -149,11 +149,18 @@ class RecognizerModel:
         idx = self.observation_index(mid)
         if idx is None or self.high_level_evidence != "soft" or not votes:
             return idx
+        return self.high_level.soft(self.vote_weights(mid, votes))
+
+    def vote_weights(self, mid: tuple[str, str, str], votes: tuple[float, ...]
+                     ) -> dict[tuple[str, str, str], float]:
+        """{(action, part, tool): share} of a step — each action its windows voted for, with
+        the step's part ('' for the reference) and tool: the soft evidence the high level is
+        given (:meth:`observation`) and the held-out counts its B_h is made of."""
         if len(votes) != len(self.actions):
             raise ValueError(f"votes has {len(votes)} shares for {len(self.actions)} actions")
         _, p, t = mid
         p = "" if p == self.high_level_reference else p
-        return self.high_level.soft({(a, p, t): w for a, w in zip(self.actions, votes) if w > 0})
+        return {(a, p, t): w for a, w in zip(self.actions, votes) if w > 0}
 
 
 def _load_high_level(path: Path, head, model: RecognizerModel

@@ -104,6 +104,7 @@ def train_high_level(model: RecognizerModel, seed: int, routines: int = ROUTINES
             for r in range(held_routines)]
     recs = record_many(jobs, progress=lambda d, n: progress(f"rendered {d}/{n} held-out "
                                                               "assembly routines"))
+    model.high_level_reference = reference    # vote_weights names a step on it with part ''
     pairs, held = [], []
     for (*_, s), rec in zip(jobs, recs):
         steps = [st for _, st in recognize(model, rec, s, reference, high_level=False)]
@@ -112,10 +113,9 @@ def train_high_level(model: RecognizerModel, seed: int, routines: int = ROUTINES
             if st is None or true not in states:
                 continue
             held.append(true)
-            _, part, tool = triple(st, "mid")
             if evidence == "soft":
-                pairs += [(true, (a, part, tool), w) for a, w in zip(model.actions, st.votes)
-                          if w > 0]
+                pairs += [(true, o, w) for o, w in model.vote_weights(st.mid_level,
+                                                                      st.votes).items()]
             else:
                 pairs.append((true, triple(st, "mid")))
     counts = {"/".join(st): held.count(st) for st in states}
@@ -124,7 +124,6 @@ def train_high_level(model: RecognizerModel, seed: int, routines: int = ROUTINES
     if missing:
         progress(f"warning: no held-out step of {', '.join(missing)}: its emissions are "
                  "uniform")
-    model.high_level_reference = reference
     model.high_level_evidence = evidence
     return hmm.fit_factored_emissions(pairs)
 
