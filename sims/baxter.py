@@ -11,6 +11,8 @@ error, so an unreachable pose is an IK failure, never a silent miss.
 """
 from __future__ import annotations
 
+import hashlib
+import os
 import re
 import sysconfig
 import tempfile
@@ -75,9 +77,31 @@ def baxter_urdf() -> Path:
                           "(`pip install example-robot-data`, about 130 MB)")
     text = src.read_text().replace("package://example-robot-data/robots/", f"{root}/")
     text = re.sub(r"<visual>.*?</visual>", "", text, flags=re.S)
-    out = Path(tempfile.mkdtemp(prefix="pad-baxter-")) / "baxter.urdf"
-    out.write_text(text)
-    return out
+    return _cached_file(text, "baxter-{}.urdf")
+
+
+def _cached_file(text: str, name: str) -> Path:
+    """``text`` in a file named by its content hash under the user's cache directory
+    (``$XDG_CACHE_HOME/pad`` or ``~/.cache/pad``), written once and shared by every process:
+    a temporary directory per process (as before) left one 39 KB directory behind per robot
+    process, 60 of them after a day of runs."""
+    fname = name.format(hashlib.sha256(text.encode()).hexdigest()[:16])
+    roots = (Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "pad",
+             Path(tempfile.gettempdir()) / f"pad-cache-{os.getuid()}")   # read-only home
+    for root in roots:
+        out = root / fname
+        if out.is_file():
+            return out
+        try:
+            root.mkdir(parents=True, exist_ok=True)
+            fd, tmp = tempfile.mkstemp(dir=root, prefix=".part-")
+            with os.fdopen(fd, "w") as f:
+                f.write(text)
+            os.replace(tmp, out)      # atomic: a process loading it never sees half a file
+            return out
+        except OSError:
+            continue
+    raise OSError(f"cannot write {fname} under {' or '.join(map(str, roots))}")
 
 
 def pose(p, R=None) -> np.ndarray:

@@ -162,3 +162,19 @@ def test_bad_steps_are_refused_before_any_motion(skills):
         res = r["steps"][0]
         assert not res.ok and words in res.reason, (words, res.reason)
         assert r["paths"] == [] and r["motion_s"] == 0.0, words    # nothing moved
+
+
+def test_resolved_urdf_is_written_once_per_content(tmp_path, monkeypatch):
+    """The resolved Baxter URDF goes to one content-addressed cache file shared by every process
+    (a temporary directory per process used to be left behind by each)."""
+    from pad.sims import baxter as B
+
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
+    a = B._cached_file("<robot name='a'/>", "baxter-{}.urdf")
+    assert a.parent == tmp_path / "pad" and a.read_text() == "<robot name='a'/>"
+    mtime = a.stat().st_mtime_ns
+    assert B._cached_file("<robot name='a'/>", "baxter-{}.urdf") == a
+    assert a.stat().st_mtime_ns == mtime                      # not rewritten
+    b = B._cached_file("<robot name='b'/>", "baxter-{}.urdf")
+    assert b != a and b.read_text() == "<robot name='b'/>"
+    assert sorted(p.name for p in (tmp_path / "pad").iterdir()) == sorted([a.name, b.name])
