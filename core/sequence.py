@@ -18,6 +18,11 @@ likelihood is Σ_o B_h[s, o] q(o), the likelihood of one window's decision drawn
 execution (with B_h counted the same way, from window shares of held-out executions). A split
 vote (53 % pour, 47 % stir) then leaves the decision to the sequential constraint, where the
 majority alone would be taken as a confident "pour". One-hot weights are the hard decision.
+
+Whose decisions are observed is the caller's choice: the dissertation's are the Bayesian
+network's; breakfast's evaluation observes the low-level HMMs' with the object under the hand
+(``votes_from``, :func:`pad.evals.actions.evaluate_breakfast`), because the states' own
+transitions and object emissions already hold the Bayesian model's P(A | O).
 """
 from __future__ import annotations
 

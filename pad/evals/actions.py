@@ -203,20 +203,55 @@ def _score_segments(recs: list[Recording], actions, per_rec: Callable[[Recording
     return table, {s: round(float(np.mean(v)), 3) for s, v in by_subject.items()}
 
 
+NO_PAIR = ("", "")   # "not detected" (or detected with no object under the hand)
+
+
+def execution_pairs(decided: np.ndarray, detected: np.ndarray, obj_dec: np.ndarray, segments,
+                    object_names, actions, W: int) -> list[tuple[tuple | None, dict]]:
+    """What the high level observes of each execution (segment): the (action, object) decision
+    (None = not detected) and the share of its detected windows that decided each pair, the
+    object being the one most often under the hand (the soft evidence). ``decided`` (N,) the
+    per-window action decisions of the observed level, ``obj_dec`` (N,) the index into
+    ``object_names`` of the object under the hand at each window (−1 none). A pair the training
+    never saw (fill on the cup) is a detection all the same: it stays an observation for the
+    high level to correct, not a "not detected"."""
+    out = []
+    for s in segments:
+        a = segment_vote(decided, detected, s, W)
+        sl = _window_range(s, W)
+        seen = obj_dec[sl][obj_dec[sl] >= 0]
+        if a < 0 or len(seen) == 0:   # not detected, or no object under the hand: no pair
+            out.append((None, {NO_PAIR: 1.0}))
+            continue
+        obj = object_names[int(np.bincount(seen).argmax())]
+        votes = np.bincount(decided[sl][detected[sl]], minlength=len(actions))
+        out.append(((actions[a], obj), {(actions[j], obj): v / votes.sum()
+                                        for j, v in enumerate(votes) if v}))
+    return out
+
+
 # --- ch. 3: breakfast --------------------------------------------------------------------------
 
 def evaluate_breakfast(object_context: ObjectContext, train_repeats: int = 6,
                        test_repeats: int = 3, test_subjects: str = "breakfast:2,3,4",
                        seed: int = 0, emission: str = "categorical",
                        progress: Callable[[str], None] = lambda s: None,
-                       evidence: str = "soft") -> dict:
+                       evidence: str = "soft", votes_from: str = "low") -> dict:
     """Tables 3.3–3.5 and Fig. 3.14: low-level HMMs on the arm → Bayesian object/action model
     → high-level sequence HMM; right arm only (3.4.1). ``evidence``: what the high level is
     given of each execution — ``soft``, the share of its windows deciding each pair
-    (:meth:`pad.core.sequence.SequenceHMM.evidence`), or ``hard``, the majority decision only
-    (the dissertation's "decision from the Bayesian network")."""
+    (:meth:`pad.core.sequence.SequenceHMM.evidence`), or ``hard``, the majority decision only.
+    ``votes_from``: whose window decisions those are, paired with the object under the hand —
+    ``low``, the low-level HMMs', or ``mid``, the Bayesian model's (the dissertation's
+    "decision from the Bayesian network"). The high level's states are action(object) pairs
+    whose transitions and object emissions already carry what Eq. 3.3 adds per window,
+    P(A | O) P(O | ψ_o); given the Bayesian model's decisions it counts that prior twice, and
+    where the prior outweighs a window's likelihood (pours and stirs on the bowl both called
+    "eat") the low level's evidence never reaches it (README, session 14)."""
     if evidence not in ("soft", "hard"):
         raise ValueError(f"evidence must be 'soft' or 'hard', got {evidence!r}")
+    if votes_from not in ("low", "mid"):
+        raise ValueError(f"votes_from must be 'low' or 'mid', got {votes_from!r}")
     setup = Setup("breakfast", tuple(A.BREAKFAST_ACTIONS), subject_set("breakfast:1")[0],
                   subject_set(test_subjects), train_repeats, test_repeats, seed, emission,
                   progress)
@@ -242,49 +277,29 @@ def evaluate_breakfast(object_context: ObjectContext, train_repeats: int = 6,
         obj_dec = np.array([near[n + W - 1] for n in range(len(L))])
         return L, post, det, obj_dec
 
-    none = ("", "")     # "not detected" (or detected with no object under the hand)
-
-    def mid_pairs(rec, post, det, obj_dec) -> list[tuple[tuple | None, dict]]:
-        """Per execution: the mid level's (action, object) decision (None = not detected) and
-        the share of its detected windows that decided each pair, the object being the one most
-        often under the hand (the high level's soft evidence). A pair the training never saw
-        (fill on the cup) is a detection all the same: it stays an observation for the high
-        level to correct, not a "not detected"."""
-        out = []
-        decided = post.argmax(1)
-        for s in rec.segments:
-            a = segment_vote(decided, det, s, W)
-            sl = _window_range(s, W)
-            seen = obj_dec[sl][obj_dec[sl] >= 0]
-            if a < 0 or len(seen) == 0:   # not detected, or no object under the hand: no pair
-                out.append((None, {none: 1.0}))
-                continue
-            obj = rec.objects[int(np.bincount(seen).argmax())]
-            votes = np.bincount(decided[sl][det[sl]], minlength=len(acts))
-            out.append(((acts[a], obj), {(acts[j], obj): v / votes.sum()
-                                         for j, v in enumerate(votes) if v}))
-        return out
+    def observed_pairs(rec, L, post, det, obj_dec) -> list[tuple[tuple | None, dict]]:
+        decided = (L if votes_from == "low" else post).argmax(1)
+        return execution_pairs(decided, det, obj_dec, rec.segments, rec.objects, acts, W)
 
     def observation(hh: SequenceHMM, hard: tuple | None, votes: dict):
-        return hh.soft(votes) if evidence == "soft" else hh.observation_index(hard or none)
+        return hh.soft(votes) if evidence == "soft" else hh.observation_index(hard or NO_PAIR)
 
     # high-level HMM: transitions from the training routine, emissions from held-out data;
-    # its states are the pairs the training saw, its observations every pair the mid level
-    # can decide, and "not detected" (("", "")). B_h factored, P(action | pair) ·
+    # its states are the pairs the training saw, its observations every pair a level can
+    # decide, and "not detected" (("", "")). B_h factored, P(action | pair) ·
     # P(object | pair), as PAD's online high level (31 cells a row smoothed at 0.5 put 15.5
     # pseudo-counts in each); with soft evidence each held-out execution counts its window
     # shares, with hard evidence its decision
     hh = SequenceHMM(pairs, product_alphabet(acts + ("",), tuple(objects) + ("",)))
     hh.fit_transitions([[(s.action, s.target) for s in train.segments
                          if (s.action, s.target) in pairs]])
-    L, post, det, od = levels(held)
-    held_obs = [(s, o) for s, o in zip(held.segments, mid_pairs(held, post, det, od))
+    held_obs = [(s, o) for s, o in zip(held.segments, observed_pairs(held, *levels(held)))
                 if (s.action, s.target) in pairs]
     if evidence == "soft":
         hh.fit_factored_emissions([((s.action, s.target), o, w) for s, (_, votes) in held_obs
                                    for o, w in votes.items()])
     else:
-        hh.fit_factored_emissions([((s.action, s.target), hard or none)
+        hh.fit_factored_emissions([((s.action, s.target), hard or NO_PAIR)
                                    for s, (hard, _) in held_obs])
 
     cache = {id(r): levels(r) for r in tests}
@@ -295,10 +310,9 @@ def evaluate_breakfast(object_context: ObjectContext, train_repeats: int = 6,
                                                          cache[id(r)][2]), W)
     truth, dec, high_s = [], {"online": [], "viterbi": []}, {}
     for r in tests:
-        _, post, det, od = cache[id(r)]
-        mids = mid_pairs(r, post, det, od)
-        obs = [hard for hard, _ in mids]
-        o_idx = [observation(hh, hard, votes) for hard, votes in mids]
+        seen = observed_pairs(r, *cache[id(r)])
+        obs = [hard for hard, _ in seen]
+        o_idx = [observation(hh, hard, votes) for hard, votes in seen]
         t = [acts.index(s.action) for s in r.segments]
         truth += t
         # online: each execution's decision from the executions so far (Fig. 3.9); offline: the
@@ -319,6 +333,7 @@ def evaluate_breakfast(object_context: ObjectContext, train_repeats: int = 6,
     return {"evaluation": "breakfast", "train_subject": setup.train_subject.id,
             "test_subjects": [s.id for s in setup.test_subjects], "seed": seed,
             "emission": emission, "window": W, "high_level_evidence": evidence,
+            "high_level_votes_from": votes_from,
             "levels": {"low-level HMMs (Table 3.3)": low, "Bayesian model (Table 3.4)": mid,
                        "high-level HMM (Table 3.5)": high["online"],
                        "high-level HMM, Viterbi over the finished session": high["viterbi"]},

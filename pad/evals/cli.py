@@ -43,6 +43,10 @@ def add_parsers(sub, fn) -> None:
                    help="what the high-level HMM is given of each execution: the share of its "
                         "windows deciding each pair (soft), or the majority decision (hard, "
                         "the dissertation's)")
+    q.add_argument("--votes-from", choices=("low", "mid"), default="low",
+                   help="whose window decisions the high-level HMM observes, with the object "
+                        "under the hand: the low-level HMMs' (low), or the Bayesian model's "
+                        "(mid, the dissertation's), which counts P(A | O) twice")
     common(q, "breakfast:2,3,4", 6, 3, unit="routines until each action is performed this often")
     common(es.add_parser("fine", help="ch. 4: Tables 4.3, 4.5-4.7, Fig. 4.17"),
            "fine:2,3,4,5", 10, 4)
@@ -181,7 +185,8 @@ def run(args, progress, print_md) -> dict:
         subjects = subjects_spec(args.test_subjects, args.seed)
         if cmd == "breakfast":
             res = EA.evaluate_breakfast(ctx, args.train_repeats, args.test_repeats, subjects,
-                                        args.seed, args.emission, progress, args.evidence)
+                                        args.seed, args.emission, progress, args.evidence,
+                                        args.votes_from)
         else:
             res = EA.evaluate_assembly(cmd, ctx, args.train_repeats, args.test_repeats, subjects,
                                        args.seed, args.emission, progress)
