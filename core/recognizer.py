@@ -61,6 +61,10 @@ class RecognizerModel:
     #: action (with the step's part and tool), or "hard", the decided triple alone; B_h was
     #: counted the same way (a model file without the key is "hard", as models before it)
     high_level_evidence: str = "hard"
+    #: whose window votes the high level observes, with the step's part and tool: "mid", the
+    #: Bayesian model's (Eq. 4.6), or "low", the action HMMs' (a model file without the key is
+    #: "mid", as models before it); B_h was counted the same way
+    high_level_votes_from: str = "mid"
 
     def save(self, folder: str | Path) -> Path:
         folder = Path(folder)
@@ -77,7 +81,8 @@ class RecognizerModel:
                      emissionprob=h.emissionprob)
             hl = {"states": [list(st) for st in h.states],
                   "reference": self.high_level_reference,
-                  "evidence": self.high_level_evidence}
+                  "evidence": self.high_level_evidence,
+                  "votes_from": self.high_level_votes_from}
         elif (folder / "high_level.npz").exists():
             (folder / "high_level.npz").unlink()
         (folder / "model.json").write_text(json.dumps({
@@ -120,9 +125,9 @@ class RecognizerModel:
         model = cls(bank, tuple(h["actions"]), tuple(h["parts"]), tuple(h["tools"]), p_apt,
                     tuple(h["object_classes"]), p_dec, int(h["side"]), h.get("meta", {}))
         if h.get("high_level") is not None:
-            (model.high_level, model.high_level_reference,
-             model.high_level_evidence) = _load_high_level(folder / "high_level.npz",
-                                                           h["high_level"], model)
+            (model.high_level, model.high_level_reference, model.high_level_evidence,
+             model.high_level_votes_from) = _load_high_level(folder / "high_level.npz",
+                                                             h["high_level"], model)
         return model
 
     def observation_alphabet(self) -> list[tuple[str, str, str]]:
@@ -139,17 +144,30 @@ class RecognizerModel:
         return self.high_level.observation_index(
             (a, "" if p == self.high_level_reference else p, t))
 
-    def observation(self, mid: tuple[str, str, str], votes: tuple[float, ...] = ()):
-        """The high level's observation of a step: soft evidence over the triples (each action's
-        share of the step's windows, ``votes`` in :attr:`actions` order, with the step's part
-        and tool) when the model was trained so and votes are given, else the decided triple's
-        index; None when the part or tool is outside the alphabet."""
+    def observed(self, mid: tuple[str, str, str], votes: tuple[float, ...],
+                 low_votes: tuple[float, ...] = ()
+                 ) -> tuple[tuple[str, str, str], tuple[float, ...]]:
+        """The decided triple and the window shares (:attr:`actions` order) the high level
+        observes of a step: the Bayesian model's (``mid``, ``votes``), or, for a model whose
+        high level observes the low level, the action HMMs' (their most voted action with the
+        step's part and tool, ``low_votes``)."""
+        if self.high_level_votes_from != "low" or not low_votes:
+            return mid, votes
+        return (self.actions[int(np.argmax(low_votes))], mid[1], mid[2]), tuple(low_votes)
+
+    def observation(self, mid: tuple[str, str, str], votes: tuple[float, ...] = (),
+                    low_votes: tuple[float, ...] = ()):
+        """The high level's observation of a step (the level :meth:`observed` says): soft
+        evidence over the triples (each action's share of the step's windows with the step's
+        part and tool) when the model was trained so and votes are given, else the decided
+        triple's index; None when the part or tool is outside the alphabet."""
         if self.high_level is None:
             return None
-        idx = self.observation_index(mid)
-        if idx is None or self.high_level_evidence != "soft" or not votes:
+        decided, shares = self.observed(mid, votes, low_votes)
+        idx = self.observation_index(decided)
+        if idx is None or self.high_level_evidence != "soft" or not shares:
             return idx
-        return self.high_level.soft(self.vote_weights(mid, votes))
+        return self.high_level.soft(self.vote_weights(decided, shares))
 
     def vote_weights(self, mid: tuple[str, str, str], votes: tuple[float, ...]
                      ) -> dict[tuple[str, str, str], float]:
@@ -164,7 +182,7 @@ class RecognizerModel:
 
 
 def _load_high_level(path: Path, head, model: RecognizerModel
-                     ) -> tuple[SequenceHMM, str, str]:
+                     ) -> tuple[SequenceHMM, str, str, str]:
     where = f"{path.parent / 'model.json'}: high_level"
     if not isinstance(head, dict) or not isinstance(head.get("states"), list):
         raise ModelFileError(f"{where} must be null or an object with a 'states' list, got "
@@ -175,6 +193,9 @@ def _load_high_level(path: Path, head, model: RecognizerModel
     evidence = head.get("evidence", "hard")
     if evidence not in ("soft", "hard"):
         raise ModelFileError(f"{where}.evidence must be 'soft' or 'hard', got {evidence!r}")
+    votes_from = head.get("votes_from", "mid")
+    if votes_from not in ("low", "mid"):
+        raise ModelFileError(f"{where}.votes_from must be 'low' or 'mid', got {votes_from!r}")
     obs = model.observation_alphabet()
     known = set(obs)
     states = [tuple(st) if isinstance(st, list) and all(isinstance(x, str) for x in st)
@@ -207,7 +228,7 @@ def _load_high_level(path: Path, head, model: RecognizerModel
     hmm = SequenceHMM(states, obs)
     hmm.startprob, hmm.transmat, hmm.emissionprob = (arrays["startprob"], arrays["transmat"],
                                                      arrays["emissionprob"])
-    return hmm, ref, evidence
+    return hmm, ref, evidence, votes_from
 
 
 @dataclass
@@ -241,6 +262,7 @@ class Step:
     mid_level: tuple[str, str, str] = ("", "", "")   # the Bayesian model's (action, part, tool)
     high_level_p: float = -1.0  # P(decided triple | the steps so far); −1: no high-level stage
     votes: tuple[float, ...] = ()   # share of the windows deciding each action (model.actions)
+    low_votes: tuple[float, ...] = ()   # the same for the action HMMs' own decisions
 
 
 class OnlineActionRecognizer:
@@ -467,27 +489,30 @@ class OnlineActionRecognizer:
         tools = Counter(c[3] for c in cur if c[3])
         tool = tools.most_common(1)[0][0] if tools and tools.most_common(1)[0][1] >= 0.25 * len(
             cur) else ""
-        low = Counter(c[5] for c in cur).most_common(1)[0][0]
+        low_count = Counter(c[5] for c in cur)
+        low = low_count.most_common(1)[0][0]
         mean_post = np.mean([c[1] for c in cur], 0)
         mid = (action, part[0][0] if part else "", tool)
         shares = tuple(round(votes[a] / len(cur), 4) for a in A)
-        final, p_final = self._high_level(mid, shares)
+        low_shares = tuple(round(low_count[a] / len(cur), 4) for a in A)
+        final, p_final = self._high_level(mid, shares, low_shares)
         step = Step(self._steps, final[0], final[1], final[2], cur[0][0], cur[-1][4],
                     len(cur), low, round(n / len(cur), 3),
-                    tuple(round(float(v), 4) for v in mean_post), mid, p_final, shares)
+                    tuple(round(float(v), 4) for v in mean_post), mid, p_final, shares,
+                    low_shares)
         self._steps += 1
         return step
 
     # --- the high level (3.3.4) ------------------------------------------------------------------
-    def _high_level(self, mid: tuple[str, str, str], votes: tuple[float, ...] = ()
-                    ) -> tuple[tuple[str, str, str], float]:
+    def _high_level(self, mid: tuple[str, str, str], votes: tuple[float, ...] = (),
+                    low_votes: tuple[float, ...] = ()) -> tuple[tuple[str, str, str], float]:
         """One forward-filtering step of the high-level HMM with the step as the observation
-        (:meth:`RecognizerModel.observation`: its window votes, or the mid level's triple): the
+        (:meth:`RecognizerModel.observation`: its window votes, or the decided triple): the
         most probable state and its posterior (the mid level's triple and −1 when there is no
         stage)."""
         if self.sequence is None:
             return mid, -1.0
-        o = self.model.observation(mid, votes)
+        o = self.model.observation(mid, votes, low_votes)
         if o is None:    # a part or tool the alphabet lacks: not a step it can filter
             return mid, -1.0
         self._p_high = self.sequence.step(self._p_high, o)

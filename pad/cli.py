@@ -573,12 +573,14 @@ def cmd_train(args) -> int:
     from pad.training import train_pad_model
 
     model = run_with_status("pad train", lambda progress: train_pad_model(
-        args.out, args.objects, args.repeats, args.seed, progress, args.evidence))
+        args.out, args.objects, args.repeats, args.seed, progress, args.evidence,
+        args.votes_from))
     print(f"recognizer model for {len(model.actions)} actions written to {args.out}")
     if args.json:
         _print_json_last({"out": args.out, "actions": list(model.actions),
                           "temperature": model.bank.temperature,
-                          "high_level_evidence": model.high_level_evidence})
+                          "high_level_evidence": model.high_level_evidence,
+                          "high_level_votes_from": model.high_level_votes_from})
     return 0
 
 
@@ -946,6 +948,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="what the high-level HMM is trained on and given of each step: the "
                         "share of its windows deciding each action (soft) or its decided "
                         "triple (hard)")
+    p.add_argument("--votes-from", choices=("low", "mid"), default="mid",
+                   help="whose window decisions the high-level HMM observes, with the step's "
+                        "part and tool: the action HMMs' (low) or the Bayesian model's (mid)")
     p.add_argument("--json", action="store_true")
     p.set_defaults(fn=cmd_train)
 

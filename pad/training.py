@@ -39,7 +39,7 @@ def is_current(meta: dict) -> bool:
 
 def train_pad_model(out: str | Path, object_confusion: str, repeats: int = 6, seed: int = 0,
                     progress: Callable[[str], None] = lambda s: None,
-                    evidence: str = "soft") -> RecognizerModel:
+                    evidence: str = "soft", votes_from: str = "mid") -> RecognizerModel:
     from pad.core import bayes
     from pad.evals import actions as EA
     from pad.evals.cli import load_object_context
@@ -69,7 +69,8 @@ def train_pad_model(out: str | Path, object_confusion: str, repeats: int = 6, se
                                   "selected_features": per_action})
     progress(f"the high-level HMM: transitions from {ROUTINES} assembly routines, emissions "
              f"from the steps recognized in {HELD_ROUTINES} held-out ones")
-    model.high_level = train_high_level(model, seed, progress=progress, evidence=evidence)
+    model.high_level = train_high_level(model, seed, progress=progress, evidence=evidence,
+                                        votes_from=votes_from)
     model.save(out)
     return model
 
@@ -77,7 +78,7 @@ def train_pad_model(out: str | Path, object_confusion: str, repeats: int = 6, se
 def train_high_level(model: RecognizerModel, seed: int, routines: int = ROUTINES,
                      held_routines: int = HELD_ROUTINES, reference: str = "red board",
                      progress: Callable[[str], None] = lambda s: None,
-                     evidence: str = "soft") -> SequenceHMM:
+                     evidence: str = "soft", votes_from: str = "mid") -> SequenceHMM:
     """λ_h of 3.3.4 for PAD's steps: states the (action, part, tool) triples of assembly steps,
     π_h and A_h counted from ``routines`` assembly routines drawn from ``seed`` (their orders
     only), B_h the factored confusion of the online recognizer's mid-level triples on
@@ -86,13 +87,18 @@ def train_high_level(model: RecognizerModel, seed: int, routines: int = ROUTINES
     ``evidence="soft"`` each held-out step counts the share of its windows deciding each
     action (with its part and tool; :meth:`pad.core.sequence.SequenceHMM.evidence`), with
     ``"hard"`` its decided triple. The reference part is never a step's part, so a step on it
-    is observed with the part ''. Sets ``model.high_level_reference`` and
-    ``model.high_level_evidence`` and records the held-out steps per state in ``model.meta``."""
+    is observed with the part ''. ``votes_from``: whose window decisions those are — ``mid``,
+    the Bayesian model's, or ``low``, the action HMMs' (:meth:`RecognizerModel.observed`).
+    Sets ``model.high_level_reference``, ``model.high_level_evidence`` and
+    ``model.high_level_votes_from`` and records the held-out steps per state in
+    ``model.meta``."""
     if evidence not in ("soft", "hard"):
         raise ValueError(f"evidence must be 'soft' or 'hard', got {evidence!r}")
+    if votes_from not in ("low", "mid"):
+        raise ValueError(f"votes_from must be 'low' or 'mid', got {votes_from!r}")
     import numpy as np
 
-    from pad.evals.online import answering, recognize, triple, true_triple
+    from pad.evals.online import answering, recognize, true_triple
     from pad.evals.recordings import record_many
     from pad.sims.scenario import assembly_routine, session_seed
 
@@ -105,6 +111,7 @@ def train_high_level(model: RecognizerModel, seed: int, routines: int = ROUTINES
     recs = record_many(jobs, progress=lambda d, n: progress(f"rendered {d}/{n} held-out "
                                                               "assembly routines"))
     model.high_level_reference = reference    # vote_weights names a step on it with part ''
+    model.high_level_votes_from = votes_from  # observed() picks the level's votes
     pairs, held = [], []
     for (*_, s), rec in zip(jobs, recs):
         steps = [st for _, st in recognize(model, rec, s, reference, high_level=False)]
@@ -113,11 +120,11 @@ def train_high_level(model: RecognizerModel, seed: int, routines: int = ROUTINES
             if st is None or true not in states:
                 continue
             held.append(true)
+            decided, shares = model.observed(st.mid_level, st.votes, st.low_votes)
             if evidence == "soft":
-                pairs += [(true, o, w) for o, w in model.vote_weights(st.mid_level,
-                                                                      st.votes).items()]
+                pairs += [(true, o, w) for o, w in model.vote_weights(decided, shares).items()]
             else:
-                pairs.append((true, triple(st, "mid")))
+                pairs.append((true, decided))
     counts = {"/".join(st): held.count(st) for st in states}
     model.meta["high_level_held_steps"] = counts
     missing = [k for k, v in counts.items() if v == 0]

@@ -117,6 +117,25 @@ def test_the_high_level_stage_filters_the_steps_and_can_be_switched_off(model_di
         p_soft = (p1 / p1.sum()) @ strict.transmat * (B @ q)
         assert split.high_level_p == round(float(p_soft.max() / p_soft.sum()), 4)
         assert (split.action, split.part, split.tool) == strict.states[int(p_soft.argmax())]
+        assert split.low_votes == step.votes      # every window's HMMs said "wrenching"
+        # a model whose high level observes the action HMMs' votes: the same split, seen by
+        # the HMMs alone (the Bayesian model's votes are not what it is given)
+        model.high_level_votes_from = "low"
+        r.flush()
+        r._high_level(ins)
+        r._current = [(k, post, "bolt", "wrench", k + 1, "wrenching" if k < 11 else "hammering")
+                      for k in range(20)]
+        low_split = r._close()
+        assert low_split.votes == step.votes and low_split.low_level == "wrenching"
+        assert model.observed(wre, low_split.votes, low_split.low_votes) == (
+            wre, low_split.low_votes)
+        assert np.allclose(model.observation(wre, low_split.votes, low_split.low_votes), q)
+        assert low_split.high_level_p == split.high_level_p
+        hammer = tuple(float(a == "hammering") for a in model.actions)
+        assert model.observed(wre, step.votes, hammer) == (   # the HMMs' majority, the step's
+            ("hammering", "bolt", "wrench"), hammer)          # part and tool
+        assert model.observed(wre, step.votes) == (wre, step.votes)   # no HMM votes given
+        model.high_level_votes_from = "mid"
         r._current = [(k, post, "bolt", "wrench", k + 1, "wrenching") for k in range(14)]
         assert r._close() is None    # shorter than one HMM window: a spurious detection
         r.flush()
@@ -163,6 +182,10 @@ def test_model_folder_errors(model_dir, tmp_path):
         assert np.array_equal(getattr(again.high_level, key), getattr(model.high_level, key))
     assert again.high_level.states == model.high_level.states
     assert again.high_level_evidence == model.high_level_evidence == "soft"
+    assert again.high_level_votes_from == model.high_level_votes_from
+    model.high_level_votes_from = "low"
+    assert RecognizerModel.load(model.save(tmp_path / "low")).high_level_votes_from == "low"
+    model.high_level_votes_from = again.high_level_votes_from
     z = dict(np.load(tmp_path / "again" / "high_level.npz"))
     np.savez(tmp_path / "again" / "high_level.npz", **{**z, "transmat": z["transmat"][:-1]})
     with pytest.raises(ModelFileError, match="high_level.npz: transmat has shape"):
@@ -175,16 +198,19 @@ def test_model_folder_errors(model_dir, tmp_path):
                       ({"states": [["inserting", "bolt"]]}, "must be \\(action, part, tool\\)"),
                       ({"states": [["inserting", "bolt", ""]] * 2}, "lists a triple twice"),
                       ({**good["high_level"], "evidence": "fuzzy"},
-                       "evidence must be 'soft' or 'hard'")):
+                       "evidence must be 'soft' or 'hard'"),
+                      ({**good["high_level"], "votes_from": "high"},
+                       "votes_from must be 'low' or 'mid'")):
         (broken / "model.json").write_text(json.dumps({**good, "high_level": bad}))
         shutil.copy(model_dir / "high_level.npz", broken / "high_level.npz")
         with pytest.raises(ModelFileError, match=says):
             RecognizerModel.load(broken)
     # a model file from before the key: its B_h was counted from decided triples
     older = {**good, "high_level": {k: v for k, v in good["high_level"].items()
-                                    if k != "evidence"}}
+                                    if k not in ("evidence", "votes_from")}}
     (broken / "model.json").write_text(json.dumps(older))
     assert RecognizerModel.load(broken).high_level_evidence == "hard"
+    assert RecognizerModel.load(broken).high_level_votes_from == "mid"   # as models before it
     (broken / "model.json").write_text(json.dumps(good))
     z = dict(np.load(model_dir / "high_level.npz"))
     z["startprob"] = np.zeros_like(z["startprob"])
