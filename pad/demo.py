@@ -161,12 +161,15 @@ def sensor_params(seed: int, faults: str = "", silence: str | None = None) -> di
     return out
 
 
-def _stale_default_model(model: Path, args) -> str:
-    """Why the default model folder must be retrained ('' if it need not): it was made under an
-    older training protocol. A model named with ``--model`` is the user's and kept as it is."""
+def training_needed(model: Path, args) -> str:
+    """Why ``pad demo`` must train the action recognizer first ('' if it need not): there is no
+    trained model in the folder, or the default folder's was made under an older training
+    protocol. A model named with ``--model`` is the user's and kept as it is."""
     from pad.training import PROTOCOL, is_current
 
-    if args.replay or str(model) != DEFAULT_MODEL or not (model / "model.json").is_file():
+    if not (model / "model.json").is_file():
+        return "no trained model there"
+    if args.replay or str(model) != DEFAULT_MODEL:
         return ""
     try:
         meta = json.loads((model / "model.json").read_text()).get("meta", {})
@@ -208,8 +211,8 @@ def run_demo(args) -> int:
             "pad-recompile" if args.replay else "pad-demo").actors])
     speed = 0.0 if args.speed == "max" else 1.0
     model = Path(args.model)
-    stale = _stale_default_model(model, args)
-    if stale or not (model / "model.json").is_file():
+    why = training_needed(model, args)
+    if why:
         if args.replay:
             raise UserError(f"--model {model}: no trained model there; the replay must use the "
                             "model the recording was made with")
@@ -217,8 +220,7 @@ def run_demo(args) -> int:
         from pad.evals.cli import OBJECT_CONFUSION
         from pad.training import train_pad_model
 
-        if stale:
-            console.print(f"{model}: {stale}; retraining")
+        console.print(f"{model}: {why}; training")
         run_with_status("pad train", lambda progress: train_pad_model(
             model, str(OBJECT_CONFUSION), progress=progress))
         console.print(f"trained the action recognizer: {model}")

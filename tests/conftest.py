@@ -54,6 +54,17 @@ def run_pad(*args: str, timeout: float = 120, env: dict | None = None, **kw) -> 
                           timeout=timeout, env={**os.environ, **(env or {})}, cwd=kw.get("cwd"))
 
 
+@pytest.fixture(scope="session")
+def small_pad_model(tmp_path_factory) -> Path:
+    """The PAD action recognizer as `pad train --repeats 2` makes it, trained once for the tests
+    that need a model but not its accuracy (the demo's end to end run, the routines
+    evaluation); `pad demo`'s own decision to train is tested on its own."""
+    model = tmp_path_factory.mktemp("pad-model") / "model"
+    r = run_pad("train", "--repeats", "2", "--out", str(model), timeout=600)
+    assert r.returncode == 0, r.stdout + r.stderr
+    return model
+
+
 @pytest.fixture
 def shared_data():
     if not SHARED_DATA.is_dir():

@@ -4,6 +4,7 @@ from __future__ import annotations
 import json
 
 import numpy as np
+import pytest
 
 from .conftest import run_pad
 
@@ -38,6 +39,7 @@ def test_eval_breakfast_small_gives_every_level_with_its_pictures(tmp_path):
     assert len(res["png"]) == 2 and all(p.endswith(".png") for p in res["png"])
     assert all((tmp_path / p.split("/")[-1]).is_file() for p in res["png"])
     assert res["high_level_evidence"] == "soft"        # the window shares, by default
+    assert res["high_level_votes_from"] == "low"       # of the low-level HMMs' decisions
     # the figures say which stack produced them (floating point moves with numpy/BLAS builds)
     env = res["environment"]
     assert env["packages"]["numpy"] == np.__version__ and env["packages"]["hmmlearn"]
@@ -59,10 +61,31 @@ def test_eval_fine_small_reports_the_fusion_tables_and_rejects_bad_options(tmp_p
     assert missing.returncode == 2 and "none.json: no object confusion file" in missing.stderr
 
 
-def test_eval_routines_small_scores_every_level_on_assembly_routines(tmp_path):
-    model = tmp_path / "model"
-    r = run_pad("train", "--repeats", "2", "--out", str(model), timeout=600)
-    assert r.returncode == 0, r.stdout + r.stderr
+def test_execution_pairs_are_the_observed_levels_window_shares_with_the_object_under_the_hand():
+    """What breakfast's high level observes of an execution: the share of its detected windows
+    deciding each action, paired with the object most often under the hand; "not detected"
+    when fewer than half its windows are, or when no object was under the hand."""
+    from types import SimpleNamespace as Seg
+
+    from pad.evals.actions import NO_PAIR, execution_pairs
+
+    W, acts, names = 3, ("pour", "stir"), ("bowl", "cup")
+    # 12 frames → 10 windows; execution 1: frames 0-6 (windows 0-4), execution 2: 6-12 (6-9)
+    decided = np.array([0, 0, 1, 0, 1, 1, 1, 1, 1, 1])
+    detected = np.array([1, 1, 1, 1, 1, 0, 0, 0, 1, 0], bool)
+    obj_dec = np.array([1, 0, 0, 0, -1, -1, 1, 1, 1, 1])
+    segs = [Seg(f0=0, f1=7), Seg(f0=6, f1=12)]
+    (hard, shares), (none, n_shares) = execution_pairs(decided, detected, obj_dec, segs, names,
+                                                       acts, W)
+    assert hard == ("pour", "bowl")                   # bowl under the hand in 3 of 4 windows
+    assert shares == pytest.approx({("pour", "bowl"): 0.6, ("stir", "bowl"): 0.4})
+    assert none is None and n_shares == {NO_PAIR: 1.0}   # 1 of its 4 windows detected
+    nothing = execution_pairs(decided, detected, np.full(10, -1), segs[:1], names, acts, W)
+    assert nothing == [(None, {NO_PAIR: 1.0})]
+
+
+def test_eval_routines_small_scores_every_level_on_assembly_routines(tmp_path, small_pad_model):
+    model = small_pad_model               # `pad train --repeats 2`
     assert (model / "high_level.npz").is_file()
     res = _last_json(run_pad("eval", "routines", "--model", str(model), "--routines", "2",
                              "--test-subjects", "fine:3", "--out", str(tmp_path), "--json",

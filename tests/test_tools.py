@@ -3,6 +3,7 @@ import json
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import pytest
 
@@ -41,9 +42,11 @@ def test_topic_pub_echo_list_and_hz(router, endpoint):
         assert ticker.wait(20) == 0  # SIGTERM is a clean stop
 
 
-def test_demo_runs_end_to_end(tmp_path, endpoint):
-    """The main job: demonstration → recognizers → registrar → compiler → a skill script."""
-    r = run_pad("demo", "--out", str(tmp_path), "--model", str(tmp_path / "model"), "--json",
+@pytest.mark.timeout(900)   # a real-time demonstration, then its replay
+def test_demo_runs_end_to_end(tmp_path, endpoint, small_pad_model):
+    """The main job: demonstration → recognizers → registrar → compiler → a skill script (with
+    a small model: what is under test is the pipeline, not the recognizer's accuracy)."""
+    r = run_pad("demo", "--out", str(tmp_path), "--model", str(small_pad_model), "--json",
                 timeout=900)
     assert r.returncode == 0, r.stdout + r.stderr
     res = json.loads(r.stdout.strip().splitlines()[-1])
@@ -70,12 +73,37 @@ def test_demo_runs_end_to_end(tmp_path, endpoint):
     # the replay regression: the recorded sensor streams, without the simulator, recompile the
     # same script byte for byte (same seed)
     r2 = run_pad("demo", "--replay", str(tmp_path / "recording.rrd"), "--out",
-                 str(tmp_path / "replay"), "--model", str(tmp_path / "model"), "--json",
+                 str(tmp_path / "replay"), "--model", str(small_pad_model), "--json",
                  timeout=600)
     assert r2.returncode == 0, r2.stdout + r2.stderr
     res2 = json.loads(r2.stdout.strip().splitlines()[-1])
     assert res2["same_script"] is True and res2["steps_right"] == res["steps_right"]
     assert res2["counts"].get("pad/truth/body", 0) == 0   # no simulator in that graph
+
+
+def test_demo_trains_first_when_the_model_is_missing_or_the_default_one_is_stale(tmp_path,
+                                                                               monkeypatch):
+    from types import SimpleNamespace
+
+    from pad.demo import DEFAULT_MODEL, training_needed
+    from pad.training import PROTOCOL
+
+    monkeypatch.chdir(tmp_path)
+    live, replay = SimpleNamespace(replay=None), SimpleNamespace(replay="rec.rrd")
+    assert training_needed(tmp_path / "none", live) == "no trained model there"
+    assert training_needed(tmp_path / "none", replay) == "no trained model there"
+    default = tmp_path / DEFAULT_MODEL
+    default.mkdir(parents=True)
+    (default / "model.json").write_text(json.dumps({"meta": {"protocol": 1}}))
+    assert training_needed(Path(DEFAULT_MODEL), live) == (
+        f"trained under protocol 1, this PAD trains under {PROTOCOL}")
+    assert training_needed(Path(DEFAULT_MODEL), replay) == ""   # the recording's model
+    mine = tmp_path / "mine"              # a model named with --model is the user's: kept
+    mine.mkdir()
+    (mine / "model.json").write_text(json.dumps({"meta": {"protocol": 1}}))
+    assert training_needed(mine, live) == ""
+    (default / "model.json").write_text(json.dumps({"meta": {"protocol": PROTOCOL}}))
+    assert training_needed(Path(DEFAULT_MODEL), live) == ""
 
 
 def test_demo_bus_check_pipeline(tmp_path, endpoint):
