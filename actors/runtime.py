@@ -636,9 +636,25 @@ async def in_sensor_time(node: Node, stream_of: dict[type, str], idle_s: float =
 RunFn = Callable[[Node, Any], Any]
 
 
+#: [s] how often an actor started by a launcher checks that the launcher is still there
+PARENT_CHECK_S = 0.5
+
+
+async def stop_when_orphaned(node: "Node", parent: int, every: float = PARENT_CHECK_S) -> None:
+    """Stop ``node`` once its parent process ``parent`` is gone (the process is re-parented):
+    a launcher killed outright (SIGKILL, OOM) cannot stop its actors, which run in sessions of
+    their own, and they would otherwise run on with nobody to stop them."""
+    while not node._stop.is_set():
+        if os.getppid() != parent:
+            log.warning("%s: its launcher (pid %d) is gone; stopping", node.name, parent)
+            node.request_stop()
+            return
+        await asyncio.sleep(every)
+
+
 async def serve(run: RunFn, cfg: Any, *, name: str, kind: str, bus: BusConfig,
                 wait_for_start: bool = True, inbox_capacity: int = 4096,
-                linger: bool = False) -> int:
+                linger: bool = False, parent: int | None = None) -> int:
     """Open the session, run the actor until it returns or a stop signal, then clean up.
 
     When ``run`` returns by itself, the session must not close at once: a Zenoh session that
@@ -646,7 +662,8 @@ async def serve(run: RunFn, cfg: Any, *, name: str, kind: str, bus: BusConfig,
     reached a slow recorder). With ``linger`` (the launcher passes it) the actor reports state
     'done' and keeps its session until it is told to stop, which the launcher does once the whole
     graph is quiescent — meanwhile what still arrives is decoded (bad messages rejected and
-    counted) and dropped; without it, it waits :data:`LINGER_S` before closing.
+    counted) and dropped; without it, it waits :data:`LINGER_S` before closing. With ``parent``
+    (the launcher's pid) it stops when that process is gone (:func:`stop_when_orphaned`).
     """
     session = open_session(bus)
     try:
@@ -659,6 +676,8 @@ async def serve(run: RunFn, cfg: Any, *, name: str, kind: str, bus: BusConfig,
     for sig in (signal.SIGINT, signal.SIGTERM):
         loop.add_signal_handler(sig, node.request_stop)
     beat = asyncio.ensure_future(node.heartbeat())
+    orphan = (asyncio.ensure_future(stop_when_orphaned(node, parent)) if parent is not None
+              else None)
     task = asyncio.ensure_future(run(node, cfg))
     code = 0
     try:
@@ -693,6 +712,8 @@ async def serve(run: RunFn, cfg: Any, *, name: str, kind: str, bus: BusConfig,
     finally:
         node.request_stop()
         beat.cancel()
+        if orphan is not None:
+            orphan.cancel()
         node.close()
         session.close()
     return code

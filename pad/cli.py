@@ -113,7 +113,8 @@ def cmd_actor(args) -> int:
     try:
         return asyncio.run(serve(mod.run, cfg, name=name, kind=args.kind, bus=bus,
                                  wait_for_start=not args.no_wait,
-                                 inbox_capacity=args.inbox, linger=args.linger))
+                                 inbox_capacity=args.inbox, linger=args.linger,
+                                 parent=args.parent))
     except ConnectionError as e:
         raise UserError(str(e)) from None
 
@@ -803,6 +804,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--inbox", type=int, default=4096, help="inbox capacity [messages]")
     p.add_argument("--linger", action="store_true",
                    help="when finished, keep the session open until stopped (the launcher's way)")
+    p.add_argument("--parent", type=int, metavar="PID",
+                   help="stop when this parent process is gone (the launcher passes its pid)")
     p.add_argument("--mode", default="peer", choices=("peer", "client"),
                    help="peer (default: talks to the graph's other peers directly too) or client "
                         "(only through the router it connects to: an actor on another host, "

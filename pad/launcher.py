@@ -74,7 +74,8 @@ class Child:
 
 def actor_command(spec: ActorSpec, endpoint: str, wait_for_start: bool = True) -> list[str]:
     cmd = [sys.executable, "-m", "pad.actors", spec.kind, "--name", spec.name,
-           "--connect", endpoint, "--params-json", json.dumps(spec.params), "--linger"]
+           "--connect", endpoint, "--params-json", json.dumps(spec.params), "--linger",
+           "--parent", str(os.getpid())]
     return cmd if wait_for_start else cmd + ["--no-wait"]
 
 

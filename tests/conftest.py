@@ -1,4 +1,5 @@
 import os
+import signal
 import socket
 import subprocess
 import sys
@@ -49,9 +50,22 @@ def endpoint(monkeypatch):
 
 
 def run_pad(*args: str, timeout: float = 120, env: dict | None = None, **kw) -> subprocess.CompletedProcess:
-    """Run the `pad` CLI in a subprocess, as a user would."""
-    return subprocess.run([sys.executable, "-m", "pad.cli", *args], capture_output=True, text=True,
-                          timeout=timeout, env={**os.environ, **(env or {})}, cwd=kw.get("cwd"))
+    """Run the `pad` CLI in a subprocess, as a user would. In a session of its own: a test that
+    fails or times out while it runs kills the CLI *and* every actor it launched (killing the
+    CLI alone left a timed-out demo's actors running)."""
+    p = subprocess.Popen([sys.executable, "-m", "pad.cli", *args], stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE, text=True, env={**os.environ, **(env or {})},
+                         cwd=kw.get("cwd"), start_new_session=True)
+    try:
+        out, err = p.communicate(timeout=timeout)
+    except BaseException:
+        try:
+            os.killpg(p.pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+        p.communicate()
+        raise
+    return subprocess.CompletedProcess(p.args, p.returncode, out, err)
 
 
 @pytest.fixture(scope="session")

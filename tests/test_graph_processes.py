@@ -514,3 +514,44 @@ params = {{ rate_hz = 0, count = 300 }}
     assert [p for _k, p in h.rows] == [r.payload for r in read_raw(rrd)
                                        if r.key == "pad/test/tick" and 120 <= r.seq <= 129]
     assert none is not None and none.rows == []
+
+
+def _children_of_launcher(pid: int) -> list[int]:
+    """Pids of the actors started by launcher ``pid`` (their command line names it)."""
+    out = []
+    for d in os.listdir("/proc"):
+        if not d.isdigit():
+            continue
+        try:
+            argv = open(f"/proc/{d}/cmdline", "rb").read().split(b"\0")
+        except OSError:
+            continue
+        if b"--parent" in argv and argv[argv.index(b"--parent") + 1:][:1] == [str(pid).encode()]:
+            out.append(int(d))
+    return out
+
+
+def test_actors_stop_when_their_launcher_is_killed_outright(tmp_path, endpoint):
+    """SIGKILL gives the launcher no chance to stop its actors (each runs in a session of its
+    own); they notice they were re-parented and stop by themselves."""
+    graph = tmp_path / "g.toml"
+    graph.write_text("""
+[actors.ticker]
+params = { rate_hz = 20, count = 100000 }
+[actors.relay]
+params = { in_key = "pad/test/tick", out_key = "pad/test/relayed" }
+""")
+    up = subprocess.Popen([sys.executable, "-m", "pad.cli", "up", str(graph), "--no-table"],
+                          stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                          start_new_session=True)
+    try:
+        assert _wait(lambda: len(_children_of_launcher(up.pid)) == 2, 60), "actors not started"
+        actors = _children_of_launcher(up.pid)
+        os.kill(up.pid, signal.SIGKILL)
+        up.wait(10)
+        alive = lambda: [p for p in actors if os.path.exists(f"/proc/{p}")
+                         and open(f"/proc/{p}/stat").read().split()[2] != "Z"]
+        assert _wait(lambda: not alive(), 30), f"actors still running: {alive()}"
+    finally:
+        for p in _children_of_launcher(up.pid):
+            os.kill(p, signal.SIGKILL)
