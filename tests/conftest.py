@@ -70,13 +70,24 @@ def run_pad(*args: str, timeout: float = 120, env: dict | None = None, **kw) -> 
 
 @pytest.fixture(scope="session")
 def small_pad_model(tmp_path_factory) -> Path:
-    """The PAD action recognizer as `pad train --repeats 2` makes it, trained once for the tests
-    that need a model but not its accuracy (the demo's end to end run, the routines
-    evaluation); `pad demo`'s own decision to train is tested on its own."""
-    model = tmp_path_factory.mktemp("pad-model") / "model"
-    r = run_pad("train", "--repeats", "2", "--out", str(model), timeout=600)
+    """The PAD action recognizer as `pad train --repeats 3` makes it, trained once for every
+    test that needs one (the online recognizer's, the demo's end-to-end run, the routines
+    evaluation; `pad demo`'s own decision to train is tested on its own). Its object recognizer
+    is a stand-in that is right 19 times in 20 (the real one is measured by `pad eval
+    objects`): the action side is what these tests check."""
+    import json
+
+    from pad.sims import catalog
+
+    d = tmp_path_factory.mktemp("pad-model")
+    names = list(catalog.CATALOG)
+    n = len(names)
+    conf = [[19.0 if i == j else 1 / (n - 1) for j in range(n)] for i in range(n)]
+    (d / "objects.json").write_text(json.dumps({"classes": names, "confusion": conf}))
+    r = run_pad("train", "--repeats", "3", "--seed", "0", "--objects", str(d / "objects.json"),
+                "--out", str(d / "model"), timeout=600)
     assert r.returncode == 0, r.stdout + r.stderr
-    return model
+    return d / "model"
 
 
 @pytest.fixture

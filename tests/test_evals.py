@@ -85,7 +85,7 @@ def test_execution_pairs_are_the_observed_levels_window_shares_with_the_object_u
 
 
 def test_eval_routines_small_scores_every_level_on_assembly_routines(tmp_path, small_pad_model):
-    model = small_pad_model               # `pad train --repeats 2`
+    model = small_pad_model               # `pad train --repeats 3`
     assert (model / "high_level.npz").is_file()
     res = _last_json(run_pad("eval", "routines", "--model", str(model), "--routines", "2",
                              "--test-subjects", "fine:3", "--out", str(tmp_path), "--json",

@@ -11,23 +11,13 @@ from pad.core.anthropometry import subject_set
 from pad.core.hmm import ModelFileError
 from pad.core.recognizer import OnlineActionRecognizer, RecognizerModel
 from pad.evals.recordings import record
-from pad.sims import catalog
 from pad.sims.sensors import camera_pose
 
 
 @pytest.fixture(scope="module")
-def model_dir(tmp_path_factory):
-    from pad.training import train_pad_model
-
-    d = tmp_path_factory.mktemp("model")
-    names = list(catalog.CATALOG)
-    # a stand-in object recognizer that is right 19 times in 20 (the real one is measured by
-    # `pad eval objects`; here only the action side is under test)
-    conf = np.eye(len(names)) * 19 + (1 - np.eye(len(names))) * (1 / (len(names) - 1))
-    f = d / "objects.json"
-    f.write_text(json.dumps({"classes": names, "confusion": conf.tolist()}))
-    train_pad_model(d / "m", str(f), repeats=3, seed=0)
-    return d / "m"
+def model_dir(small_pad_model):
+    """`pad train --repeats 3` with a stand-in object recognizer (tests/conftest.py)."""
+    return small_pad_model
 
 
 def feed(rec_model, rec, T_wk, high_level=True):

@@ -45,7 +45,8 @@ def test_topic_pub_echo_list_and_hz(router, endpoint):
 @pytest.mark.timeout(900)   # a real-time demonstration, then its replay
 def test_demo_runs_end_to_end(tmp_path, endpoint, small_pad_model):
     """The main job: demonstration → recognizers → registrar → compiler → a skill script (with
-    a small model: what is under test is the pipeline, not the recognizer's accuracy)."""
+    the tests' small model, trained with a stand-in object recognizer: what is under test is
+    the pipeline, not the recognizer's accuracy)."""
     r = run_pad("demo", "--out", str(tmp_path), "--model", str(small_pad_model), "--json",
                 timeout=900)
     assert r.returncode == 0, r.stdout + r.stderr
