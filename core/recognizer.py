@@ -30,7 +30,7 @@ from .bayes import PartToolActionModel, class_posterior, normalise
 from .context import DwellTracker, manipulated_objects
 from .features import FEATURES, FeatureAssembler
 from .hmm import ActionHMMs, ModelFileError
-from .sequence import SequenceHMM, product_alphabet
+from .sequence import EVIDENCE, VOTES_FROM, SequenceHMM, product_alphabet
 
 MODEL_FORMAT = "pad.RecognizerModel"
 MODEL_VERSION = 1
@@ -191,10 +191,10 @@ def _load_high_level(path: Path, head, model: RecognizerModel
     if not isinstance(ref, str):
         raise ModelFileError(f"{where}.reference must be a part name, got {ref!r}")
     evidence = head.get("evidence", "hard")
-    if evidence not in ("soft", "hard"):
+    if evidence not in EVIDENCE:
         raise ModelFileError(f"{where}.evidence must be 'soft' or 'hard', got {evidence!r}")
     votes_from = head.get("votes_from", "mid")
-    if votes_from not in ("low", "mid"):
+    if votes_from not in VOTES_FROM:
         raise ModelFileError(f"{where}.votes_from must be 'low' or 'mid', got {votes_from!r}")
     obs = model.observation_alphabet()
     known = set(obs)

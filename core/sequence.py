@@ -32,6 +32,19 @@ from typing import Hashable, Iterable, Sequence
 import numpy as np
 
 START = "<start>"
+#: what the high level is given of an execution or step: its window shares or its decision
+EVIDENCE = ("soft", "hard")
+#: whose window decisions those are: the low-level HMMs' or the Bayesian model's
+VOTES_FROM = ("low", "mid")
+
+
+def check_observation_kind(evidence: str, votes_from: str) -> None:
+    """ValueError naming the value when ``evidence`` is not in :data:`EVIDENCE` or
+    ``votes_from`` not in :data:`VOTES_FROM`."""
+    if evidence not in EVIDENCE:
+        raise ValueError(f"evidence must be 'soft' or 'hard', got {evidence!r}")
+    if votes_from not in VOTES_FROM:
+        raise ValueError(f"votes_from must be 'low' or 'mid', got {votes_from!r}")
 
 
 class SequenceHMM:

@@ -922,6 +922,7 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--json", action="store_true")
     q.set_defaults(fn=cmd_dataset)
 
+    from pad.core.sequence import EVIDENCE, VOTES_FROM
     from pad.evals.cli import OBJECT_CONFUSION, add_parsers as add_eval_parsers
 
     p = sub.add_parser("script", help="skill-script files")
@@ -947,11 +948,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--objects", default=str(OBJECT_CONFUSION),
                    help="the object recognizer's measured confusion (JSON)")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--evidence", choices=("soft", "hard"), default="soft",
+    p.add_argument("--evidence", choices=EVIDENCE, default="soft",
                    help="what the high-level HMM is trained on and given of each step: the "
                         "share of its windows deciding each action (soft) or its decided "
                         "triple (hard)")
-    p.add_argument("--votes-from", choices=("low", "mid"), default="mid",
+    p.add_argument("--votes-from", choices=VOTES_FROM, default="mid",
                    help="whose window decisions the high-level HMM observes, with the step's "
                         "part and tool: the action HMMs' (low) or the Bayesian model's (mid)")
     p.add_argument("--json", action="store_true")

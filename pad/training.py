@@ -16,7 +16,7 @@ from typing import Callable
 from pad.core.anthropometry import subject_set
 from pad.core.hmm import ActionHMMs
 from pad.core.recognizer import RecognizerModel
-from pad.core.sequence import SequenceHMM
+from pad.core.sequence import SequenceHMM, check_observation_kind
 from pad.sims import actions as A
 from pad.sims import catalog
 
@@ -92,10 +92,7 @@ def train_high_level(model: RecognizerModel, seed: int, routines: int = ROUTINES
     Sets ``model.high_level_reference``, ``model.high_level_evidence`` and
     ``model.high_level_votes_from`` and records the held-out steps per state in
     ``model.meta``."""
-    if evidence not in ("soft", "hard"):
-        raise ValueError(f"evidence must be 'soft' or 'hard', got {evidence!r}")
-    if votes_from not in ("low", "mid"):
-        raise ValueError(f"votes_from must be 'low' or 'mid', got {votes_from!r}")
+    check_observation_kind(evidence, votes_from)
     import numpy as np
 
     from pad.evals.online import answering, recognize, true_triple

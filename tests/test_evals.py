@@ -40,6 +40,7 @@ def test_eval_breakfast_small_gives_every_level_with_its_pictures(tmp_path):
     assert all((tmp_path / p.split("/")[-1]).is_file() for p in res["png"])
     assert res["high_level_evidence"] == "soft"        # the window shares, by default
     assert res["high_level_votes_from"] == "low"       # of the low-level HMMs' decisions
+    assert res["low_level_temperature"] > 0
     # the figures say which stack produced them (floating point moves with numpy/BLAS builds)
     env = res["environment"]
     assert env["packages"]["numpy"] == np.__version__ and env["packages"]["hmmlearn"]

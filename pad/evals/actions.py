@@ -26,7 +26,7 @@ from pad.core import bayes, fusion
 from pad.core.anthropometry import Subject, subject_set
 from pad.core.features import FEATURES, GROUPS, feature_indices
 from pad.core.hmm import ActionHMMs
-from pad.core.sequence import SequenceHMM, product_alphabet
+from pad.core.sequence import SequenceHMM, check_observation_kind, product_alphabet
 from pad.sims import actions as A
 from pad.sims import catalog
 from pad.sims import scenario as sc
@@ -248,10 +248,7 @@ def evaluate_breakfast(object_context: ObjectContext, train_repeats: int = 6,
     P(A | O) P(O | ψ_o); given the Bayesian model's decisions it counts that prior twice, and
     where the prior outweighs a window's likelihood (pours and stirs on the bowl both called
     "eat") the low level's evidence never reaches it (README, session 14)."""
-    if evidence not in ("soft", "hard"):
-        raise ValueError(f"evidence must be 'soft' or 'hard', got {evidence!r}")
-    if votes_from not in ("low", "mid"):
-        raise ValueError(f"votes_from must be 'low' or 'mid', got {votes_from!r}")
+    check_observation_kind(evidence, votes_from)
     setup = Setup("breakfast", tuple(A.BREAKFAST_ACTIONS), subject_set("breakfast:1")[0],
                   subject_set(test_subjects), train_repeats, test_repeats, seed, emission,
                   progress)
@@ -334,6 +331,8 @@ def evaluate_breakfast(object_context: ObjectContext, train_repeats: int = 6,
             "test_subjects": [s.id for s in setup.test_subjects], "seed": seed,
             "emission": emission, "window": W, "high_level_evidence": evidence,
             "high_level_votes_from": votes_from,
+            # P(ψ_a | λ_j)'s softmax temperature, fitted on the held-out session
+            "low_level_temperature": round(float(bank.temperature), 3),
             "levels": {"low-level HMMs (Table 3.3)": low, "Bayesian model (Table 3.4)": mid,
                        "high-level HMM (Table 3.5)": high["online"],
                        "high-level HMM, Viterbi over the finished session": high["viterbi"]},

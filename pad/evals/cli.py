@@ -8,6 +8,8 @@ from pathlib import Path
 
 import numpy as np
 
+from pad.core.sequence import EVIDENCE, VOTES_FROM
+
 #: the object recognizer's measured confusion, written by ``pad eval objects --save-confusion``
 OBJECT_CONFUSION = Path(__file__).with_name("object_confusion.json")
 
@@ -39,11 +41,11 @@ def add_parsers(sub, fn) -> None:
         finish(q)
 
     q = es.add_parser("breakfast", help="ch. 3: Tables 3.3-3.5, Fig. 3.14")
-    q.add_argument("--evidence", choices=("soft", "hard"), default="soft",
+    q.add_argument("--evidence", choices=EVIDENCE, default="soft",
                    help="what the high-level HMM is given of each execution: the share of its "
                         "windows deciding each pair (soft), or the majority decision (hard, "
                         "the dissertation's)")
-    q.add_argument("--votes-from", choices=("low", "mid"), default="low",
+    q.add_argument("--votes-from", choices=VOTES_FROM, default="low",
                    help="whose window decisions the high-level HMM observes, with the object "
                         "under the hand: the low-level HMMs' (low), or the Bayesian model's "
                         "(mid, the dissertation's), which counts P(A | O) twice")
