@@ -55,9 +55,10 @@ def evaluate_routines(model_dir: str, routines: int = 8, test_subjects: str = "f
             progress(f"recognizing routine {n + 1}/{len(recs)}")
         found = [st for _, st in recognize(model, rec, s, REFERENCE)]
         got = answering(rec, found)
-        # Viterbi over the mid level's decisions of the finished routine: every step found
-        # that the online filter saw too (one outside the alphabet it passes by; so does this)
-        seen = [(st, model.observation_index(triple(st, "mid"))) for st in found]
+        # Viterbi over the finished routine, each step observed as the online filter observes
+        # it (RecognizerModel.observation: its window votes or its decided triple); a step
+        # outside the alphabet the filter passes by, and so does this
+        seen = [(st, model.observation(st.mid_level, st.votes, st.low_votes)) for st in found]
         seen = [(st, o) for st, o in seen if o is not None]
         vit = {st.index: hh.states[k] for (st, _), k in zip(seen, hh.viterbi([o for _, o in
                                                                                seen]))}
