@@ -489,7 +489,9 @@ def cmd_sim_reach(args) -> int:
         raise UserError(str(e)) from None
     advance, close = _progress(len(subjects), f"rendering {args.scenario} sessions")
     try:
-        res = reach_report(args.scenario, subjects, args.repeats, args.seed, progress=advance)
+        repeats = args.repeats if args.repeats is not None else (
+            1 if args.scenario == "assembly" else 2)
+        res = reach_report(args.scenario, subjects, repeats, args.seed, progress=advance)
     except ValueError as e:
         raise UserError(str(e)) from None
     finally:
@@ -509,7 +511,7 @@ def cmd_sim_reach(args) -> int:
         t.add_row(a, *(cell(r["actions"].get(a)) for r in res.values()))
     _console().print(t)
     if args.json:
-        _print_json_last({"scenario": args.scenario, "subjects": res, "repeats": args.repeats,
+        _print_json_last({"scenario": args.scenario, "subjects": res, "repeats": repeats,
                           "seed": args.seed})
     return 0
 
@@ -902,11 +904,13 @@ def build_parser() -> argparse.ArgumentParser:
 
     q = ss.add_parser("reach", help="how far each subject's arm misses the asked hand path")
     q.add_argument("--scenario", default="fine", help="pad | four-step | fine | pad-actions | "
-                                                      "breakfast")
+                                                      "breakfast | assembly")
     q.add_argument("--subjects", default="fine", help="breakfast | fine | random:N:SEED; the "
                                                      "first as a training session, the others "
                                                      "as test sessions")
-    q.add_argument("--repeats", type=int, default=2, help="repeats of the scenario's actions")
+    q.add_argument("--repeats", type=int, default=None,
+                   help="repeats of the scenario's actions (default 2; an assembly routine is "
+                        "performed once)")
     q.add_argument("--seed", type=int, default=0)
     q.add_argument("--json", action="store_true")
     q.set_defaults(fn=cmd_sim_reach)

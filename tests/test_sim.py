@@ -10,6 +10,8 @@ from pad.sims import catalog
 from pad.sims import scenario as sc
 from pad.sims import sensors as M
 
+from .conftest import run_pad
+
 
 def test_subject_tables_are_the_dissertations():
     assert [(s.sex, s.height_cm, s.weight_lb) for s in AN.BREAKFAST_SUBJECTS] == [
@@ -427,3 +429,18 @@ def test_reach_report_sees_the_six_step_task_within_reach_and_a_far_layout_out_o
     assert sc.session_seed(2, "test", 3) == 2013
     with pytest.raises(ValueError, match="role must be one of"):
         sc.session_seed(0, "calibration")
+
+
+def test_pad_sim_reach_takes_each_scenarios_own_repeats():
+    """An assembly routine is performed once: ``pad sim reach --scenario assembly`` without
+    ``--repeats`` renders it (the default of 2 was an error), and asking for 2 says why not."""
+    import json
+
+    p = run_pad("sim", "reach", "--scenario", "assembly", "--subjects", "random:1:0", "--json")
+    assert p.returncode == 0, p.stderr
+    res = json.loads(p.stdout.strip().splitlines()[-1])
+    assert res["repeats"] == 1 and res["subjects"]["r0-0"]["actions"]
+    p = run_pad("sim", "reach", "--scenario", "assembly", "--subjects", "random:1:0",
+                "--repeats", "2")
+    assert p.returncode != 0 and "one routine (repeats 1), got 2" in p.stderr
+    assert "Traceback" not in p.stderr
