@@ -5,7 +5,7 @@ skill-script compiler. Thin shells over :mod:`pad.sims.scans`, :mod:`pad.core.as
 ``scanner`` (simulated device) — keys in ``pad/control/scan``, ``pad/truth/objects``; key out
 ``pad/sensor/model``: first a 3D model of every part of ``parts``, then, on each request, the
 assembled part built on the requested reference (every part resting on it, at its true pose at
-the request's source time: the step's end).
+the request's source time: when the step was recognized as finished).
 
 ``registrar`` — keys in ``pad/recog/step``, ``pad/sensor/model``; keys out ``pad/control/scan``
 (after each recognized step) and ``pad/recog/state`` (the state, or why there is none).
@@ -27,7 +27,7 @@ from pad import schemas as S
 from .runtime import Node
 
 
-HISTORY_S = 60.0   # [s] of scene poses (25 Hz) the scanner keeps to scan a step's end
+HISTORY_S = 60.0   # [s] of scene poses (25 Hz) the scanner keeps to scan a finished step
 
 
 @dataclass(frozen=True)
@@ -83,8 +83,9 @@ async def run_scanner(node: Node, cfg: ScannerConfig) -> None:
     pub = node.publisher("pad/sensor/model", S.ModelCloud)
     node.subscribe("pad/control/scan", S.ScanRequest)
     node.subscribe("pad/truth/objects", S.ObjectPoses)
-    # the scene's recent history: a request scans the assembly as it was at the step's end
-    # (the request's source time), not as it is when the request arrives seconds later
+    # the scene's recent history: a request scans the assembly as it was when the step was
+    # recognized as finished (the request's source time), not as it is when the request
+    # arrives seconds later
     history: deque = deque(maxlen=int(HISTORY_S * 25))
     requests: list = []         # scan requests not yet answered (in order)
 
@@ -145,7 +146,11 @@ async def run_registrar(node: Node, cfg: RegistrarConfig) -> None:
     async for _key, hdr, msg in node.messages():
         if isinstance(msg, S.RecognizedStep):
             steps[msg.index] = (msg, hdr.t_src)
-            scan.put(S.ScanRequest(step=msg.index, reference=cfg.reference), t_src=msg.t_end)
+            # scanned when the recognizer knew the step was over (the frame that closed it, the
+            # step message's source time), as a live scanner asked then would: at the step's
+            # last detected frame the action may not be done (a hammered bolt sinks at the last
+            # stroke, and that frame can be the stroke: 34 mm off in pad eval script run 106)
+            scan.put(S.ScanRequest(step=msg.index, reference=cfg.reference), t_src=hdr.t_src)
         elif msg.kind == "part":
             est.add_model(msg.name, msg.xyz)
         else:

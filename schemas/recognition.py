@@ -103,7 +103,8 @@ class ModelCloud:
 @message("pad.ScanRequest", 1)
 class ScanRequest:
     """The registrar asks for the assembled part to be scanned after step ``step``; the header's
-    source time is the step's end (sensor clock): the assembly as it was then is scanned (the
+    source time is when the step was recognized as finished (sensor clock: the source time of its
+    ``pad.RecognizedStep``, the frame that closed it): the assembly as it was then is scanned (the
     dissertation's demonstrator puts it on the Lazy Susan when the step is done)."""
 
     step: Annotated[int, F(doc="recognized step index", ge=0)]

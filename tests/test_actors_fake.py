@@ -89,3 +89,19 @@ def test_scanner_answers_a_request_that_came_during_the_part_scans():
     assert out[2][0].t_src == 20
     top = out[2][1].xyz[:, 2].max() - out[2][1].xyz[:, 2].min()
     assert top > 0.05          # the bolt is on the board in the scan: as at t = 20, not t = 30
+
+
+def test_registrar_asks_for_the_scan_when_the_step_was_recognized_finished():
+    """The scan request's source time is the step message's (the frame that closed the step),
+    not the step's last detected frame ``t_end``: a live scanner asked then sees the action done
+    (a hammered bolt sinks at its last stroke, which ``t_end`` can fall on)."""
+    from pad.actors import assembly
+
+    step = S.RecognizedStep(index=0, action="hammering", part="bolt", tool="hammer",
+                            t_start=2_000_000_000, t_end=5_000_000_000, windows=60,
+                            low_level="hammering", confidence=1.0, actions=["hammering"],
+                            posterior=np.array([1.0]))
+    node = run_actor(assembly.run_registrar, assembly.RegistrarConfig(),
+                     [("pad/recog/step", step, 5_500_000_000)])
+    (hdr, req), = node.outputs["pad/control/scan"]
+    assert (req.step, req.reference, hdr.t_src) == (0, "red board", 5_500_000_000)

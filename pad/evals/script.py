@@ -8,8 +8,8 @@ context: every 2 s, as the objects actor scans, the objects resting on the table
 moved by 3 mm or more over the last 0.5 s is in the hand and not seen, as the scene recognizer
 finds only objects on the table — each instance's class drawn from the object recognizer's
 measured confusion, as in the recognition evaluations) → for each recognized step, a Lazy Susan
-scan of the assembled part (its true configuration after the step) → the registrar's state
-estimate → the compiler. A step is right when action, tool and both parts match the true step it
+scan of the assembled part (its true configuration when the recognizer closed the step) → the
+registrar's state estimate → the compiler. A step is right when action, tool and both parts match the true step it
 overlaps most.
 """
 from __future__ import annotations
@@ -27,7 +27,7 @@ from pad.core.script import ScriptCompiler, decision_confidence
 from pad.sims import scans
 from pad.sims import scenario as sc
 
-from .online import answering, best_overlap, recognize, triple, true_triple
+from .online import answering, best_overlap, frame_time_ns, recognize, triple, true_triple
 from .recordings import record
 
 REFERENCE = "red board"
@@ -53,10 +53,10 @@ def run_once(model: RecognizerModel, subject, seed: int, models: dict, rng, came
     for k, st in steps:
         comp.step(st.index, st.action, st.tool, st.part, REFERENCE, st.t_start_ns, st.t_end_ns,
                   decision_confidence(st.confidence, st.high_level_p))
-        # the assembled part as it was when the step ended (the scanner actor does the same:
-        # the request's source time is the step's end, not when the step was recognized):
+        # the assembled part as it was when the recognizer closed the step, at skeleton frame k
+        # (the scanner actor does the same: the request's source time is the step message's);
         # skeleton frame j is at (j + 1)·50 ms, truth frame 5·j at 100 Hz
-        f = min(max(int(st.t_end_ns // 10_000_000) - 5, 0), tl.n - 1)
+        f = min(max(int(frame_time_ns(k) // 10_000_000) - 5, 0), tl.n - 1)
         T_wr = scans.pose(tl.obj_pos[f, tl.objects.index(REFERENCE)],
                           float(tl.obj_yaw[f, tl.objects.index(REFERENCE)]))
         attached = {}
