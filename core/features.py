@@ -16,6 +16,14 @@ one), and models trained on one subject and tested on others (the dissertation's
 over far better on the hand's motion: segment accuracy of arm-only HMMs on the 9 PAD actions,
 trained on subject 1 and tested on subjects 2–3, was 0.26 on arm-angle motion and 0.46 on hand
 motion.
+
+The wrist angles (roll, pitch, yaw from the glove) are taken as motion in the same way (since
+:data:`FEATURES_VERSION` 2): how the wrist is bent while working depends on where the part lies
+and on the subject's size, not on the action. Measured (``pad eval fine``, seeds never run
+before): the trainer's wrist yaw in hammering was −0.16 rad in one layout, the test subjects'
+−0.36 to −0.43, at the limit of wrist deviation where every subject saws; the fused HMMs took
+their hammering for sawing (seed 4: hammering and wrenching 0.00, mean 0.71; seed 5 the same
+with sawing and rasping, 0.73). With the wrist's posture taken out: 0.99 and 1.00.
 """
 from __future__ import annotations
 
@@ -35,6 +43,10 @@ FEATURES = (
 )
 GROUPS = {"posture": tuple(range(0, 4)), "arm": tuple(range(4, 7)),
           "fingers": tuple(range(7, 16)), "force": tuple(range(16, 20))}
+#: the wrist's three glove angles, taken as motion (high-passed) like the hand position
+WRIST = slice(13, 16)
+#: what the features mean, kept in a model file: 2 = the wrist angles as motion (session 15)
+FEATURES_VERSION = 2
 RATE_HZ = 20.0
 POSTURE_TAU_S = 1.5   # [s] time constant of the posture (moving average) taken out of arm motion
 _ALPHA = 1.0 / (POSTURE_TAU_S * RATE_HZ)
@@ -95,6 +107,7 @@ def feature_stream(joints: np.ndarray, arm_angles: np.ndarray, glove: np.ndarray
     cf = np.vstack([np.zeros((1, 4)), np.cumsum(fv, 0)])
     cn = np.vstack([np.zeros((1, 4)), np.cumsum(v, 0)])
     out[:, 7:16] = (cg[hi + 1] - cg[lo]) / (hi - lo + 1)[:, None]
+    out[:, WRIST] = high_pass(out[:, WRIST])
     n = cn[hi + 1] - cn[lo]
     out[:, 16:20] = np.where(n > 0, (cf[hi + 1] - cf[lo]) / np.maximum(n, 1), np.nan)
     # a frame whose force packets were all lost keeps the previous frame's force
@@ -153,6 +166,7 @@ class FeatureAssembler:
         self._last_g = np.zeros(9)
         self._last_f = np.zeros(4)
         self._posture: np.ndarray | None = None
+        self._wrist_posture: np.ndarray | None = None
 
     def add_glove(self, angles: np.ndarray) -> None:
         self._g += np.asarray(angles, float).reshape(9)
@@ -175,6 +189,11 @@ class FeatureAssembler:
         if self._ng:
             self._last_g = self._g / self._ng
         x[7:16] = self._last_g
+        w = x[WRIST].copy()
+        if self._wrist_posture is None:
+            self._wrist_posture = w.copy()
+        self._wrist_posture += _ALPHA * (w - self._wrist_posture)
+        x[WRIST] = w - self._wrist_posture
         got = self._nf > 0
         self._last_f = np.where(got, self._f / np.maximum(self._nf, 1), self._last_f)
         x[16:20] = self._last_f

@@ -28,7 +28,7 @@ import numpy as np
 
 from .bayes import PartToolActionModel, class_posterior, normalise
 from .context import DwellTracker, manipulated_objects
-from .features import FEATURES, FeatureAssembler
+from .features import FEATURES, FEATURES_VERSION, FeatureAssembler
 from .hmm import ActionHMMs, ModelFileError
 from .sequence import EVIDENCE, VOTES_FROM, SequenceHMM, product_alphabet
 
@@ -89,7 +89,8 @@ class RecognizerModel:
             "format": MODEL_FORMAT, "version": MODEL_VERSION, "actions": list(self.actions),
             "parts": list(self.parts), "tools": list(self.tools),
             "object_classes": list(self.object_classes), "side": self.side,
-            "features": list(FEATURES), "meta": self.meta, "high_level": hl}, indent=1))
+            "features": list(FEATURES), "feature_version": FEATURES_VERSION, "meta": self.meta,
+            "high_level": hl}, indent=1))
         return folder
 
     @classmethod
@@ -109,6 +110,10 @@ class RecognizerModel:
         if h.get("features") != list(FEATURES):
             raise ModelFileError(f"{head}: trained on features {h.get('features')} but this PAD "
                                  f"computes {list(FEATURES)}: retrain")
+        if h.get("feature_version", 1) != FEATURES_VERSION:
+            raise ModelFileError(f"{head}: trained on features version {h.get('feature_version', 1)} "
+                                 f"but this PAD computes version {FEATURES_VERSION} (2: the wrist "
+                                 "angles as motion): retrain with `pad train`")
         bank = ActionHMMs.load(folder / "action_hmms.npz", expect_features=len(FEATURES))
         if set(bank.actions) != set(h["actions"]):
             raise ModelFileError(f"{folder / 'action_hmms.npz'}: actions {bank.actions} do not "

@@ -24,8 +24,9 @@ from pad.sims import catalog
 #: the training protocol's revision, kept in the model's meta: ``pad demo`` retrains a default
 #: model made under an older one (2: inserting is trained with the bolt and with the screw;
 #: 3: the simulator keeps a tool in the hand and a long part within reach; 4: the high-level HMM;
-#: 5: its B_h counted from the held-out steps' window votes, the soft evidence it is then given)
-PROTOCOL = 5
+#: 5: its B_h counted from the held-out steps' window votes, the soft evidence it is then given;
+#: 6: the wrist angles as motion, features version 2)
+PROTOCOL = 6
 #: assembly routines the high level's transitions are counted from (orders only), and those
 #: the training subject performs for its emissions
 ROUTINES = 500

@@ -310,6 +310,26 @@ def test_feature_assembler_matches_feature_stream():
         feature_indices(("elbow",))
 
 
+def test_wrist_angles_enter_as_motion():
+    """A wrist held bent (its posture: where the part lies, the subject's size) gives no feature,
+    as the hand's position does not; its motion does. The fingers stay angles."""
+    from pad.core.features import WRIST
+
+    T = 200
+    t = np.arange(T * 5) / 100.0
+    g = np.zeros((T * 5, 3, 3))
+    g[:, 0, 1] = 0.6                                   # index pitch: a grip, kept as it is
+    g[:, 2, :] = [0.3, -0.2, -0.44]                    # the wrist held bent ...
+    g[:, 2, 0] += 0.2 * np.sin(2 * np.pi * 2.0 * t)    # ... and turning 2 Hz in roll
+    X = feature_stream(np.zeros((T, 20, 3)), np.zeros((T, 8)), g, np.zeros((T * 5, 4)),
+                       np.ones((T * 5, 4), bool), side=-1)
+    w = X[:, WRIST]
+    assert np.abs(w[:, 1:]).max() < 1e-9                 # pitch and yaw: posture only
+    assert abs(w[100:, 0].mean()) < 0.01                 # roll: the offset is gone ...
+    assert 0.15 < np.abs(w[100:, 0]).max() < 0.25        # ... the turning is kept
+    assert np.allclose(X[:, FEATURES.index("index_pitch")], 0.6)
+
+
 def test_manipulated_object_under_the_hand_and_held_while_away():
     T = 40
     objects = np.tile(np.array([[0.3, 0.0, 0.9], [0.3, 0.15, 0.9]]), (T, 1, 1))
