@@ -110,10 +110,11 @@ class RecognizerModel:
         if h.get("features") != list(FEATURES):
             raise ModelFileError(f"{head}: trained on features {h.get('features')} but this PAD "
                                  f"computes {list(FEATURES)}: retrain")
-        if h.get("feature_version", 1) != FEATURES_VERSION:
-            raise ModelFileError(f"{head}: trained on features version {h.get('feature_version', 1)} "
-                                 f"but this PAD computes version {FEATURES_VERSION} (2: the wrist "
-                                 "angles as motion): retrain with `pad train`")
+        version = h.get("feature_version", 1)
+        if version != FEATURES_VERSION:
+            raise ModelFileError(f"{head}: trained on features version {version} but this PAD "
+                                 f"computes version {FEATURES_VERSION} (2: the wrist angles as "
+                                 "motion): retrain with `pad train`")
         bank = ActionHMMs.load(folder / "action_hmms.npz", expect_features=len(FEATURES))
         if set(bank.actions) != set(h["actions"]):
             raise ModelFileError(f"{folder / 'action_hmms.npz'}: actions {bank.actions} do not "

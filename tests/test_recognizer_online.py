@@ -163,7 +163,8 @@ def test_model_folder_errors(model_dir, tmp_path):
     h["features"] = json.loads((model_dir / "model.json").read_text())["features"]
     del h["feature_version"]     # a model from before the wrist's motion (features version 2)
     (broken / "model.json").write_text(json.dumps(h))
-    with pytest.raises(ModelFileError, match="model.json: trained on features version 1 .* retrain"):
+    with pytest.raises(ModelFileError,
+                       match="model.json: trained on features version 1 .* retrain"):
         RecognizerModel.load(broken)
     h["feature_version"] = 2
     h["parts"] = h["parts"][:-1]

@@ -9,8 +9,8 @@ moved by 3 mm or more over the last 0.5 s is in the hand and not seen, as the sc
 finds only objects on the table — each instance's class drawn from the object recognizer's
 measured confusion, as in the recognition evaluations) → for each recognized step, a Lazy Susan
 scan of the assembled part (its true configuration when the recognizer closed the step) → the
-registrar's state estimate → the compiler. A step is right when action, tool and both parts match the true step it
-overlaps most.
+registrar's state estimate → the compiler. A step is right when action, tool and both parts
+match the true step it overlaps most.
 """
 from __future__ import annotations
 
