@@ -19,11 +19,12 @@ motion.
 
 The wrist angles (roll, pitch, yaw from the glove) are taken as motion in the same way (since
 :data:`FEATURES_VERSION` 2): how the wrist is bent while working depends on where the part lies
-and on the subject's size, not on the action. Measured (``pad eval fine``, seeds never run
-before): the trainer's wrist yaw in hammering was −0.16 rad in one layout, the test subjects'
-−0.36 to −0.43, at the limit of wrist deviation where every subject saws; the fused HMMs took
-their hammering for sawing (seed 4: hammering and wrenching 0.00, mean 0.71; seed 5 the same
-with sawing and rasping, 0.73). With the wrist's posture taken out: 0.99 and 1.00.
+and on the subject's size, not on the action. ``pad eval fine --seed 4`` / ``--seed 5`` (seeds
+never run before) gave 0.71 / 0.73 with the wrist's angles as they are (seed 4: hammering and
+wrenching 0.00; seed 5: sawing and rasping), and 0.99 / 1.00 with their posture taken out. A
+diagnostic on those sessions (outside the repo) showed why: the trainer's wrist yaw in
+hammering was −0.16 rad in one layout, the test subjects' −0.36 to −0.43, at the limit of wrist
+deviation where every subject saws, and the fused HMMs took their hammering for sawing.
 """
 from __future__ import annotations
 
@@ -165,8 +166,7 @@ class FeatureAssembler:
         self._nf = np.zeros(4)
         self._last_g = np.zeros(9)
         self._last_f = np.zeros(4)
-        self._posture: np.ndarray | None = None
-        self._wrist_posture: np.ndarray | None = None
+        self._posture: np.ndarray | None = None   # hand position and wrist angles, averaged
 
     def add_glove(self, angles: np.ndarray) -> None:
         self._g += np.asarray(angles, float).reshape(9)
@@ -181,19 +181,16 @@ class FeatureAssembler:
         """Close a feature frame at a skeleton frame (joints (20, 3), arm_angles (8,))."""
         x = np.empty(len(FEATURES))
         x[0:4] = np.asarray(arm_angles, float)[arm_slice(self.side)]
-        h = _hand_in_torso_one(joints, self.side)
-        if self._posture is None:
-            self._posture = h.copy()
-        self._posture += _ALPHA * (h - self._posture)
-        x[4:7] = h - self._posture
         if self._ng:
             self._last_g = self._g / self._ng
         x[7:16] = self._last_g
-        w = x[WRIST].copy()
-        if self._wrist_posture is None:
-            self._wrist_posture = w.copy()
-        self._wrist_posture += _ALPHA * (w - self._wrist_posture)
-        x[WRIST] = w - self._wrist_posture
+        # the hand's position and the wrist's angles with their posture taken out, as
+        # :func:`high_pass` does offline
+        m = np.concatenate([_hand_in_torso_one(joints, self.side), x[WRIST]])
+        if self._posture is None:
+            self._posture = m.copy()
+        self._posture += _ALPHA * (m - self._posture)
+        x[4:7], x[WRIST] = (m - self._posture)[:3], (m - self._posture)[3:]
         got = self._nf > 0
         self._last_f = np.where(got, self._f / np.maximum(self._nf, 1), self._last_f)
         x[16:20] = self._last_f

@@ -482,6 +482,7 @@ def cmd_sim(args) -> int:
 def cmd_sim_reach(args) -> int:
     from pad.core.anthropometry import subject_set
     from pad.sims.reach import reach_report
+    from pad.sims.scenario import default_repeats
 
     try:
         subjects = subject_set(args.subjects)
@@ -489,8 +490,7 @@ def cmd_sim_reach(args) -> int:
         raise UserError(str(e)) from None
     advance, close = _progress(len(subjects), f"rendering {args.scenario} sessions")
     try:
-        repeats = args.repeats if args.repeats is not None else (
-            1 if args.scenario == "assembly" else 2)
+        repeats = args.repeats if args.repeats is not None else default_repeats(args.scenario)
         res = reach_report(args.scenario, subjects, repeats, args.seed, progress=advance)
     except ValueError as e:
         raise UserError(str(e)) from None

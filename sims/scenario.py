@@ -540,6 +540,12 @@ def assembly_routine(rng: np.random.Generator) -> list[Step]:
 SCENARIOS = ("pad", "four-step", "fine", "pad-actions", "breakfast", "assembly")
 
 
+def default_repeats(name: str) -> int:
+    """The repeats a scenario's session takes when none are asked for: an ``assembly`` session
+    is one routine (:func:`steps_for`), the others repeat their actions twice."""
+    return 1 if name == "assembly" else 2
+
+
 def steps_for(name: str, rng: np.random.Generator, repeats: int = 1) -> tuple[list[Step], int]:
     """(steps, acting side) of a named scenario.
 
