@@ -8,8 +8,10 @@ thumb angles the glove sees, and the fingertip forces.
 The dissertation's confusions hold by construction, because the actions are built from shared
 primitives rather than told apart by added noise:
 
-- pour, stir and fill share the arm motion: the same hover above the container; they differ in the
-  wrist (tilt for pour, scoop for fill, circles for stir), which the Kinect's arm angles cannot see;
+- pour, stir and fill share the arm motion: the same hover at the receptacle (the cup or the bowl;
+  pour and fill hold their container at its rim, stir holds the spoon in it, see
+  ``scenario.RECEPTACLE``); they differ in the wrist (tilt for pour, a shaking flick for fill,
+  circles for stir), which the Kinect's arm angles cannot see;
 - sawing and rasping share the arm motion (the same reciprocation) and the grip; only the tool
   differs;
 - screwing and fixing share the finger motion (the same twist of index and thumb); screwing presses
@@ -118,10 +120,15 @@ def _overlay(c: _Ctx, **joints: np.ndarray) -> np.ndarray:
 
 # --- shared primitives ---------------------------------------------------------------------------
 
-def _hover_above(c: _Ctx, height: float = 0.2) -> np.ndarray:
-    """pour / stir / fill: the hand held above the container (4 cm short of its centre: the
-    spout or spoon is over it), wandering slightly."""
-    return np.array([-0.04, 0.0, height]) + c.drift(0.012 * c.amp)
+#: the hover's nominal palm in the frame it is performed in [m]: 4 cm short of the centre (the
+#: spoon is over it) and 0.2 m above the base
+HOVER_PALM = np.array([-0.04, 0.0, 0.2])
+
+
+def _hover_above(c: _Ctx) -> np.ndarray:
+    """pour / stir / fill: the hand held at the receptacle (:data:`HOVER_PALM`), wandering
+    slightly."""
+    return HOVER_PALM + c.drift(0.012 * c.amp)
 
 
 def _reciprocate(c: _Ctx, stroke: float = 0.09, cycles: float = 4.0) -> np.ndarray:
@@ -162,10 +169,12 @@ def _stir(c: _Ctx) -> Motion:
 
 
 def _fill(c: _Ctx) -> Motion:
+    """The coffee can or cereal box held at the receptacle's rim, its contents shaken out by two
+    flicks of the wrist."""
     scoop = 0.5 * (1 - np.cos(TAU * 2 * c.s)) * _envelope(c.s, 0.1)
     return Motion(_hover_above(c), FINGERS_FORWARD,
                   _overlay(c, wrist_flex=0.55 * c.amp * scoop, pronation=0.35 * scoop),
-                  c.const(PINCH), c.grip * c.const(F_PINCH) * 0.9)
+                  c.const(POWER), c.grip * c.const(F_POWER) * 0.9)
 
 
 def _to_mouth(c: _Ctx) -> np.ndarray:

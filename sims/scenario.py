@@ -210,7 +210,7 @@ def layout_for(steps: list[Step], side: int, style_stand_off: float,
     """
     names = []
     for s in steps:
-        for o in (s.part2, s.target, s.tool):
+        for o in (s.part2, s.target, s.tool, receptacle(s)):
             if o is not None and o not in names:
                 names.append(o)
     x0 = style_stand_off + 0.10 * reach
@@ -277,6 +277,10 @@ def render(steps: list[Step], subject: Subject, seed: int, *, side: int = -1,
             b.move(p, R, 0.9 * tempo, A.POWER)
             b.carrying = step.target
             b.carry_offset = b.pos[step.target] - b.palm
+            # the motion is in the frame of where the object stood (or of the receptacle), not
+            # of the object moving with the hand (that frame moved the path by the lift: the
+            # palm jumped 4-21 cm in one frame at the start of every drink, pour and shake)
+            frame_obj = _pour_site(b, step) if receptacle(step) else _home_site(b, step.target)
         if carry:
             # pick the part up, carry it to its place on the reference part
             p, R = b.hand_pose_at(step.target, np.array([-0.01, 0, 0.06]), A.FINGERS_DOWN)
@@ -332,6 +336,27 @@ def _place_target(b: _Builder, step: Step) -> str:
     return name
 
 
+def _home_site(b: _Builder, name: str) -> str:
+    """A site where ``name`` stands now (before it is lifted): the frame of a held action."""
+    site = f"{name}/home"
+    b.pos[site], b.yaw[site] = b.pos[name].copy(), b.yaw[name]
+    return site
+
+
+def _pour_site(b: _Builder, step: Step) -> str:
+    """For pour and fill, the site whose hover (:data:`actions.HOVER_PALM`) holds the container
+    in the hand at its receptacle: on the near side, its centre above the receptacle's rim, its
+    base :data:`RIM_CLEARANCE_M` above it, as one holds a milk box to tip it into a cup."""
+    into = receptacle(step)
+    origin, R = b.frame(into)
+    size = catalog.get(into).size
+    base = origin + R @ np.array([-0.5 * size[0], 0.0, size[2] + RIM_CLEARANCE_M])
+    site = f"{into}/rim"
+    b.pos[site] = base - b.carry_offset - R @ A.HOVER_PALM
+    b.yaw[site] = b.yaw[into]
+    return site
+
+
 def _apply_effect(b: _Builder, step: Step, frame_obj: str) -> None:
     """The part's new pose after the action (the bolt sinks 34 mm when hammered, turns 30° when
     wrenched; an inserted part rests at its hole)."""
@@ -348,7 +373,19 @@ def _apply_effect(b: _Builder, step: Step, frame_obj: str) -> None:
 
 
 #: breakfast actions done with the object in the hand (lifted from the table and put back)
-HELD_ACTIONS = ("drink", "pour", "shake")
+HELD_ACTIONS = ("drink", "pour", "shake", "fill")
+#: where pour and fill empty the container they hold (3.4: milk and coffee into the cup, cereal
+#: into the bowl; pour(cup) and pour(bowl), which Table 3.1 allows, into the other one). Stir
+#: works in the container itself. So the three hard actions happen at the same place (3.4.2:
+#: "they have similar motion features")
+RECEPTACLE = {"milk box": "cup", "coffee can": "cup", "cereal box": "bowl", "cup": "bowl",
+              "bowl": "cup"}
+RIM_CLEARANCE_M = 0.02   # a held container's base above the receptacle's rim
+
+
+def receptacle(step: Step) -> str | None:
+    """The object a pour or fill step empties its container into (None for other steps)."""
+    return RECEPTACLE.get(step.target) if step.action in ("pour", "fill") else None
 
 IK_RATE_HZ = 25.0   # IK is solved at this rate and the joint angles interpolated (C2 spline)
 

@@ -210,6 +210,27 @@ def test_clutter_copies_never_swallow_a_part():
     assert np.abs(places[0][:2] - places[1][:2]).max() >= 0.12
 
 
+def test_breakfasts_hard_actions_happen_at_their_receptacle_without_jumps():
+    """pour, fill and stir share the arm motion (3.4.2): the hand at the cup or the bowl the
+    container is emptied into; and a lifted object does not move the frame its action is
+    performed in (that made the palm jump 6 cm in one frame at every pour)."""
+    steps = sc.breakfast_session(np.random.default_rng(2), 2)
+    tl = sc.render(steps, AN.BREAKFAST_SUBJECTS[2], 2, side=1)
+    hand = sc.kinect_joints(tl)[:, 11]
+    per_frame = np.linalg.norm(np.diff(hand, axis=0), axis=1)
+    assert per_frame.max() < 3.0 / tl.rate      # [m]: under 3 m/s, faster than a reach
+    seen = set()
+    for s in tl.segments:
+        if s.action not in ("pour", "fill", "stir"):
+            continue
+        into = s.target if s.action == "stir" else sc.RECEPTACLE[s.target]
+        k0, k1 = int(s.t0 * tl.rate), int(s.t1 * tl.rate)
+        at = tl.obj_pos[k0, tl.objects.index(into), :2]
+        assert np.linalg.norm(hand[k0:k1, :2].mean(0) - at) < 0.15, (s.action, s.target)
+        seen.add(s.action)
+    assert seen == {"pour", "fill", "stir"}
+
+
 def test_joint_angles_stay_inside_human_limits(pad_timeline):
     tl = pad_timeline
     assert within_limits(tl.q_left) and within_limits(tl.q_right)
