@@ -36,6 +36,9 @@ def test_eval_breakfast_small_gives_every_level_with_its_pictures(tmp_path):
     assert (np.asarray(levels["low-level HMMs (Table 3.3)"]["confusion"]).sum(1) >= 1).all()
     assert set(res["per_subject (Fig. 3.14)"]["3"]) == {
         "low-level HMMs", "Bayesian model", "high-level HMM", "high-level HMM, Viterbi"}
+    hard = res["hard_classes"]                            # the issue's bar is read here
+    assert set(hard) == {"low-level HMMs", "Bayesian model", "high-level HMM"}
+    assert set(hard["low-level HMMs"]["per_class"]) == {"pour", "stir", "fill"}
     assert len(res["png"]) == 2 and all(p.endswith(".png") for p in res["png"])
     assert all((tmp_path / p.split("/")[-1]).is_file() for p in res["png"])
     assert res["high_level_evidence"] == "soft"        # the window shares, by default
@@ -118,3 +121,17 @@ def test_eval_routines_small_scores_every_level_on_assembly_routines(tmp_path, s
     none = run_pad("eval", "routines", "--model", str(tmp_path / "plain"))
     assert none.returncode == 2 and "has no high-level HMM" in none.stderr
     assert "Traceback" not in bad.stderr + missing.stderr + none.stderr
+
+
+def test_hard_classes_pool_the_groups_executions():
+    """A hard class decided as its partner is wrong, and so is "not detected"; the group's
+    accuracy is pooled over its executions, not averaged over classes."""
+    from pad.evals import report
+
+    acts = ("drink", "pour", "stir", "fill")
+    truth = [0] * 5 + [1] * 4 + [2] * 2 + [3] * 4
+    decided = [0] * 5 + [1, 1, 2, -1] + [2, 1] + [3, 3, 3, 3]
+    table = report.summary(report.confusion(truth, decided, len(acts)), acts)
+    h = report.hard_classes({"low": table}, ("pour", "stir", "fill"))["low"]
+    assert h["per_class"] == {"pour": 0.5, "stir": 0.5, "fill": 1.0}
+    assert h["group"] == round(7 / 10, 3) and h["n"] == 10

@@ -336,6 +336,9 @@ def evaluate_breakfast(object_context: ObjectContext, train_repeats: int = 6,
             "levels": {"low-level HMMs (Table 3.3)": low, "Bayesian model (Table 3.4)": mid,
                        "high-level HMM (Table 3.5)": high["online"],
                        "high-level HMM, Viterbi over the finished session": high["viterbi"]},
+            "hard_classes": report.hard_classes(
+                {"low-level HMMs": low, "Bayesian model": mid, "high-level HMM": high["online"]},
+                A.HARD_GROUPS["pour/stir/fill (arm)"]),
             "p_action_given_object (Table 3.1)": {
                 o: {a: round(float(om.p_a_given_o[i, j]), 3) for j, a in enumerate(acts)}
                 for i, o in enumerate(objects)},
@@ -419,4 +422,6 @@ def evaluate_assembly(scenario: str, object_context: ObjectContext, train_repeat
             "feature_selection (Table 4.3)": {"threshold": FEATURE_THRESHOLD,
                                               "per_action": per_action,
                                               "union": [FEATURES[i] for i in union]},
-            "levels": tables, "per_subject": per_subject}
+            "levels": tables,
+            "hard_classes": report.hard_classes(tables, A.HARD_GROUPS["sawing/rasping (arm)"]),
+            "per_subject": per_subject}

@@ -196,6 +196,7 @@ def run(args, progress, print_md) -> dict:
         pngs = [_show_levels(res["levels"], out / f"{cmd}-confusion.png",
                              f"{cmd}: trained on subject 1, tested on "
                              f"{', '.join(res['test_subjects'])}", print_md)]
+        print_md(report.hard_markdown(res["hard_classes"]))
         per_subject = res.get("per_subject") or res.get("per_subject (Fig. 3.14)")
         pngs.append(str(report.subject_bars(per_subject, f"{cmd}: accuracy per subject",
                                             out / f"{cmd}-subjects.png")))

@@ -30,6 +30,34 @@ def summary(conf: np.ndarray, classes: tuple[str, ...]) -> dict:
             "n": int(conf.sum())}
 
 
+def hard_classes(levels: dict[str, dict], group: tuple[str, ...]) -> dict:
+    """The dissertation's hard classes at every level (Tables 3.3-3.5, 4.5-4.7): each class's
+    accuracy and the group's, pooled over its executions (an execution decided as another class
+    of the group, or not detected, is wrong). The issue's bar is the low level's ≤ 0.75."""
+    out = {}
+    for name, t in levels.items():
+        idx = [t["classes"].index(c) for c in group]
+        conf = np.asarray(t["confusion"])[idx]
+        n = int(conf.sum())
+        out[name] = {"group": round(float(conf[np.arange(len(idx)), idx].sum() / n), 3)
+                     if n else None,
+                     "per_class": {c: t["accuracy"][c] for c in group}, "n": n}
+    return out
+
+
+def hard_markdown(hard: dict) -> str:
+    """:func:`hard_classes` as one markdown table, a row per level."""
+    classes = list(next(iter(hard.values()))["per_class"])
+    head = ["level", *classes, "group"]
+    lines = ["**the hard classes per level** (the low level's bar: ≤ 0.75)", "",
+             "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for name, h in hard.items():
+        cells = ["-" if h["per_class"][c] is None else f"{h['per_class'][c]:.2f}" for c in classes]
+        lines.append("| " + " | ".join([name, *cells, "-" if h["group"] is None
+                                        else f"**{h['group']:.2f}**"]) + " |")
+    return "\n".join(lines)
+
+
 def markdown(table: dict, title: str) -> str:
     classes = table["classes"]
     conf = np.asarray(table["confusion"], float)
