@@ -58,6 +58,9 @@ def test_eval_fine_small_reports_the_fusion_tables_and_rejects_bad_options(tmp_p
     assert res["feature_selection (Table 4.3)"]["union"]
     t = res["levels"]["Type 6: feature-level fusion + Bayesian model"]
     assert np.asarray(t["confusion"]).shape == (7, 8) and t["n"] == 7
+    assert set(res["hard_classes"]) == set(res["levels"])
+    assert set(res["hard_classes"]["Type 1: arm motion HMMs"]["per_class"]) == {
+        "sawing", "rasping"}
     bad = run_pad("eval", "fine", "--train-repeats", "0")
     assert bad.returncode == 2 and "--train-repeats must be ≥ 1" in bad.stderr
     assert "Traceback" not in bad.stderr
