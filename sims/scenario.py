@@ -387,6 +387,7 @@ def receptacle(step: Step) -> str | None:
     """The object a pour or fill step empties its container into (None for other steps)."""
     return RECEPTACLE.get(step.target) if step.action in ("pour", "fill") else None
 
+
 IK_RATE_HZ = 25.0   # IK is solved at this rate and the joint angles interpolated (C2 spline)
 
 
