@@ -383,7 +383,7 @@ RECEPTACLE = {"milk box": "cup", "coffee can": "cup", "cereal box": "bowl", "cup
 RIM_CLEARANCE_M = 0.02   # a held container's base above the receptacle's rim
 
 
-def receptacle(step: Step) -> str | None:
+def receptacle(step: Step | Segment) -> str | None:
     """The object a pour or fill step empties its container into (None for other steps)."""
     return RECEPTACLE.get(step.target) if step.action in ("pour", "fill") else None
 

@@ -223,7 +223,7 @@ def test_breakfasts_hard_actions_happen_at_their_receptacle_without_jumps():
     for s in tl.segments:
         if s.action not in ("pour", "fill", "stir"):
             continue
-        into = s.target if s.action == "stir" else sc.RECEPTACLE[s.target]
+        into = sc.receptacle(s) or s.target        # stir works in its own container
         k0, k1 = int(s.t0 * tl.rate), int(s.t1 * tl.rate)
         at = tl.obj_pos[k0, tl.objects.index(into), :2]
         assert np.linalg.norm(hand[k0:k1, :2].mean(0) - at) < 0.15, (s.action, s.target)
