@@ -5,7 +5,10 @@ transition matrix A_h is counted from the training action sequences; the emissio
 "the accuracy matrix of each action/object pair given the decision from the Bayesian network":
 P(mid-level decision | true pair), measured on held-out training data. Online, forward filtering
 (the "Bayesian filtering" of Fig. 3.9) turns each new mid-level decision into a posterior over
-the pairs; over a finished sequence, Viterbi gives the most likely sequence of pairs.
+the pairs; over a finished sequence, Viterbi gives the most likely sequence of pairs. Between the
+two, fixed-lag smoothing decides each step once the next ``lag`` steps are in, P(x_t | o_1..o_t+lag)
+(:meth:`SequenceHMM.fixed_lag`): a decision one step late uses what follows a step, as Viterbi
+does, but needs no finished sequence.
 
 The observations are tuples of what the mid level decided — (action, object) for breakfast,
 (action, part, tool) for PAD's steps (5.4.2) — and :meth:`SequenceHMM.fit_factored_emissions`
@@ -164,6 +167,43 @@ class SequenceHMM:
         pred = self.startprob if p_prev is None else p_prev @ self.transmat
         post = pred * self.evidence(o)
         return post / post.sum()
+
+    def fixed_lag(self, observations: Sequence, lag: int = 1) -> np.ndarray:
+        """(T, n) P(state_t | o_1..o_min(t+lag, T)): each step decided once the ``lag`` steps
+        after it are observed (the last steps of a sequence with what there is). ``lag`` 0 is
+        :meth:`filter`; a lag of the whole sequence is :meth:`smooth`. Each row is the filtered
+        α_t times the backward message β_t over the lag steps only (Rabiner 1989, Eq. 27 with
+        the backward pass of Eq. 24–25 cut at t + lag), normalised. Written here because
+        hmmlearn's forward–backward takes neither soft evidence nor a lag."""
+        if int(lag) != lag or lag < 0:
+            raise ValueError(f"lag must be a whole number of steps ≥ 0, got {lag!r}")
+        alpha = self.filter(observations)
+        ev = [self.evidence(o) for o in observations]
+        T = len(observations)
+        out = np.empty_like(alpha)
+        for t in range(T):
+            beta = np.ones(len(self.states))
+            for s in range(min(t + int(lag), T - 1), t, -1):
+                beta = self.transmat @ (ev[s] * beta)
+                beta /= beta.sum()
+            post = alpha[t] * beta
+            out[t] = post / post.sum()
+        return out
+
+    def smooth(self, observations: Sequence) -> np.ndarray:
+        """(T, n) P(state_t | o_1..o_T) over a finished sequence: forward–backward (Rabiner
+        1989, Eq. 27), scaled per step."""
+        T = len(observations)
+        alpha = self.filter(observations)
+        out = np.empty_like(alpha)
+        beta = np.ones(len(self.states))
+        for t in range(T - 1, -1, -1):
+            post = alpha[t] * beta
+            out[t] = post / post.sum()
+            if t:
+                beta = self.transmat @ (self.evidence(observations[t]) * beta)
+                beta /= beta.sum()
+        return out
 
     def viterbi(self, observations: Sequence) -> list[int]:
         """Most likely state sequence (indices) for a finished observation sequence (decision

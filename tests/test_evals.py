@@ -20,7 +20,7 @@ def test_eval_breakfast_small_gives_every_level_with_its_pictures(tmp_path):
                              timeout=600))
     levels = res["levels"]
     assert set(levels) == {"low-level HMMs (Table 3.3)", "Bayesian model (Table 3.4)",
-                           "high-level HMM (Table 3.5)",
+                           "high-level HMM (Table 3.5)", "high-level HMM, one step late (fixed-lag)",
                            "high-level HMM, Viterbi over the finished session"}
     for name, t in levels.items():
         conf = np.asarray(t["confusion"])
@@ -32,12 +32,14 @@ def test_eval_breakfast_small_gives_every_level_with_its_pictures(tmp_path):
     mid = not_detected["Bayesian model (Table 3.4)"]
     assert (not_detected["high-level HMM (Table 3.5)"] <= mid).all()
     assert (not_detected["high-level HMM, Viterbi over the finished session"] <= mid).all()
+    assert (not_detected["high-level HMM, one step late (fixed-lag)"] <= mid).all()
     # "until each action is performed this often": every action is in the test session
     assert (np.asarray(levels["low-level HMMs (Table 3.3)"]["confusion"]).sum(1) >= 1).all()
     assert set(res["per_subject (Fig. 3.14)"]["3"]) == {
-        "low-level HMMs", "Bayesian model", "high-level HMM", "high-level HMM, Viterbi"}
+        "low-level HMMs", "Bayesian model", "high-level HMM", "high-level HMM, one step late (fixed-lag)",
+        "high-level HMM, Viterbi"}
     hard = res["hard_classes"]                            # the bar is read here
-    assert set(hard) == {"low-level HMMs", "Bayesian model", "high-level HMM"}
+    assert set(hard) == {"low-level HMMs", "Bayesian model", "high-level HMM", "high-level HMM, one step late (fixed-lag)"}
     assert set(hard["low-level HMMs"]["per_class"]) == {"pour", "stir", "fill"}
     assert len(res["png"]) == 2 and all(p.endswith(".png") for p in res["png"])
     assert all((tmp_path / p.split("/")[-1]).is_file() for p in res["png"])
@@ -98,8 +100,8 @@ def test_eval_routines_small_scores_every_level_on_assembly_routines(tmp_path, s
                              "--test-subjects", "fine:3", "--out", str(tmp_path), "--json",
                              timeout=600))
     levels = res["levels"]
-    assert list(levels) == ["Bayesian model", "high-level HMM (online filter)",
-                            "high-level HMM, Viterbi"]
+    assert set(levels) == {"Bayesian model", "high-level HMM (online filter)",
+                           "high-level HMM, one step late (fixed-lag)", "high-level HMM, Viterbi"}
     n = res["steps"]
     assert n >= 4 and all(t["n"] == n for t in levels.values())   # the same steps, each level
     for t in levels.values():

@@ -213,6 +213,51 @@ def test_sequence_hmm_corrects_with_the_habitual_order():
     assert hh.viterbi(obs) == [0, 1, 2]
     f = hh.filter(obs)
     assert np.allclose(f.sum(1), 1.0) and f[0].argmax() in (0, 1) and f[1].argmax() == 1
+    # one step late, the first is decided by what followed it
+    assert list(hh.fixed_lag(obs, 1).argmax(1)) == [0, 1, 2]
+
+
+def test_fixed_lag_and_smoothing_are_the_posteriors_given_the_steps_after():
+    """fixed_lag(lag) is P(x_t | o_1..o_t+lag): lag 0 the filter, a whole sequence's lag the
+    forward–backward posteriors, which equal hmmlearn's for decided observations and a brute
+    sum over every state path (here with soft evidence too)."""
+    import itertools
+
+    rng = np.random.default_rng(5)
+    n, k, T = 3, 4, 6
+    hh = SequenceHMM(range(n), range(k))
+    hh.startprob = rng.dirichlet(np.ones(n))
+    hh.transmat = rng.dirichlet(np.ones(n), size=n)
+    hh.emissionprob = rng.dirichlet(np.ones(k), size=n)
+    obs = [int(o) for o in rng.integers(0, k, T)]
+    assert np.allclose(hh.fixed_lag(obs, 0), hh.filter(obs))
+    assert np.allclose(hh.fixed_lag(obs, T), hh.smooth(obs))
+    ref = hmm.CategoricalHMM(n_components=n, n_features=k)
+    ref.startprob_, ref.transmat_, ref.emissionprob_ = (hh.startprob, hh.transmat,
+                                                        hh.emissionprob)
+    assert np.allclose(hh.smooth(obs), ref.predict_proba(np.array(obs)[:, None]))
+
+    soft = [rng.dirichlet(np.ones(k)) for _ in range(T)]
+    mixed = [soft[0], obs[1], soft[2], obs[3], soft[4], obs[5]]
+
+    def brute(seq, upto):   # P(x_t | o_1..o_upto) by summing over every path
+        p = np.zeros((upto + 1, n))
+        for path in itertools.product(range(n), repeat=upto + 1):
+            w = hh.startprob[path[0]] * hh.evidence(seq[0])[path[0]]
+            for s in range(1, upto + 1):
+                w *= hh.transmat[path[s - 1], path[s]] * hh.evidence(seq[s])[path[s]]
+            p[np.arange(upto + 1), path] += w
+        return p / p.sum(1, keepdims=True)
+
+    for lag in (1, 2):
+        got = hh.fixed_lag(mixed, lag)
+        for t in range(T):
+            assert np.allclose(got[t], brute(mixed, min(t + lag, T - 1))[t])
+    assert hh.fixed_lag([], 1).shape == (0, n) and hh.smooth([]).shape == (0, n)
+    with pytest.raises(ValueError, match="lag must be"):
+        hh.fixed_lag(obs, -1)
+    with pytest.raises(ValueError, match="lag must be"):
+        hh.fixed_lag(obs, 1.5)
 
 
 def test_factored_emissions_multiply_each_components_confusion():

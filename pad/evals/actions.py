@@ -232,6 +232,10 @@ def execution_pairs(decided: np.ndarray, detected: np.ndarray, obj_dec: np.ndarr
 
 # --- ch. 3: breakfast --------------------------------------------------------------------------
 
+#: the high level deciding each execution once the next one is in (SequenceHMM.fixed_lag, lag 1)
+LAG1 = "high-level HMM, one step late (fixed-lag)"
+
+
 def evaluate_breakfast(object_context: ObjectContext, train_repeats: int = 6,
                        test_repeats: int = 3, test_subjects: str = "breakfast:2,3,4",
                        seed: int = 0, emission: str = "categorical",
@@ -305,16 +309,18 @@ def evaluate_breakfast(object_context: ObjectContext, train_repeats: int = 6,
                                                          cache[id(r)][2]), W)
     mid, mid_s = _score_segments(tests, acts, lambda r: (cache[id(r)][1].argmax(1),
                                                          cache[id(r)][2]), W)
-    truth, dec, high_s = [], {"online": [], "viterbi": []}, {}
+    truth, dec, high_s = [], {"online": [], "lag1": [], "viterbi": []}, {}
     for r in tests:
         seen = observed_pairs(r, *cache[id(r)])
         obs = [hard for hard, _ in seen]
         o_idx = [observation(hh, hard, votes) for hard, votes in seen]
         t = [acts.index(s.action) for s in r.segments]
         truth += t
-        # online: each execution's decision from the executions so far (Fig. 3.9); offline: the
-        # most likely sequence of the finished session (an unseen execution stays unseen)
+        # online: each execution's decision from the executions so far (Fig. 3.9); one step
+        # late: from those and the next one (fixed-lag smoothing); offline: the most likely
+        # sequence of the finished session (an unseen execution stays unseen)
         states = {"online": [int(p.argmax()) for p in hh.filter(o_idx)],
+                  "lag1": [int(p.argmax()) for p in hh.fixed_lag(o_idx, 1)],
                   "viterbi": hh.viterbi(o_idx)}
         for how, st in states.items():
             d = [acts.index(pairs[k][0]) if o is not None else -1 for k, o in zip(st, obs)]
@@ -325,6 +331,7 @@ def evaluate_breakfast(object_context: ObjectContext, train_repeats: int = 6,
             for how, d in dec.items()}
     per_subject = {s: {"low-level HMMs": low_s[s], "Bayesian model": mid_s[s],
                        "high-level HMM": round(float(np.mean(high_s[s]["online"])), 3),
+                       LAG1: round(float(np.mean(high_s[s]["lag1"])), 3),
                        "high-level HMM, Viterbi": round(float(np.mean(high_s[s]["viterbi"])), 3)}
                    for s in low_s}
     return {"evaluation": "breakfast", "train_subject": setup.train_subject.id,
@@ -335,9 +342,11 @@ def evaluate_breakfast(object_context: ObjectContext, train_repeats: int = 6,
             "low_level_temperature": round(float(bank.temperature), 3),
             "levels": {"low-level HMMs (Table 3.3)": low, "Bayesian model (Table 3.4)": mid,
                        "high-level HMM (Table 3.5)": high["online"],
+                       LAG1: high["lag1"],
                        "high-level HMM, Viterbi over the finished session": high["viterbi"]},
             "hard_classes": report.hard_classes(
-                {"low-level HMMs": low, "Bayesian model": mid, "high-level HMM": high["online"]},
+                {"low-level HMMs": low, "Bayesian model": mid, "high-level HMM": high["online"],
+                 LAG1: high["lag1"]},
                 A.HARD_GROUPS["pour/stir/fill (arm)"]),
             "p_action_given_object (Table 3.1)": {
                 o: {a: round(float(om.p_a_given_o[i, j]), 3) for j, a in enumerate(acts)}

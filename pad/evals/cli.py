@@ -73,7 +73,7 @@ def add_parsers(sub, fn) -> None:
     finish(q)
     q = es.add_parser("routines", help="the high-level HMM on assembly routines (3.3.4 / Table "
                                        "3.5 for PAD's steps): Bayesian model, online filter, "
-                                       "Viterbi")
+                                       "one step late (fixed-lag), Viterbi")
     q.add_argument("--routines", type=int, default=8, help="assembly routines per test subject")
     q.add_argument("--test-subjects", default="fine:2,3,4,5",
                    help="test subjects: a table with ids (fine:2,3,4,5) or random:N (new "

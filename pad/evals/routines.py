@@ -7,7 +7,8 @@ one demonstration from a fresh table. The trained recognizer (``pad train``: sub
 online over each (:mod:`pad.evals.online`, the objects actor's 2 s scans); every true step is
 answered by the recognized step overlapping it most. Three levels are scored on the same steps:
 the Bayesian model's decision (mid level), the high-level HMM's online filter (what the
-``actions`` actor publishes) and Viterbi over the finished routine. A step is right when its
+``actions`` actor publishes), the same HMM deciding each step once the next one is in
+(fixed-lag smoothing, lag 1) and Viterbi over the finished routine. A step is right when its
 action is (the confusion tables), and in the triple figures (overall and per subject) when
 action, part and tool all are.
 """
@@ -26,7 +27,8 @@ from .online import answering, recognize, triple, true_triple
 from .recordings import record_many
 
 REFERENCE = "red board"
-LEVELS = ("Bayesian model", "high-level HMM (online filter)", "high-level HMM, Viterbi")
+LEVELS = ("Bayesian model", "high-level HMM (online filter)",
+          "high-level HMM, one step late (fixed-lag)", "high-level HMM, Viterbi")
 
 
 def evaluate_routines(model_dir: str, routines: int = 8, test_subjects: str = "fine:2,3,4,5",
@@ -60,14 +62,18 @@ def evaluate_routines(model_dir: str, routines: int = 8, test_subjects: str = "f
         # outside the alphabet the filter passes by, and so does this
         seen = [(st, model.observation(st.mid_level, st.votes, st.low_votes)) for st in found]
         seen = [(st, o) for st, o in seen if o is not None]
-        vit = {st.index: hh.states[k] for (st, _), k in zip(seen, hh.viterbi([o for _, o in
-                                                                               seen]))}
+        o_seen = [o for _, o in seen]
+        vit = {st.index: hh.states[k] for (st, _), k in zip(seen, hh.viterbi(o_seen))}
+        # one step late: each step decided once the next recognized step is in
+        lag1 = {st.index: hh.states[int(p.argmax())]
+                for (st, _), p in zip(seen, hh.fixed_lag(o_seen, 1))}
         for seg, st in zip(rec.segments, got):
             t = true_triple(seg, REFERENCE)
             truth.append(acts.index(seg.action))
             picks = {LEVELS[0]: triple(st, "mid") if st else None,
                      LEVELS[1]: triple(st) if st else None,
-                     LEVELS[2]: vit.get(st.index, triple(st, "mid")) if st else None}
+                     LEVELS[2]: lag1.get(st.index, triple(st, "mid")) if st else None,
+                     LEVELS[3]: vit.get(st.index, triple(st, "mid")) if st else None}
             for lv, p in picks.items():
                 dec[lv].append(acts.index(p[0]) if p else -1)
                 right3[lv].append(p == t)
