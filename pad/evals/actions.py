@@ -242,7 +242,9 @@ def evaluate_breakfast(object_context: ObjectContext, train_repeats: int = 6,
                        progress: Callable[[str], None] = lambda s: None,
                        evidence: str = "soft", votes_from: str = "low") -> dict:
     """Tables 3.3–3.5 and Fig. 3.14: low-level HMMs on the arm → Bayesian object/action model
-    → high-level sequence HMM; right arm only (3.4.1). ``evidence``: what the high level is
+    → high-level sequence HMM; right arm only (3.4.1). The high level is scored three ways on
+    the same executions: filtered online (Table 3.5's "Bayesian filtering", Fig. 3.9), one step
+    late (fixed-lag smoothing, :data:`LAG1`) and Viterbi over the finished session. ``evidence``: what the high level is
     given of each execution — ``soft``, the share of its windows deciding each pair
     (:meth:`pad.core.sequence.SequenceHMM.evidence`), or ``hard``, the majority decision only.
     ``votes_from``: whose window decisions those are, paired with the object under the hand —
