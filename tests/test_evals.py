@@ -19,8 +19,9 @@ def test_eval_breakfast_small_gives_every_level_with_its_pictures(tmp_path):
                              "--test-subjects", "breakfast:3", "--out", str(tmp_path), "--json",
                              timeout=600))
     levels = res["levels"]
+    lag1 = "high-level HMM, one step late (fixed-lag)"
     assert set(levels) == {"low-level HMMs (Table 3.3)", "Bayesian model (Table 3.4)",
-                           "high-level HMM (Table 3.5)", "high-level HMM, one step late (fixed-lag)",
+                           "high-level HMM (Table 3.5)", lag1,
                            "high-level HMM, Viterbi over the finished session"}
     for name, t in levels.items():
         conf = np.asarray(t["confusion"])
@@ -32,14 +33,13 @@ def test_eval_breakfast_small_gives_every_level_with_its_pictures(tmp_path):
     mid = not_detected["Bayesian model (Table 3.4)"]
     assert (not_detected["high-level HMM (Table 3.5)"] <= mid).all()
     assert (not_detected["high-level HMM, Viterbi over the finished session"] <= mid).all()
-    assert (not_detected["high-level HMM, one step late (fixed-lag)"] <= mid).all()
+    assert (not_detected[lag1] <= mid).all()
     # "until each action is performed this often": every action is in the test session
     assert (np.asarray(levels["low-level HMMs (Table 3.3)"]["confusion"]).sum(1) >= 1).all()
     assert set(res["per_subject (Fig. 3.14)"]["3"]) == {
-        "low-level HMMs", "Bayesian model", "high-level HMM", "high-level HMM, one step late (fixed-lag)",
-        "high-level HMM, Viterbi"}
+        "low-level HMMs", "Bayesian model", "high-level HMM", lag1, "high-level HMM, Viterbi"}
     hard = res["hard_classes"]                            # the bar is read here
-    assert set(hard) == {"low-level HMMs", "Bayesian model", "high-level HMM", "high-level HMM, one step late (fixed-lag)"}
+    assert set(hard) == {"low-level HMMs", "Bayesian model", "high-level HMM", lag1}
     assert set(hard["low-level HMMs"]["per_class"]) == {"pour", "stir", "fill"}
     assert len(res["png"]) == 2 and all(p.endswith(".png") for p in res["png"])
     assert all((tmp_path / p.split("/")[-1]).is_file() for p in res["png"])

@@ -244,9 +244,10 @@ def evaluate_breakfast(object_context: ObjectContext, train_repeats: int = 6,
     """Tables 3.3–3.5 and Fig. 3.14: low-level HMMs on the arm → Bayesian object/action model
     → high-level sequence HMM; right arm only (3.4.1). The high level is scored three ways on
     the same executions: filtered online (Table 3.5's "Bayesian filtering", Fig. 3.9), one step
-    late (fixed-lag smoothing, :data:`LAG1`) and Viterbi over the finished session. ``evidence``: what the high level is
-    given of each execution — ``soft``, the share of its windows deciding each pair
-    (:meth:`pad.core.sequence.SequenceHMM.evidence`), or ``hard``, the majority decision only.
+    late (fixed-lag smoothing, :data:`LAG1`) and Viterbi over the finished session.
+    ``evidence``: what the high level is given of each execution — ``soft``, the share of its
+    windows deciding each pair (:meth:`pad.core.sequence.SequenceHMM.evidence`), or ``hard``,
+    the majority decision only.
     ``votes_from``: whose window decisions those are, paired with the object under the hand —
     ``low``, the low-level HMMs', or ``mid``, the Bayesian model's (the dissertation's
     "decision from the Bayesian network"). The high level's states are action(object) pairs
