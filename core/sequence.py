@@ -171,9 +171,9 @@ class SequenceHMM:
     def fixed_lag(self, observations: Sequence, lag: int = 1) -> np.ndarray:
         """(T, n) P(state_t | o_1..o_min(t+lag, T)): each step decided once the ``lag`` steps
         after it are observed (the last steps of a sequence with what there is). ``lag`` 0 is
-        :meth:`filter`; a lag of the whole sequence is :meth:`smooth`. Each row is the filtered
-        α_t times the backward message β_t over the lag steps only (Rabiner 1989, Eq. 27 with
-        the backward pass of Eq. 24–25 cut at t + lag), normalised. Written here because
+        :meth:`filter`; a lag of the whole sequence is forward–backward's posterior. Each row
+        is the filtered α_t times the backward message β_t over the lag steps only (Rabiner
+        1989, Eq. 27 with the backward pass of Eq. 24–25 cut at t + lag), normalised. Written here because
         hmmlearn's forward–backward takes neither soft evidence nor a lag."""
         if int(lag) != lag or lag < 0:
             raise ValueError(f"lag must be a whole number of steps ≥ 0, got {lag!r}")
@@ -188,21 +188,6 @@ class SequenceHMM:
                 beta /= beta.sum()
             post = alpha[t] * beta
             out[t] = post / post.sum()
-        return out
-
-    def smooth(self, observations: Sequence) -> np.ndarray:
-        """(T, n) P(state_t | o_1..o_T) over a finished sequence: forward–backward (Rabiner
-        1989, Eq. 27), scaled per step."""
-        T = len(observations)
-        alpha = self.filter(observations)
-        out = np.empty_like(alpha)
-        beta = np.ones(len(self.states))
-        for t in range(T - 1, -1, -1):
-            post = alpha[t] * beta
-            out[t] = post / post.sum()
-            if t:
-                beta = self.transmat @ (self.evidence(observations[t]) * beta)
-                beta /= beta.sum()
         return out
 
     def viterbi(self, observations: Sequence) -> list[int]:

@@ -219,8 +219,8 @@ def test_sequence_hmm_corrects_with_the_habitual_order():
 
 def test_fixed_lag_and_smoothing_are_the_posteriors_given_the_steps_after():
     """fixed_lag(lag) is P(x_t | o_1..o_t+lag): lag 0 the filter, a whole sequence's lag the
-    forward–backward posteriors, which equal hmmlearn's for decided observations and a brute
-    sum over every state path (here with soft evidence too)."""
+    forward–backward posteriors (hmmlearn's, for decided observations), and lags between a
+    brute sum over every state path (here with soft evidence too)."""
     import itertools
 
     rng = np.random.default_rng(5)
@@ -231,11 +231,12 @@ def test_fixed_lag_and_smoothing_are_the_posteriors_given_the_steps_after():
     hh.emissionprob = rng.dirichlet(np.ones(k), size=n)
     obs = [int(o) for o in rng.integers(0, k, T)]
     assert np.allclose(hh.fixed_lag(obs, 0), hh.filter(obs))
-    assert np.allclose(hh.fixed_lag(obs, T), hh.smooth(obs))
     ref = hmm.CategoricalHMM(n_components=n, n_features=k)
     ref.startprob_, ref.transmat_, ref.emissionprob_ = (hh.startprob, hh.transmat,
                                                         hh.emissionprob)
-    assert np.allclose(hh.smooth(obs), ref.predict_proba(np.array(obs)[:, None]))
+    whole = ref.predict_proba(np.array(obs)[:, None])   # forward–backward
+    assert np.allclose(hh.fixed_lag(obs, T), whole)
+    assert np.allclose(hh.fixed_lag(obs, T - 1), whole)   # the first step sees the last
 
     soft = [rng.dirichlet(np.ones(k)) for _ in range(T)]
     mixed = [soft[0], obs[1], soft[2], obs[3], soft[4], obs[5]]
@@ -253,7 +254,7 @@ def test_fixed_lag_and_smoothing_are_the_posteriors_given_the_steps_after():
         got = hh.fixed_lag(mixed, lag)
         for t in range(T):
             assert np.allclose(got[t], brute(mixed, min(t + lag, T - 1))[t])
-    assert hh.fixed_lag([], 1).shape == (0, n) and hh.smooth([]).shape == (0, n)
+    assert hh.fixed_lag([], 1).shape == (0, n)
     with pytest.raises(ValueError, match="lag must be"):
         hh.fixed_lag(obs, -1)
     with pytest.raises(ValueError, match="lag must be"):

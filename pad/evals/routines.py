@@ -23,12 +23,12 @@ from pad.core.recognizer import RecognizerModel
 from pad.training import routine_seed
 
 from . import report
+from .actions import LAG1
 from .online import answering, recognize, triple, true_triple
 from .recordings import record_many
 
 REFERENCE = "red board"
-LEVELS = ("Bayesian model", "high-level HMM (online filter)",
-          "high-level HMM, one step late (fixed-lag)", "high-level HMM, Viterbi")
+LEVELS = ("Bayesian model", "high-level HMM (online filter)", LAG1, "high-level HMM, Viterbi")
 
 
 def evaluate_routines(model_dir: str, routines: int = 8, test_subjects: str = "fine:2,3,4,5",
