@@ -18,6 +18,7 @@ from typing import Callable
 import numpy as np
 
 from pad.core.anthropometry import Subject
+from pad.core.parallel import process_map
 
 from . import actions as A
 from . import scenario as sc
@@ -96,20 +97,35 @@ def nearest_centroid_accuracy(train: list[Execution], test: list[Execution], cla
     return float(np.trace(conf) / conf.sum()), conf
 
 
+def _record_job(job: tuple[str, Subject, int, int]) -> list[Execution]:
+    return record_executions(*job)
+
+
 def separability(subjects: tuple[Subject, ...], n_train: int, n_test: int, seed: int,
-                 progress: Callable[[str], None] = lambda s: None) -> dict:
-    """Train on ``subjects[0]`` (``n_train`` executions per action), test on the others."""
+                 progress: Callable[[str], None] = lambda s: None,
+                 groups: tuple[str, ...] | None = None, workers: int | None = None) -> dict:
+    """Train on ``subjects[0]`` (``n_train`` executions per action), test on the others.
+
+    ``groups`` (default: all of :data:`GROUPS`) chooses which groups to score; only their actions
+    are rendered. The renderings run on ``workers`` processes (default one per core); each
+    (action, subject) has its own seed, so the result does not depend on ``workers``.
+    """
     if len(subjects) < 2:
         raise ValueError("separability needs a training subject and at least one test subject")
-    needed = sorted({a for acts, _ in GROUPS.values() for a in acts})
-    data: dict[tuple[str, str], list[Execution]] = {}
-    for a in needed:
-        for j, s in enumerate(subjects):
-            progress(f"{a} by subject {s.id}")
-            data[(a, s.id)] = record_executions(a, s, n_train if j == 0 else n_test,
-                                                seed + 1000 * j + sum(map(ord, a)))
+    groups = tuple(GROUPS) if groups is None else tuple(groups)
+    unknown = [g for g in groups if g not in GROUPS]
+    if unknown:
+        raise ValueError(f"unknown group(s) {unknown}; the groups are {list(GROUPS)}")
+    needed = sorted({a for g in groups for a in GROUPS[g][0]})
+    jobs = [(a, s, n_train if j == 0 else n_test, seed + 1000 * j + sum(map(ord, a)))
+            for a in needed for j, s in enumerate(subjects)]
+    progress(f"rendering {len(jobs)} sets of executions")
+    done = process_map(_record_job, jobs, workers,
+                       lambda d, n: progress(f"{d}/{n} sets of executions rendered"))
+    data = {(a, s.id): ex for (a, s, _, _), ex in zip(jobs, done)}
     out = {}
-    for name, (acts, channel) in GROUPS.items():
+    for name in groups:
+        acts, channel = GROUPS[name]
         train = [e for a in acts for e in data[(a, subjects[0].id)]]
         test = [e for a in acts for s in subjects[1:] for e in data[(a, s.id)]]
         acc, conf = nearest_centroid_accuracy(train, test, list(acts), channel)

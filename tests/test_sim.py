@@ -214,7 +214,7 @@ def test_breakfasts_hard_actions_happen_at_their_receptacle_without_jumps():
     """pour, fill and stir share the arm motion (3.4.2): the hand at the cup or the bowl the
     container is emptied into; and a lifted object does not move the frame its action is
     performed in (that made the palm jump 6 cm in one frame at every pour)."""
-    steps = sc.breakfast_session(np.random.default_rng(2), 2)
+    steps = sc.breakfast_session(np.random.default_rng(2), 1)   # each of the three at least once
     tl = sc.render(steps, AN.BREAKFAST_SUBJECTS[2], 2, side=1)
     hand = sc.kinect_joints(tl)[:, 11]
     per_frame = np.linalg.norm(np.diff(hand, axis=0), axis=1)
@@ -318,13 +318,17 @@ def test_confusions_hold_by_construction():
 
 
 def test_hard_groups_are_hard_and_distinct_actions_easy():
-    from pad.sims.separability import separability
+    from pad.sims.separability import HARD, separability
 
-    res = separability((AN.FINE_SUBJECTS[0], AN.FINE_SUBJECTS[2]), n_train=5, n_test=5, seed=0)
-    for name, r in res.items():
-        if r["hard"]:
-            assert r["accuracy"] <= 0.75, (name, r)
-    assert res["distinct: hammering/wrenching/drilling/inserting (arm)"]["accuracy"] >= 0.85
+    distinct = "distinct: hammering/wrenching/drilling/inserting (arm)"
+    res = separability((AN.FINE_SUBJECTS[0], AN.FINE_SUBJECTS[2]), n_train=5, n_test=5, seed=0,
+                       groups=HARD + (distinct,))
+    assert set(res) == set(HARD) | {distinct}
+    for name in HARD:
+        assert res[name]["hard"] and res[name]["accuracy"] <= 0.75, (name, res[name])
+    assert res[distinct]["accuracy"] >= 0.85
+    with pytest.raises(ValueError, match="unknown group"):
+        separability((AN.FINE_SUBJECTS[0], AN.FINE_SUBJECTS[2]), 1, 1, 0, groups=("walking",))
 
 
 def test_catalog_has_the_parts_and_tools():
