@@ -56,7 +56,14 @@ class Recording:
 
 
 def record(scenario: str, subject: Subject, repeats: int, seed: int) -> Recording:
-    tl = sc.session(scenario, subject, repeats, seed)
+    """One session of ``scenario`` (:func:`pad.sims.scenario.session`), observed."""
+    return observe(sc.session(scenario, subject, repeats, seed), scenario, seed)
+
+
+def observe(tl: sc.Timeline, scenario: str, seed: int) -> Recording:
+    """A rendered session ``tl`` as the Kinect, glove and force models see it (their noise drawn
+    from ``seed``): for a caller that needs the timeline too, without rendering it twice."""
+    subject = tl.subject
     kin, glove, force = M.KinectModel(), M.GloveModel(), M.ForceModel()
     ratio = int(round(tl.rate / kin.rate_hz))
     srng = np.random.default_rng([seed, 7])

@@ -28,22 +28,16 @@ from pad.sims import scans
 from pad.sims import scenario as sc
 
 from .online import answering, best_overlap, frame_time_ns, recognize, triple, true_triple
-from .recordings import record
+from .recordings import observe
 
 REFERENCE = "red board"
 PARTS = ("red board", "bolt", "nut", "screw")
 
 
-def _truth(seed: int, subject) -> tuple:
-    steps = sc.pad_task()
-    tl = sc.render(steps, subject, seed, side=-1)
-    return tl, scans.step_truths(tl, steps)
-
-
 def run_once(model: RecognizerModel, subject, seed: int, models: dict, rng, camera,
              high_level: bool = True) -> dict:
-    rec = record("pad", subject, 1, seed)
-    tl, truths = _truth(seed, subject)
+    tl = sc.session("pad", subject, 1, seed)       # Table 5.4's steps, rendered once
+    rec, truths = observe(tl, "pad", seed), scans.step_truths(tl, sc.pad_task())
     steps = recognize(model, rec, seed, REFERENCE, high_level)
     est = StateEstimator(seed)
     for name, xyz in models.items():
