@@ -44,19 +44,20 @@ def train_pad_model(out: str | Path, object_confusion: str, repeats: int = 6, se
     from pad.core import bayes
     from pad.evals import actions as EA
     from pad.evals.cli import load_object_context
-    from pad.evals.recordings import record
+    from pad.evals.recordings import record_many
     from pad.sims.scenario import session_seed
 
     ctx, ctx_file = load_object_context(object_confusion)
-    progress(f"simulating {repeats} training sessions of the 9 PAD actions (subject 1)")
-    rec = record("pad-actions", subject_set("fine:1")[0], repeats, session_seed(seed, "train"))
+    subject = subject_set("fine:1")[0]
+    progress(f"simulating {repeats} training sessions of the 9 PAD actions (subject 1), and a "
+             "held-out session to calibrate P(ψ_a | λ_j)")
+    rec, held = record_many([("pad-actions", subject, repeats, session_seed(seed, "train")),
+                             ("pad-actions", subject, max(2, repeats // 2),
+                              session_seed(seed, "held"))])   # side by side: one per core
     per_action, union, _ = EA.select(rec, A.PAD_ACTIONS)
     bank = ActionHMMs(features=union, seed=seed).fit(
         EA.training_segments(rec, A.PAD_ACTIONS), EA.background_segments(rec),
         progress=progress)
-    progress("simulating a held-out session to calibrate P(ψ_a | λ_j)")
-    held = record("pad-actions", subject_set("fine:1")[0], max(2, repeats // 2),
-                  session_seed(seed, "held"))
     bank.calibrate_temperature(EA.training_segments(held, A.PAD_ACTIONS))
     parts = tuple(o for o, c in catalog.CATALOG.items() if c.kind == "part")
     tools = tuple(o for o, c in catalog.CATALOG.items() if c.kind == "tool") + (None,)
