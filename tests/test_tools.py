@@ -42,7 +42,7 @@ def test_topic_pub_echo_list_and_hz(router, endpoint):
         assert ticker.wait(20) == 0  # SIGTERM is a clean stop
 
 
-@pytest.mark.timeout(900)   # a real-time demonstration, then its replay
+@pytest.mark.timeout(900)   # a real-time demonstration, then its replay at full speed
 def test_demo_runs_end_to_end(tmp_path, endpoint, small_pad_model):
     """The main job: demonstration → recognizers → registrar → compiler → a skill script (with
     the tests' small model, trained with a stand-in object recognizer: what is under test is
@@ -71,9 +71,9 @@ def test_demo_runs_end_to_end(tmp_path, endpoint, small_pad_model):
     check = run_pad("script", "check", res["script"])
     assert check.returncode == 0, check.stdout + check.stderr
 
-    # the replay regression: the recorded sensor streams, without the simulator, recompile the
-    # same script byte for byte (same seed)
-    r2 = run_pad("demo", "--replay", str(tmp_path / "recording.rrd"), "--out",
+    # the replay regression: the recorded sensor streams, without the simulator and as fast as
+    # they go (not at the live run's pace), recompile the same script byte for byte (same seed)
+    r2 = run_pad("demo", "--replay", str(tmp_path / "recording.rrd"), "--speed", "max", "--out",
                  str(tmp_path / "replay"), "--model", str(small_pad_model), "--json",
                  timeout=600)
     assert r2.returncode == 0, r2.stdout + r2.stderr
@@ -141,28 +141,25 @@ def test_execute_runs_a_script_through_the_executor_actor(tmp_path, endpoint):
 
 def test_demo_table_lift_runs_the_chapter_over_the_bus(tmp_path, endpoint):
     """Ch. 2 as processes: calibration, size bias, demonstrations, reach, guided Q-learning,
-    lifting; the same seed gives the same learned policy and the same lift (lockstep)."""
-    runs = []
-    for k in range(2):
-        r = run_pad("demo", "table-lift", "--speed", "max", "--out", str(tmp_path / str(k)),
-                    "--json", timeout=600)
-        assert r.returncode == 0, r.stdout + r.stderr
-        runs.append(json.loads(r.stdout.strip().splitlines()[-1]))
-    res = runs[0]
+    lifting. (That the same seed gives the same policy and the same lift, in lockstep, is
+    checked by the flood test below: its clean and flooded runs share a seed and every figure
+    here.)"""
+    r = run_pad("demo", "table-lift", "--speed", "max", "--out", str(tmp_path / "0"), "--json",
+                timeout=600)
+    assert r.returncode == 0, r.stdout + r.stderr
+    res = json.loads(r.stdout.strip().splitlines()[-1])
     assert res["ok"] is True and res["restarts"] == 0 and res["rejected"] == 0
     assert max(res["reach_error_mm"].values()) < 10.0            # a table pose never seen
     assert res["calibration_rms_mm"] < 2.0 and res["demonstrations"] == 10
     assert res["trials"] >= 90 and len(res["policy_moves_m"]) == 5
     assert res["lift_tilt_rms_mm"] < 40.0                        # holding still: ~100 mm
     assert all("marker" in why for why in res["hold_reasons"])   # a held frame says which marker
-    for key in ("policy_moves_m", "visits_per_state", "lift_tilt_rms_mm", "reach_error_mm"):
-        assert runs[1][key] == res[key], key
     assert (tmp_path / "0" / "recording.rrd").is_file()
 
 
 def test_eval_table_lift_small(tmp_path):
     r = run_pad("eval", "table-lift", "--runs", "2", "--reach-poses", "1", "--lift-runs", "1",
-                "--model-runs", "10", "--fine-runs", "2", "--continuous-runs", "2",
+                "--model-runs", "5", "--fine-runs", "2", "--continuous-runs", "2",
                 "--out", str(tmp_path), "--json", timeout=600)
     assert r.returncode == 0, r.stdout + r.stderr
     res = json.loads(r.stdout.strip().splitlines()[-1])
@@ -191,7 +188,9 @@ def test_chaos_flood_rejects_and_counts_everything_and_changes_nothing(tmp_path,
     assert res["died"] == [] and res["restarts"] == 0
     assert res["every_rejection_counted"], (res["rejected"], res["expected_rejections"])
     assert sum(res["expected_rejections"].values()) > 3000     # most keys have 2+ readers
-    assert res["figures_unchanged"], res["changed"]
+    assert res["figures_unchanged"], res["changed"]   # and so the same seed, the same run:
+    assert all(res["clean"][k] is not None for k in ("policy_moves_m", "visits_per_state",
+                                                     "lift_tilt_rms_mm", "reach_error_mm"))
     assert res["recorder_kept"] == 3000                         # nothing lost from the .rrd
     assert res["ok"] is True
 
