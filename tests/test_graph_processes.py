@@ -104,7 +104,11 @@ params = { key = "pad/test/**" }
 """, endpoint)
     s = open_session(BusConfig.for_actor(connect=(endpoint,)))
     try:
-        assert _wait(lambda: launcher.children["ticker"].proc is not None and
+        # the graph is up (every actor alive): a kill before that aborts the launch, by design
+        # ("exited ... before it was ready"). A heartbeat is not enough: the node sends them from
+        # its start, its pad/alive token only once ready (a kill in between failed once)
+        assert _wait(lambda: launcher.started_at is not None and
+                     launcher.children["ticker"].proc is not None and
                      launcher.children["ticker"].status is not None, 30)
         events = []
         tok = s.liveliness().declare_subscriber(
