@@ -173,8 +173,8 @@ class SequenceHMM:
         after it are observed (the last steps of a sequence with what there is). ``lag`` 0 is
         :meth:`filter`; a lag of the whole sequence is forward–backward's posterior. Each row
         is the filtered α_t times the backward message β_t over the lag steps only (Rabiner
-        1989, Eq. 27 with the backward pass of Eq. 24–25 cut at t + lag), normalised. Written here because
-        hmmlearn's forward–backward takes neither soft evidence nor a lag."""
+        1989, Eq. 27 with the backward pass of Eq. 24–25 cut at t + lag), normalised. Written
+        here because hmmlearn's forward–backward takes neither soft evidence nor a lag."""
         if int(lag) != lag or lag < 0:
             raise ValueError(f"lag must be a whole number of steps ≥ 0, got {lag!r}")
         alpha = self.filter(observations)
