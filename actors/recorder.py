@@ -7,7 +7,9 @@ file (messages published while no recorder ran are not on the bus to be had).
 
 It answers ``pad/history/<actor>`` (:mod:`pad.bus.history`): a restarted actor's recorded inputs
 and earlier output counts, read back from the file after recording everything that arrived
-before the query (so nothing published before the actor subscribed again is missed).
+before the query (so nothing published before the actor subscribed again is missed). What the
+killed predecessor sent last can still arrive after the answer, beside the restart's copy of it:
+that actor's outputs are then recorded once (:class:`pad.bus.history.RestartRepeats`).
 """
 from __future__ import annotations
 
@@ -57,9 +59,15 @@ async def run(node: Node, cfg: Config) -> None:
     next_flush = time.monotonic() + cfg.flush_s
     forget_at = time.monotonic() + 2 * CACHE_S   # no live copy of a cached message comes later
 
+    repeats = H.RestartRepeats()   # the sources answered a restart's history
+
     def record(key: str, payload: bytes) -> None:
-        if not (seen and _already(seen, key, payload)):
-            writer.add(key, payload, node.last_arrival_ns)
+        if seen and _already(seen, key, payload):
+            return
+        if repeats and _restart_repeat(repeats, key, payload, node.counters.repeats < 10):
+            node.counters.repeats += 1
+            return
+        writer.add(key, payload, node.last_arrival_ns)
 
     try:
         async for key, _hdr, payload in node.messages(idle_s=cfg.flush_s):
@@ -68,7 +76,7 @@ async def run(node: Node, cfg: Config) -> None:
             if seen and time.monotonic() > forget_at:
                 seen.clear()
             while not queries.empty():
-                _answer(queries.get_nowait(), node, record, writer, cfg.out)
+                _answer(queries.get_nowait(), node, record, writer, cfg.out, repeats)
                 next_flush = time.monotonic() + cfg.flush_s
             if time.monotonic() >= next_flush:
                 writer.flush()
@@ -77,8 +85,10 @@ async def run(node: Node, cfg: Config) -> None:
         writer.close()
 
 
-def _answer(query, node: Node, record, writer: RrdWriter, out: str) -> None:
-    """One history query: record what has arrived, flush, read the file back, reply."""
+def _answer(query, node: Node, record, writer: RrdWriter, out: str,
+            repeats: H.RestartRepeats) -> None:
+    """One history query: record what has arrived, flush, read the file back, reply; after a
+    restart's answer, that actor's outputs are watched for the ones recorded twice."""
     t0 = time.monotonic()
     request = query.payload.to_bytes() if query.payload else b""
     try:
@@ -100,6 +110,8 @@ def _answer(query, node: Node, record, writer: RrdWriter, out: str) -> None:
     except (RecordingError, H.HistoryError) as e:
         query.reply_err(str(e).encode())
         return
+    if not gap:   # before the reply: everything recorded after it is compared
+        repeats.watch(src, h.own)
     size = 0
     for part in H.reply_parts(h):
         query.reply(query.key_expr, part)
@@ -151,6 +163,21 @@ def _already(seen: dict, key: str, payload: bytes) -> bool:
     src = _src_of(payload)
     last = seen.get((key, src))
     return last is not None and S.read_header(payload).seq <= last
+
+
+def _restart_repeat(repeats: H.RestartRepeats, key: str, payload: bytes, say: bool) -> bool:
+    """A restarted actor's output the recording has already: its killed predecessor's copy
+    reached the recorder after the history's answer (bus.history.RestartRepeats)."""
+    try:
+        hdr = S.read_header(payload)
+    except S.SchemaError:
+        return False
+    if repeats.repeat(key, hdr.src, hdr.seq):
+        if say:
+            log.warning("recorder: %s seq %d from %s is recorded already (its killed predecessor's "
+                        "copy and its restart's): not recorded again", key, hdr.seq, hdr.src)
+        return True
+    return False
 
 
 def _src_of(payload: bytes) -> str | None:

@@ -114,6 +114,57 @@ def select(rows: Iterable, key_exprs: Sequence[str], src: str, src_of) -> Histor
     return out
 
 
+class RestartRepeats:
+    """The recorder's guard against recording a restarted actor's outputs twice.
+
+    A restart is told its predecessor published ``own[key]`` = N messages on a key; it
+    regenerates those unpublished and publishes from sequence number N on. What the predecessor
+    sent last can still be queued in Zenoh when the recorder answers, and arrives after the
+    answer with the same numbers N, N+1, … as the restart's. After :meth:`watch`, each of the
+    source's data keys keeps the last number recorded at or above N, and :meth:`repeat` says
+    whether a message is the second copy of one (not recorded). A number below N means the
+    actor counted from 0 again (it had no answer in time and started empty): that is new data,
+    and the key is not watched any more. Runtime keys (heartbeats, rejections) always start
+    from 0 and are never watched. Pure; the recorder is the shell.
+    """
+
+    def __init__(self) -> None:
+        self._own: dict[str, dict[str, int]] = {}   # source → what it was told it published
+        #: (key, source) → (N, the last number recorded), or None once it counted from 0 again
+        self._last: dict[tuple[str, str], tuple[int, int] | None] = {}
+
+    def __bool__(self) -> bool:
+        return bool(self._own)
+
+    def watch(self, src: str, own: dict[str, int]) -> None:
+        """``src`` was just answered its history: ``own`` is what it was told it published."""
+        self._own[src] = dict(own)
+        for k in [k for k in self._last if k[1] == src]:
+            del self._last[k]
+
+    def repeat(self, key: str, src: str | None, seq: int) -> bool:
+        """True when ``src``'s message ``seq`` on ``key`` was recorded once already."""
+        own = self._own.get(src) if src is not None else None
+        if own is None or key.startswith(RUNTIME_PREFIXES):
+            return False
+        k = (key, src)
+        if k in self._last:
+            w = self._last[k]
+            if w is None:
+                return False
+            n, last = w
+        else:
+            n = own.get(key, 0)
+            last = n - 1
+        if seq < n:   # numbered from 0 again: new data, and nothing left to compare with
+            self._last[k] = None
+            return False
+        if seq <= last:
+            return True
+        self._last[k] = (n, seq)
+        return False
+
+
 def reply_parts(h: History, **extra) -> Iterator[bytes]:
     """``h`` packed as the answer's replies (at least one, so an empty history is an answer);
     ``extra`` fields go into each (a cache answer's ``src``)."""

@@ -520,6 +520,50 @@ params = {{ rate_hz = 0, count = 300 }}
     assert none is not None and none.rows == []
 
 
+def test_a_restarts_output_is_recorded_once_when_its_predecessors_copy_comes_late(
+        tmp_path, endpoint):
+    """The race of a restart on a loaded machine, made to happen: the relay's predecessor
+    published echoes 0–9, the recorder answers the restart's history (10 of its own), and only
+    then do the predecessor's last echoes 10–12 arrive, beside the restart's 10–15. The file has
+    each once (before: 10–12 twice). A source that counted from 0 again is recorded whole."""
+    from pad.bus import history as H
+    from pad.bus.session import raw_publisher
+
+    rrd = tmp_path / "rec.rrd"
+    launcher, t, _ = _launch(f"""
+[actors.recorder]
+params = {{ out = "{rrd}", flush_s = 0.2 }}
+""", endpoint)
+    s = open_session(BusConfig.for_actor(connect=(endpoint,)))
+    echo = raw_publisher(s, "pad/test/echo")
+
+    def put(src, seqs):
+        for n in seqs:
+            echo.put(S.encode(S.Tick(n=n, values=np.zeros(16)), src=src, seq=n, t_src=n + 1,
+                              t_pub=time.time_ns()))
+
+    try:
+        assert _wait(lambda: launcher.started_at is not None, 60)
+        rec = launcher.children["recorder"]
+        put("relay", range(10))
+        put("ticker", range(5))
+        assert _wait(lambda: rec.status is not None and rec.status.msgs_in >= 15, 30)
+        assert H.ask(s, "relay", [], 10.0).own == {"pad/test/echo": 10}
+        assert H.ask(s, "ticker", [], 10.0).own == {"pad/test/echo": 5}
+        put("relay", range(10, 13))   # the predecessor's last, late
+        put("relay", range(10, 16))   # the restart's, numbered on from its history
+        put("ticker", range(3))       # the ticker had no answer in time and counted from 0
+        assert _wait(lambda: rec.status is not None and rec.status.msgs_in >= 15 + 12, 30)
+    finally:
+        s.close()
+        launcher.request_stop()
+        t.join(30)
+    rows = [r for r in read_raw(rrd) if r.key == "pad/test/echo"]
+    assert [r.seq for r in rows if S.read_header(r.payload).src == "relay"] == list(range(16))
+    assert [r.seq for r in rows if S.read_header(r.payload).src == "ticker"] == [0, 1, 2, 3, 4,
+                                                                                0, 1, 2]
+
+
 def _children_of_launcher(pid: int) -> list[int]:
     """Pids of the actors started by launcher ``pid`` (their command line names it)."""
     out = []

@@ -103,3 +103,30 @@ def test_a_gap_in_a_lossless_stream_is_filled_from_the_recording_before_the_next
     assert asked == [("pad/test/tick", "ticker", 2, 3), ("pad/test/tick", "ticker", 5, 11),
                      ("pad/test/tick", "ticker", 5, 11), ("pad/test/tick", "ticker", 5, 11)]
     assert degraded == 1   # 10 and 11 are nowhere
+
+
+def test_a_restarts_outputs_recorded_once_when_its_predecessors_last_come_after_the_answer():
+    """RestartRepeats: the relay was told it had published 10 echoes; its predecessor's echoes
+    10–12 reach the recorder after the answer, and so do its own 10–15: each once. Another
+    source, heartbeats and an actor that counted from 0 again (no answer in time) are kept."""
+    r = H.RestartRepeats()
+    assert not r
+    r.watch("relay", {"pad/test/echo": 10})
+    assert r
+    late = [r.repeat("pad/test/echo", "relay", s) for s in (10, 11, 12)]
+    restart = [r.repeat("pad/test/echo", "relay", s) for s in range(10, 16)]
+    assert late == [False] * 3
+    assert restart == [True, True, True, False, False, False]
+    # the other order: the restart's copies first, then the predecessor's late ones
+    r.watch("relay", {"pad/test/echo": 20})
+    assert [r.repeat("pad/test/echo", "relay", s) for s in (20, 21, 20, 21, 22)] == [
+        False, False, True, True, False]
+    assert not r.repeat("pad/test/echo", "ticker", 3)            # not a restarted source
+    assert not r.repeat("pad/test/echo", None, 3)                # no readable header
+    assert not any(r.repeat("pad/status/relay", "relay", 0) for _ in range(3))   # runtime key
+    # a key it had not published on before: numbered from 0, repeats still caught
+    assert [r.repeat("pad/test/other", "relay", s) for s in (0, 1, 0)] == [False, False, True]
+    # counted from 0 again (it started empty): new data, never dropped
+    r.watch("relay", {"pad/test/echo": 10})
+    assert [r.repeat("pad/test/echo", "relay", s) for s in (10, 11, 0, 1, 10, 11, 12)] == [
+        False] * 7
