@@ -80,6 +80,32 @@ def _rz(a):
     return R
 
 
+#: each arm joint's axis (0 x, 1 y, 2 z) and the sign of its angle for the right arm (the left
+#: arm mirrors the x and z rotations): shoulder y, x, z; elbow y, z; wrist y, x, z
+_ARM_AXES = np.array([1, 0, 2, 1, 2, 1, 0, 2])
+_ARM_SIGN = np.array([-1.0, -1.0, 1.0, -1.0, 1.0, -1.0, 1.0, 1.0])
+_PLANE = np.array([(1, 2), (2, 0), (0, 1)])[_ARM_AXES]    # the plane each rotation turns (i, k)
+_J = np.arange(8)
+_AT_ONE = 4 * _ARM_AXES                                    # flat (3 x 3) index of R[axis, axis]
+_J2 = np.r_[_J, _J]
+_AT_C = np.r_[4 * _PLANE[:, 0], 4 * _PLANE[:, 1]]          # R[i, i], R[k, k]
+_AT_MINUS_S = 3 * _PLANE[:, 0] + _PLANE[:, 1]              # R[i, k]
+_AT_S = 3 * _PLANE[:, 1] + _PLANE[:, 0]                    # R[k, i]
+
+
+def _arm_rotations(q: np.ndarray, side: int) -> np.ndarray:
+    """The eight elementary rotations of :meth:`HumanModel.arm_fk`, (..., 8, 3, 3), in one pass
+    (eight _rx/_ry/_rz calls were half of FK's cost in the IK loop; the same numbers)."""
+    a = q * (_ARM_SIGN * np.where(_ARM_AXES == 1, 1.0, float(side)))
+    c, s = np.cos(a), np.sin(a)
+    R = np.zeros(a.shape + (9,))
+    R[..., _J, _AT_ONE] = 1.0
+    R[..., _J2, _AT_C] = np.concatenate([c, c], axis=-1)
+    R[..., _J, _AT_MINUS_S] = -s
+    R[..., _J, _AT_S] = s
+    return R.reshape(a.shape + (3, 3))
+
+
 def rotvec_of(R: np.ndarray) -> np.ndarray:
     """Rotation vectors [rad] of rotation matrices, shape (..., 3, 3) → (..., 3)."""
     from scipy.spatial.transform import Rotation
@@ -122,9 +148,10 @@ class HumanModel:
         """FK of the right (``side=1``) or left (``-1``) arm; ``q`` shape (..., 8) [rad]."""
         q = np.asarray(q, dtype=float)
         seg = self.seg
-        R_sh = self.R_torso @ _ry(-q[..., 0]) @ _rx(-side * q[..., 1]) @ _rz(side * q[..., 2])
-        R_el = R_sh @ _ry(-q[..., 3]) @ _rz(side * q[..., 4])
-        R_hand = R_el @ _ry(-q[..., 5]) @ _rx(side * q[..., 6]) @ _rz(side * q[..., 7])
+        r = _arm_rotations(q, side)   # the eight joints' elementary rotations, (..., 8, 3, 3)
+        R_sh = self.R_torso @ r[..., 0, :, :] @ r[..., 1, :, :] @ r[..., 2, :, :]
+        R_el = R_sh @ r[..., 3, :, :] @ r[..., 4, :, :]
+        R_hand = R_el @ r[..., 5, :, :] @ r[..., 6, :, :] @ r[..., 7, :, :]
         sh = np.broadcast_to(self.shoulders[side], q.shape[:-1] + (3,))
         elbow = sh - seg.upper_arm * R_sh[..., :, 2]
         wrist = elbow - seg.forearm * R_el[..., :, 2]
@@ -189,20 +216,24 @@ class HumanModel:
         eps = 1e-6
         eye = eps * np.eye(N_ARM)
         I = np.eye(N_ARM)
+        damp_p, damp_o = damping ** 2 * np.eye(3), (3 * damping) ** 2 * np.eye(3)
+        qs = np.empty((N_ARM + 1, N_ARM))   # q, then q with each joint nudged by eps
         err = np.inf
         for _ in range(max_iter):
-            pose = self.arm_fk(np.vstack([q, q + eye]), side)
+            qs[0] = q
+            np.add(q, eye, out=qs[1:])
+            pose = self.arm_fk(qs, side)
             E = self._errors(pose, palm, R_hand)        # (9, 3|6): unperturbed, then each joint
             e = E[0]
             err = float(np.sqrt(e[:3] @ e[:3]))
             J = (E[0] - E[1:]).T / eps                  # d(residual)/dq, shape (3|6, 8)
             Jp = J[:3]
-            Jp_pinv = np.linalg.solve(Jp @ Jp.T + damping ** 2 * np.eye(3), Jp).T
+            Jp_pinv = np.linalg.solve(Jp @ Jp.T + damp_p, Jp).T
             dq = Jp_pinv @ e[:3]
             N = I - Jp_pinv @ Jp
             if R_hand is not None:
                 Jo = J[3:] @ N
-                Jo_pinv = np.linalg.solve(Jo @ Jo.T + (3 * damping) ** 2 * np.eye(3), Jo).T
+                Jo_pinv = np.linalg.solve(Jo @ Jo.T + damp_o, Jo).T
                 dq = dq + Jo_pinv @ (e[3:] - J[3:] @ dq)
                 N = N - Jo_pinv @ Jo
             dq = dq + N @ (posture_gain * (self.rest - q))

@@ -469,3 +469,18 @@ def test_pad_sim_reach_takes_each_scenarios_own_repeats():
                 "--repeats", "2")
     assert p.returncode != 0 and "one routine (repeats 1), got 2" in p.stderr
     assert "Traceback" not in p.stderr
+
+
+def test_arm_fk_builds_its_rotations_in_one_pass_with_the_same_numbers():
+    """arm_fk's one-pass rotations (core.human._arm_rotations) are the chain of elementary
+    rotations it replaced, bit for bit, for both arms and a batch (the renders must not move)."""
+    from pad.core.human import _arm_rotations, _rx, _ry, _rz
+
+    q = np.random.default_rng(3).uniform(-2, 2, (5, 8))
+    for side in (1, -1):
+        r = _arm_rotations(q, side)
+        want = [_ry(-q[:, 0]), _rx(-side * q[:, 1]), _rz(side * q[:, 2]), _ry(-q[:, 3]),
+                _rz(side * q[:, 4]), _ry(-q[:, 5]), _rx(side * q[:, 6]), _rz(side * q[:, 7])]
+        for j, w in enumerate(want):
+            assert np.array_equal(r[:, j], w), (side, j)
+        assert np.array_equal(_arm_rotations(q[0], side), r[0])
