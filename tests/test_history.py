@@ -130,3 +130,28 @@ def test_a_restarts_outputs_recorded_once_when_its_predecessors_last_come_after_
     r.watch("relay", {"pad/test/echo": 10})
     assert [r.repeat("pad/test/echo", "relay", s) for s in (10, 11, 0, 1, 10, 11, 12)] == [
         False] * 7
+
+
+def test_with_no_recorder_a_source_that_restarted_and_counts_from_0_again_is_taken(monkeypatch):
+    """Node in a graph with no recorder (PAD_HISTORY=0): nothing regenerates a restart's
+    outputs, so ticks 0–4 and then 0–2 again are a source that restarted empty: all eight are
+    taken, none dropped as a repeat. With a recorder (the default) the second 0–2 are repeats."""
+    import asyncio
+
+    from pad.actors.runtime import Node
+    from pad.bus import BusConfig, open_session
+
+    async def main():
+        session = open_session(BusConfig("peer"))
+        try:
+            node = Node(session, "witness", "counter")
+            node.subscribe("pad/test/tick", S.Tick)
+            for seq in (0, 1, 2, 3, 4, 0, 1, 2):
+                node.inbox.push(("pad/test/tick", _tick("ticker", seq), (S.Tick,)))
+            return [h.seq for _k, h, _m in node.drain()], node.counters.repeats
+        finally:
+            session.close()
+
+    assert asyncio.run(main()) == ([0, 1, 2, 3, 4], 3)
+    monkeypatch.setenv("PAD_HISTORY", "0")
+    assert asyncio.run(main()) == ([0, 1, 2, 3, 4, 0, 1, 2], 0)
