@@ -121,17 +121,23 @@ class RestartRepeats:
     regenerates those unpublished and publishes from sequence number N on. What the predecessor
     sent last can still be queued in Zenoh when the recorder answers, and arrives after the
     answer with the same numbers N, N+1, … as the restart's. After :meth:`watch`, each of the
-    source's data keys keeps the last number recorded at or above N, and :meth:`repeat` says
-    whether a message is the second copy of one (not recorded). A number below N means the
+    source's data keys keeps the highest number recorded at or above N and the ones under it
+    that were not, and :meth:`repeat` says whether a message is the second copy of one (not
+    recorded). A number below N means the
     actor counted from 0 again (it had no answer in time and started empty): that is new data,
     and the key is not watched any more. Runtime keys (heartbeats, rejections) always start
     from 0 and are never watched. Pure; the recorder is the shell.
     """
 
+    #: a jump in numbers up to this long is remembered number by number, so the restart's copy
+    #: of a message the predecessor's late ones lacked is still recorded
+    HOLES_MAX = 4096
+
     def __init__(self) -> None:
         self._own: dict[str, dict[str, int]] = {}   # source → what it was told it published
-        #: (key, source) → (N, the last number recorded), or None once it counted from 0 again
-        self._last: dict[tuple[str, str], tuple[int, int] | None] = {}
+        #: (key, source) → [N, the highest number recorded, the numbers under it not recorded],
+        #: or None once it counted from 0 again
+        self._seen: dict[tuple[str, str], list | None] = {}
 
     def __bool__(self) -> bool:
         return bool(self._own)
@@ -139,8 +145,8 @@ class RestartRepeats:
     def watch(self, src: str, own: dict[str, int]) -> None:
         """``src`` was just answered its history: ``own`` is what it was told it published."""
         self._own[src] = dict(own)
-        for k in [k for k in self._last if k[1] == src]:
-            del self._last[k]
+        for k in [k for k in self._seen if k[1] == src]:
+            del self._seen[k]
 
     def repeat(self, key: str, src: str | None, seq: int) -> bool:
         """True when ``src``'s message ``seq`` on ``key`` was recorded once already."""
@@ -148,21 +154,25 @@ class RestartRepeats:
         if own is None or key.startswith(RUNTIME_PREFIXES):
             return False
         k = (key, src)
-        if k in self._last:
-            w = self._last[k]
-            if w is None:
-                return False
-            n, last = w
-        else:
+        if k not in self._seen:
             n = own.get(key, 0)
-            last = n - 1
-        if seq < n:   # numbered from 0 again: new data, and nothing left to compare with
-            self._last[k] = None
+            self._seen[k] = [n, n - 1, set()]
+        w = self._seen[k]
+        if w is None:
             return False
-        if seq <= last:
-            return True
-        self._last[k] = (n, seq)
-        return False
+        n, last, holes = w
+        if seq < n:   # numbered from 0 again: new data, and nothing left to compare with
+            self._seen[k] = None
+            return False
+        if seq > last:
+            if seq - last - 1 <= self.HOLES_MAX:
+                holes.update(range(last + 1, seq))
+            w[1] = seq
+            return False
+        if seq in holes:
+            holes.discard(seq)
+            return False
+        return True
 
 
 def reply_parts(h: History, **extra) -> Iterator[bytes]:

@@ -126,32 +126,45 @@ def test_a_restarts_outputs_recorded_once_when_its_predecessors_last_come_after_
     assert not any(r.repeat("pad/status/relay", "relay", 0) for _ in range(3))   # runtime key
     # a key it had not published on before: numbered from 0, repeats still caught
     assert [r.repeat("pad/test/other", "relay", s) for s in (0, 1, 0)] == [False, False, True]
+    # the predecessor's late copies with a hole (11 lost): the restart's 11 fills it
+    r.watch("relay", {"pad/test/echo": 10})
+    assert [r.repeat("pad/test/echo", "relay", s) for s in (10, 12, 10, 11, 12, 13, 11)] == [
+        False, False, True, False, True, False, True]
     # counted from 0 again (it started empty): new data, never dropped
     r.watch("relay", {"pad/test/echo": 10})
     assert [r.repeat("pad/test/echo", "relay", s) for s in (10, 11, 0, 1, 10, 11, 12)] == [
         False] * 7
 
 
-def test_with_no_recorder_a_source_that_restarted_and_counts_from_0_again_is_taken(monkeypatch):
+def test_with_no_recorder_a_live_source_that_restarted_and_counts_from_0_again_is_taken(
+        monkeypatch):
     """Node in a graph with no recorder (PAD_HISTORY=0): nothing regenerates a restart's
-    outputs, so ticks 0–4 and then 0–2 again are a source that restarted empty: all eight are
-    taken, none dropped as a repeat. With a recorder (the default) the second 0–2 are repeats."""
+    outputs. Ticks 0–4, then 0–2 again later in sensor time, are a live source restarted empty:
+    all eight are taken. Sent again at their first times (a seeded source started over), the
+    second 0–2 are dropped, and so they are with a recorder (the default) whatever the time."""
     import asyncio
 
     from pad.actors.runtime import Node
     from pad.bus import BusConfig, open_session
 
-    async def main():
+    def tick(seq, t):
+        return S.encode(S.Tick(n=seq, values=np.zeros(16)), src="ticker", seq=seq, t_src=t,
+                        t_pub=t)
+
+    async def main(again_at):
         session = open_session(BusConfig("peer"))
         try:
             node = Node(session, "witness", "counter")
             node.subscribe("pad/test/tick", S.Tick)
-            for seq in (0, 1, 2, 3, 4, 0, 1, 2):
-                node.inbox.push(("pad/test/tick", _tick("ticker", seq), (S.Tick,)))
+            sent = [tick(i, 1 + i) for i in range(5)] + [tick(i, again_at + i) for i in range(3)]
+            for payload in sent:
+                node.inbox.push(("pad/test/tick", payload, (S.Tick,)))
             return [h.seq for _k, h, _m in node.drain()], node.counters.repeats
         finally:
             session.close()
 
-    assert asyncio.run(main()) == ([0, 1, 2, 3, 4], 3)
+    monkeypatch.delenv("PAD_HISTORY", raising=False)
+    assert asyncio.run(main(100)) == ([0, 1, 2, 3, 4], 3)
     monkeypatch.setenv("PAD_HISTORY", "0")
-    assert asyncio.run(main()) == ([0, 1, 2, 3, 4, 0, 1, 2], 0)
+    assert asyncio.run(main(100)) == ([0, 1, 2, 3, 4, 0, 1, 2], 0)
+    assert asyncio.run(main(1)) == ([0, 1, 2, 3, 4], 3)

@@ -476,11 +476,13 @@ def test_arm_fk_builds_its_rotations_in_one_pass_with_the_same_numbers():
     rotations it replaced, bit for bit, for both arms and a batch (the renders must not move)."""
     from pad.core.human import _arm_rotations, _rx, _ry, _rz
 
-    q = np.random.default_rng(3).uniform(-2, 2, (5, 8))
+    q = np.random.default_rng(3).uniform(-2, 2, (4, 5, 8))
+    q[0, 0] = [0.0, -0.0, 1e-300, -1e-300, np.pi, -np.pi, 0.0, 2.0]   # signed zeros, tiny, π
     for side in (1, -1):
         r = _arm_rotations(q, side)
-        want = [_ry(-q[:, 0]), _rx(-side * q[:, 1]), _rz(side * q[:, 2]), _ry(-q[:, 3]),
-                _rz(side * q[:, 4]), _ry(-q[:, 5]), _rx(side * q[:, 6]), _rz(side * q[:, 7])]
+        a = q.transpose(2, 0, 1)   # joint first
+        want = [_ry(-a[0]), _rx(-side * a[1]), _rz(side * a[2]), _ry(-a[3]), _rz(side * a[4]),
+                _ry(-a[5]), _rx(side * a[6]), _rz(side * a[7])]
         for j, w in enumerate(want):
-            assert np.array_equal(r[:, j], w), (side, j)
-        assert np.array_equal(_arm_rotations(q[0], side), r[0])
+            assert r[..., j, :, :].tobytes() == w.tobytes(), (side, j)
+        assert _arm_rotations(q[1, 2], side).tobytes() == r[1, 2].tobytes()
