@@ -249,18 +249,22 @@ class HumanModel:
     @staticmethod
     def _errors(pose: ArmPose, palm, R_hand) -> np.ndarray:
         """Weighted residuals [m] of a batch of poses against the target: (B, 3) or (B, 6)."""
-        ep = palm - pose.palm
         if R_hand is None:
-            return ep
+            return palm - pose.palm
+        out = np.empty(pose.palm.shape[:-1] + (6,))
+        np.subtract(palm, pose.palm, out=out[:, :3])
         R_err = R_hand @ np.swapaxes(pose.R_hand, -1, -2)
         # log map of R_err, vectorised and safe at small angles
         cos = np.clip((np.trace(R_err, axis1=-2, axis2=-1) - 1) / 2, -1.0, 1.0)
         ang = np.arccos(cos)
-        v = np.stack([R_err[:, 2, 1] - R_err[:, 1, 2], R_err[:, 0, 2] - R_err[:, 2, 0],
-                      R_err[:, 1, 0] - R_err[:, 0, 1]], -1)
+        v = out[:, 3:]   # filled in place, then scaled: the rotation vector's axis part
+        np.subtract(R_err[:, 2, 1], R_err[:, 1, 2], out=v[:, 0])
+        np.subtract(R_err[:, 0, 2], R_err[:, 2, 0], out=v[:, 1])
+        np.subtract(R_err[:, 1, 0], R_err[:, 0, 1], out=v[:, 2])
         sin = np.sin(ang)
         scale = np.where(ang < 1e-6, 0.5, ang / (2 * np.where(sin == 0, 1.0, sin)))
-        return np.concatenate([ep, ORIENT_WEIGHT * v * scale[:, None]], axis=-1)
+        v[...] = ORIENT_WEIGHT * v * scale[:, None]
+        return out
 
     def solve_trajectory(self, palms: np.ndarray, R_hands: np.ndarray | None, side: int = 1,
                          q0: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
