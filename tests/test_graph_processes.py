@@ -544,6 +544,7 @@ params = {{ out = "{rrd}", flush_s = 0.2 }}
 
     try:
         assert _wait(lambda: launcher.started_at is not None, 60)
+        assert _wait(lambda: echo.matching_status.matching, 30)   # the recorder hears this one
         rec = launcher.children["recorder"]
         put("relay", range(10))
         put("ticker", range(5))
