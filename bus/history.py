@@ -123,10 +123,10 @@ class RestartRepeats:
     answer with the same numbers N, N+1, … as the restart's. After :meth:`watch`, each of the
     source's data keys keeps the highest number recorded at or above N and the ones under it
     that were not, and :meth:`repeat` says whether a message is the second copy of one (not
-    recorded). A number below N means the
-    actor counted from 0 again (it had no answer in time and started empty): that is new data,
-    and the key is not watched any more. Runtime keys (heartbeats, rejections) always start
-    from 0 and are never watched. Pure; the recorder is the shell.
+    recorded). A number below N means the actor counted from 0 again (it had no answer in time
+    and started empty): that is new data, and the key is not watched any more. Runtime keys
+    (heartbeats, rejections) always start from 0 and are never watched. Pure; the recorder is
+    the shell.
     """
 
     #: a jump in numbers up to this long is remembered number by number, so the restart's copy
