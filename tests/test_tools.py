@@ -202,6 +202,7 @@ def test_chaos_flood_100k(tmp_path, endpoint):
 
 
 @pytest.mark.slow
+@pytest.mark.timeout(1800)   # three demos (clean, two kills): 5 min here, over pytest's 300 s
 def test_chaos_kill_of_the_object_recognizer_and_the_executor_leaves_script_and_execution(
         tmp_path):
     """Issue 8: kill -9 mid-demo of the two actors with the most state (the object recognizer:
