@@ -62,11 +62,18 @@ async def run(node: Node, cfg: Config) -> None:
     repeats = H.RestartRepeats()   # the sources answered a restart's history
 
     def record(key: str, payload: bytes) -> None:
-        if seen and _already(seen, key, payload):
-            return
-        if repeats and _restart_repeat(repeats, key, payload, node.counters.repeats < 10):
-            node.counters.repeats += 1
-            return
+        hdr = _header_of(payload) if seen or repeats else None   # read once, only when needed
+        if hdr is not None:
+            last = seen.get((key, hdr.src))
+            if last is not None and hdr.seq <= last:   # a live copy of one the caches gave
+                return
+            if repeats.repeat(key, hdr.src, hdr.seq):   # a restart's output recorded already
+                node.counters.repeats += 1
+                if node.counters.repeats <= 10:
+                    log.warning("recorder: %s seq %d from %s is recorded already (its killed "
+                                "predecessor's copy and its restart's): not recorded again",
+                                key, hdr.seq, hdr.src)
+                return
         writer.add(key, payload, node.last_arrival_ns)
 
     try:
@@ -158,33 +165,16 @@ def _fetch_missed(node: Node, earlier: list, writer: RrdWriter) -> dict:
     return seen
 
 
-def _already(seen: dict, key: str, payload: bytes) -> bool:
-    """A live message the caches already gave the restarted recorder."""
-    src = _src_of(payload)
-    last = seen.get((key, src))
-    return last is not None and S.read_header(payload).seq <= last
-
-
-def _restart_repeat(repeats: H.RestartRepeats, key: str, payload: bytes, say: bool) -> bool:
-    """A restarted actor's output the recording has already: its killed predecessor's copy
-    reached the recorder after the history's answer (bus.history.RestartRepeats)."""
+def _header_of(payload: bytes) -> S.Header | None:
     try:
-        hdr = S.read_header(payload)
+        return S.read_header(payload)
     except S.SchemaError:
-        return False
-    if repeats.repeat(key, hdr.src, hdr.seq):
-        if say:
-            log.warning("recorder: %s seq %d from %s is recorded already (its killed predecessor's "
-                        "copy and its restart's): not recorded again", key, hdr.seq, hdr.src)
-        return True
-    return False
+        return None
 
 
 def _src_of(payload: bytes) -> str | None:
-    try:
-        return S.read_header(payload).src
-    except S.SchemaError:
-        return None
+    hdr = _header_of(payload)
+    return None if hdr is None else hdr.src
 
 
 def _earlier_part(out: str) -> list:
