@@ -20,11 +20,13 @@ applied to step i, which :func:`assembly_state` tests rely on. Table 5.4 carries
 model forward: after step 3 the scan of CP3, expressed in the reference part's frame by
 :func:`carry_forward`, is the reference model of step 4.
 
-Symmetry. A rotationally symmetric part (bolt, nut, screw) has an unobservable rotation about its
-axis; a plain box board looks the same turned 180° about its vertical axis. "For some
-symmetrical parts, the rotation angle cannot be uniquely determined" (5.4.3): the result says so
-(``symmetry_ambiguous`` and which of ψ, θ, φ), and picks the branch closest to the previous state
-(continuity) rather than the arbitrary one RANSAC found.
+Symmetry. A solid of revolution (nut, screw) has an unobservable rotation about its axis; a plain
+box board looks the same turned 180° about its vertical axis. "For some symmetrical parts, the
+rotation angle cannot be uniquely determined" (5.4.3): the result says so (``symmetry_ambiguous``
+and which of ψ, θ, φ), and picks the branch closest to the previous state (continuity) rather
+than the arbitrary one RANSAC found. The square bolt is round at the registration's voxel, but
+its head shows its turn in the scan's finer detail (:func:`observe_turn`), so Eq. 5.15's 30°
+wrench is estimated, not assumed.
 
 Failures are values, not made-up states: an empty cloud, too few points, or a result whose
 overlap (fitness) is below a threshold gives a :class:`RegistrationFailure` / :class:`StateFailure`
@@ -39,6 +41,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 import open3d as o3d
+from scipy.optimize import minimize_scalar
 from scipy.spatial import cKDTree
 
 from . import pointcloud as pc
@@ -48,7 +51,8 @@ __all__ = [
     "MIN_POINTS", "Registration", "RegistrationFailure", "Symmetry", "AssemblyState",
     "StateFailure", "part_voxel", "register", "register_hypotheses", "state_from_transform",
     "transform_from_state",
-    "assembly_state", "pose_change", "rotational_symmetry", "ambiguous_angle", "carry_forward",
+    "assembly_state", "pose_change", "rotational_symmetry", "observe_turn", "ambiguous_angle",
+    "carry_forward",
     "estimate_state", "rotation_error_deg", "axis_error_deg",
 ]
 
@@ -551,6 +555,60 @@ def _closest_about_axis(S: np.ndarray, S_prev: np.ndarray, sym: Symmetry) -> np.
     return sym.rotation(float(np.arctan2(B, A)))
 
 
+TURN_STEP_DEG = 4.0     # the turn profile's coarse sampling
+#: the turn profile's worst RMS over its best at least this → the turn is observed
+TURN_CONTRAST = 1.15
+
+
+def observe_turn(part: np.ndarray, scene: np.ndarray, T_part: np.ndarray, sym: Symmetry,
+                 voxel: float) -> tuple[np.ndarray, float | None]:
+    """The turn about a part's symmetry axis, where the scene shows it although the model is a
+    solid of revolution at the registration's voxel: the dissertation's square bolt (5.4.3) has
+    a square head on a round shaft, so its turn — Eq. 5.15's 30° wrench — is in the scan's
+    finer detail. The ``scene`` points around the registered part (``T_part``), in its frame,
+    are compared with the model turned about ``sym``'s axis: the RMS of each scene point's
+    distance to the nearest model point (scene → model, so the faces the assembly hides do not
+    count), every :data:`TURN_STEP_DEG` on the scene thinned to the voxel (measured on the
+    six-step task's scans, worst over best: the nut and the screw 1.05–1.08, the square bolt
+    1.25–1.39). When it is at least :data:`TURN_CONTRAST`, the turn is observed: of the minima
+    within a quarter of the profile's depth of the deepest (a square's four), the nearest to the
+    pose as given (the continuity prior's branch) is taken, then refined on the scene thinned to
+    a third of the voxel within two steps of it (scipy's bounded Brent search; near its minimum
+    the profile is smooth only at that finer resolution). Returns
+    ``(T_part · turn, turn [deg])``, or ``(T_part, None)`` when the profile is flat (a solid of
+    revolution) or the scene holds too few points of the part."""
+    a = sym.axis / np.linalg.norm(sym.axis)
+    loc = pc.transform(_inv(T_part), np.asarray(scene, float)) - sym.center
+    rel = np.asarray(part, float) - sym.center
+    h_m = rel @ a
+    r_max = float(np.max(np.linalg.norm(rel - np.outer(h_m, a), axis=1)))
+    h = loc @ a
+    r = np.linalg.norm(loc - np.outer(h, a), axis=1)
+    near = loc[(h >= h_m.min() - voxel) & (h <= h_m.max() + voxel) & (r <= r_max + voxel)]
+    if len(near) < MIN_POINTS:
+        return T_part, None
+    tree = cKDTree(rel)
+
+    def profile(pts: np.ndarray, angles) -> np.ndarray:   # the model turned by +α is the scene
+        R = np.stack([_axis_angle(a, -np.deg2rad(x)) for x in angles])          # turned by −α
+        d = tree.query((pts @ R.transpose(0, 2, 1)).reshape(-1, 3), workers=-1)[0]
+        return np.sqrt(np.mean(d.reshape(len(R), -1) ** 2, axis=1))
+
+    angles = np.arange(-180.0, 180.0, TURN_STEP_DEG)
+    rms = profile(np.asarray(pc.downsample(pc.to_o3d(near), voxel).points), angles)
+    lo, hi = float(rms.min()), float(rms.max())
+    if hi < TURN_CONTRAST * lo:
+        return T_part, None
+    prev, nxt = np.roll(rms, 1), np.roll(rms, -1)
+    minima = np.flatnonzero((rms <= prev) & (rms <= nxt) & (rms <= lo + 0.25 * (hi - lo)))
+    c = float(angles[minima[np.argmin(np.abs(angles[minima]))]])
+    fine = np.asarray(pc.downsample(pc.to_o3d(near), voxel / 3).points)
+    turn = float(minimize_scalar(lambda x: profile(fine, [x])[0], method="bounded",
+                                 bounds=(c - 2 * TURN_STEP_DEG, c + 2 * TURN_STEP_DEG),
+                                 options={"xatol": 0.1}).x)
+    return T_part @ sym.rotation(np.deg2rad(turn)), turn
+
+
 def _trimmed_icp(source: np.ndarray, target: np.ndarray, T: np.ndarray, voxel: float,
                  keep_within: float = 1.5) -> np.ndarray:
     """Point-to-point ICP (within 0.8 voxel, on half-voxel clouds) of only those source points
@@ -739,6 +797,9 @@ def estimate_state(reference_model: np.ndarray, part_model: np.ndarray, assemble
     t1 = time.perf_counter()
     T_trim = _trimmed_icp(part, rest, r_part.T, v_part)
     P_r, P_p = _resolve_branches(r_ref.T, T_trim, sym_r, sym_p, S_prior)
+    turn = None
+    if sym_p.continuous:     # round at the voxel; its turn may still show (a square head)
+        P_p, turn = observe_turn(part, rest, P_p, sym_p, v_part)
     r_part = replace(r_part, time_s=r_part.time_s + time.perf_counter() - t1)
     if previous is not None:
         S = assembly_state(pose_change(previous.T_ref, P_r), pose_change(previous.T_part, P_p),
@@ -747,7 +808,7 @@ def estimate_state(reference_model: np.ndarray, part_model: np.ndarray, assemble
     else:
         S = assembly_state(P_r, P_p)
         case = 2
-    amb = sym_p.any
+    amb = sym_p.any and turn is None
     return AssemblyState(S, state_from_transform(S), P_r, P_p, replace(r_ref, T=P_r),
                          replace(r_part, T=P_p), case, amb,
                          ambiguous_angle(S, sym_p.axis) if amb else None, sym_r.order,

@@ -107,8 +107,10 @@ def shapes(name: str) -> tuple[Primitive, ...]:
                     Primitive("box", (0.13, 0.02, 0.02), (0.0, 0, 0.19), c),
                     Primitive("box", (0.13, 0.02, 0.02), (0.0, 0, 0.01), c),
                     Primitive("cyl", (0.006, 0.14, "z"), (0.05, 0, 0.11), STEEL)),
+        # 5.4.3's "square bolt": a square head (so a turn of the wrench shows, Eq. 5.15) on a
+        # round shaft
         "bolt": (Primitive("cyl", (0.005, 0.052, "z"), (0, 0, 0.026), c),
-                 Primitive("cyl", (0.009, 0.008, "z"), (0, 0, 0.056), c)),
+                 Primitive("box", (0.018, 0.018, 0.008), (0, 0, 0.056), c)),
         "screw": (Primitive("cyl", (0.003, 0.044, "z"), (0, 0, 0.022), c),
                   Primitive("cyl", (0.006, 0.006, "z"), (0, 0, 0.047), c)),
         "cup": (Primitive("cyl", (0.04, 0.10, "z"), (0, 0, 0.05), c),

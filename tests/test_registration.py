@@ -149,7 +149,7 @@ def test_symmetry_of_the_models(scanned):
 
 def test_estimate_state_of_an_inserted_bolt(scanned):
     """Step 1 of Table 5.4 on synthetic scans: S within 2 mm of the truth — not of its 180° twin:
-    the board's off-centre holes decide the branch — the bolt's turn reported ambiguous (φ)."""
+    the board's off-centre holes decide the branch — and the square bolt's turn observed."""
     cam = scans.scanner_camera()
     try:
         truth = scans.pose([0.043, 0.0, 0.054])
@@ -159,14 +159,39 @@ def test_estimate_state_of_an_inserted_bolt(scanned):
     st = R.estimate_state(scanned["board"], scanned["bolt"], cm.xyz, seed=0)
     assert st.ok, st
     assert np.linalg.norm(st.S[:3, 3] - truth[:3, 3]) < 0.002
-    assert R.axis_error_deg(st.S, truth, [0, 0, 1]) < 1.5
-    assert st.case == 2 and st.symmetry_ambiguous and st.ambiguous_angle == "phi"
+    assert R.rotation_error_deg(st.S, truth) < 3.0      # the whole rotation, its turn too
+    assert st.case == 2 and not st.symmetry_ambiguous and st.ambiguous_angle is None
     assert st.reference_symmetry == 0   # nearly 2-fold, but the data decided the branch
     board_twin = R.decide_reference_branch(
         scanned["board"], cm.xyz, st.T_ref @ R.rotational_symmetry(scanned["board"]).rotation(np.pi),
         R.rotational_symmetry(scanned["board"]), R.part_voxel(scanned["board"]))
     assert R.rotation_error_deg(board_twin[0], st.T_ref) < 1.0   # from the twin back to it
     assert set(st.state) == {"D_x", "D_y", "D_z", "psi", "theta", "phi"}
+
+
+def test_the_square_bolts_wrench_turn_is_observed_and_a_round_screws_turn_is_not(scanned):
+    """Eq. 5.15: the bolt wrenched 30° gives φ ≈ 30° (the dissertation: 31.47°), although its
+    model is round at the registration's voxel (a square head on a round shaft); the screw, a
+    solid of revolution, has its turn reported ambiguous (φ) and resolved toward the prior."""
+    cam = scans.scanner_camera()
+    rng = np.random.default_rng(12)
+    try:
+        screw = scans.scan_part("screw", rng, cam).xyz
+        bolt_T = scans.pose([0.043, 0.0, 0.054], np.deg2rad(30))
+        screw_T = scans.pose([-0.03, 0.0, 0.02], np.deg2rad(50))
+        wrenched = scans.scan_assembly("red board", {"bolt": bolt_T}, rng, cam)
+        screwed = scans.scan_assembly("red board", {"screw": screw_T}, rng, cam)
+    finally:
+        cam.close()
+    assert R.rotational_symmetry(scanned["bolt"]).continuous    # round at the voxel
+    st = R.estimate_state(scanned["board"], scanned["bolt"], wrenched.xyz, seed=0)
+    assert st.ok and not st.symmetry_ambiguous
+    assert np.degrees(st.state["phi"]) == pytest.approx(30.0, abs=3.0)
+    assert R.rotation_error_deg(st.S, bolt_T) < 3.0
+    st = R.estimate_state(scanned["board"], screw, screwed.xyz, seed=0)
+    assert st.ok and st.symmetry_ambiguous and st.ambiguous_angle == "phi"
+    assert abs(np.degrees(st.state["phi"])) < 1.0               # the prior's turn, not 50°
+    assert R.axis_error_deg(st.S, screw_T, [0, 0, 1]) < 2.0
 
 
 def test_icp_from_many_starts_on_threads_equals_icp_from_each(scanned):

@@ -11,10 +11,11 @@ Eq. 5.13–5.18).
   timeline's truth (:func:`pad.sims.scans.step_truths`). The part models are scanned afresh for
   every repetition.
 
-  Errors: translation ‖D_est − D_true‖ [mm]; rotation — for a part symmetric about its axis
-  (bolt, nut, screw) the angle between the estimated and true axes, the only observable part
-  (its turn about the axis is reported ambiguous, Eq. 5.15's 30° wrench included); otherwise the
-  full rotation angle. The red board's two holes are off centre (43 mm and −30 mm), so its 180°
+  Errors: translation ‖D_est − D_true‖ [mm]; rotation — the full rotation angle, except where the
+  estimate reports the part's turn about its axis unobservable (a solid of revolution: the nut,
+  the screw), where it is the angle between the estimated and true axes. The square bolt's
+  turn, Eq. 5.15's 30° wrench included, is observed (:func:`pad.core.registration.observe_turn`)
+  and counted. The red board's two holes are off centre (43 mm and −30 mm), so its 180°
   turn is a different cloud in two hole-sized patches only; :func:`pad.core.registration.
   decide_reference_branch` lets the data decide between the two. Errors are given strictly,
   against the timeline's board frame (``strict``), and modulo that turn (``error``), with the
@@ -47,7 +48,6 @@ __all__ = ["evaluate_registration", "six_step", "points_kept", "flipped_bolt"]
 
 STEP_MODELS = {0: ("red board", "bolt"), 1: ("red board", "bolt"), 2: ("red board", "bolt"),
                3: ("CP3", "nut"), 4: ("CP4", "screw"), 5: ("CP4", "screw")}
-SYMMETRIC_PARTS = ("bolt", "nut", "screw")     # solids of revolution about their z axis
 BOARD_TWIN = scans.pose([0.0, 0.0, 0.0], np.pi)  # the red board turned 180° (nearly itself)
 FRACTIONS = (0.05, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.8, 1.0)
 INITIAL_ANGLES_DEG = (0.0, 90.0, 180.0, 270.0)
@@ -66,9 +66,9 @@ def _stats(v) -> dict:
     return {"median": _r(np.median(v)), "max": _r(v.max()), "mean": _r(v.mean()), "n": int(len(v))}
 
 
-def _errors(S: np.ndarray, truth: np.ndarray, part: str) -> tuple[float, float]:
+def _errors(S: np.ndarray, truth: np.ndarray, turn_unobserved: bool) -> tuple[float, float]:
     t = float(np.linalg.norm(S[:3, 3] - truth[:3, 3]) * 1e3)
-    if part in SYMMETRIC_PARTS:
+    if turn_unobserved:
         r = REG.axis_error_deg(S, truth, [0.0, 0.0, 1.0])
     else:
         r = REG.rotation_error_deg(S, truth)
@@ -100,7 +100,7 @@ def six_step(seed: int, repetitions: int, progress: Callable[[str], None] = lamb
         raise ValueError(f"repetitions must be ≥ 1, got {repetitions}")
     cam = scans.scanner_camera()
     per_step: list[dict] = [dict(t=[], r=[], t_strict=[], r_strict=[], twin=0, rms=[],
-                                 rms_ref=[], time=[], time_total=[], fail=[], ok=0)
+                                 rms_ref=[], time=[], time_total=[], fail=[], ok=0, axis_only=0)
                             for _ in range(6)]
     examples: list[dict] = []
     reg_times: list[float] = []
@@ -140,8 +140,9 @@ def six_step(seed: int, repetitions: int, progress: Callable[[str], None] = lamb
                 reg_times += [st.reference.time_s, st.part.time_s]
                 acc["rms"].append(st.part.rmse * 1e3)
                 acc["rms_ref"].append(st.reference.rmse * 1e3)
-                strict = _errors(st.S, truth.T_ref_part, part_name)
-                twin = _errors(st.S, BOARD_TWIN @ truth.T_ref_part, part_name)
+                strict = _errors(st.S, truth.T_ref_part, st.symmetry_ambiguous)
+                twin = _errors(st.S, BOARD_TWIN @ truth.T_ref_part, st.symmetry_ambiguous)
+                acc["axis_only"] += int(st.symmetry_ambiguous)
                 use_twin = twin[0] + twin[1] < strict[0] + strict[1]
                 best = twin if use_twin else strict
                 acc["t"].append(best[0])
@@ -175,8 +176,10 @@ def six_step(seed: int, repetitions: int, progress: Callable[[str], None] = lamb
             "strict": {"translation_mm": _stats(acc["t_strict"]),
                        "rotation_deg": _stats(acc["r_strict"]),
                        "board_twin_share": _r(acc["twin"] / max(acc["ok"], 1))},
-            "rotation_measure": ("axis angle (turn about the part's axis unobservable)"
-                                 if part_name in SYMMETRIC_PARTS else "full rotation angle"),
+            "rotation_measure": ("full rotation angle" if not acc["axis_only"] else
+                                 f"axis angle in {acc['axis_only']} of {acc['ok']} runs (the "
+                                 "turn about the part's axis unobservable), full angle in "
+                                 "the rest"),
             "rms_mm": _stats(acc["rms"]), "rms_reference_mm": _stats(acc["rms_ref"]),
             "registration_time_s": _stats(acc["time"]),
             "estimate_time_s": _stats(acc["time_total"])})
