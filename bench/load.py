@@ -96,11 +96,14 @@ def run_level(n: int, out: Path, model: str) -> dict:
         procs.append((folder, subprocess.Popen(
             [sys.executable, "-m", "pad.cli", "demo", "--seed", str(i), "--out", str(folder),
              "--model", model, "--json"], env=env, stdout=subprocess.PIPE,
-            stderr=subprocess.DEVNULL, text=True)))
+            stderr=subprocess.PIPE, text=True)))
     t0 = time.monotonic()
     demos = []
     for folder, p in procs:
-        stdout, _ = p.communicate(timeout=1800)
+        stdout, stderr = p.communicate(timeout=1800)
+        if n == 1 and p.returncode != 0:   # the baseline itself: nothing to compare against
+            last = (stderr.strip().splitlines() or ["(no output)"])[-1]
+            raise RuntimeError(f"the one-demonstration run failed (exit {p.returncode}): {last}")
         try:
             res = json.loads(stdout.strip().splitlines()[-1])
         except (ValueError, IndexError):
@@ -124,13 +127,14 @@ def run_level(n: int, out: Path, model: str) -> dict:
 
 
 def main(args) -> int:
-    from pad.cli import UserError, _console, run_with_status
+    from pad.cli import UserError, _console, check_out_folder, run_with_status
     from pad.demo import DEFAULT_MODEL
     from rich.table import Table
 
     if args.max < 1:
         raise UserError("--max must be ≥ 1")
     out, model = Path(args.out), str(Path(DEFAULT_MODEL).resolve())
+    check_out_folder(args.out)
     if not (Path(model) / "model.json").is_file():
         from pad.evals.cli import OBJECT_CONFUSION
         from pad.training import train_pad_model
@@ -139,8 +143,11 @@ def main(args) -> int:
             model, str(OBJECT_CONFUSION), progress=progress))
     levels = []
     for n in range(1, args.max + 1):
-        levels.append(run_with_status(f"pad bench load: {n} demonstration(s) at once",
-                                      lambda progress, n=n: run_level(n, out, model)))
+        try:
+            levels.append(run_with_status(f"pad bench load: {n} demonstration(s) at once",
+                                          lambda progress, n=n: run_level(n, out, model)))
+        except RuntimeError as e:
+            raise UserError(str(e)) from None
     base = levels[0]["worst_p95_s"]
     for lv in levels:
         lv["ratio_to_one"] = {k: round(v / base[k], 2) if base.get(k) else None

@@ -105,9 +105,11 @@ class SkillScript:
 
 
 def parse(text: str, where: str = "script", actions: tuple[str, ...] | None = None,
-          objects: tuple[str, ...] | None = None) -> SkillScript:
+          objects: tuple[str, ...] | None = None, numbered_in_order: bool = True
+          ) -> SkillScript:
     """Read and validate a script; every problem raises :class:`ScriptError` naming the field
-    (``actions``/``objects``: the known vocabularies; None = not checked)."""
+    (``actions``/``objects``: the known vocabularies; None = not checked). A script's steps are
+    numbered 0, 1, … in order (``numbered_in_order``; one published step is any index ≥ 0)."""
     try:
         d = json.loads(text)
     except ValueError as e:
@@ -150,8 +152,8 @@ def parse(text: str, where: str = "script", actions: tuple[str, ...] | None = No
             want = state_numbers(T)
             for k in STATE_KEYS:
                 v = state.get(k)
-                if not isinstance(v, (int, float)):
-                    raise ScriptError(f"{at}.state.{k}: expected a number, got {v!r}")
+                if not isinstance(v, (int, float)) or isinstance(v, bool) or not np.isfinite(v):
+                    raise ScriptError(f"{at}.state.{k}: expected a finite number, got {v!r}")
                 tol = 0.01 if k.endswith("_mm") else 0.01
                 if abs(v - want[k]) > tol and not (k.endswith("_deg") and
                                                     abs(abs(v - want[k]) - 360) < tol):
@@ -159,11 +161,35 @@ def parse(text: str, where: str = "script", actions: tuple[str, ...] | None = No
                                       f"{want[k]}); edit T, or both")
         elif state is not None:
             raise ScriptError(f"{at}.state: a failed step has no state (null)")
-        steps.append(SkillStep(int(s.get("index", i)), s["action"], tool, s["part1"],
+        index = s.get("index", i)
+        if not _is_int(index) or index < 0 or (numbered_in_order and index != i):
+            raise ScriptError(f"{at}.index: expected {i if numbered_in_order else 'an integer ≥ 0'}"
+                              f" (steps are numbered from 0 in order), got {index!r}")
+        for k in ("t_start_ns", "t_end_ns"):
+            if not _is_int(s.get(k, 0)) or s.get(k, 0) < 0:
+                raise ScriptError(f"{at}.{k}: expected an integer ≥ 0 [ns], got {s.get(k)!r}")
+        conf = s.get("confidence", {})
+        if not isinstance(conf, dict) or not all(
+                isinstance(v, (int, float)) and not isinstance(v, bool) and np.isfinite(v)
+                for v in conf.values()):
+            raise ScriptError(f"{at}.confidence: expected an object of finite numbers, got "
+                              f"{conf!r}")
+        amb = s.get("ambiguous", [])
+        if not isinstance(amb, list) or not set(amb) <= {"psi", "theta", "phi"}:
+            raise ScriptError(f"{at}.ambiguous: expected a list of 'psi', 'theta', 'phi', got "
+                              f"{amb!r}")
+        steps.append(SkillStep(index, s["action"], tool, s["part1"],
                                s["part2"], T, s["status"], str(s.get("reason", "")),
-                               int(s.get("t_start_ns", 0)), int(s.get("t_end_ns", 0)),
-                               dict(s.get("confidence", {})), list(s.get("ambiguous", []))))
-    return SkillScript(steps, dict(d.get("meta", {})))
+                               s.get("t_start_ns", 0), s.get("t_end_ns", 0), dict(conf),
+                               list(amb)))
+    meta = d.get("meta", {})
+    if not isinstance(meta, dict):
+        raise ScriptError(f"{where}: 'meta' must be an object, got {type(meta).__name__}")
+    return SkillScript(steps, dict(meta))
+
+
+def _is_int(v) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool)
 
 
 def parse_step(step_json: str, where: str = "step") -> SkillStep:
@@ -173,7 +199,8 @@ def parse_step(step_json: str, where: str = "step") -> SkillStep:
         d = json.loads(step_json)
     except ValueError as e:
         raise ScriptError(f"{where}: not JSON ({e})") from None
-    return parse(json.dumps({"format": FORMAT, "version": VERSION, "steps": [d]}), where).steps[0]
+    return parse(json.dumps({"format": FORMAT, "version": VERSION, "steps": [d]}), where,
+                 numbered_in_order=False).steps[0]
 
 
 def read(path: str | Path, **vocab) -> SkillScript:

@@ -87,9 +87,13 @@ def cmd_actor(args) -> int:
     params: dict = {}
     if args.params_json:
         try:
-            params.update(json.loads(args.params_json))
+            given = json.loads(args.params_json)
         except json.JSONDecodeError as e:
             raise UserError(f"--params-json: not JSON ({e})") from None
+        if not isinstance(given, dict):
+            raise UserError(f"--params-json: expected one JSON object {{\"name\": value, ...}}, "
+                            f"got {type(given).__name__}")
+        params.update(given)
     for kv in args.param:
         if "=" not in kv:
             raise UserError(f"--param {kv!r}: expected KEY=VALUE")
@@ -516,6 +520,16 @@ def cmd_sim_reach(args) -> int:
     return 0
 
 
+def check_out_folder(out: str, option: str = "--out") -> None:
+    """A folder to write into: it, or the nearest of its parents that exists, must be a folder
+    (checked before any work, not found out when the first file is written)."""
+    p = Path(out)
+    while not p.exists() and p != p.parent:
+        p = p.parent
+    if p.exists() and not p.is_dir():
+        raise UserError(f"{option} {out}: {p} is a file, not a folder")
+
+
 def cmd_dataset(args) -> int:
     from pad.core.anthropometry import subject_set
     from pad.sims.dataset import generate
@@ -526,6 +540,7 @@ def cmd_dataset(args) -> int:
             raise ValueError(f"--repeats must be ≥ 1, got {args.repeats}")
     except ValueError as e:
         raise UserError(str(e)) from None
+    check_out_folder(args.out)
     advance, close = _progress(len(subjects) * args.repeats, f"dataset {args.scenario}")
     try:
         metas = generate(args.scenario, subjects, args.repeats, args.seed, Path(args.out),
@@ -587,15 +602,23 @@ def cmd_train(args) -> int:
     return 0
 
 
-def cmd_script(args) -> int:
+def read_skill_script(path: str):
+    """A skill-script file validated against the actions and objects PAD knows, or the
+    UserError naming the field (``pad script``, ``pad execute``, ``pad eval execution``)."""
     from pad.core.script import ScriptError, read
     from pad.sims import actions as A
     from pad.sims import catalog
 
     try:
-        script = read(args.file, actions=tuple(A.ACTIONS), objects=tuple(catalog.CATALOG))
+        return read(path, actions=tuple(A.ACTIONS), objects=tuple(catalog.CATALOG))
     except ScriptError as e:
         raise UserError(str(e)) from None
+    except OSError as e:
+        raise UserError(f"{path}: {e.strerror}") from None
+
+
+def cmd_script(args) -> int:
+    script = read_skill_script(args.file)
     if args.script_cmd == "check":
         n_ok = sum(s.status == "ok" for s in script.steps)
         print(f"{args.file}: valid skill script, {len(script.steps)} steps ({n_ok} with a state)")
@@ -613,7 +636,10 @@ def cmd_script(args) -> int:
 
 def cmd_chaos_sensors(args) -> int:
     from pad.chaos import sensor_faults
+    from pad.demo import sensor_params
 
+    sensor_params(args.seed, args.faults, args.silence)   # a typo fails now, not after a demo
+    check_out_folder(args.out)
     res = run_with_status("pad chaos sensors", lambda progress: sensor_faults(
         args.seed, Path(args.out), args.faults, args.silence, progress))
     c, f, k = _console(), res["faulty"], res["clean"]
@@ -726,6 +752,27 @@ def cmd_bench(args) -> int:
 
 # --- parser -------------------------------------------------------------------------------------
 
+def _number(kind, low: float, inclusive: bool = True, high: float | None = None):
+    """An argparse type: a ``kind`` (int or float) ≥ ``low`` (> when not ``inclusive``) and
+    < ``high`` if given; a wrong value is argparse's usage error naming the option."""
+    def parse(text: str):
+        try:
+            v = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not {'an integer' if kind is int else 'a number'}")
+        if not (v >= low if inclusive else v > low) or (high is not None and not v < high) \
+                or v != v:
+            rng = f"{'≥' if inclusive else '>'} {low:g}" + (f" and < {high:g}" if high is not None else "")
+            raise argparse.ArgumentTypeError(f"{text} must be {rng}")
+        return v
+    parse.__name__ = kind.__name__
+    return parse
+
+
+POSITIVE_INT, COUNT, POSITIVE_S = _number(int, 1), _number(int, 0), _number(float, 0, False)
+NONNEG_FLOAT = _number(float, 0)
+
+
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="pad", description="PAD: robot assembly skills from human "
                                  "demonstration, as actors on a Zenoh bus recorded with Rerun.")
@@ -744,7 +791,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--subject", default="fine:1", help="fine:ID, breakfast:ID or random:N:SEED")
     p.add_argument("--speed", default="realtime", choices=("realtime", "max"),
                    help="real time, or as fast as possible")
-    p.add_argument("--frames", type=int, default=2000, help="bus-check: frames the source sends")
+    p.add_argument("--frames", type=POSITIVE_INT, default=2000, help="bus-check: frames the source sends")
     p.add_argument("--model", default="pad-out/models/pad-actions",
                    help="the action recognizer's model folder (trained first if missing)")
     p.add_argument("--faults", default="", metavar="SPEC",
@@ -765,7 +812,7 @@ def build_parser() -> argparse.ArgumentParser:
     cs = p.add_subparsers(dest="chaos_cmd", required=True)
     q = cs.add_parser("flood", help="malformed payloads over every key the table-lifting graph "
                                     "reads, while it runs; compared with a clean run")
-    q.add_argument("--count", type=int, default=100_000, help="hostile payloads")
+    q.add_argument("--count", type=POSITIVE_INT, default=100_000, help="hostile payloads")
     q.add_argument("--graph", default="table-lift", choices=("table-lift", "demo"),
                    help="table-lift: the lockstep table-lifting graph (its figures compared); "
                         "demo: `pad demo --speed max`, the flood over its first 30 s (its "
@@ -789,7 +836,7 @@ def build_parser() -> argparse.ArgumentParser:
     q = cs.add_parser("kill", help="the demo with each actor in turn killed (kill -9) mid-run: "
                                    "restarted, its state rebuilt, the script unchanged")
     q.add_argument("--actors", default="", help="comma-separated actors (default: all 15)")
-    q.add_argument("--at", type=float, default=0.4,
+    q.add_argument("--at", type=_number(float, 0, False, 1), default=0.4,
                    help="kill time as a fraction of the clean run's perception time")
     q.add_argument("--seed", type=int, default=0)
     q.add_argument("--out", default="pad-out/chaos-kill", help="folder for the demos")
@@ -803,7 +850,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--params-json", help="parameters as one JSON object")
     p.add_argument("--no-wait", action="store_true",
                    help="sources start at once instead of waiting for the graph's go")
-    p.add_argument("--inbox", type=int, default=4096, help="inbox capacity [messages]")
+    p.add_argument("--inbox", type=POSITIVE_INT, default=4096, help="inbox capacity [messages]")
     p.add_argument("--linger", action="store_true",
                    help="when finished, keep the session open until stopped (the launcher's way)")
     p.add_argument("--parent", type=int, metavar="PID",
@@ -863,26 +910,26 @@ def build_parser() -> argparse.ArgumentParser:
     ts = p.add_subparsers(dest="topic_cmd", required=True)
     q = ts.add_parser("list", help="keys seen and their rates, and the actors alive")
     q.add_argument("key", nargs="?", default="pad/**")
-    q.add_argument("--duration", type=float, default=2.0, help="listen this long [s]")
+    q.add_argument("--duration", type=POSITIVE_S, default=2.0, help="listen this long [s]")
     q.add_argument("--json", action="store_true")
     _bus_args(q)
     q = ts.add_parser("echo", help="print decoded messages")
     q.add_argument("key")
-    q.add_argument("--count", type=int, default=0, help="stop after N messages")
-    q.add_argument("--timeout", type=float, default=0.0, help="stop after S seconds")
+    q.add_argument("--count", type=COUNT, default=0, help="stop after N messages")
+    q.add_argument("--timeout", type=NONNEG_FLOAT, default=0.0, help="stop after S seconds")
     _bus_args(q)
     q = ts.add_parser("hz", help="measure a key's rate")
     q.add_argument("key")
-    q.add_argument("--duration", type=float, default=5.0)
-    q.add_argument("--window", type=float, default=2.0)
+    q.add_argument("--duration", type=POSITIVE_S, default=5.0)
+    q.add_argument("--window", type=POSITIVE_S, default=2.0)
     q.add_argument("--json", action="store_true")
     _bus_args(q)
     q = ts.add_parser("pub", help="publish a message given as JSON fields")
     q.add_argument("key")
     q.add_argument("--schema", required=True, help="schema name, e.g. pad.ForceFrame")
     q.add_argument("--data", required=True, help="fields as JSON; arrays as nested lists")
-    q.add_argument("--count", type=int, default=1)
-    q.add_argument("--rate", type=float, default=0.0, help="[Hz]; 0 = back to back")
+    q.add_argument("--count", type=POSITIVE_INT, default=1)
+    q.add_argument("--rate", type=NONNEG_FLOAT, default=0.0, help="[Hz]; 0 = back to back")
     q.add_argument("--src", default="cli", help="source name in the header")
     _bus_args(q)
     p.set_defaults(fn=cmd_topic)
@@ -895,8 +942,8 @@ def build_parser() -> argparse.ArgumentParser:
     q = ss.add_parser("separability", help="how separable the actions are on motion alone")
     q.add_argument("--subjects", default="fine", help="breakfast | fine | random:N:SEED; the "
                                                      "first subject trains, the others test")
-    q.add_argument("--train", type=int, default=10, help="executions per action, training subject")
-    q.add_argument("--test", type=int, default=8, help="executions per action, each test subject")
+    q.add_argument("--train", type=POSITIVE_INT, default=10, help="executions per action, training subject")
+    q.add_argument("--test", type=POSITIVE_INT, default=8, help="executions per action, each test subject")
     q.add_argument("--seed", type=int, default=0)
     q.add_argument("--png", default="pad-out/separability.png", help="confusion matrices picture")
     q.add_argument("--json", action="store_true")
@@ -908,7 +955,7 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--subjects", default="fine", help="breakfast | fine | random:N:SEED; the "
                                                      "first as a training session, the others "
                                                      "as test sessions")
-    q.add_argument("--repeats", type=int, default=None,
+    q.add_argument("--repeats", type=POSITIVE_INT, default=None,
                    help="repeats of the scenario's actions (default 2; an assembly routine is "
                         "performed once)")
     q.add_argument("--seed", type=int, default=0)
@@ -920,7 +967,7 @@ def build_parser() -> argparse.ArgumentParser:
     q = ds.add_parser("generate", help="render demonstrations and write their sensor streams")
     q.add_argument("--scenario", required=True, help="pad | four-step | fine | pad-actions | breakfast")
     q.add_argument("--subjects", default="fine", help="breakfast | fine | fine:1,2 | random:N:SEED")
-    q.add_argument("--repeats", type=int, default=1)
+    q.add_argument("--repeats", type=POSITIVE_INT, default=1)
     q.add_argument("--seed", type=int, default=0)
     q.add_argument("--out", required=True)
     q.add_argument("--json", action="store_true")
@@ -948,7 +995,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("train", help="train the PAD action recognizer (subject 1, simulated)")
     p.add_argument("--out", default="pad-out/models/pad-actions")
-    p.add_argument("--repeats", type=int, default=6, help="training sessions of the 9 actions")
+    p.add_argument("--repeats", type=POSITIVE_INT, default=6, help="training sessions of the 9 actions")
     p.add_argument("--objects", default=str(OBJECT_CONFUSION),
                    help="the object recognizer's measured confusion (JSON)")
     p.add_argument("--seed", type=int, default=0)
@@ -971,22 +1018,22 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("bench", help="benchmarks (ratios against a baseline in the same run)")
     bs = p.add_subparsers(dest="bench_cmd", required=True)
     q = bs.add_parser("bus", help="PAD's bus layer against raw zenoh + msgpack")
-    q.add_argument("--count", type=int, default=100_000, help="messages per throughput run")
+    q.add_argument("--count", type=POSITIVE_INT, default=100_000, help="messages per throughput run")
     q.add_argument("--pings", type=int, default=2000, help="round trips per latency run")
-    q.add_argument("--repeats", type=int, default=5, help="alternating rounds (median)")
+    q.add_argument("--repeats", type=POSITIVE_INT, default=5, help="alternating rounds (median)")
     q.add_argument("--json", action="store_true")
     q.set_defaults(fn=cmd_bench)
     q = bs.add_parser("recognition", help="the online recognition stack against hmmlearn score()")
     q.add_argument("--seed", type=int, default=0)
-    q.add_argument("--repeats", type=int, default=3, help="training session repeats")
-    q.add_argument("--frames", type=int, default=4000, help="frames through the stack")
+    q.add_argument("--repeats", type=POSITIVE_INT, default=3, help="training session repeats")
+    q.add_argument("--frames", type=POSITIVE_INT, default=4000, help="frames through the stack")
     q.add_argument("--baseline-frames", type=int, default=600, help="frames through hmmlearn")
     q.add_argument("--json", action="store_true")
     q.set_defaults(fn=cmd_bench)
     q = bs.add_parser("registration", help="the nut's state estimate, multi-start ICP and "
                                            "RANSAC seeds against one thread / one start")
     q.add_argument("--seed", type=int, default=0)
-    q.add_argument("--repeats", type=int, default=5, help="alternating rounds (median)")
+    q.add_argument("--repeats", type=POSITIVE_INT, default=5, help="alternating rounds (median)")
     q.add_argument("--json", action="store_true")
     q.set_defaults(fn=cmd_bench)
     q = bs.add_parser("load", help="parallel real-time demonstrations: how many one machine "
@@ -1011,6 +1058,10 @@ def main(argv: list[str] | None = None) -> int:
         return args.fn(args) or 0
     except UserError as e:
         print(f"pad: error: {e}", file=sys.stderr)
+        return EXIT_USAGE
+    except (FileExistsError, NotADirectoryError, IsADirectoryError, PermissionError) as e:
+        # a path the user gave that is the wrong kind of thing (a file where a folder goes)
+        print(f"pad: error: {e.filename}: {e.strerror}", file=sys.stderr)
         return EXIT_USAGE
     except KeyboardInterrupt:
         return 130

@@ -181,8 +181,34 @@ def training_needed(model: Path, args) -> str:
             f"{PROTOCOL}")
 
 
+def check_model(model: Path) -> None:
+    """A model folder the actions actor could not load is the user's mistake, named here rather
+    than as the actor's failure after the graph has started."""
+    from pad.cli import UserError
+    from pad.core.recognizer import RecognizerModel
+
+    try:
+        RecognizerModel.load(model)
+    except (ValueError, OSError) as e:
+        raise UserError(f"--model {model}: {e}") from None
+
+
+def check_replay_source(source: Path) -> None:
+    """The recording a replay reads must be readable and hold sensor streams to replay."""
+    from pad.cli import UserError
+    from pad.recording import RecordingError, read_raw
+
+    try:
+        rows = read_raw(source)
+    except RecordingError as e:
+        raise UserError(f"--replay {e}") from None
+    if not any(r.key.startswith("pad/sensor/") for r in rows):
+        raise UserError(f"--replay {source}: it holds no pad/sensor/** messages to replay "
+                        "(record one with `pad demo`)")
+
+
 def run_demo(args) -> int:
-    from pad.cli import UserError, _console, run_graph
+    from pad.cli import UserError, _console, check_out_folder, run_graph
     from pad.core.anthropometry import subject_set
     from pad.recording import read_raw, valid_rows
 
@@ -190,6 +216,7 @@ def run_demo(args) -> int:
     pipeline = args.task or args.pipeline
     if pipeline == "table-lift" and args.out == "pad-out/demo":
         args.out = "pad-out/table-lift"
+    check_out_folder(args.out)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     rrd = out / "recording.rrd"
@@ -224,8 +251,8 @@ def run_demo(args) -> int:
         run_with_status("pad train", lambda progress: train_pad_model(
             model, str(OBJECT_CONFUSION), progress=progress))
         console.print(f"trained the action recognizer: {model}")
+    check_model(model)
     script_path = out / "script.json"
-    script_path.unlink(missing_ok=True)
     seeded = {k: {"seed": args.seed} for k in ("objects", "registrar")}
     if args.replay:
         source = Path(args.replay)
@@ -234,6 +261,7 @@ def run_demo(args) -> int:
         if source.resolve() == rrd.resolve():
             raise UserError(f"--replay {source}: choose another --out, the replay would "
                             "overwrite the recording it reads")
+        check_replay_source(source)
         g = _with_params(bundled_graph("pad-recompile"), recorder={"out": str(rrd)},
                          replay={"file": str(source), "speed": speed}, actions={"model": str(model)},
                          compiler={"out": str(script_path)}, **seeded)
@@ -251,6 +279,7 @@ def run_demo(args) -> int:
                          executor={"seed": args.seed}, **seeded)
         console.print(f"[bold]pad demo[/]: subject {args.subject} performs the six-step task of "
                       f"Table 5.4 ({'as fast as possible' if not speed else 'in real time'})")
+    script_path.unlink(missing_ok=True)   # only once every option has been checked
     t0 = time.monotonic()
     summary = run_graph(g, table=console.is_terminal, on_launch=killer and killer.arm)
     wall = time.monotonic() - t0

@@ -38,17 +38,13 @@ def print_report(console, steps: list[dict], title: str) -> None:
 
 
 def run_execute(args) -> int:
-    from pad.cli import UserError, _console, _print_json_last, run_graph
-    from pad.core.script import ScriptError, read
+    from pad.cli import (UserError, _console, _print_json_last, check_out_folder,
+                         read_skill_script, run_graph)
     from pad.demo import _with_params, bundled_graph
     from pad.recording import read_raw
 
-    try:
-        script = read(args.file)
-    except ScriptError as e:
-        raise UserError(str(e)) from None
-    except OSError as e:
-        raise UserError(f"{args.file}: {e.strerror}") from None
+    script = read_skill_script(args.file)
+    check_out_folder(args.out)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     rrd = out / "recording.rrd"

@@ -67,3 +67,61 @@ def test_readme_carries_the_current_schema_reference():
     readme = (ROOT / "README.md").read_text()
     assert schema_reference(markdown=True) in readme, \
         "README's key/schema reference is stale: paste `pad schemas --markdown`"
+
+
+@pytest.mark.parametrize("args, option", [
+    (("topic", "list", "--duration", "-1"), "--duration"),
+    (("topic", "hz", "pad/test/tick", "--duration", "0"), "--duration"),
+    (("topic", "pub", "pad/test/tick", "--schema", "pad.Tick", "--data", "{}", "--count", "-1"),
+     "--count"),
+    (("chaos", "kill", "--at", "5"), "--at"),
+    (("actor", "ticker", "--inbox", "0"), "--inbox"),
+    (("demo", "bus-check", "--frames", "0"), "--frames"),
+    (("train", "--repeats", "0"), "--repeats"),
+])
+def test_bad_option_values_are_usage_errors_naming_the_option(args, option):
+    r = run_pad(*args)
+    assert r.returncode == 2 and "Traceback" not in r.stderr, r.stderr
+    assert option in r.stderr.strip().splitlines()[-1]
+
+
+def test_wrong_kinds_of_input_name_the_mistake(tmp_path):
+    _one_line_error(run_pad("actor", "ticker", "--params-json", "[1]"), "--params-json", "list")
+    a_file = tmp_path / "a-file"
+    a_file.write_text("x")
+    _one_line_error(run_pad("demo", "--out", str(a_file)), "a-file is a file, not a folder")
+    _one_line_error(run_pad("dataset", "generate", "--scenario", "fine", "--subjects", "fine:1",
+                            "--out", str(a_file / "x")), "a-file is a file, not a folder")
+    _one_line_error(run_pad("execute", str(a_file)), "a-file: not JSON")
+
+
+def test_demo_checks_its_options_before_it_touches_the_last_script(tmp_path, small_pad_model):
+    out = tmp_path / "d"
+    out.mkdir()
+    last = out / "script.json"
+    last.write_text("{}")
+    model = str(small_pad_model)
+    _one_line_error(run_pad("demo", "--out", str(out), "--model", model, "--faults", "bogus"),
+                    "--faults")
+    (out / "recording.rrd").write_bytes(b"not a recording" * 10)
+    _one_line_error(run_pad("demo", "--replay", str(out / "recording.rrd"), "--out", str(out),
+                            "--model", model), "choose another --out")
+    _one_line_error(run_pad("demo", "--replay", str(out / "recording.rrd"), "--out",
+                            str(tmp_path / "r"), "--model", model), "not a readable .rrd")
+    broken = tmp_path / "broken-model"
+    broken.mkdir()
+    (broken / "model.json").write_text("{not json")
+    _one_line_error(run_pad("demo", "--out", str(out), "--model", str(broken)), "--model",
+                    "not JSON")
+    assert last.read_text() == "{}"
+
+
+def test_a_bad_letters_file_is_named(tmp_path):
+    import numpy as np
+
+    (tmp_path / "A.npz").write_bytes(b"junk" * 20)
+    np.savez(tmp_path / "B.npz", y=np.zeros((2, 5, 2)))
+    _one_line_error(run_pad("eval", "gmr", "--letters-path", str(tmp_path), "--letters", "A",
+                            "--out", str(tmp_path / "o")), "A.npz", "not a readable .npz")
+    _one_line_error(run_pad("eval", "gmr", "--letters-path", str(tmp_path), "--letters", "B",
+                            "--out", str(tmp_path / "o")), "B.npz", "no array 'x'")

@@ -60,6 +60,14 @@ def test_round_trip_and_table():
     (lambda s: s["steps"][1].update(state=s["steps"][0]["state"]), r"steps\[1\]\.state: a failed step"),
     (lambda s: s.update(version=7), "version 7 is not 1"),
     (lambda s: s["steps"][0].update(part1=3), r"steps\[0\]\.part1: expected a string"),
+    (lambda s: s["steps"][0]["state"].update(D_x_mm=float("nan")),
+     r"steps\[0\]\.state\.D_x_mm: expected a finite number"),
+    (lambda s: s["steps"][0].update(index="abc"), r"steps\[0\]\.index: expected 0"),
+    (lambda s: s["steps"][1].update(index=0), r"steps\[1\]\.index: expected 1"),
+    (lambda s: s["steps"][0].update(t_start_ns="soon"), r"steps\[0\]\.t_start_ns: expected an integer"),
+    (lambda s: s["steps"][0].update(confidence=5), r"steps\[0\]\.confidence: expected an object"),
+    (lambda s: s["steps"][0].update(ambiguous=5), r"steps\[0\]\.ambiguous: expected a list"),
+    (lambda s: s.update(meta=[1]), r"'meta' must be an object"),
 ])
 def test_check_rejects_hand_edits_naming_the_field(edit, field):
     d = json.loads(_compiled().to_json())

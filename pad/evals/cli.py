@@ -277,8 +277,10 @@ def run(args, progress, print_md) -> dict:
 
         if args.runs < 1:
             raise ValueError("--runs must be ≥ 1")
-        if args.script and not Path(args.script).is_file():
-            raise ValueError(f"--script {args.script}: no such file")
+        if args.script:     # checked before the basic actions are learned
+            from pad.cli import read_skill_script
+
+            read_skill_script(args.script)
         res = evaluate_execution(args.runs, args.seed, args.script, progress, out)
         print_md(markdown(res))
         return res

@@ -96,6 +96,21 @@ def plot(m: TrajectoryGMR, title: str, path: Path, labels=("x", "y", "z")) -> Pa
     return path
 
 
+def _letter(f: Path) -> np.ndarray:
+    """A letters2d file's demonstrations ``x`` (N, T, 2), or a ValueError naming the file."""
+    try:
+        with np.load(f, allow_pickle=False) as z:
+            X = np.asarray(z["x"], float)
+    except KeyError:
+        raise ValueError(f"{f}: no array 'x' in it (letters2d files hold x: demonstrations × "
+                         "time × 2)") from None
+    except (ValueError, OSError) as e:
+        raise ValueError(f"{f}: not a readable .npz ({e})"[:300]) from None
+    if X.ndim != 3 or X.shape[-1] != 2:
+        raise ValueError(f"{f}: x has shape {X.shape}, expected demonstrations × time × 2")
+    return X
+
+
 def evaluate_gmr(letters_path: str | None, letters: list[str], components: int, seed: int,
                  out: Path, progress: Progress | None = None) -> dict:
     sets: list[tuple[str, np.ndarray, int, tuple]] = [
@@ -106,7 +121,7 @@ def evaluate_gmr(letters_path: str | None, letters: list[str], components: int, 
             f = root / f"{L}.npz"
             if not f.is_file():
                 raise ValueError(f"{f}: no such letter file (letters2d holds A.npz … Z.npz)")
-            sets.append((f"letter {L}", np.load(f)["x"], components, ("x", "y")))
+            sets.append((f"letter {L}", _letter(f), components, ("x", "y")))
     res, pngs = {}, []
     for i, (name, X, K, labels) in enumerate(sets):
         if progress:
