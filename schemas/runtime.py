@@ -10,7 +10,8 @@ from ._model import F, message
 
 @message("pad.Status", 1)
 class Status:
-    """Heartbeat of one actor, published about once a second and when it stops."""
+    """Heartbeat of one actor, published every 0.5 s (``actors.runtime.HEARTBEAT_S``) and when it
+    stops."""
 
     state: Annotated[str, F(doc="life-cycle state; 'done': finished its work, session kept open "
                                  "until the graph stops", choices=("starting", "ready", "running",
