@@ -20,7 +20,11 @@ import numpy as np
 
 
 def normalise(p: np.ndarray, axis: int = -1) -> np.ndarray:
+    """``p`` scaled to sum to 1 along ``axis`` (uniform where it sums to 0); a NaN or a
+    negative entry is a caller's bug and raises rather than turning into a uniform guess."""
     p = np.asarray(p, float)
+    if not np.isfinite(p).all() or (p < 0).any():
+        raise ValueError(f"normalise: probabilities must be finite and ≥ 0, got {p.ravel()[:6]}")
     s = p.sum(axis, keepdims=True)
     return np.where(s > 0, p / np.where(s > 0, s, 1.0), 1.0 / p.shape[axis])
 

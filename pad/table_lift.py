@@ -345,13 +345,20 @@ def learning_heights(rng: np.random.Generator, trials: int) -> np.ndarray:
     return h - scene_mod.LIFT_RANGE_M / 2
 
 
+def _learner_seed(seed: int, run: int) -> int:
+    """A learner's exploration seed: its run within the evaluation's ``seed`` (seed 0 keeps the
+    learners' seeds, and so the figures, of before the evaluation's seed reached them)."""
+    return run + 1_000_003 * seed
+
+
 def estimate_optimal_policy(lifter: Lifter, seed: int, runs: int = 30, trials: int = 100,
                             gamma: float = GAMMA):
     """The reference policy: value iteration on the MDP estimated from ``runs`` × ``trials``
     uniformly random trials (their own seeds, never a learner's) → (policy, Q*, counts)."""
     rows = []
     for r in range(runs):
-        learner = TL.QLearner(exploration="random", seed=10_000 + r, gamma=gamma)
+        learner = TL.QLearner(exploration="random", seed=_learner_seed(seed, 10_000 + r),
+                              gamma=gamma)
         rows += learning_trials(lifter, learner, learning_heights(
             np.random.default_rng([seed, 23, r]), trials))
     s, a, rw, s1 = map(np.array, zip(*rows))
@@ -364,7 +371,7 @@ def learning_run(lifter: Lifter, exploration: str, seed: int, run: int, trials: 
                  gamma: float = GAMMA) -> tuple[TL.QLearner, np.ndarray]:
     """One learning experiment of ``trials`` trials: (the learner, its greedy policy after each
     trial (trials, S))."""
-    learner = TL.QLearner(exploration=exploration, seed=run, gamma=gamma)
+    learner = TL.QLearner(exploration=exploration, seed=_learner_seed(seed, run), gamma=gamma)
     policies = []
     learning_trials(lifter, learner, learning_heights(np.random.default_rng([seed, 24, run]),
                                                       trials),

@@ -405,3 +405,12 @@ def test_delta_features_are_each_features_rate_of_change():
     pull = push[::-1]
     assert np.allclose(with_deltas(pull)[:, 2], -RATE_HZ / 29)
     assert with_deltas(push[:1]).shape == (1, 4)
+
+
+def test_normalise_refuses_nan_and_negative_probabilities():
+    """A NaN likelihood used to come out as a uniform guess; it is a bug upstream and says so."""
+    assert np.allclose(bayes.normalise(np.array([2.0, 1.0, 1.0])), [0.5, 0.25, 0.25])
+    assert np.allclose(bayes.normalise(np.zeros(4)), 0.25)          # all zero: uniform, as before
+    for bad in ([np.nan, 0.2, 0.1], [0.5, -0.1, 0.6], [np.inf, 1.0, 0.0]):
+        with pytest.raises(ValueError, match="finite and ≥ 0"):
+            bayes.normalise(np.array(bad))

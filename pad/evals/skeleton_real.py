@@ -187,11 +187,16 @@ def evaluate(path: str | Path, dataset: str = "utkinect", seed: int = 0,
                             **({"n_symbols": n_symbols} if emission == "categorical" else {}),
                             **({"cross_validation": cv_scores} if cv_scores else {})})
                 results[f"{variant}, {emission} HMM, {how}"] = row
-    best = max(results, key=lambda k: results[k]["mean_accuracy"])
+    # the headline is the setting chosen without the test subjects (by cross-validation on the
+    # training ones); the highest test figure is reported beside it, named as what it is
+    best = next(k for k in results if "cross-validation" in k)
+    highest = max(results, key=lambda k: results[k]["mean_accuracy"])
     return {"evaluation": "skeleton-real", "dataset": dataset, "path": str(path),
             "protocol": "cross-subject: odd subjects train, even subjects test",
             "rate_hz": RATE_HZ, "results": results, "best": best,
             "best_accuracy": results[best]["mean_accuracy"],
+            "highest_on_test": highest,
+            "highest_on_test_accuracy": results[highest]["mean_accuracy"],
             "dissertation (Table 3.7, MSRDailyActivity3D)": {
                 "Dynamic Temporal Warping": 0.54, "Actionlet Ensemble": 0.857,
                 "DCSF + joint positions": 0.882, "dissertation's HMMs": 0.87}}
