@@ -36,11 +36,11 @@ def four_step_scripts() -> list[tuple[str, SkillScript, list[tuple[str, str]]]]:
     S3 = RT.seated_pose("screw", "inserting")
     S4 = S3.copy()
     S4[2, 3] = 0.025
-    amb = ["phi"]
-    steps = [("inserting the bolt", SkillStep(0, "inserting", None, "bolt", "red board", S1,
-                                              ambiguous=amb), []),
-             ("hammering the bolt", SkillStep(1, "hammering", "hammer", "bolt", "red board", S2,
-                                              ambiguous=amb), [("inserting", "bolt")]),
+    amb = ["phi"]   # the screw's turn; the square bolt's is part of its state (5.4.3)
+    steps = [("inserting the bolt", SkillStep(0, "inserting", None, "bolt", "red board", S1),
+              []),
+             ("hammering the bolt", SkillStep(1, "hammering", "hammer", "bolt", "red board", S2),
+              [("inserting", "bolt")]),
              ("inserting the screw", SkillStep(2, "inserting", None, "screw", "red board", S3,
                                                ambiguous=amb),
               [("inserting", "bolt"), ("hammering", "bolt")]),
@@ -62,10 +62,10 @@ def six_step_script() -> SkillScript:
     S5 = RT.seated_pose("screw", "inserting")
     S6 = S5.copy()
     S6[2, 3] = 0.025
-    amb = ["phi"]
+    amb = ["phi"]   # the nut's and the screw's turn; the square bolt's is observed
     return SkillScript([
-        SkillStep(0, "inserting", None, "bolt", "red board", S1, ambiguous=amb),
-        SkillStep(1, "hammering", "hammer", "bolt", "red board", S2, ambiguous=amb),
+        SkillStep(0, "inserting", None, "bolt", "red board", S1),
+        SkillStep(1, "hammering", "hammer", "bolt", "red board", S2),
         SkillStep(2, "wrenching", "wrench", "bolt", "red board", S3),
         SkillStep(3, "aligning", None, "nut", "red board", S4, ambiguous=amb),
         SkillStep(4, "inserting", None, "screw", "red board", S5, ambiguous=amb),
