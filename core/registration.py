@@ -557,7 +557,11 @@ def _closest_about_axis(S: np.ndarray, S_prev: np.ndarray, sym: Symmetry) -> np.
 
 TURN_STEP_DEG = 4.0     # the turn profile's coarse sampling
 #: the turn profile's worst RMS over its best at least this → the turn is observed
-TURN_CONTRAST = 1.15
+TURN_CONTRAST = 1.45
+#: only scene points at least this share of the part's radius from its axis: a turn α moves a
+#: point r·α, so the shaft and the middle of the head add noise, not signal (measured on 10
+#: six-step runs, the bolt's worst rotation error: all points 3.45°, beyond 0.5 2.61°, 0.7 2.75°)
+TURN_BAND = 0.7
 
 
 def observe_turn(part: np.ndarray, scene: np.ndarray, T_part: np.ndarray, sym: Symmetry,
@@ -566,11 +570,13 @@ def observe_turn(part: np.ndarray, scene: np.ndarray, T_part: np.ndarray, sym: S
     solid of revolution at the registration's voxel: the dissertation's square bolt (5.4.3) has
     a square head on a round shaft, so its turn — Eq. 5.15's 30° wrench — is in the scan's
     finer detail. The ``scene`` points around the registered part (``T_part``), in its frame,
-    are compared with the model turned about ``sym``'s axis: the RMS of each scene point's
+    beyond :data:`TURN_BAND` of its radius are compared with the model turned about ``sym``'s
+    axis: the RMS of each scene point's
     distance to the nearest model point (scene → model, so the faces the assembly hides do not
-    count), every :data:`TURN_STEP_DEG` on the scene thinned to the voxel (measured on the
-    six-step task's scans, worst over best: the nut and the screw 1.05–1.08, the square bolt
-    1.25–1.39). When it is at least :data:`TURN_CONTRAST`, the turn is observed: of the minima
+    count), every :data:`TURN_STEP_DEG` on the scene thinned to the voxel (measured on five
+    six-step runs, worst over best: the nut, the screw and a round-headed bolt 1.06–1.18, the
+    square bolt 1.85–2.10). When it is at least :data:`TURN_CONTRAST`, the turn is observed: of
+    the minima
     within a quarter of the profile's depth of the deepest (a square's four), the nearest to the
     pose as given (the continuity prior's branch) is taken, then refined on the scene thinned to
     a third of the voxel within two steps of it (scipy's bounded Brent search; near its minimum
@@ -584,7 +590,8 @@ def observe_turn(part: np.ndarray, scene: np.ndarray, T_part: np.ndarray, sym: S
     r_max = float(np.max(np.linalg.norm(rel - np.outer(h_m, a), axis=1)))
     h = loc @ a
     r = np.linalg.norm(loc - np.outer(h, a), axis=1)
-    near = loc[(h >= h_m.min() - voxel) & (h <= h_m.max() + voxel) & (r <= r_max + voxel)]
+    near = loc[(h >= h_m.min() - voxel) & (h <= h_m.max() + voxel) & (r <= r_max + voxel)
+               & (r >= TURN_BAND * r_max)]
     if len(near) < MIN_POINTS:
         return T_part, None
     tree = cKDTree(rel)

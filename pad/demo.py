@@ -193,8 +193,9 @@ def check_model(model: Path) -> None:
         raise UserError(f"--model {model}: {e}") from None
 
 
-def check_replay_source(source: Path) -> None:
-    """The recording a replay reads must be readable and hold sensor streams to replay."""
+def check_replay_source(source: Path) -> list:
+    """The recording a replay reads must be readable and hold sensor streams to replay; → its
+    rows (read once: the run compares against them)."""
     from pad.cli import UserError
     from pad.recording import RecordingError, read_raw
 
@@ -205,6 +206,7 @@ def check_replay_source(source: Path) -> None:
     if not any(r.key.startswith("pad/sensor/") for r in rows):
         raise UserError(f"--replay {source}: it holds no pad/sensor/** messages to replay "
                         "(record one with `pad demo`)")
+    return rows
 
 
 def run_demo(args) -> int:
@@ -254,6 +256,7 @@ def run_demo(args) -> int:
     check_model(model)
     script_path = out / "script.json"
     seeded = {k: {"seed": args.seed} for k in ("objects", "registrar")}
+    replay_rows: list = []
     if args.replay:
         source = Path(args.replay)
         if not source.is_file():
@@ -261,7 +264,7 @@ def run_demo(args) -> int:
         if source.resolve() == rrd.resolve():
             raise UserError(f"--replay {source}: choose another --out, the replay would "
                             "overwrite the recording it reads")
-        check_replay_source(source)
+        replay_rows = check_replay_source(source)
         g = _with_params(bundled_graph("pad-recompile"), recorder={"out": str(rrd)},
                          replay={"file": str(source), "speed": speed}, actions={"model": str(model)},
                          compiler={"out": str(script_path)}, **seeded)
@@ -290,7 +293,7 @@ def run_demo(args) -> int:
     counts = {}
     for r in rows:
         counts[r.key] = counts.get(r.key, 0) + 1
-    source_rows = rows if source == rrd else read_raw(source)
+    source_rows = rows if source == rrd else replay_rows
     steps = truth_steps(source_rows)
     from pad.core.script import SkillScript, read as read_script
 

@@ -3,6 +3,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
+from pad.core import pointcloud as pc
 from pad.core import registration as R
 from pad.sims import scans
 
@@ -267,3 +268,43 @@ def test_registration_benchmark_compares_like_with_like():
                                    "RANSAC, 2 seeds [s]"}
     assert all(f["same_result"] and f["ours_s"] > 0 and f["baseline_s"] > 0
                for f in res["figures"].values())
+
+
+def _square_headed_bolt(rng, n=3000, square=True):
+    """Points on a 10 mm round shaft (52 mm) under an 18 mm head (8 mm), square or round."""
+    k = n // 2
+    a, z = rng.uniform(0, 2 * np.pi, k), rng.uniform(0, 0.052, k)
+    shaft = np.c_[0.005 * np.cos(a), 0.005 * np.sin(a), z]
+    if square:
+        u, v, f = rng.uniform(-0.009, 0.009, n - k), rng.uniform(0.052, 0.06, n - k), \
+            rng.integers(0, 5, n - k)
+        w = rng.uniform(-0.009, 0.009, n - k)
+        head = np.where(f[:, None] == 0, np.c_[w, u, np.full(n - k, 0.06)],
+                        np.where(f[:, None] == 1, np.c_[np.full(n - k, 0.009), u, v],
+                                 np.where(f[:, None] == 2, np.c_[np.full(n - k, -0.009), u, v],
+                                          np.where(f[:, None] == 3, np.c_[u, np.full(n - k, 0.009), v],
+                                                   np.c_[u, np.full(n - k, -0.009), v]))))
+    else:
+        b = rng.uniform(0, 2 * np.pi, n - k)
+        head = np.c_[0.009 * np.cos(b), 0.009 * np.sin(b), rng.uniform(0.052, 0.06, n - k)]
+    return np.vstack([shaft, head])
+
+
+@pytest.mark.parametrize("turn", [0.0, 20.0, -35.0])
+def test_observe_turn_reads_a_square_heads_turn_on_arrays(turn):
+    """The core on synthetic arrays: a scene of the bolt turned by ``turn`` about its axis (other
+    samples, 0.3 mm noise) gives that turn back to half a degree, nearest the pose as given of
+    the square's four; the same with a round head gives None (nothing to read)."""
+    rng = np.random.default_rng(5)
+    sym = R.Symmetry(-1, np.array([0.0, 0.0, 1.0]), np.array([0.0, 0.0, 0.03]))
+    for square in (True, False):
+        model = _square_headed_bolt(rng, square=square)
+        G = sym.rotation(np.deg2rad(turn))
+        scene = pc.transform(G, _square_headed_bolt(rng, square=square))
+        scene = scene + rng.normal(0, 0.0003, scene.shape)
+        T, got = R.observe_turn(model, scene, np.eye(4), sym, 0.0032)
+        if not square:
+            assert got is None and np.array_equal(T, np.eye(4))
+            continue
+        assert got == pytest.approx(turn, abs=0.5)
+        assert R.rotation_error_deg(T, G) < 0.5
