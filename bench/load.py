@@ -99,8 +99,13 @@ def run_level(n: int, out: Path, model: str) -> dict:
             stderr=subprocess.PIPE, text=True)))
     t0 = time.monotonic()
     demos = []
-    for folder, p in procs:
-        stdout, stderr = p.communicate(timeout=1800)
+    try:
+        outputs = [p.communicate(timeout=1800) for _, p in procs]
+    except BaseException:            # stopped (SIGTERM, Ctrl-C) or timed out: no demo left over
+        for _, p in procs:
+            p.kill()
+        raise
+    for (folder, p), (stdout, stderr) in zip(procs, outputs):
         if n == 1 and p.returncode != 0:   # the baseline itself: nothing to compare against
             last = (stderr.strip().splitlines() or ["(no output)"])[-1]
             raise RuntimeError(f"the one-demonstration run failed (exit {p.returncode}): {last}")
@@ -127,7 +132,8 @@ def run_level(n: int, out: Path, model: str) -> dict:
 
 
 def main(args) -> int:
-    from pad.cli import UserError, _console, check_out_folder, run_with_status
+    from pad.cli import (UserError, _console, _stop_children_on_sigterm, check_out_folder,
+                         run_with_status)
     from pad.demo import DEFAULT_MODEL
     from rich.table import Table
 
@@ -135,6 +141,7 @@ def main(args) -> int:
         raise UserError("--max must be ≥ 1")
     out, model = Path(args.out), str(Path(DEFAULT_MODEL).resolve())
     check_out_folder(args.out)
+    _stop_children_on_sigterm()
     if not (Path(model) / "model.json").is_file():
         from pad.evals.cli import OBJECT_CONFUSION
         from pad.training import train_pad_model

@@ -634,14 +634,33 @@ def cmd_script(args) -> int:
     return 0
 
 
+def _stop_children_on_sigterm() -> None:
+    """For commands that run whole demos as child processes (``pad chaos``, ``pad bench
+    load``): SIGTERM becomes SystemExit, so ``subprocess.run`` kills the running demo instead of
+    leaving it holding the bus's port."""
+    import signal
+
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(128 + signal.SIGTERM))
+
+
+def _demo_failed(e: RuntimeError) -> int:
+    """A child demo that failed (not the user's mistake: a busy port, a crash): one line, exit 1."""
+    print(f"pad: error: {e}", file=sys.stderr)
+    return 1
+
+
 def cmd_chaos_sensors(args) -> int:
     from pad.chaos import sensor_faults
     from pad.demo import sensor_params
 
     sensor_params(args.seed, args.faults, args.silence)   # a typo fails now, not after a demo
     check_out_folder(args.out)
-    res = run_with_status("pad chaos sensors", lambda progress: sensor_faults(
-        args.seed, Path(args.out), args.faults, args.silence, progress))
+    _stop_children_on_sigterm()
+    try:
+        res = run_with_status("pad chaos sensors", lambda progress: sensor_faults(
+            args.seed, Path(args.out), args.faults, args.silence, progress))
+    except RuntimeError as e:
+        return _demo_failed(e)
     c, f, k = _console(), res["faulty"], res["clean"]
     c.print(f"sensor faults {res['faults']}, {res['silence']} s silent: steps right "
             f"{f['steps_right']}/{f['steps']} (clean {k['steps_right']}/{k['steps']}); "
@@ -659,8 +678,13 @@ def cmd_chaos_kill(args) -> int:
     from pad.chaos import kills
 
     actors = [a.strip() for a in args.actors.split(",") if a.strip()] if args.actors else None
-    res = run_with_status("pad chaos kill", lambda progress: kills(
-        args.seed, Path(args.out), actors, args.at, progress))
+    check_out_folder(args.out)
+    _stop_children_on_sigterm()
+    try:
+        res = run_with_status("pad chaos kill", lambda progress: kills(
+            args.seed, Path(args.out), actors, args.at, progress))
+    except RuntimeError as e:
+        return _demo_failed(e)
     c = _console()
     from rich.table import Table
 
@@ -691,9 +715,14 @@ def cmd_chaos(args) -> int:
     if args.count < 1:
         raise UserError("--count must be ≥ 1")
     demo = args.graph == "demo"
+    check_out_folder(args.out)
+    _stop_children_on_sigterm()
     if demo:
-        res = run_with_status("pad chaos flood --graph demo", lambda progress: flood_demo(
-            args.count, args.seed, Path(args.out), progress=progress))
+        try:
+            res = run_with_status("pad chaos flood --graph demo", lambda progress: flood_demo(
+                args.count, args.seed, Path(args.out), progress=progress))
+        except RuntimeError as e:
+            return _demo_failed(e)
         blocked = res["zenoh_blocked_s"]
         worst = max(blocked, key=blocked.get) if blocked else None
         compared = (f"script {'identical' if res['same_script'] else 'CHANGED'}; executed "

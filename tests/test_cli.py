@@ -125,3 +125,32 @@ def test_a_bad_letters_file_is_named(tmp_path):
                             "--out", str(tmp_path / "o")), "A.npz", "not a readable .npz")
     _one_line_error(run_pad("eval", "gmr", "--letters-path", str(tmp_path), "--letters", "B",
                             "--out", str(tmp_path / "o")), "B.npz", "no array 'x'")
+
+
+def test_a_command_running_demos_stops_its_child_when_terminated(tmp_path):
+    """``pad chaos`` and ``pad bench load`` run whole demos as children; SIGTERM must not leave
+    one running (it would hold the bus's port for the next run)."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    pid_file = tmp_path / "child.pid"
+    parent = subprocess.Popen([sys.executable, "-c", (
+        "import subprocess; from pad.cli import _stop_children_on_sigterm; "
+        "_stop_children_on_sigterm(); "
+        f"subprocess.run(['bash', '-c', 'echo $$ > {pid_file}; exec sleep 60'])")])
+    deadline = time.monotonic() + 30
+    while not (pid_file.is_file() and pid_file.read_text().strip()):
+        assert time.monotonic() < deadline and parent.poll() is None
+        time.sleep(0.05)
+    child = int(pid_file.read_text())
+    parent.send_signal(signal.SIGTERM)
+    assert parent.wait(20) == 128 + signal.SIGTERM
+    try:
+        os.kill(child, 0)
+        alive = True
+    except ProcessLookupError:
+        alive = False
+    assert not alive, "the child demo outlived its parent"
