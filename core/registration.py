@@ -569,20 +569,19 @@ def observe_turn(part: np.ndarray, scene: np.ndarray, T_part: np.ndarray, sym: S
     """The turn about a part's symmetry axis, where the scene shows it although the model is a
     solid of revolution at the registration's voxel: the dissertation's square bolt (5.4.3) has
     a square head on a round shaft, so its turn — Eq. 5.15's 30° wrench — is in the scan's
-    finer detail. The ``scene`` points around the registered part (``T_part``), in its frame,
-    beyond :data:`TURN_BAND` of its radius are compared with the model turned about ``sym``'s
-    axis: the RMS of each scene point's
-    distance to the nearest model point (scene → model, so the faces the assembly hides do not
-    count), every :data:`TURN_STEP_DEG` on the scene thinned to the voxel (measured on five
-    six-step runs, worst over best: the nut, the screw and a round-headed bolt 1.06–1.18, the
-    square bolt 1.85–2.10). When it is at least :data:`TURN_CONTRAST`, the turn is observed: of
-    the minima
-    within a quarter of the profile's depth of the deepest (a square's four), the nearest to the
-    pose as given (the continuity prior's branch) is taken, then refined on the scene thinned to
-    a third of the voxel within two steps of it (scipy's bounded Brent search; near its minimum
-    the profile is smooth only at that finer resolution). Returns
-    ``(T_part · turn, turn [deg])``, or ``(T_part, None)`` when the profile is flat (a solid of
-    revolution) or the scene holds too few points of the part."""
+    finer detail. The ``scene`` points around the registered part (``T_part``), in its frame
+    and beyond :data:`TURN_BAND` of its radius, are compared with the model turned about
+    ``sym``'s axis: the RMS of each scene point's distance to the nearest model point (scene →
+    model, so the faces the assembly hides do not count), every :data:`TURN_STEP_DEG` on the
+    scene thinned to the voxel. When that profile's worst is at least :data:`TURN_CONTRAST`
+    times its best (measured on five six-step runs: the nut, the screw and a round-headed bolt
+    1.06–1.18, the square bolt 1.85–2.10), the turn is observed: of the minima within a quarter
+    of the profile's depth of the deepest (a square's four), the nearest to the pose as given
+    (the continuity prior's branch) is taken, then refined on the scene thinned to a third of
+    the voxel within two steps of it (scipy's bounded Brent search; near its minimum the
+    profile is smooth only at that finer resolution). Returns ``(T_part · turn, turn [deg])``,
+    or ``(T_part, None)`` when the profile is flat (a solid of revolution) or the scene holds
+    too few points of the part."""
     a = sym.axis / np.linalg.norm(sym.axis)
     loc = pc.transform(_inv(T_part), np.asarray(scene, float)) - sym.center
     rel = np.asarray(part, float) - sym.center
@@ -604,7 +603,7 @@ def observe_turn(part: np.ndarray, scene: np.ndarray, T_part: np.ndarray, sym: S
     angles = np.arange(-180.0, 180.0, TURN_STEP_DEG)
     rms = profile(np.asarray(pc.downsample(pc.to_o3d(near), voxel).points), angles)
     lo, hi = float(rms.min()), float(rms.max())
-    if hi < TURN_CONTRAST * lo:
+    if hi <= 0.0 or hi < TURN_CONTRAST * lo:     # flat (or the scene is the model itself)
         return T_part, None
     prev, nxt = np.roll(rms, 1), np.roll(rms, -1)
     minima = np.flatnonzero((rms <= prev) & (rms <= nxt) & (rms <= lo + 0.25 * (hi - lo)))
