@@ -105,11 +105,10 @@ class SkillScript:
 
 
 def parse(text: str, where: str = "script", actions: tuple[str, ...] | None = None,
-          objects: tuple[str, ...] | None = None, numbered_in_order: bool = True
-          ) -> SkillScript:
+          objects: tuple[str, ...] | None = None) -> SkillScript:
     """Read and validate a script; every problem raises :class:`ScriptError` naming the field
-    (``actions``/``objects``: the known vocabularies; None = not checked). A script's steps are
-    numbered 0, 1, … in order (``numbered_in_order``; one published step is any index ≥ 0)."""
+    (``actions``/``objects``: the known vocabularies; None = not checked). Step indexes are
+    integers ≥ 0, each greater than the one before (a step the compiler never got is a gap)."""
     try:
         d = json.loads(text)
     except ValueError as e:
@@ -162,9 +161,10 @@ def parse(text: str, where: str = "script", actions: tuple[str, ...] | None = No
         elif state is not None:
             raise ScriptError(f"{at}.state: a failed step has no state (null)")
         index = s.get("index", i)
-        if not _is_int(index) or index < 0 or (numbered_in_order and index != i):
-            raise ScriptError(f"{at}.index: expected {i if numbered_in_order else 'an integer ≥ 0'}"
-                              f" (steps are numbered from 0 in order), got {index!r}")
+        after = steps[-1].index if steps else -1
+        if not _is_int(index) or index <= after:
+            raise ScriptError(f"{at}.index: expected an integer greater than {after} (the "
+                              f"step before's), got {index!r}")
         for k in ("t_start_ns", "t_end_ns"):
             if not _is_int(s.get(k, 0)) or s.get(k, 0) < 0:
                 raise ScriptError(f"{at}.{k}: expected an integer ≥ 0 [ns], got {s.get(k)!r}")
@@ -199,8 +199,7 @@ def parse_step(step_json: str, where: str = "step") -> SkillStep:
         d = json.loads(step_json)
     except ValueError as e:
         raise ScriptError(f"{where}: not JSON ({e})") from None
-    return parse(json.dumps({"format": FORMAT, "version": VERSION, "steps": [d]}), where,
-                 numbered_in_order=False).steps[0]
+    return parse(json.dumps({"format": FORMAT, "version": VERSION, "steps": [d]}), where).steps[0]
 
 
 def read(path: str | Path, **vocab) -> SkillScript:

@@ -62,8 +62,9 @@ def test_round_trip_and_table():
     (lambda s: s["steps"][0].update(part1=3), r"steps\[0\]\.part1: expected a string"),
     (lambda s: s["steps"][0]["state"].update(D_x_mm=float("nan")),
      r"steps\[0\]\.state\.D_x_mm: expected a finite number"),
-    (lambda s: s["steps"][0].update(index="abc"), r"steps\[0\]\.index: expected 0"),
-    (lambda s: s["steps"][1].update(index=0), r"steps\[1\]\.index: expected 1"),
+    (lambda s: s["steps"][0].update(index="abc"), r"steps\[0\]\.index: expected an integer greater than -1"),
+    (lambda s: s["steps"][0].update(index=-4), r"steps\[0\]\.index: expected an integer"),
+    (lambda s: s["steps"][1].update(index=0), r"steps\[1\]\.index: expected an integer greater than 0"),
     (lambda s: s["steps"][0].update(t_start_ns="soon"), r"steps\[0\]\.t_start_ns: expected an integer"),
     (lambda s: s["steps"][0].update(confidence=5), r"steps\[0\]\.confidence: expected an object"),
     (lambda s: s["steps"][0].update(ambiguous=5), r"steps\[0\]\.ambiguous: expected a list"),
@@ -74,6 +75,12 @@ def test_check_rejects_hand_edits_naming_the_field(edit, field):
     edit(d)
     with pytest.raises(ScriptError, match=field):
         parse(json.dumps(d), actions=ACTIONS, objects=OBJECTS)
+
+
+def test_a_step_the_compiler_never_got_is_a_gap_not_an_error():
+    d = json.loads(_compiled().to_json())
+    d["steps"][1]["index"] = 3
+    assert [s.index for s in parse(json.dumps(d), actions=ACTIONS, objects=OBJECTS).steps] == [0, 3]
 
 
 def test_pad_script_check_and_show_cli(tmp_path):
