@@ -71,7 +71,8 @@ KEYS: tuple[KeySpec, ...] = (
     KeySpec("pad/truth/robot/objects", S.ObjectPoses, None, True, "ground truth: the robot world's objects and gripper (base frame), when the executor looks"),
     KeySpec("pad/test/tick", S.Tick, None, True, "synthetic frames for tests and benchmarks"),
     KeySpec("pad/test/echo", S.Tick, None, True, "the relay's copy of pad/test/tick (round trips, restarts)"),
-    KeySpec(STATUS, S.Status, 2, False, "heartbeat of each actor ({actor} = instance name)"),  # actors.runtime.HEARTBEAT_S
+    # 2 Hz: actors.runtime.HEARTBEAT_S = 0.5 s
+    KeySpec(STATUS, S.Status, 2, False, "heartbeat of each actor ({actor} = instance name)"),
     KeySpec(ERROR, S.Rejection, None, True, "messages an actor rejected, with the reason"),
     KeySpec(DEGRADED, S.Degraded, None, True, "an actor carrying on without an input (a silent sensor), and its recovery"),
 )

@@ -784,15 +784,17 @@ def cmd_bench(args) -> int:
 def _number(kind, low: float, inclusive: bool = True, high: float | None = None):
     """An argparse type: a ``kind`` (int or float) ≥ ``low`` (> when not ``inclusive``) and
     < ``high`` if given; a wrong value is argparse's usage error naming the option."""
+    what = "an integer" if kind is int else "a number"
+    limits = f"{'≥' if inclusive else '>'} {low:g}" + (f" and < {high:g}" if high is not None
+                                                       else "")
+
     def parse(text: str):
         try:
             v = kind(text)
         except ValueError:
-            raise argparse.ArgumentTypeError(f"{text!r} is not {'an integer' if kind is int else 'a number'}")
-        if not (v >= low if inclusive else v > low) or (high is not None and not v < high) \
-                or v != v:
-            rng = f"{'≥' if inclusive else '>'} {low:g}" + (f" and < {high:g}" if high is not None else "")
-            raise argparse.ArgumentTypeError(f"{text} must be {rng}")
+            raise argparse.ArgumentTypeError(f"{text!r} is not {what}") from None
+        if not (v >= low if inclusive else v > low) or (high is not None and not v < high):
+            raise argparse.ArgumentTypeError(f"{text} must be {limits}")
         return v
     parse.__name__ = kind.__name__
     return parse
@@ -820,7 +822,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--subject", default="fine:1", help="fine:ID, breakfast:ID or random:N:SEED")
     p.add_argument("--speed", default="realtime", choices=("realtime", "max"),
                    help="real time, or as fast as possible")
-    p.add_argument("--frames", type=POSITIVE_INT, default=2000, help="bus-check: frames the source sends")
+    p.add_argument("--frames", type=POSITIVE_INT, default=2000,
+                   help="bus-check: frames the source sends")
     p.add_argument("--model", default="pad-out/models/pad-actions",
                    help="the action recognizer's model folder (trained first if missing)")
     p.add_argument("--faults", default="", metavar="SPEC",
@@ -971,8 +974,10 @@ def build_parser() -> argparse.ArgumentParser:
     q = ss.add_parser("separability", help="how separable the actions are on motion alone")
     q.add_argument("--subjects", default="fine", help="breakfast | fine | random:N:SEED; the "
                                                      "first subject trains, the others test")
-    q.add_argument("--train", type=POSITIVE_INT, default=10, help="executions per action, training subject")
-    q.add_argument("--test", type=POSITIVE_INT, default=8, help="executions per action, each test subject")
+    q.add_argument("--train", type=POSITIVE_INT, default=10,
+                   help="executions per action, training subject")
+    q.add_argument("--test", type=POSITIVE_INT, default=8,
+                   help="executions per action, each test subject")
     q.add_argument("--seed", type=int, default=0)
     q.add_argument("--png", default="pad-out/separability.png", help="confusion matrices picture")
     q.add_argument("--json", action="store_true")
@@ -1024,7 +1029,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("train", help="train the PAD action recognizer (subject 1, simulated)")
     p.add_argument("--out", default="pad-out/models/pad-actions")
-    p.add_argument("--repeats", type=POSITIVE_INT, default=6, help="training sessions of the 9 actions")
+    p.add_argument("--repeats", type=POSITIVE_INT, default=6,
+                   help="training sessions of the 9 actions")
     p.add_argument("--objects", default=str(OBJECT_CONFUSION),
                    help="the object recognizer's measured confusion (JSON)")
     p.add_argument("--seed", type=int, default=0)
@@ -1047,7 +1053,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("bench", help="benchmarks (ratios against a baseline in the same run)")
     bs = p.add_subparsers(dest="bench_cmd", required=True)
     q = bs.add_parser("bus", help="PAD's bus layer against raw zenoh + msgpack")
-    q.add_argument("--count", type=POSITIVE_INT, default=100_000, help="messages per throughput run")
+    q.add_argument("--count", type=POSITIVE_INT, default=100_000,
+                   help="messages per throughput run")
     q.add_argument("--pings", type=int, default=2000, help="round trips per latency run")
     q.add_argument("--repeats", type=POSITIVE_INT, default=5, help="alternating rounds (median)")
     q.add_argument("--json", action="store_true")

@@ -275,19 +275,17 @@ def _square_headed_bolt(rng, n=3000, square=True):
     k = n // 2
     a, z = rng.uniform(0, 2 * np.pi, k), rng.uniform(0, 0.052, k)
     shaft = np.c_[0.005 * np.cos(a), 0.005 * np.sin(a), z]
-    if square:
-        u, v, f = rng.uniform(-0.009, 0.009, n - k), rng.uniform(0.052, 0.06, n - k), \
-            rng.integers(0, 5, n - k)
-        w = rng.uniform(-0.009, 0.009, n - k)
-        head = np.where(f[:, None] == 0, np.c_[w, u, np.full(n - k, 0.06)],
-                        np.where(f[:, None] == 1, np.c_[np.full(n - k, 0.009), u, v],
-                                 np.where(f[:, None] == 2, np.c_[np.full(n - k, -0.009), u, v],
-                                          np.where(f[:, None] == 3, np.c_[u, np.full(n - k, 0.009), v],
-                                                   np.c_[u, np.full(n - k, -0.009), v]))))
-    else:
-        b = rng.uniform(0, 2 * np.pi, n - k)
-        head = np.c_[0.009 * np.cos(b), 0.009 * np.sin(b), rng.uniform(0.052, 0.06, n - k)]
-    return np.vstack([shaft, head])
+    m = (n - k) // 5
+    if not square:
+        b = rng.uniform(0, 2 * np.pi, 5 * m)
+        return np.vstack([shaft, np.c_[0.009 * np.cos(b), 0.009 * np.sin(b),
+                                       rng.uniform(0.052, 0.06, 5 * m)]])
+    u, v = rng.uniform(-0.009, 0.009, (5, m)), rng.uniform(0.052, 0.06, (5, m))
+    side = np.full(m, 0.009)
+    faces = [np.c_[u[0], rng.uniform(-0.009, 0.009, m), np.full(m, 0.06)],   # top
+             np.c_[side, u[1], v[1]], np.c_[-side, u[2], v[2]],               # ±x sides
+             np.c_[u[3], side, v[3]], np.c_[u[4], -side, v[4]]]               # ±y sides
+    return np.vstack([shaft, *faces])
 
 
 @pytest.mark.parametrize("turn", [0.0, 20.0, -35.0])
