@@ -132,7 +132,7 @@ async def run(node: Node, cfg: Config) -> None:
                 continue   # already acted on, on Zenoh's thread
             try:
                 st = parse_step(msg.step_json, f"{key} step {msg.index}")
-            except ScriptError as e:
+            except (ScriptError, ValueError, TypeError, OverflowError) as e:  # never die on one
                 node.reject(S.SchemaError(str(e), key=key, schema=msg.SCHEMA, field="step_json"))
                 continue
             if failed_at is not None or st.T is None or stop.is_set():

@@ -153,8 +153,9 @@ def main(args) -> int:
         try:
             levels.append(run_with_status(f"pad bench load: {n} demonstration(s) at once",
                                           lambda progress, n=n: run_level(n, out, model)))
-        except RuntimeError as e:
-            raise UserError(str(e)) from None
+        except RuntimeError as e:      # not the user's mistake: one line, exit 1 (as pad chaos)
+            print(f"pad: error: {e}", file=sys.stderr)
+            return 1
     base = levels[0]["worst_p95_s"]
     for lv in levels:
         lv["ratio_to_one"] = {k: round(v / base[k], 2) if base.get(k) else None

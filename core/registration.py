@@ -581,7 +581,8 @@ def observe_turn(part: np.ndarray, scene: np.ndarray, T_part: np.ndarray, sym: S
     the voxel within two steps of it (scipy's bounded Brent search; near its minimum the
     profile is smooth only at that finer resolution). Returns ``(T_part · turn, turn [deg])``,
     or ``(T_part, None)`` when the profile is flat (a solid of revolution) or the scene holds
-    too few points of the part."""
+    too few points of the part. A square's turn is known modulo 90°: a step that turns it more
+    than 45° is read as the turn the other way."""
     a = sym.axis / np.linalg.norm(sym.axis)
     loc = pc.transform(_inv(T_part), np.asarray(scene, float)) - sym.center
     rel = np.asarray(part, float) - sym.center
@@ -600,8 +601,11 @@ def observe_turn(part: np.ndarray, scene: np.ndarray, T_part: np.ndarray, sym: S
         d = tree.query((pts @ R.transpose(0, 2, 1)).reshape(-1, 3), workers=-1)[0]
         return np.sqrt(np.mean(d.reshape(len(R), -1) ** 2, axis=1))
 
+    coarse = np.asarray(pc.downsample(pc.to_o3d(near), voxel).points)
+    if len(coarse) < 2 * MIN_POINTS:   # a few dozen points can fake a profile (the six-step
+        return T_part, None            # task's scans give 107–453 here)
     angles = np.arange(-180.0, 180.0, TURN_STEP_DEG)
-    rms = profile(np.asarray(pc.downsample(pc.to_o3d(near), voxel).points), angles)
+    rms = profile(coarse, angles)
     lo, hi = float(rms.min()), float(rms.max())
     if hi <= 0.0 or hi < TURN_CONTRAST * lo:     # flat (or the scene is the model itself)
         return T_part, None

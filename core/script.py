@@ -151,7 +151,7 @@ def parse(text: str, where: str = "script", actions: tuple[str, ...] | None = No
             want = state_numbers(T)
             for k in STATE_KEYS:
                 v = state.get(k)
-                if not isinstance(v, (int, float)) or isinstance(v, bool) or not np.isfinite(v):
+                if not _finite(v):
                     raise ScriptError(f"{at}.state.{k}: expected a finite number, got {v!r}")
                 tol = 0.01 if k.endswith("_mm") else 0.01
                 if abs(v - want[k]) > tol and not (k.endswith("_deg") and
@@ -162,20 +162,19 @@ def parse(text: str, where: str = "script", actions: tuple[str, ...] | None = No
             raise ScriptError(f"{at}.state: a failed step has no state (null)")
         index = s.get("index", i)
         after = steps[-1].index if steps else -1
-        if not _is_int(index) or index <= after:
+        if not _is_int(index) or index <= after or index >= 2 ** 31:
             raise ScriptError(f"{at}.index: expected an integer greater than {after} (the "
                               f"step before's), got {index!r}")
         for k in ("t_start_ns", "t_end_ns"):
-            if not _is_int(s.get(k, 0)) or s.get(k, 0) < 0:
+            if not _is_int(s.get(k, 0)) or not 0 <= s.get(k, 0) < 2 ** 63:
                 raise ScriptError(f"{at}.{k}: expected an integer ≥ 0 [ns], got {s.get(k)!r}")
         conf = s.get("confidence", {})
-        if not isinstance(conf, dict) or not all(
-                isinstance(v, (int, float)) and not isinstance(v, bool) and np.isfinite(v)
-                for v in conf.values()):
+        if not isinstance(conf, dict) or not all(_finite(v) for v in conf.values()):
             raise ScriptError(f"{at}.confidence: expected an object of finite numbers, got "
                               f"{conf!r}")
         amb = s.get("ambiguous", [])
-        if not isinstance(amb, list) or not set(amb) <= {"psi", "theta", "phi"}:
+        if not isinstance(amb, list) or not all(isinstance(x, str) for x in amb) \
+                or not set(amb) <= {"psi", "theta", "phi"}:
             raise ScriptError(f"{at}.ambiguous: expected a list of 'psi', 'theta', 'phi', got "
                               f"{amb!r}")
         steps.append(SkillStep(index, s["action"], tool, s["part1"],
@@ -190,6 +189,17 @@ def parse(text: str, where: str = "script", actions: tuple[str, ...] | None = No
 
 def _is_int(v) -> bool:
     return isinstance(v, int) and not isinstance(v, bool)
+
+
+def _finite(v) -> bool:
+    """A JSON number that is a finite float (not a bool; an integer too large for a float is
+    not one either)."""
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        return False
+    try:
+        return math.isfinite(float(v))
+    except OverflowError:
+        return False
 
 
 def parse_step(step_json: str, where: str = "step") -> SkillStep:
@@ -212,7 +222,7 @@ def read(path: str | Path, **vocab) -> SkillScript:
 def _check_T(T, at: str) -> np.ndarray:
     try:
         A = np.asarray(T, float)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         raise ScriptError(f"{at}: not a matrix of numbers") from None
     if A.shape != (4, 4):
         raise ScriptError(f"{at}: expected a 4×4 matrix, got shape {A.shape}")

@@ -1097,7 +1097,8 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_USAGE
     except (FileExistsError, NotADirectoryError, IsADirectoryError, PermissionError) as e:
         # a path the user gave that is the wrong kind of thing (a file where a folder goes)
-        print(f"pad: error: {e.filename}: {e.strerror}", file=sys.stderr)
+        print(f"pad: error: {e.filename}: {e.strerror}" if e.filename else f"pad: error: {e}",
+              file=sys.stderr)
         return EXIT_USAGE
     except KeyboardInterrupt:
         return 130

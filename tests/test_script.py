@@ -71,6 +71,13 @@ def test_round_trip_and_table():
     (lambda s: s["steps"][0].update(confidence=5), r"steps\[0\]\.confidence: expected an object"),
     (lambda s: s["steps"][0].update(ambiguous=5), r"steps\[0\]\.ambiguous: expected a list"),
     (lambda s: s.update(meta=[1]), r"'meta' must be an object"),
+    (lambda s: s["steps"][0].update(ambiguous=[["phi"]]), r"steps\[0\]\.ambiguous: expected a list"),
+    (lambda s: s["steps"][0].update(confidence={"action": 10 ** 400}),
+     r"steps\[0\]\.confidence: expected an object of finite numbers"),
+    (lambda s: s["steps"][0]["state"].update(D_x_mm=10 ** 400),
+     r"steps\[0\]\.state\.D_x_mm: expected a finite number"),
+    (lambda s: s["steps"][0]["state"]["T"][0].__setitem__(3, 10 ** 400),
+     r"steps\[0\]\.state\.T: not a matrix of numbers"),
 ])
 def test_check_rejects_hand_edits_naming_the_field(edit, field):
     d = json.loads(_compiled().to_json())
