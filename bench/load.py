@@ -132,8 +132,8 @@ def run_level(n: int, out: Path, model: str) -> dict:
 
 
 def main(args) -> int:
-    from pad.cli import (UserError, _console, _stop_children_on_sigterm, check_out_folder,
-                         run_with_status)
+    from pad.cli import (UserError, _console, _demo_failed, _stop_children_on_sigterm,
+                         check_out_folder, run_with_status)
     from pad.demo import DEFAULT_MODEL
     from rich.table import Table
 
@@ -154,8 +154,7 @@ def main(args) -> int:
             levels.append(run_with_status(f"pad bench load: {n} demonstration(s) at once",
                                           lambda progress, n=n: run_level(n, out, model)))
         except RuntimeError as e:      # not the user's mistake: one line, exit 1 (as pad chaos)
-            print(f"pad: error: {e}", file=sys.stderr)
-            return 1
+            return _demo_failed(e)
     base = levels[0]["worst_p95_s"]
     for lv in levels:
         lv["ratio_to_one"] = {k: round(v / base[k], 2) if base.get(k) else None

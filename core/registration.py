@@ -559,8 +559,9 @@ TURN_STEP_DEG = 4.0     # the turn profile's coarse sampling
 #: the turn profile's worst RMS over its best at least this → the turn is observed
 TURN_CONTRAST = 1.45
 #: only scene points at least this share of the part's radius from its axis: a turn α moves a
-#: point r·α, so the shaft and the middle of the head add noise, not signal (measured on 10
-#: six-step runs, the bolt's worst rotation error: all points 3.45°, beyond 0.5 2.61°, 0.7 2.75°)
+#: point r·α, so the shaft and the middle of the head add noise, not signal. The bolt's worst
+#: rotation error over 10 six-step runs: all points 3.45°, beyond 0.5 3.08°, beyond 0.7 2.75°
+#: (a probe outside the repo; the first and the last also by `pad eval registration`)
 TURN_BAND = 0.7
 
 
@@ -574,7 +575,8 @@ def observe_turn(part: np.ndarray, scene: np.ndarray, T_part: np.ndarray, sym: S
     ``sym``'s axis: the RMS of each scene point's distance to the nearest model point (scene →
     model, so the faces the assembly hides do not count), every :data:`TURN_STEP_DEG` on the
     scene thinned to the voxel. When that profile's worst is at least :data:`TURN_CONTRAST`
-    times its best (measured on five six-step runs: the nut, the screw and a round-headed bolt
+    times its best (measured by a probe outside the repo on five runs of
+    :func:`pad.evals.registration.six_step`: the nut, the screw and a round-headed bolt
     1.06–1.18, the square bolt 1.85–2.10), the turn is observed: of the minima within a quarter
     of the profile's depth of the deepest (a square's four), the nearest to the pose as given
     (the continuity prior's branch) is taken, then refined on the scene thinned to a third of
