@@ -72,8 +72,9 @@ def test_eval_fine_small_reports_the_fusion_tables_and_rejects_bad_options(tmp_p
 
 def test_execution_pairs_are_the_observed_levels_window_shares_with_the_object_under_the_hand():
     """What breakfast's high level observes of an execution: the share of its detected windows
-    deciding each action, paired with the object most often under the hand; "not detected"
-    when fewer than half its windows are, or when no object was under the hand."""
+    deciding each action, paired with the class most often decided for the object under the
+    hand, or with '' when none was (the live recognizer's step without a part); "not detected"
+    when fewer than half its windows are."""
     from types import SimpleNamespace as Seg
 
     from pad.evals.actions import NO_PAIR, execution_pairs
@@ -89,8 +90,59 @@ def test_execution_pairs_are_the_observed_levels_window_shares_with_the_object_u
     assert hard == ("pour", "bowl")                   # bowl under the hand in 3 of 4 windows
     assert shares == pytest.approx({("pour", "bowl"): 0.6, ("stir", "bowl"): 0.4})
     assert none is None and n_shares == {NO_PAIR: 1.0}   # 1 of its 4 windows detected
-    nothing = execution_pairs(decided, detected, np.full(10, -1), segs[:1], names, acts, W)
-    assert nothing == [(None, {NO_PAIR: 1.0})]
+    (unseen, u_shares), = execution_pairs(decided, detected, np.full(10, -1), segs[:1], names,
+                                          acts, W)
+    assert unseen == ("pour", "")                     # the object missed: an action, no object
+    assert u_shares == pytest.approx({("pour", ""): 0.6, ("stir", ""): 0.4})
+
+
+def test_object_context_draws_misses_at_the_measured_rate_and_reads_them_as_the_live_recognizer():
+    """The evaluations' object recognizer: "not detected" drawn from the confusion's last column
+    (a missed part is a uniform P(O | ψ_o), a missed tool no tool, as the live recognizer reads
+    what it does not see); without misses, the very draws of the evaluations before them."""
+    from types import SimpleNamespace
+
+    from pad.evals.actions import ObjectContext, _context_per_window
+
+    classes = ["bolt", "wrench", "hammer"]
+    conf = np.array([[24, 0, 0, 0], [0, 12, 0, 12], [0, 0, 24, 0]], float)   # wrench: half missed
+    ctx = ObjectContext(classes, conf)
+    rng = np.random.default_rng(0)
+    draws = np.array([ctx.decide("wrench", rng) for _ in range(4000)])
+    assert np.mean(draws == ctx.MISSED) == pytest.approx(0.5, abs=0.03)
+    assert np.mean((draws == 1) | (draws == ctx.MISSED)) > 0.97   # the rest: smoothing
+    assert np.mean([ctx.decide("bolt", rng) == ctx.MISSED for _ in range(4000)]) < 0.01
+    assert ctx.posterior(ctx.MISSED, ["bolt", "wrench"]) == pytest.approx([0.5, 0.5])
+    assert ctx.decided_among(ctx.MISSED, classes) == -1
+    assert ctx.decided_among(1, ["bolt"]) == -1 and ctx.decided_among(1, ["hammer", "wrench"]) == 1
+    old_p = ctx.p_decided[1]   # before: rng.choice over the decided classes only
+    a, b = np.random.default_rng(3), np.random.default_rng(3)
+    never = ObjectContext(classes, conf, misses=False)
+    assert [never.decide("wrench", a) for _ in range(200)] == [
+        int(b.choice(3, p=old_p)) for _ in range(200)]
+    with pytest.raises(ValueError, match="'spoon' is not in"):
+        ctx.decide("spoon", rng)
+    # a wrench in the hand through a 30-frame execution: in use, or missed and so no tool
+    T, W = 30, 5
+    hand = np.zeros((T, 3))
+    pos = np.zeros((T, 1, 3))
+    pos[:, 0] = [0.3, 0, 0]                      # it lay 30 cm away, then is in the hand
+    pos[5:, 0] = 0.0
+    rec = SimpleNamespace(X=np.zeros((T, 1)), hand=hand, obj_pos=pos, objects=["wrench"],
+                          segments=[SimpleNamespace(f0=5, f1=T)])
+    seen = {"in use": 0, "missed": 0}
+    for seed in range(40):
+        p, dec = _context_per_window(rec, "tool", ctx, ["wrench", "hammer"],
+                                     np.random.default_rng(seed), W, reach=0.15, moved=0.05)
+        assert p.shape == (T - W + 1, 3) and np.allclose(p.sum(1), 1)
+        assert np.all(p[0] == [0, 0, 1]) and dec[0] == -1           # not yet in the hand
+        if dec[-1] == 0:
+            seen["in use"] += 1
+            assert p[-1].argmax() == 0
+        elif dec[-1] == -1:
+            seen["missed"] += 1
+            assert np.all(p[1:] == [0, 0, 1]) and np.all(dec[1:] == -1)
+    assert seen["in use"] > 5 and seen["missed"] > 5
 
 
 def test_eval_routines_small_scores_every_level_on_assembly_routines(tmp_path, small_pad_model):

@@ -98,25 +98,52 @@ def segment_vote(decisions: np.ndarray, detected: np.ndarray, seg, W: int) -> in
 # --- object context ----------------------------------------------------------------------------
 
 class ObjectContext:
-    """P(O | ψ_o) of the object recognizer, from its measured confusion matrix."""
+    """The object recognizer as the evaluations see it: for the object by the hand, a decided
+    class or "not detected" drawn from its measured confusion matrix (rows true, columns
+    decided, a last "not detected" column if measured), and P(O | ψ_o) by Bayes' rule on the
+    decided columns, as the live recognizer's ``p_decided``. ``misses=False`` never draws
+    "not detected" (a recognizer that always finds what is by the hand: the evaluations before
+    session 21, an upper bound)."""
 
-    def __init__(self, classes: list[str], confusion: np.ndarray):
+    MISSED = -1   # what :meth:`decide` returns when the recognizer did not detect the object
+
+    def __init__(self, classes: list[str], confusion: np.ndarray, misses: bool = True):
         self.classes = list(classes)
+        C = np.asarray(confusion, float)
+        n = len(classes)
         # half a pseudo-count per row, spread over the classes: with a few scenes per object a
         # fixed 0.5 per cell would swamp the measured counts (6 right of 6 would read as 0.43)
-        self.p_decided = bayes.confusion_to_likelihood(np.asarray(confusion)[:, :len(classes)],
-                                                       alpha=0.5 / len(classes))
+        alpha = 0.5 / n
+        self.p_decided = bayes.confusion_to_likelihood(C[:, :n], alpha=alpha)
+        self.misses = bool(misses and C.shape[1] > n)
+        # (n, n + 1) P(decided | true) with "not detected" last: what one look at the object gives
+        self.p_seen = (bayes.confusion_to_likelihood(C[:, :n + 1], alpha=alpha) if self.misses
+                       else np.hstack([self.p_decided, np.zeros((n, 1))]))
 
     def decide(self, true: str, rng: np.random.Generator) -> int:
+        """The decided class's index, or :attr:`MISSED`; one draw of ``rng`` either way (with
+        ``misses=False`` the same draw as before the "not detected" column was drawn)."""
         if true not in self.classes:
             raise ValueError(f"object {true!r} is not in the object recognizer's classes "
                              f"({', '.join(self.classes)})")
-        return int(rng.choice(len(self.classes), p=self.p_decided[self.classes.index(true)]))
+        k = int(rng.choice(len(self.classes) + 1, p=self.p_seen[self.classes.index(true)]))
+        return self.MISSED if k == len(self.classes) else k
 
     def posterior(self, decided: int, among: list[str]) -> np.ndarray:
-        """P(O | ψ_o) over ``among`` (a subset of the classes, in that order)."""
+        """P(O | ψ_o) over ``among`` (a subset of the classes, in that order) of a decided class;
+        for :attr:`MISSED`, uniform (nothing was seen by the hand, as the live recognizer's
+        context without a detection)."""
+        if decided == self.MISSED:
+            return np.full(len(among), 1.0 / len(among))
         idx = [self.classes.index(c) for c in among]
         return bayes.normalise(self.p_decided[idx][:, decided])
+
+    def decided_among(self, decided: int, among: list[str]) -> int:
+        """Index in ``among`` of the decided class; −1 if missed or not one of ``among`` (a part
+        taken for a tool is no part)."""
+        if decided == self.MISSED or self.classes[decided] not in among:
+            return -1
+        return among.index(self.classes[decided])
 
 
 def nearest(rec: Recording, kind: str, reach: float | None = None,
@@ -138,31 +165,41 @@ def nearest(rec: Recording, kind: str, reach: float | None = None,
 
 def _context_per_window(rec: Recording, kind: str, ctx: ObjectContext, among: list[str],
                         rng: np.random.Generator, W: int, reach: float | None = None,
-                        moved: float | None = None) -> np.ndarray:
-    """(N windows, len(among) [+1 for N/A]) P(O | ψ_o) of the object of ``kind`` by the hand at
-    each window's last frame; each object instance's decided class is drawn once per execution
-    (an instance outside executions keeps its decision from the last one)."""
+                        moved: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """The object context of each window, at its last frame, of the object of ``kind`` by the
+    hand: (N windows, len(among) [+1 for N/A]) P(O | ψ_o), and (N,) the decided class's index
+    in ``among`` (−1: nothing by the hand, or not detected). Each object instance's class is
+    drawn once per execution (an instance outside executions keeps its decision from the last
+    one). With ``reach`` (a tool in the hand), nothing by the hand or a tool not seen as one is
+    the N/A column, as the live recognizer reads a tool it does not see; a part or object not
+    seen as one is a uniform P(O | ψ_o)."""
     near = nearest(rec, kind, reach, moved)
-    N = len(rec.X) - W + 1
+    N = max(len(rec.X) - W + 1, 0)
     na = reach is not None
-    out = np.zeros((max(N, 0), len(among) + na))
+    out = np.zeros((N, len(among) + na))
+    dec = np.full(N, -1)
     decided: dict[int, int] = {}
     bounds = sorted((s.f0, s.f1) for s in rec.segments)
     b = 0
-    for n in range(max(N, 0)):
+    for n in range(N):
         t = n + W - 1
         while b < len(bounds) and t >= bounds[b][0]:
             decided = {}          # a new execution: the recognizer looks again
             b += 1
         i = near[t]
-        if i < 0:
-            out[n, -1] = 1.0
-            continue
-        if i not in decided:
+        if i >= 0 and i not in decided:
             decided[i] = ctx.decide(rec.objects[i], rng)
-        p = ctx.posterior(decided[i], among)
-        out[n, :len(among)] = p
-    return out
+        # the decided class among ``among``: −1 if nothing is by the hand, or it was missed or
+        # taken for an object of another kind (a tool for a part), which the live recognizer
+        # does not read as one of this kind
+        dec[n] = -1 if i < 0 else ctx.decided_among(decided[i], among)
+        if dec[n] >= 0:
+            out[n, :len(among)] = ctx.posterior(decided[i], among)
+        elif na:
+            out[n, -1] = 1.0                                   # no tool in use
+        else:
+            out[n] = 1.0 / len(among)                          # no part or object seen
+    return out, dec
 
 
 # --- levels ------------------------------------------------------------------------------------
@@ -210,20 +247,21 @@ def execution_pairs(decided: np.ndarray, detected: np.ndarray, obj_dec: np.ndarr
                     object_names, actions, W: int) -> list[tuple[tuple | None, dict]]:
     """What the high level observes of each execution (segment): the (action, object) decision
     (None = not detected) and the share of its detected windows that decided each pair, the
-    object being the one most often under the hand (the soft evidence). ``decided`` (N,) the
-    per-window action decisions of the observed level, ``obj_dec`` (N,) the index into
-    ``object_names`` of the object under the hand at each window (−1 none). A pair the training
-    never saw (fill on the cup) is a detection all the same: it stays an observation for the
-    high level to correct, not a "not detected"."""
+    object being the class the object recognizer most often gave the object under the hand (the
+    soft evidence), or '' when it gave none (missed), as the live recognizer's step without a
+    part. ``decided`` (N,) the per-window action decisions of the observed level, ``obj_dec``
+    (N,) the index into ``object_names`` of the decided class of the object under the hand at
+    each window (−1 none). A pair the training never saw (fill on the cup) is a detection all
+    the same: it stays an observation for the high level to correct, not a "not detected"."""
     out = []
     for s in segments:
         a = segment_vote(decided, detected, s, W)
         sl = _window_range(s, W)
         seen = obj_dec[sl][obj_dec[sl] >= 0]
-        if a < 0 or len(seen) == 0:   # not detected, or no object under the hand: no pair
+        if a < 0:   # not detected: no pair
             out.append((None, {NO_PAIR: 1.0}))
             continue
-        obj = object_names[int(np.bincount(seen).argmax())]
+        obj = object_names[int(np.bincount(seen).argmax())] if len(seen) else ""
         votes = np.bincount(decided[sl][detected[sl]], minlength=len(actions))
         out.append(((actions[a], obj), {(actions[j], obj): v / votes.sum()
                                         for j, v in enumerate(votes) if v}))
@@ -275,15 +313,12 @@ def evaluate_breakfast(object_context: ObjectContext, train_repeats: int = 6,
     def levels(rec: Recording):
         _, L, det = window_level(bank, rec)
         L = L[:, cols]
-        p_o = _context_per_window(rec, "breakfast", object_context, objects, rng, W)
-        post = om.posterior(L, p_o)
-        near = nearest(rec, "breakfast")
-        obj_dec = np.array([near[n + W - 1] for n in range(len(L))])
-        return L, post, det, obj_dec
+        p_o, obj_dec = _context_per_window(rec, "breakfast", object_context, objects, rng, W)
+        return L, om.posterior(L, p_o), det, obj_dec
 
     def observed_pairs(rec, L, post, det, obj_dec) -> list[tuple[tuple | None, dict]]:
         decided = (L if votes_from == "low" else post).argmax(1)
-        return execution_pairs(decided, det, obj_dec, rec.segments, rec.objects, acts, W)
+        return execution_pairs(decided, det, obj_dec, rec.segments, objects, acts, W)
 
     def observation(hh: SequenceHMM, hard: tuple | None, votes: dict):
         return hh.soft(votes) if evidence == "soft" else hh.observation_index(hard or NO_PAIR)
@@ -400,9 +435,9 @@ def evaluate_assembly(scenario: str, object_context: ObjectContext, train_repeat
         for g, bank in banks.items():
             _, L, det = window_level(bank, rec)
             out[g] = (L[:, _align(bank.actions, acts)], det)
-        p_part = _context_per_window(rec, "part", object_context, parts, rng, W)
-        p_tool = _context_per_window(rec, "tool", object_context, tools, rng, W,
-                                     reach=TOOL_REACH_M, moved=TOOL_MOVED_M)
+        p_part, _ = _context_per_window(rec, "part", object_context, parts, rng, W)
+        p_tool, _ = _context_per_window(rec, "tool", object_context, tools, rng, W,
+                                        reach=TOOL_REACH_M, moved=TOOL_MOVED_M)
         prior = ptm.prior(p_part, p_tool)
         G = np.stack([out[g][0] for g in ("arm", "fingers", "force")], 1)     # (N, 3, I)
         dec_fused, chosen = fusion.decision_fusion(G)
