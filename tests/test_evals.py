@@ -19,6 +19,7 @@ def test_eval_breakfast_small_gives_every_level_with_its_pictures(tmp_path):
                              "--test-subjects", "breakfast:3", "--out", str(tmp_path), "--json",
                              timeout=600))
     levels = res["levels"]
+    assert res["object_misses_drawn"] is True     # the stored confusion has "not detected"
     lag1 = "high-level HMM, one step late (fixed-lag)"
     assert set(levels) == {"low-level HMMs (Table 3.3)", "Bayesian model (Table 3.4)",
                            "high-level HMM (Table 3.5)", lag1,

@@ -11,9 +11,9 @@ window by window (15 frames, step 1) as online recognition does; an execution's 
 level is the most frequent decision over the windows that lie inside it, or "not detected" when
 fewer than half of them are detected. The object context comes from the hand: the object nearest
 the acting hand is the manipulated one (3.4.1), a tool within reach of the hand is the tool in use;
-the class the object recognizer gives it is drawn from the object recognizer's measured confusion
-matrix (``pad eval objects``), once per execution, and turned into P(O | ψ_o) by Bayes' rule on
-that same matrix.
+what the object recognizer makes of it — a class, or "not detected" — is drawn from its measured
+confusion matrix (``pad eval objects``), once per execution, and a class turned into P(O | ψ_o) by
+Bayes' rule on that same matrix (:class:`ObjectContext`).
 """
 from __future__ import annotations
 
@@ -102,8 +102,8 @@ class ObjectContext:
     class or "not detected" drawn from its measured confusion matrix (rows true, columns
     decided, a last "not detected" column if measured), and P(O | ψ_o) by Bayes' rule on the
     decided columns, as the live recognizer's ``p_decided``. ``misses=False`` never draws
-    "not detected" (a recognizer that always finds what is by the hand: the evaluations before
-    session 21, an upper bound)."""
+    "not detected" (a recognizer that always finds what is by the hand, an upper bound), with
+    the draws the evaluations made before session 21."""
 
     MISSED = -1   # what :meth:`decide` returns when the recognizer did not detect the object
 
@@ -374,7 +374,8 @@ def evaluate_breakfast(object_context: ObjectContext, train_repeats: int = 6,
                    for s in low_s}
     return {"evaluation": "breakfast", "train_subject": setup.train_subject.id,
             "test_subjects": [s.id for s in setup.test_subjects], "seed": seed,
-            "emission": emission, "window": W, "high_level_evidence": evidence,
+            "emission": emission, "window": W, "object_misses_drawn": object_context.misses,
+            "high_level_evidence": evidence,
             "high_level_votes_from": votes_from,
             # P(ψ_a | λ_j)'s softmax temperature, fitted on the held-out session
             "low_level_temperature": round(float(bank.temperature), 3),
@@ -465,7 +466,7 @@ def evaluate_assembly(scenario: str, object_context: ObjectContext, train_repeat
             per_subject.setdefault(sub, {})[name] = v
     return {"evaluation": scenario, "train_subject": "1",
             "test_subjects": [s.id for s in setup.test_subjects], "seed": seed,
-            "emission": emission, "window": W,
+            "emission": emission, "window": W, "object_misses_drawn": object_context.misses,
             "feature_selection (Table 4.3)": {"threshold": FEATURE_THRESHOLD,
                                               "per_action": per_action,
                                               "union": [FEATURES[i] for i in union]},
