@@ -166,7 +166,10 @@ def run_graph(graph, *, endpoint: str | None = None, table: bool = False,
                 live.update(status_table(lch))
 
         launcher.on_update = update
-    for sig in (signal.SIGINT, signal.SIGTERM):
+    # Ctrl-C / SIGTERM stop this graph while it runs; afterwards the caller's handlers are back
+    # (`pad chaos` runs two graphs and turns SIGTERM into SystemExit between them)
+    before = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM)}
+    for sig in before:
         signal.signal(sig, lambda *_: launcher.request_stop())
     try:
         if live:
@@ -177,6 +180,9 @@ def run_graph(graph, *, endpoint: str | None = None, table: bool = False,
             summary = launcher.run()
     except LaunchError as e:
         raise UserError(str(e)) from None
+    finally:
+        for sig, handler in before.items():
+            signal.signal(sig, handler)
     return summary
 
 

@@ -154,3 +154,47 @@ def test_a_command_running_demos_stops_its_child_when_terminated(tmp_path):
     except ProcessLookupError:
         alive = False
     assert not alive, "the child demo outlived its parent"
+
+
+def test_running_a_graph_gives_back_the_callers_signal_handlers(monkeypatch):
+    """run_graph stops its graph on Ctrl-C / SIGTERM while it runs, and restores the caller's
+    handlers when it returns (or fails): `pad chaos` runs two graphs in one process."""
+    import signal
+
+    import pad.launcher
+    from pad.cli import UserError, run_graph
+
+    seen = {}
+
+    class FakeLauncher:
+        def __init__(self, graph, **kw):
+            self.stopped = False
+
+        def request_stop(self):
+            self.stopped = True
+
+        def run(self):
+            seen["during"] = signal.getsignal(signal.SIGTERM)
+            seen["during"]()                       # the handler stops this launcher
+            seen["stopped"] = self.stopped
+            if seen.get("fail"):
+                raise pad.launcher.LaunchError("port busy")
+            return {"actors": {}}
+
+    def callers(*_):
+        pass
+
+    monkeypatch.setattr(pad.launcher, "Launcher", FakeLauncher)
+    old = {s: signal.signal(s, callers) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        assert run_graph(object()) == {"actors": {}}
+        assert seen["during"] is not callers and seen["stopped"]
+        assert signal.getsignal(signal.SIGTERM) is callers
+        assert signal.getsignal(signal.SIGINT) is callers
+        seen["fail"] = True
+        with pytest.raises(UserError, match="port busy"):
+            run_graph(object())
+        assert signal.getsignal(signal.SIGTERM) is callers
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
