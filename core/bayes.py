@@ -111,3 +111,16 @@ def class_posterior(decided: int, p_decided_given_true: np.ndarray,
     prior = np.ones(len(lik)) if prior is None else np.asarray(prior, float)
     return normalise(lik * prior)
 
+
+def class_posterior_among(decided: int, p_decided_given_true: np.ndarray, classes,
+                          among, floor: float = 0.0) -> np.ndarray:
+    """P(O | ψ_o) over ``among`` (the parts, the tools: a subset of the recognizer's
+    ``classes``, in that order) of a recognizer that decided class index ``decided``: Bayes' rule
+    (Eq. 3.2's P(O | ψ_o)) with a uniform prior over ``among``. A class the recognizer has no
+    row for gets 0; ``floor`` is added to each entry of the posterior over all the classes before
+    the subset is renormalised."""
+    classes = list(classes)
+    p = class_posterior(decided, p_decided_given_true)
+    return normalise(np.array([p[classes.index(c)] if c in classes else 0.0 for c in among])
+                     + floor)
+

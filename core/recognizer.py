@@ -26,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .bayes import PartToolActionModel, class_posterior, normalise
+from .bayes import PartToolActionModel, class_posterior_among, normalise
 from .context import DwellTracker, manipulated_objects
 from .features import FEATURES, FEATURES_VERSION, FeatureAssembler
 from .hmm import ActionHMMs, ModelFileError
@@ -451,9 +451,8 @@ class OnlineActionRecognizer:
         m = self.model
         if decided not in m.object_classes:
             return np.full(len(among), 1.0 / len(among))
-        p = class_posterior(m.object_classes.index(decided), m.p_decided)
-        idx = [m.object_classes.index(c) if c in m.object_classes else None for c in among]
-        return normalise(np.array([p[i] if i is not None else 0.0 for i in idx]) + 1e-9)
+        return class_posterior_among(m.object_classes.index(decided), m.p_decided,
+                                     m.object_classes, among, floor=1e-9)
 
     # --- segmentation (5.4.2) --------------------------------------------------------------------
     def _segment(self, out: FrameOutput, low: str) -> Step | None:

@@ -202,6 +202,19 @@ def test_class_posterior_from_confusion():
     assert np.allclose(p, [0.9 / 1.2, 0.3 / 1.2])
 
 
+def test_class_posterior_among_a_subset_of_the_recognizers_classes():
+    """The parts (or tools) the Bayesian model knows, out of everything the object recognizer
+    decides: Bayes' rule over them alone; one it has no row for gets nothing (or ``floor``)."""
+    lik = bayes.confusion_to_likelihood(np.array([[8, 1, 1], [2, 6, 2], [1, 1, 8]]), alpha=0.0)
+    classes = ["bolt", "nut", "drill"]
+    p = bayes.class_posterior_among(1, lik, classes, ["nut", "bolt"])
+    assert np.allclose(p, [0.6 / 0.7, 0.1 / 0.7])
+    p = bayes.class_posterior_among(1, lik, classes, ["nut", "saw"])
+    assert np.allclose(p, [1.0, 0.0])
+    p = bayes.class_posterior_among(1, lik, classes, ["nut", "saw"], floor=0.5)
+    assert np.allclose(p, [1.25 / 1.75, 0.5 / 1.75])   # the floor on P(O | ψ_o) over all classes
+
+
 def test_sequence_hmm_corrects_with_the_habitual_order():
     states = ["pour(cup)", "stir(cup)", "drink(cup)"]
     hh = SequenceHMM(states, [0, 1, 2], alpha=0.01)

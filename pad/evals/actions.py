@@ -135,8 +135,7 @@ class ObjectContext:
         context without a detection)."""
         if decided == self.MISSED:
             return np.full(len(among), 1.0 / len(among))
-        idx = [self.classes.index(c) for c in among]
-        return bayes.normalise(self.p_decided[idx][:, decided])
+        return bayes.class_posterior_among(decided, self.p_decided, self.classes, among)
 
     def decided_among(self, decided: int, among: list[str]) -> int:
         """Index in ``among`` of the decided class; −1 if missed or not one of ``among`` (a part
