@@ -47,10 +47,27 @@ def test_eval_breakfast_small_gives_every_level_with_its_pictures(tmp_path):
     assert res["high_level_evidence"] == "soft"        # the window shares, by default
     assert res["high_level_votes_from"] == "low"       # of the low-level HMMs' decisions
     assert res["low_level_temperature"] > 0
+    # where the online level's errors are: every one of them counted, none twice
+    err, online = res["online_errors"], np.asarray(levels["high-level HMM (Table 3.5)"]["confusion"])
+    assert err["n"] == online.sum() - np.trace(online[:, :6])
+    assert all(0 <= v <= err["n"] for v in err.values())
     # the figures say which stack produced them (floating point moves with numpy/BLAS builds)
     env = res["environment"]
     assert env["packages"]["numpy"] == np.__version__ and env["packages"]["hmmlearn"]
     assert env["python"].startswith("3.") and env["cpus"] >= 1
+
+
+def test_online_error_sources_count_each_error_by_the_object_it_and_its_predecessor_saw():
+    from pad.evals.actions import online_error_sources
+
+    truth = [0, 1, 2, 3, 4]
+    online = [0, 2, 2, 1, -1]          # errors at 1, 3 and 4 (4 not detected)
+    lag1 = [0, 1, 2, 1, 4]             # one step late fixes 1 and 4
+    wrong = [True, False, False, True, False]
+    assert online_error_sources(truth, online, lag1, wrong) == {
+        "n": 3, "own object wrong or missing": 1,
+        "after an execution whose object was wrong or missing": 2, "right one step late": 2}
+    assert online_error_sources([], [], [], [])["n"] == 0
 
 
 def test_eval_fine_small_reports_the_fusion_tables_and_rejects_bad_options(tmp_path):

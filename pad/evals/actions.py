@@ -347,6 +347,7 @@ def evaluate_breakfast(object_context: ObjectContext, train_repeats: int = 6,
     mid, mid_s = _score_segments(tests, acts, lambda r: (cache[id(r)][1].argmax(1),
                                                          cache[id(r)][2]), W)
     truth, dec, high_s = [], {"online": [], "lag1": [], "viterbi": []}, {}
+    sources = online_error_sources([], [], [], [])
     for r in tests:
         seen = observed_pairs(r, *cache[id(r)])
         obs = [hard for hard, _ in seen]
@@ -364,6 +365,10 @@ def evaluate_breakfast(object_context: ObjectContext, train_repeats: int = 6,
             dec[how] += d
             high_s.setdefault(r.subject, {}).setdefault(how, []).append(
                 np.mean(np.asarray(t) == np.asarray(d)))
+        wrong = [o is not None and o[1] != s.target for o, s in zip(obs, r.segments)]
+        for k, v in online_error_sources(t, dec["online"][-len(t):], dec["lag1"][-len(t):],
+                                         wrong).items():
+            sources[k] += v
     high = {how: report.summary(report.confusion(truth, d, len(acts)), acts)
             for how, d in dec.items()}
     per_subject = {s: {"low-level HMMs": low_s[s], "Bayesian model": mid_s[s],
@@ -389,7 +394,22 @@ def evaluate_breakfast(object_context: ObjectContext, train_repeats: int = 6,
             "p_action_given_object (Table 3.1)": {
                 o: {a: round(float(om.p_a_given_o[i, j]), 3) for j, a in enumerate(acts)}
                 for i, o in enumerate(objects)},
+            "online_errors": sources,
             "per_subject (Fig. 3.14)": per_subject}
+
+
+def online_error_sources(truth, online, lag1, object_wrong) -> dict[str, int]:
+    """Where the online high level's errors (Table 3.5's level) are, over one session's
+    executions in order: how many there are, how many of them had the object the high level
+    observed wrong or missing (the object recognizer's draw, or no object under the hand), how
+    many came right after an execution whose object was, and how many one step late
+    (:data:`LAG1`) gets right."""
+    err = [i for i, (t, d) in enumerate(zip(truth, online)) if t != d]
+    return {"n": len(err),
+            "own object wrong or missing": sum(bool(object_wrong[i]) for i in err),
+            "after an execution whose object was wrong or missing":
+                sum(i > 0 and bool(object_wrong[i - 1]) for i in err),
+            "right one step late": sum(lag1[i] == truth[i] for i in err)}
 
 
 # --- ch. 4 and 5.4.2: fine and PAD actions ------------------------------------------------------

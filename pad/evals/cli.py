@@ -197,6 +197,13 @@ def run(args, progress, print_md) -> dict:
                              f"{cmd}: trained on subject 1, tested on "
                              f"{', '.join(res['test_subjects'])}", print_md)]
         print_md(report.hard_markdown(res["hard_classes"]))
+        if "online_errors" in res:
+            e = res["online_errors"]
+            print_md(f"**the online high level's {e['n']} errors**: the object it observed "
+                     f"wrong or missing in {e['own object wrong or missing']}, right after an "
+                     "execution whose object was in "
+                     f"{e['after an execution whose object was wrong or missing']}; one step "
+                     f"late gets {e['right one step late']} of them right")
         per_subject = res.get("per_subject") or res.get("per_subject (Fig. 3.14)")
         pngs.append(str(report.subject_bars(per_subject, f"{cmd}: accuracy per subject",
                                             out / f"{cmd}-subjects.png")))
