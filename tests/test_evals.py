@@ -48,7 +48,8 @@ def test_eval_breakfast_small_gives_every_level_with_its_pictures(tmp_path):
     assert res["high_level_votes_from"] == "low"       # of the low-level HMMs' decisions
     assert res["low_level_temperature"] > 0
     # where the online level's errors are: every one of them counted, none twice
-    err, online = res["online_errors"], np.asarray(levels["high-level HMM (Table 3.5)"]["confusion"])
+    err = res["online_errors"]
+    online = np.asarray(levels["high-level HMM (Table 3.5)"]["confusion"])
     assert err["n"] == online.sum() - np.trace(online[:, :6])
     assert all(0 <= v <= err["n"] for v in err.values())
     # the figures say which stack produced them (floating point moves with numpy/BLAS builds)

@@ -401,8 +401,8 @@ def evaluate_breakfast(object_context: ObjectContext, train_repeats: int = 6,
 def online_error_sources(truth, online, lag1, object_wrong) -> dict[str, int]:
     """Where the online high level's errors (Table 3.5's level) are, over one session's
     executions in order: how many there are, how many of them had the object the high level
-    observed wrong or missing (the object recognizer's draw, or no object under the hand), how
-    many came right after an execution whose object was, and how many one step late
+    observed wrong or missing (the object recognizer's draw, another object or none under the
+    hand), how many came right after an execution whose object was, and how many one step late
     (:data:`LAG1`) gets right."""
     err = [i for i, (t, d) in enumerate(zip(truth, online)) if t != d]
     return {"n": len(err),
