@@ -7,6 +7,8 @@ Bayesian model (Eq. 4.6-4.9) and one step of the high-level filter. The baseline
 is what one would write with hmmlearn directly: quantise the frame and call
 ``CategoricalHMM.score()`` on the 15-frame window for each of the 10 models. Models are trained on
 a simulated pad-actions session of subject 1; both sides score the same frames and must agree.
+Each figure is the median of ``--rounds`` alternating rounds (a drift or a busy moment of the
+machine hits both sides alike), with each round's ratio in the JSON.
 """
 from __future__ import annotations
 
@@ -50,21 +52,22 @@ def main(args) -> int:
     joints, angles = np.zeros((20, 3)), np.zeros(8)
 
     # --- PAD's online stack ---------------------------------------------------------------------
-    fa, on = FeatureAssembler(side=-1), bank.online()
-    hp, ours = None, []
-    t0 = time.perf_counter()
-    for x in X:
-        fa.add_glove(np.zeros((3, 3)))
-        fa.add_force(np.zeros(4), np.ones(4, bool))
-        fa.frame(joints, angles)            # the assembler's own cost (its output is unused)
-        s = on.push(x)
-        if s is None:
-            continue
-        L = bank.likelihoods(s)[cols]
-        post = ptm.posterior(L, p_part, p_tool)
-        hp = hh.step(hp, int(post.argmax()) % len(states))
-        ours.append(s)
-    t_ours = (time.perf_counter() - t0) / len(X)
+    def pad_stack() -> tuple[float, list]:
+        fa, on = FeatureAssembler(side=-1), bank.online()
+        hp, scores = None, []
+        t0 = time.perf_counter()
+        for x in X:
+            fa.add_glove(np.zeros((3, 3)))
+            fa.add_force(np.zeros(4), np.ones(4, bool))
+            fa.frame(joints, angles)        # the assembler's own cost (its output is unused)
+            s = on.push(x)
+            if s is None:
+                continue
+            L = bank.likelihoods(s)[cols]
+            post = ptm.posterior(L, p_part, p_tool)
+            hp = hh.step(hp, int(post.argmax()) % len(states))
+            scores.append(s)
+        return (time.perf_counter() - t0) / len(X), scores
 
     # --- baseline: hmmlearn score() per window per model -----------------------------------------
     models = []
@@ -74,26 +77,36 @@ def main(args) -> int:
         models.append((m, h))
     W = bank.window
     n_base = min(len(X), args.baseline_frames)
-    base = []
-    t0 = time.perf_counter()
-    sym_hist: list[int] = []
-    for x in X[:n_base]:
-        m0 = models[0][0]
-        z = (x[list(m0.features)] - m0.mu) / m0.sd
-        sym_hist.append(int(((m0.codebook - z) ** 2).sum(1).argmin()))
-        if len(sym_hist) < W:
-            continue
-        win = np.array(sym_hist[-W:]).reshape(-1, 1)
-        base.append([h.score(win) for _, h in models])
-    t_base = (time.perf_counter() - t0) / n_base
-    agree = float(np.max(np.abs(np.array(base) - np.array(ours[:len(base)]))))
 
+    def hmmlearn_per_window() -> tuple[float, list]:
+        scores, sym_hist = [], []
+        t0 = time.perf_counter()
+        for x in X[:n_base]:
+            m0 = models[0][0]
+            z = (x[list(m0.features)] - m0.mu) / m0.sd
+            sym_hist.append(int(((m0.codebook - z) ** 2).sum(1).argmin()))
+            if len(sym_hist) < W:
+                continue
+            win = np.array(sym_hist[-W:]).reshape(-1, 1)
+            scores.append([h.score(win) for _, h in models])
+        return (time.perf_counter() - t0) / n_base, scores
+
+    rounds_ours, rounds_base = [], []
+    for _ in range(args.rounds):            # alternating, so a drift hits both alike
+        t, ours = pad_stack()
+        rounds_ours.append(t)
+        t, base = hmmlearn_per_window()
+        rounds_base.append(t)
+    agree = float(np.max(np.abs(np.array(base) - np.array(ours[:len(base)]))))
+    t_ours, t_base = float(np.median(rounds_ours)), float(np.median(rounds_base))
     res = {"frames": len(X), "baseline_frames": n_base, "models": len(bank.models),
            "window": W, "stack_ms_per_frame": round(t_ours * 1000, 4),
            "hmmlearn_ms_per_frame": round(t_base * 1000, 4),
-           "speedup_vs_hmmlearn": round(t_base / t_ours, 1),
+           "speedup_vs_hmmlearn": round(t_base / t_ours, 1), "rounds": args.rounds,
+           "speedup_per_round": [round(b / o, 1) for o, b in zip(rounds_ours, rounds_base)],
            "max_abs_loglik_difference": agree}
-    t = Table(title="online recognition, per 20 Hz frame (same frames, same models)")
+    t = Table(title="online recognition, per 20 Hz frame (same frames, same models; median of "
+                    f"{args.rounds} alternating rounds)")
     for c in ("", "ms / frame", "frames"):
         t.add_column(c)
     t.add_row("PAD stack: features + 10 HMMs + Bayes + high-level", f"{t_ours * 1000:.3f}",

@@ -1070,6 +1070,7 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--repeats", type=POSITIVE_INT, default=3, help="training session repeats")
     q.add_argument("--frames", type=POSITIVE_INT, default=4000, help="frames through the stack")
     q.add_argument("--baseline-frames", type=int, default=600, help="frames through hmmlearn")
+    q.add_argument("--rounds", type=POSITIVE_INT, default=5, help="alternating rounds (median)")
     q.add_argument("--json", action="store_true")
     q.set_defaults(fn=cmd_bench)
     q = bs.add_parser("registration", help="the nut's state estimate, multi-start ICP and "

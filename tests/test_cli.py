@@ -198,3 +198,18 @@ def test_running_a_graph_gives_back_the_callers_signal_handlers(monkeypatch):
     finally:
         for s, h in old.items():
             signal.signal(s, h)
+
+
+def test_recognition_benchmark_scores_like_hmmlearn_over_alternating_rounds():
+    """``pad bench recognition``: the stack and the per-window hmmlearn baseline score the same
+    windows alike, and the figures are medians of the alternating rounds (timings not
+    asserted: they are the benchmark's)."""
+    import json
+
+    r = run_pad("bench", "recognition", "--repeats", "1", "--frames", "300",
+                "--baseline-frames", "100", "--rounds", "2", "--json", timeout=300)
+    assert r.returncode == 0, r.stderr
+    res = json.loads(r.stdout.strip().splitlines()[-1])
+    assert res["max_abs_loglik_difference"] < 1e-9
+    assert res["rounds"] == 2 and len(res["speedup_per_round"]) == 2
+    assert res["models"] == 10 and res["frames"] == 300 and res["baseline_frames"] == 100
