@@ -30,7 +30,7 @@ transitions and object emissions already hold the Bayesian model's P(A | O).
 from __future__ import annotations
 
 import itertools
-from typing import Hashable, Iterable, Sequence
+from typing import Callable, Hashable, Iterable, Sequence
 
 import numpy as np
 
@@ -207,6 +207,20 @@ class SequenceHMM:
         for t in range(T - 1, 0, -1):
             path.append(int(back[t, path[-1]]))
         return path[::-1]
+
+
+def alike_blind(hh: SequenceHMM, label: Callable[[Hashable], Hashable]) -> SequenceHMM:
+    """λ_h's states, π_h and A_h with B_h replaced by "the lower levels are right, except that
+    states with the same ``label`` cannot be told apart": each state emits its label with
+    certainty. Filtering the labels of a true sequence with it is the best any online decoder of
+    this λ_h can do when those states' motions carry nothing (e.g. pour and stir at the same
+    bowl): a ceiling of the filtered level, which no observation of the alike states can break
+    through. Decode with :meth:`SequenceHMM.observation_index` of ``label(state)``."""
+    labels = list(dict.fromkeys(label(s) for s in hh.states))
+    out = SequenceHMM(hh.states, labels, hh.alpha)
+    out.startprob, out.transmat = hh.startprob.copy(), hh.transmat.copy()
+    out.emissionprob = np.array([[float(label(s) == lab) for lab in labels] for s in hh.states])
+    return out
 
 
 def _weighted(item: tuple) -> tuple:

@@ -52,6 +52,10 @@ def test_eval_breakfast_small_gives_every_level_with_its_pictures(tmp_path):
     online = np.asarray(levels["high-level HMM (Table 3.5)"]["confusion"])
     assert err["n"] == online.sum() - np.trace(online[:, :6])
     assert all(0 <= v <= err["n"] for v in err.values())
+    # the high level's ceiling with the lower levels right but pour/stir/fill alike
+    ceiling = res["online_ceiling_alike_blind"]
+    assert ceiling["alike"] == ["pour", "stir", "fill"]
+    assert 0.5 <= ceiling["online"] <= 1.0 and 0.5 <= ceiling["one step late"] <= 1.0
     # the figures say which stack produced them (floating point moves with numpy/BLAS builds)
     env = res["environment"]
     assert env["packages"]["numpy"] == np.__version__ and env["packages"]["hmmlearn"]

@@ -9,7 +9,7 @@ from pad.core import bayes, fusion
 from pad.core.context import manipulated_objects
 from pad.core.features import FEATURES, GROUPS, FeatureAssembler, feature_indices, feature_stream
 from pad.core.hmm import ActionHMMEnsemble, ActionHMMs, ModelFileError, windowed_forward
-from pad.core.sequence import SequenceHMM
+from pad.core.sequence import SequenceHMM, alike_blind
 
 
 def _toy(rng, n=12, T=40):
@@ -228,6 +228,26 @@ def test_sequence_hmm_corrects_with_the_habitual_order():
     assert np.allclose(f.sum(1), 1.0) and f[0].argmax() in (0, 1) and f[1].argmax() == 1
     # one step late, the first is decided by what followed it
     assert list(hh.fixed_lag(obs, 1).argmax(1)) == [0, 1, 2]
+
+
+def test_alike_blind_ceiling_is_chance_at_an_even_branch_and_the_routine_elsewhere():
+    """After "fill" the routine goes to pour or stir half and half; pour is followed by stir,
+    stir by eat. With pour and stir alike, online filtering can only guess the first of them;
+    one step late, what follows tells it; the second alike step the routine decides."""
+    states = ["fill", "pour", "stir", "eat"]
+    hh = SequenceHMM(states, [0], alpha=1e-6).fit_transitions(
+        [["fill", "pour", "stir", "eat"], ["fill", "stir", "eat"]])
+    blind = alike_blind(hh, lambda s: "alike" if s in ("pour", "stir") else s)
+    assert blind.observations == ("fill", "alike", "eat")
+    assert np.array_equal(blind.emissionprob, [[1, 0, 0], [0, 1, 0], [0, 1, 0], [0, 0, 1]])
+    assert np.array_equal(blind.transmat, hh.transmat) and blind.transmat is not hh.transmat
+    obs = [blind.observation_index(x) for x in ("fill", "alike", "alike", "eat")]
+    online = blind.filter(obs)
+    assert np.allclose(online[1, 1:3], 0.5, atol=1e-4)       # the branch: a coin
+    assert online[2].argmax() == 2                           # after an alike step: stir
+    assert list(blind.fixed_lag(obs, 1).argmax(1)) == [0, 1, 2, 3]
+    short = [blind.observation_index(x) for x in ("fill", "alike", "eat")]
+    assert list(blind.fixed_lag(short, 1).argmax(1)) == [0, 2, 3]
 
 
 def test_fixed_lag_and_smoothing_are_the_posteriors_given_the_steps_after():

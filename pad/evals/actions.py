@@ -26,7 +26,8 @@ from pad.core import bayes, fusion
 from pad.core.anthropometry import Subject, subject_set
 from pad.core.features import FEATURES, GROUPS, feature_indices
 from pad.core.hmm import ActionHMMs
-from pad.core.sequence import SequenceHMM, check_observation_kind, product_alphabet
+from pad.core.sequence import (SequenceHMM, alike_blind, check_observation_kind,
+                               product_alphabet)
 from pad.sims import actions as A
 from pad.sims import catalog
 from pad.sims import scenario as sc
@@ -348,7 +349,12 @@ def evaluate_breakfast(object_context: ObjectContext, train_repeats: int = 6,
                                                          cache[id(r)][2]), W)
     truth, dec, high_s = [], {"online": [], "lag1": [], "viterbi": []}, {}
     sources = online_error_sources([], [], [], [])
+    alike = A.HARD_GROUPS["pour/stir/fill (arm)"]
+    blind = alike_blind(hh, lambda p: (ALIKE, p[1]) if p[0] in alike else p)
+    ceiling = {"online": [], "lag1": []}
     for r in tests:
+        for how, d in alike_blind_decisions(blind, r.segments, alike, pairs, acts).items():
+            ceiling[how] += d
         seen = observed_pairs(r, *cache[id(r)])
         obs = [hard for hard, _ in seen]
         o_idx = [observation(hh, hard, votes) for hard, votes in seen]
@@ -395,7 +401,34 @@ def evaluate_breakfast(object_context: ObjectContext, train_repeats: int = 6,
                 o: {a: round(float(om.p_a_given_o[i, j]), 3) for j, a in enumerate(acts)}
                 for i, o in enumerate(objects)},
             "online_errors": sources,
+            "online_ceiling_alike_blind": {
+                "alike": list(alike),
+                "online": report.summary(report.confusion(truth, ceiling["online"], len(acts)),
+                                         acts)["mean_accuracy"],
+                "one step late": report.summary(report.confusion(truth, ceiling["lag1"],
+                                                                 len(acts)), acts)["mean_accuracy"]},
             "per_subject (Fig. 3.14)": per_subject}
+
+
+#: the label :func:`pad.core.sequence.alike_blind` gives the alike actions at one object
+ALIKE = "pour/stir/fill"
+
+
+def alike_blind_decisions(blind: SequenceHMM, segments, alike: tuple[str, ...], pairs,
+                          acts: tuple[str, ...]) -> dict[str, list[int]]:
+    """The ceiling of the high level on one session (:func:`pad.core.sequence.alike_blind`):
+    each execution's action decided online and one step late from the true sequence of
+    action(object) pairs with the ``alike`` actions at each object merged — every object
+    right, every other action right, the alike ones told apart by the routine alone. A pair the
+    training never saw is observed as nothing (uniform)."""
+    uniform = np.ones(len(blind.observations))
+    obs = []
+    for s in segments:
+        i = blind.observation_index((ALIKE, s.target) if s.action in alike else
+                                    (s.action, s.target))
+        obs.append(uniform if i is None else i)
+    return {how: [acts.index(pairs[int(p.argmax())][0]) for p in post]
+            for how, post in (("online", blind.filter(obs)), ("lag1", blind.fixed_lag(obs, 1)))}
 
 
 def online_error_sources(truth, online, lag1, object_wrong) -> dict[str, int]:

@@ -204,6 +204,11 @@ def run(args, progress, print_md) -> dict:
                      "execution whose object was in "
                      f"{e['after an execution whose object was wrong or missing']}; one step "
                      f"late gets {e['right one step late']} of them right")
+        if "online_ceiling_alike_blind" in res:
+            c = res["online_ceiling_alike_blind"]
+            print_md(f"**the high level's ceiling** with every object and action right but "
+                     f"{'/'.join(c['alike'])} at one object told apart by the routine alone: "
+                     f"online {c['online']:.3f}, one step late {c['one step late']:.3f}")
         per_subject = res.get("per_subject") or res.get("per_subject (Fig. 3.14)")
         pngs.append(str(report.subject_bars(per_subject, f"{cmd}: accuracy per subject",
                                             out / f"{cmd}-subjects.png")))
