@@ -214,8 +214,9 @@ def alike_blind(hh: SequenceHMM, label: Callable[[Hashable], Hashable]) -> Seque
     states with the same ``label`` cannot be told apart": each state emits its label with
     certainty. Filtering the labels of a true sequence with it is the best any online decoder of
     this λ_h can do when those states' motions carry nothing (e.g. pour and stir at the same
-    bowl): a ceiling of the filtered level, which no observation of the alike states can break
-    through. Decode with :meth:`SequenceHMM.observation_index` of ``label(state)``."""
+    bowl): the level the routine alone gives; a recognizer above it has motion evidence that
+    tells the alike states apart. Decode with :meth:`SequenceHMM.observation_index` of
+    ``label(state)``."""
     labels = list(dict.fromkeys(label(s) for s in hh.states))
     out = SequenceHMM(hh.states, labels, hh.alpha)
     out.startprob, out.transmat = hh.startprob.copy(), hh.transmat.copy()

@@ -52,14 +52,53 @@ def test_eval_breakfast_small_gives_every_level_with_its_pictures(tmp_path):
     online = np.asarray(levels["high-level HMM (Table 3.5)"]["confusion"])
     assert err["n"] == online.sum() - np.trace(online[:, :6])
     assert all(0 <= v <= err["n"] for v in err.values())
-    # the high level's ceiling with the lower levels right but pour/stir/fill alike
-    ceiling = res["online_ceiling_alike_blind"]
-    assert ceiling["alike"] == ["pour", "stir", "fill"]
-    assert 0.5 <= ceiling["online"] <= 1.0 and 0.5 <= ceiling["one step late"] <= 1.0
+    # the high level with the lower levels right but pour/stir/fill alike: the routine alone
+    alone = res["routine_alone"]
+    assert alone["alike"] == ["pour", "stir", "fill"]
+    assert 0.5 <= alone["online"] <= 1.0 and 0.5 <= alone["one step late"] <= 1.0
+    # ... and `pad eval breakfast-routine` finds the same level on the same seed's routines,
+    # drawn without rendering them
+    from pad.evals.actions import evaluate_breakfast_routine
+    again = evaluate_breakfast_routine(range(res["seed"], res["seed"] + 1), 2, 1, 1)
+    assert again["per_seed"] == [[res["seed"], alone["online"], alone["one step late"]]]
     # the figures say which stack produced them (floating point moves with numpy/BLAS builds)
     env = res["environment"]
     assert env["packages"]["numpy"] == np.__version__ and env["packages"]["hmmlearn"]
     assert env["python"].startswith("3.") and env["cpus"] >= 1
+
+
+def test_routine_alone_is_perfect_on_a_fixed_routine_and_a_coin_at_an_even_branch():
+    """Pour and stir at the bowl carry no motion evidence: a routine that always pours after
+    filling is read right online; one that pours or stirs half and half after filling (pour is
+    followed by stir, stir by eat) leaves online a coin at the branch, and one step late, what
+    follows tells it."""
+    from pad.evals.actions import routine_alone
+    from pad.sims.actions import BREAKFAST_ACTIONS
+
+    objects = ["bowl", "cereal box"]
+    fixed = [("fill", "cereal box"), ("pour", "bowl"), ("eat", "bowl")]
+    alone = routine_alone(fixed * 4, [fixed, fixed], BREAKFAST_ACTIONS, objects)
+    assert alone == {"online": 1.0, "one step late": 1.0}
+    a = [("fill", "cereal box"), ("pour", "bowl"), ("stir", "bowl"), ("eat", "bowl")]
+    b = [("fill", "cereal box"), ("stir", "bowl"), ("eat", "bowl")]
+    alone = routine_alone((a + b) * 4, [a, b], BREAKFAST_ACTIONS, objects)
+    assert alone["one step late"] == 1.0
+    assert alone["online"] < 1.0           # one of the two branch executions is guessed wrong
+
+
+def test_eval_breakfast_routine_prints_its_spread_over_seeds_and_a_picture(tmp_path):
+    r = run_pad("eval", "breakfast-routine", "--seeds", "4", "--first-seed", "2", "--out",
+                str(tmp_path), "--json", timeout=120)
+    res = _last_json(r)
+    assert [row[0] for row in res["per_seed"]] == [2, 3, 4, 5] and res["seeds"] == [2, 5]
+    for how, col in (("online", 1), ("one step late", 2)):
+        v = [row[col] for row in res["per_seed"]]
+        assert res[how]["min"] == min(v) and res[how]["max"] == max(v)
+        assert res[how]["seeds_at_or_above_0.95"] == sum(x >= 0.95 for x in v)
+    assert (tmp_path / "breakfast-routine.png").is_file()
+    bad = run_pad("eval", "breakfast-routine", "--seeds", "0", "--out", str(tmp_path))
+    assert bad.returncode != 0 and "--seeds must be ≥ 1" in bad.stderr + bad.stdout
+    assert "Traceback" not in bad.stderr
 
 
 def test_online_error_sources_count_each_error_by_the_object_it_and_its_predecessor_saw():

@@ -230,7 +230,7 @@ def test_sequence_hmm_corrects_with_the_habitual_order():
     assert list(hh.fixed_lag(obs, 1).argmax(1)) == [0, 1, 2]
 
 
-def test_alike_blind_ceiling_is_chance_at_an_even_branch_and_the_routine_elsewhere():
+def test_alike_blind_is_chance_at_an_even_branch_and_the_routine_elsewhere():
     """After "fill" the routine goes to pour or stir half and half; pour is followed by stir,
     stir by eat. With pour and stir alike, online filtering can only guess the first of them;
     one step late, what follows tells it; the second alike step the routine decides."""

@@ -304,10 +304,8 @@ def evaluate_breakfast(object_context: ObjectContext, train_repeats: int = 6,
     bank.calibrate_temperature(training_segments(held, acts))
     W = bank.window
     cols = _align(bank.actions, acts)
-    om = bayes.ObjectActionModel(acts, tuple(objects)).fit(
-        (s.action, s.target) for s in train.segments)
-    pairs = [(a, o) for o in objects for a in acts if om.p_a_given_o[objects.index(o),
-                                                                     acts.index(a)] > 0.05]
+    train_pairs = [(s.action, s.target) for s in train.segments]
+    om, pairs = breakfast_states(train_pairs, acts, objects)
     rng = np.random.default_rng([seed, 3])
 
     def levels(rec: Recording):
@@ -330,8 +328,7 @@ def evaluate_breakfast(object_context: ObjectContext, train_repeats: int = 6,
     # pseudo-counts in each); with soft evidence each held-out execution counts its window
     # shares, with hard evidence its decision
     hh = SequenceHMM(pairs, product_alphabet(acts + ("",), tuple(objects) + ("",)))
-    hh.fit_transitions([[(s.action, s.target) for s in train.segments
-                         if (s.action, s.target) in pairs]])
+    hh.fit_transitions([[p for p in train_pairs if p in pairs]])
     held_obs = [(s, o) for s, o in zip(held.segments, observed_pairs(held, *levels(held)))
                 if (s.action, s.target) in pairs]
     if evidence == "soft":
@@ -349,12 +346,7 @@ def evaluate_breakfast(object_context: ObjectContext, train_repeats: int = 6,
                                                          cache[id(r)][2]), W)
     truth, dec, high_s = [], {"online": [], "lag1": [], "viterbi": []}, {}
     sources = online_error_sources([], [], [], [])
-    alike = A.HARD_GROUPS["pour/stir/fill (arm)"]
-    blind = alike_blind(hh, lambda p: (ALIKE, p[1]) if p[0] in alike else p)
-    ceiling = {"online": [], "lag1": []}
     for r in tests:
-        for how, d in alike_blind_decisions(blind, r.segments, alike, pairs, acts).items():
-            ceiling[how] += d
         seen = observed_pairs(r, *cache[id(r)])
         obs = [hard for hard, _ in seen]
         o_idx = [observation(hh, hard, votes) for hard, votes in seen]
@@ -401,31 +393,98 @@ def evaluate_breakfast(object_context: ObjectContext, train_repeats: int = 6,
                 o: {a: round(float(om.p_a_given_o[i, j]), 3) for j, a in enumerate(acts)}
                 for i, o in enumerate(objects)},
             "online_errors": sources,
-            "online_ceiling_alike_blind": {
-                "alike": list(alike),
-                "online": report.summary(report.confusion(truth, ceiling["online"], len(acts)),
-                                         acts)["mean_accuracy"],
-                "one step late": report.summary(report.confusion(truth, ceiling["lag1"],
-                                                                 len(acts)), acts)["mean_accuracy"]},
+            "routine_alone": {"alike": list(ALIKE_ACTIONS), **routine_alone(
+                train_pairs, [[(s.action, s.target) for s in r.segments] for r in tests],
+                acts, objects)},
             "per_subject (Fig. 3.14)": per_subject}
 
 
-#: the label :func:`pad.core.sequence.alike_blind` gives the alike actions at one object
+def breakfast_states(train_pairs: list[tuple[str, str]], acts: tuple[str, ...],
+                     objects: list[str]) -> tuple[bayes.ObjectActionModel, list[tuple[str, str]]]:
+    """P(A | O) counted from the training executions' (action, object) pairs (Table 3.1), and
+    the high-level HMM's states (3.3.4): the action(object) pairs it makes likelier than 0.05."""
+    om = bayes.ObjectActionModel(acts, tuple(objects)).fit(train_pairs)
+    pairs = [(a, o) for o in objects for a in acts
+             if om.p_a_given_o[objects.index(o), acts.index(a)] > 0.05]
+    return om, pairs
+
+
+#: breakfast's actions performed alike at one receptacle (the arm cannot tell them apart), and
+#: the label :func:`pad.core.sequence.alike_blind` gives them at one object
+ALIKE_ACTIONS = A.HARD_GROUPS["pour/stir/fill (arm)"]
 ALIKE = "pour/stir/fill"
 
 
-def alike_blind_decisions(blind: SequenceHMM, segments, alike: tuple[str, ...], pairs,
+def routine_alone(train_pairs: list[tuple[str, str]], test_sessions: list[list[tuple[str, str]]],
+                  acts: tuple[str, ...], objects: list[str],
+                  alike: tuple[str, ...] = ALIKE_ACTIONS) -> dict[str, float]:
+    """Table 3.5's mean accuracy over the classes when the routine alone tells the ``alike``
+    actions at one object apart: the high level's π_h and A_h counted from the training
+    session's true pairs as ``pad eval breakfast`` counts them, every test execution's object
+    and every other action observed right (:func:`alike_blind_decisions`); online and one step
+    late, over the test sessions' executions pooled."""
+    _, pairs = breakfast_states(train_pairs, acts, objects)
+    hh = SequenceHMM(pairs, [0]).fit_transitions([[p for p in train_pairs if p in pairs]])
+    blind = alike_blind(hh, lambda p: (ALIKE, p[1]) if p[0] in alike else p)
+    truth, dec = [], {"online": [], "lag1": []}
+    for steps in test_sessions:
+        truth += [acts.index(a) for a, _ in steps]
+        for how, d in alike_blind_decisions(blind, steps, alike, pairs, acts).items():
+            dec[how] += d
+    return {name: report.summary(report.confusion(truth, dec[how], len(acts)),
+                                 acts)["mean_accuracy"]
+            for name, how in (("online", "online"), ("one step late", "lag1"))}
+
+
+def evaluate_breakfast_routine(seeds: range, train_repeats: int = 6, test_repeats: int = 3,
+                               test_sessions: int = 3,
+                               progress: Callable[[str], None] = lambda s: None) -> dict:
+    """:func:`routine_alone` for each of ``seeds``, on the very routines ``pad eval breakfast
+    --seed K`` draws (the steps of its training and test sessions, drawn before anything is
+    rendered, so this needs no simulation): how far the routine alone takes the high level
+    when pour, stir and fill at one object carry no motion evidence, and how it varies from
+    one seed's test set to the next."""
+    per_seed = []
+    for k, seed in enumerate(seeds):
+        def steps(role: str, repeats: int, i: int = 0) -> list[tuple[str, str]]:
+            rng = np.random.default_rng(sc.session_seed(seed, role, i))
+            return [(s.action, s.target) for s in sc.steps_for("breakfast", rng, repeats)[0]]
+
+        level = routine_alone(steps("train", train_repeats),
+                              [steps("test", test_repeats, i) for i in range(test_sessions)],
+                              A.BREAKFAST_ACTIONS,
+                              [o for o, c in catalog.CATALOG.items() if c.kind == "breakfast"])
+        per_seed.append((seed, level["online"], level["one step late"]))
+        if (k + 1) % 100 == 0 or k + 1 == len(seeds):
+            progress(f"seeds {k + 1}/{len(seeds)}")
+
+    def spread(col: int) -> dict:
+        v = np.array([row[col] for row in per_seed])
+        return {"mean": round(float(v.mean()), 4), "min": round(float(v.min()), 3),
+                "max": round(float(v.max()), 3), "seeds_at_or_above_0.95": int((v >= 0.95).sum()),
+                "share_at_or_above_0.95": round(float((v >= 0.95).mean()), 3)}
+
+    return {"evaluation": "breakfast-routine", "seeds": [seeds[0], seeds[-1]],
+            "train_repeats": train_repeats, "test_repeats": test_repeats,
+            "test_sessions": test_sessions, "alike": list(ALIKE_ACTIONS),
+            "online": spread(1), "one step late": spread(2),
+            "per_seed": [[s, on, late] for s, on, late in per_seed]}
+
+
+def alike_blind_decisions(blind: SequenceHMM, steps: list[tuple[str, str]],
+                          alike: tuple[str, ...], pairs,
                           acts: tuple[str, ...]) -> dict[str, list[int]]:
-    """The ceiling of the high level on one session (:func:`pad.core.sequence.alike_blind`):
-    each execution's action decided online and one step late from the true sequence of
-    action(object) pairs with the ``alike`` actions at each object merged — every object
-    right, every other action right, the alike ones told apart by the routine alone. A pair the
-    training never saw is observed as nothing (uniform)."""
+    """The high level on one session with the routine alone telling the ``alike`` actions
+    apart (:func:`pad.core.sequence.alike_blind`): each execution's action decided online and
+    one step late from the session's true (action, object) ``steps`` with the alike actions at each
+    object merged — every object right, every other action right, and no motion evidence
+    between the alike ones. The recognizer's high level above it is what the motion adds; below
+    it, what the lower levels' errors cost. A pair the training never saw is observed as nothing
+    (uniform)."""
     uniform = np.ones(len(blind.observations))
     obs = []
-    for s in segments:
-        i = blind.observation_index((ALIKE, s.target) if s.action in alike else
-                                    (s.action, s.target))
+    for action, target in steps:
+        i = blind.observation_index((ALIKE, target) if action in alike else (action, target))
         obs.append(uniform if i is None else i)
     return {how: [acts.index(pairs[int(p.argmax())][0]) for p in post]
             for how, post in (("online", blind.filter(obs)), ("lag1", blind.fixed_lag(obs, 1)))}

@@ -50,6 +50,22 @@ def add_parsers(sub, fn) -> None:
                         "under the hand: the low-level HMMs' (low), or the Bayesian model's "
                         "(mid, the dissertation's), which counts P(A | O) twice")
     common(q, "breakfast:2,3,4", 6, 3, unit="routines until each action is performed this often")
+    q = es.add_parser("breakfast-routine",
+                      help="ch. 3: the high level when the routine alone tells pour/stir/fill "
+                           "at one object apart, on the routines `pad eval breakfast --seed K` "
+                           "draws for many K (no simulation)")
+    q.add_argument("--seeds", type=int, default=1000, help="how many seeds, from --first-seed")
+    q.add_argument("--first-seed", type=int, default=0)
+    q.add_argument("--train-repeats", type=int, default=6,
+                   help="routines until each action is performed this often by the training "
+                        "subject (as `pad eval breakfast`)")
+    q.add_argument("--test-repeats", type=int, default=3,
+                   help="the same for each test subject (as `pad eval breakfast`)")
+    q.add_argument("--test-sessions", type=int, default=3,
+                   help="test subjects per seed (breakfast:2,3,4 and random:3 both have 3)")
+    q.add_argument("--out", default="pad-out/eval", help="folder for the PNG picture")
+    q.add_argument("--json", action="store_true")
+    q.set_defaults(fn=fn)
     common(es.add_parser("fine", help="ch. 4: Tables 4.3, 4.5-4.7, Fig. 4.17"),
            "fine:2,3,4,5", 10, 4)
     common(es.add_parser("pad-actions", help="5.4.2: Tables 5.2, 5.3"), "fine:2,3,4,5", 10, 4)
@@ -204,15 +220,39 @@ def run(args, progress, print_md) -> dict:
                      "execution whose object was in "
                      f"{e['after an execution whose object was wrong or missing']}; one step "
                      f"late gets {e['right one step late']} of them right")
-        if "online_ceiling_alike_blind" in res:
-            c = res["online_ceiling_alike_blind"]
-            print_md(f"**the high level's ceiling** with every object and action right but "
-                     f"{'/'.join(c['alike'])} at one object told apart by the routine alone: "
+        if "routine_alone" in res:
+            c = res["routine_alone"]
+            print_md(f"**the routine alone**, every object and other action right and "
+                     f"{'/'.join(c['alike'])} at one object without motion evidence: "
                      f"online {c['online']:.3f}, one step late {c['one step late']:.3f}")
         per_subject = res.get("per_subject") or res.get("per_subject (Fig. 3.14)")
         pngs.append(str(report.subject_bars(per_subject, f"{cmd}: accuracy per subject",
                                             out / f"{cmd}-subjects.png")))
         res["png"] = pngs
+        return res
+    if cmd == "breakfast-routine":
+        from .actions import evaluate_breakfast_routine
+
+        for name in ("seeds", "train_repeats", "test_repeats", "test_sessions"):
+            if getattr(args, name) < 1:
+                raise ValueError(f"--{name.replace('_', '-')} must be ≥ 1")
+        if args.first_seed < 0:
+            raise ValueError("--first-seed must be ≥ 0")
+        res = evaluate_breakfast_routine(range(args.first_seed, args.first_seed + args.seeds),
+                                         args.train_repeats, args.test_repeats,
+                                         args.test_sessions, progress)
+        rows = "".join(f"| {how} | {f['mean']:.3f} | {f['min']:.3f} – {f['max']:.3f} | "
+                       f"{f['seeds_at_or_above_0.95']} of {args.seeds} |\n"
+                       for how, f in ((h, res[h]) for h in ("online", "one step late")))
+        print_md(f"**the routine alone** ({'/'.join(res['alike'])} at one object without "
+                 "motion evidence, every object and other action right), seeds "
+                 f"{res['seeds'][0]}–{res['seeds'][1]}:\n\n| high level | mean | range | "
+                 "≥ 0.95 |\n|---|---|---|---|\n" + rows)
+        res["png"] = [str(report.level_histogram(
+            {h: [row[1 + k] for row in res["per_seed"]]
+             for k, h in enumerate(("online", "one step late"))}, 0.95,
+            f"breakfast, the routine alone: {args.seeds} seeds' test sets",
+            out / "breakfast-routine.png"))]
         return res
     if cmd == "skeleton-real":
         from .skeleton_real import evaluate

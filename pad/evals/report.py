@@ -106,3 +106,27 @@ def subject_bars(per_subject: dict[str, dict[str, float]], title: str, path: Pat
     fig.savefig(path)
     plt.close(fig)
     return path
+
+
+def level_histogram(levels: dict[str, list[float]], bar: float, title: str, path: Path) -> Path:
+    """How a level varies from one seed's test set to the next: one histogram per named list
+    of per-seed accuracies, with the acceptance bar drawn."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(5.2, 3.2), dpi=110)
+    lo = min(min(v) for v in levels.values())
+    bins = np.linspace(min(lo, bar) - 0.005, 1.0 + 1e-9, 30)
+    for name, v in levels.items():
+        ax.hist(v, bins=bins, alpha=0.55, label=f"{name} (mean {np.mean(v):.3f})")
+    ax.axvline(bar, color="k", ls="--", lw=1, label=f"bar {bar}")
+    ax.set_xlabel("mean accuracy over the classes")
+    ax.set_ylabel("seeds")
+    ax.set_title(title, fontsize=9)
+    ax.legend(fontsize=7, loc="upper left")
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path)
+    plt.close(fig)
+    return path
