@@ -56,6 +56,8 @@ def test_eval_breakfast_small_gives_every_level_with_its_pictures(tmp_path):
     alone = res["routine_alone"]
     assert alone["alike"] == ["pour", "stir", "fill"]
     assert 0.5 <= alone["online"] <= 1.0 and 0.5 <= alone["one step late"] <= 1.0
+    pooled = res["alike_votes_pooled"]
+    assert 0.5 <= pooled["online"] <= 1.0 and 0.5 <= pooled["one step late"] <= 1.0
     # ... and `pad eval breakfast-routine` finds the same level on the same seed's routines,
     # drawn without rendering them
     from pad.evals.actions import evaluate_breakfast_routine
@@ -84,6 +86,18 @@ def test_routine_alone_is_perfect_on_a_fixed_routine_and_a_coin_at_an_even_branc
     alone = routine_alone((a + b) * 4, [a, b], BREAKFAST_ACTIONS, objects)
     assert alone["one step late"] == 1.0
     assert alone["online"] < 1.0           # one of the two branch executions is guessed wrong
+
+
+def test_pool_alike_shares_the_alike_votes_at_one_object_and_keeps_the_rest():
+    from pad.evals.actions import pool_alike
+
+    votes = {("pour", "bowl"): 0.6, ("stir", "bowl"): 0.2, ("eat", "bowl"): 0.1,
+             ("pour", "cup"): 0.1}
+    out = pool_alike(votes, ("pour", "stir", "fill"))
+    assert out[("eat", "bowl")] == 0.1
+    assert all(np.isclose(out[(a, "bowl")], 0.8 / 3) for a in ("pour", "stir", "fill"))
+    assert all(np.isclose(out[(a, "cup")], 0.1 / 3) for a in ("pour", "stir", "fill"))
+    assert np.isclose(sum(out.values()), sum(votes.values()))
 
 
 def test_eval_breakfast_routine_prints_its_spread_over_seeds_and_a_picture(tmp_path):

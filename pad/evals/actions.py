@@ -346,12 +346,20 @@ def evaluate_breakfast(object_context: ObjectContext, train_repeats: int = 6,
                                                          cache[id(r)][2]), W)
     truth, dec, high_s = [], {"online": [], "lag1": [], "viterbi": []}, {}
     sources = online_error_sources([], [], [], [])
+    pooled = {"online": [], "lag1": []}
     for r in tests:
         seen = observed_pairs(r, *cache[id(r)])
         obs = [hard for hard, _ in seen]
         o_idx = [observation(hh, hard, votes) for hard, votes in seen]
         t = [acts.index(s.action) for s in r.segments]
         truth += t
+        if evidence == "soft":
+            # the same high level with the alike actions' votes at one object pooled: what
+            # the low level's motion evidence among them adds online, or costs
+            q = [hh.soft(pool_alike(votes, ALIKE_ACTIONS)) for _, votes in seen]
+            for how, post in (("online", hh.filter(q)), ("lag1", hh.fixed_lag(q, 1))):
+                pooled[how] += [acts.index(pairs[int(p.argmax())][0]) if o is not None else -1
+                                for p, o in zip(post, obs)]
         # online: each execution's decision from the executions so far (Fig. 3.9); one step
         # late: from those and the next one (fixed-lag smoothing); offline: the most likely
         # sequence of the finished session (an unseen execution stays unseen)
@@ -393,6 +401,11 @@ def evaluate_breakfast(object_context: ObjectContext, train_repeats: int = 6,
                 o: {a: round(float(om.p_a_given_o[i, j]), 3) for j, a in enumerate(acts)}
                 for i, o in enumerate(objects)},
             "online_errors": sources,
+            **({"alike_votes_pooled": {
+                how: report.summary(report.confusion(truth, pooled[k], len(acts)),
+                                    acts)["mean_accuracy"]
+                for how, k in (("online", "online"), ("one step late", "lag1"))}}
+               if evidence == "soft" else {}),
             "routine_alone": {"alike": list(ALIKE_ACTIONS), **routine_alone(
                 train_pairs, [[(s.action, s.target) for s in r.segments] for r in tests],
                 acts, objects)},
@@ -413,6 +426,18 @@ def breakfast_states(train_pairs: list[tuple[str, str]], acts: tuple[str, ...],
 #: the label :func:`pad.core.sequence.alike_blind` gives them at one object
 ALIKE_ACTIONS = A.HARD_GROUPS["pour/stir/fill (arm)"]
 ALIKE = "pour/stir/fill"
+
+
+def pool_alike(votes: dict[tuple[str, str], float],
+               alike: tuple[str, ...] = ALIKE_ACTIONS) -> dict[tuple[str, str], float]:
+    """An execution's window votes with those for the ``alike`` actions at one object shared
+    equally among them: the object and the routine still speak, the motion among the alike
+    actions no longer does."""
+    out: dict[tuple[str, str], float] = {}
+    for (a, o), w in votes.items():
+        for b in (alike if a in alike else (a,)):
+            out[(b, o)] = out.get((b, o), 0.0) + w / (len(alike) if a in alike else 1)
+    return out
 
 
 def routine_alone(train_pairs: list[tuple[str, str]], test_sessions: list[list[tuple[str, str]]],

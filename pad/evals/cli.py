@@ -220,6 +220,11 @@ def run(args, progress, print_md) -> dict:
                      "execution whose object was in "
                      f"{e['after an execution whose object was wrong or missing']}; one step "
                      f"late gets {e['right one step late']} of them right")
+        if "alike_votes_pooled" in res:
+            c = res["alike_votes_pooled"]
+            print_md("**the high level with pour/stir/fill's votes at one object pooled** (the "
+                     "low level's motion among them unheard): online "
+                     f"{c['online']:.3f}, one step late {c['one step late']:.3f}")
         if "routine_alone" in res:
             c = res["routine_alone"]
             print_md(f"**the routine alone**, every object and other action right and "
