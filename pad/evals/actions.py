@@ -355,7 +355,7 @@ def evaluate_breakfast(object_context: ObjectContext, train_repeats: int = 6,
         truth += t
         if evidence == "soft":
             # the same high level with the alike actions' votes at one object pooled: what
-            # the low level's motion evidence among them adds online, or costs
+            # the split of the low level's votes among them adds online, or costs
             q = [hh.soft(pool_alike(votes, ALIKE_ACTIONS)) for _, votes in seen]
             for how, post in (("online", hh.filter(q)), ("lag1", hh.fixed_lag(q, 1))):
                 pooled[how] += [acts.index(pairs[int(p.argmax())][0]) if o is not None else -1
@@ -431,8 +431,9 @@ ALIKE = "pour/stir/fill"
 def pool_alike(votes: dict[tuple[str, str], float],
                alike: tuple[str, ...] = ALIKE_ACTIONS) -> dict[tuple[str, str], float]:
     """An execution's window votes with those for the ``alike`` actions at one object shared
-    equally among them: the object and the routine still speak, the motion among the alike
-    actions no longer does."""
+    equally among them: how the votes split among the alike actions no longer speaks; the
+    object, the routine and the share of the votes outside the alike actions (a stir's windows
+    taken for shake) still do."""
     out: dict[tuple[str, str], float] = {}
     for (a, o), w in votes.items():
         for b in (alike if a in alike else (a,)):

@@ -222,9 +222,9 @@ def run(args, progress, print_md) -> dict:
                      f"late gets {e['right one step late']} of them right")
         if "alike_votes_pooled" in res:
             c = res["alike_votes_pooled"]
-            print_md("**the high level with pour/stir/fill's votes at one object pooled** (the "
-                     "low level's motion among them unheard): online "
-                     f"{c['online']:.3f}, one step late {c['one step late']:.3f}")
+            print_md("**the high level with pour/stir/fill's votes at one object pooled** (how "
+                     "the votes split among them unheard; the share outside them still heard): "
+                     f"online {c['online']:.3f}, one step late {c['one step late']:.3f}")
         if "routine_alone" in res:
             c = res["routine_alone"]
             print_md(f"**the routine alone**, every object and other action right and "
