@@ -80,9 +80,9 @@ def main(args) -> int:
 
     def hmmlearn_per_window() -> tuple[float, list]:
         scores, sym_hist = [], []
+        m0 = models[0][0]                   # every model shares the first one's quantiser
         t0 = time.perf_counter()
         for x in X[:n_base]:
-            m0 = models[0][0]
             z = (x[list(m0.features)] - m0.mu) / m0.sd
             sym_hist.append(int(((m0.codebook - z) ** 2).sum(1).argmin()))
             if len(sym_hist) < W:

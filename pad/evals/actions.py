@@ -401,10 +401,7 @@ def evaluate_breakfast(object_context: ObjectContext, train_repeats: int = 6,
                 o: {a: round(float(om.p_a_given_o[i, j]), 3) for j, a in enumerate(acts)}
                 for i, o in enumerate(objects)},
             "online_errors": sources,
-            **({"alike_votes_pooled": {
-                how: report.summary(report.confusion(truth, pooled[k], len(acts)),
-                                    acts)["mean_accuracy"]
-                for how, k in (("online", "online"), ("one step late", "lag1"))}}
+            **({"alike_votes_pooled": online_and_late(truth, pooled, acts)}
                if evidence == "soft" else {}),
             "routine_alone": {"alike": list(ALIKE_ACTIONS), **routine_alone(
                 train_pairs, [[(s.action, s.target) for s in r.segments] for r in tests],
@@ -457,7 +454,14 @@ def routine_alone(train_pairs: list[tuple[str, str]], test_sessions: list[list[t
         truth += [acts.index(a) for a, _ in steps]
         for how, d in alike_blind_decisions(blind, steps, alike, pairs, acts).items():
             dec[how] += d
-    return {name: report.summary(report.confusion(truth, dec[how], len(acts)),
+    return online_and_late(truth, dec, acts)
+
+
+def online_and_late(truth: list[int], decisions: dict[str, list[int]],
+                    acts: tuple[str, ...]) -> dict[str, float]:
+    """Table 3.5's mean accuracy over the classes of the ``online`` and one-step-late (``lag1``)
+    decisions of the same executions."""
+    return {name: report.summary(report.confusion(truth, decisions[how], len(acts)),
                                  acts)["mean_accuracy"]
             for name, how in (("online", "online"), ("one step late", "lag1"))}
 

@@ -83,12 +83,28 @@ def heatmap(table: dict, title: str, path: Path) -> Path:
     return path
 
 
-def subject_bars(per_subject: dict[str, dict[str, float]], title: str, path: Path) -> Path:
-    """Per-subject accuracy of each level, as grouped bars (Figs. 3.14, 4.17)."""
+def _pyplot():
+    """matplotlib's pyplot on the Agg backend (no screen needed)."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    return plt
 
+
+def _save(fig, path: Path) -> Path:
+    """Lay out, write (making the folder) and close a figure; its path."""
+    import matplotlib.pyplot as plt
+
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path)
+    plt.close(fig)
+    return path
+
+
+def subject_bars(per_subject: dict[str, dict[str, float]], title: str, path: Path) -> Path:
+    """Per-subject accuracy of each level, as grouped bars (Figs. 3.14, 4.17)."""
+    plt = _pyplot()
     subjects = list(per_subject)
     levels = list(next(iter(per_subject.values()))) if subjects else []
     fig, ax = plt.subplots(figsize=(1.2 + 1.1 * len(subjects), 3.2), dpi=110)
@@ -101,20 +117,13 @@ def subject_bars(per_subject: dict[str, dict[str, float]], title: str, path: Pat
     ax.set_ylabel("accuracy")
     ax.set_title(title)
     ax.legend(fontsize=7, loc="lower right")
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def level_histogram(levels: dict[str, list[float]], bar: float, title: str, path: Path) -> Path:
     """How a level varies from one seed's test set to the next: one histogram per named list
     of per-seed accuracies, with the acceptance bar drawn."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = _pyplot()
     fig, ax = plt.subplots(figsize=(5.2, 3.2), dpi=110)
     lo = min(min(v) for v in levels.values())
     bins = np.linspace(min(lo, bar) - 0.005, 1.0 + 1e-9, 30)
@@ -125,8 +134,4 @@ def level_histogram(levels: dict[str, list[float]], bar: float, title: str, path
     ax.set_ylabel("seeds")
     ax.set_title(title, fontsize=9)
     ax.legend(fontsize=7, loc="upper left")
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
