@@ -62,6 +62,8 @@ class SequenceHMM:
         self.startprob = np.full(n, 1.0 / n)
         self.transmat = np.full((n, n), 1.0 / n)
         self.emissionprob = np.full((n, k), 1.0 / k)
+        #: fit_factored_emissions' counts per component, kept for :func:`adapted_posteriors`
+        self.factor_counts: list[np.ndarray] | None = None
 
     def fit_transitions(self, sequences: Iterable[Sequence[Hashable]]) -> "SequenceHMM":
         """Count π_h and A_h from training sequences of states (additively smoothed)."""
@@ -116,13 +118,19 @@ class SequenceHMM:
                     raise ValueError(f"observation {o!r}: component {j} value {v!r} is not in "
                                      f"the alphabet ({values[j]})")
                 counts[j][i, values[j].index(v)] += w
-        probs = [(c + alpha) / (c + alpha).sum(1, keepdims=True) for c in counts]
-        idx = [[values[j].index(o[j]) for o in obs] for j in range(width)]
-        B = np.ones((len(self.states), len(obs)))
-        for j in range(width):
-            B *= probs[j][:, idx[j]]
-        self.emissionprob = B
+        self.factor_counts, self._factor_alpha = counts, alpha
+        self._factor_index = [np.array([values[j].index(o[j]) for o in obs])
+                              for j in range(width)]
+        self.emissionprob = self.factored(counts)
         return self
+
+    def factored(self, counts: Sequence[np.ndarray]) -> np.ndarray:
+        """(n, K) B_h from per-component counts (as :meth:`fit_factored_emissions` keeps them):
+        the product of each component's additively smoothed P(o_j | state)."""
+        B = np.ones((len(self.states), len(self.observations)))
+        for c, ix in zip(counts, self._factor_index):
+            B *= ((c + self._factor_alpha) / (c + self._factor_alpha).sum(1, keepdims=True))[:, ix]
+        return B
 
     def observation_index(self, o: Hashable) -> int | None:
         """The index of observation ``o`` in the alphabet; None if it is not in it."""
@@ -207,6 +215,67 @@ class SequenceHMM:
         for t in range(T - 1, 0, -1):
             path.append(int(back[t, path[-1]]))
         return path[::-1]
+
+
+def adapted_posteriors(hh: SequenceHMM, observations: Sequence, component: int = 0,
+                       weight: float = 1.0, lags: Sequence[int] = (0, 1)) -> dict[int, np.ndarray]:
+    """Online decoding with one component of the factored B_h adapted to the sequence being
+    decoded: {lag: (T, n) P(state_t | o_1..o_t+lag)}, where that posterior's B_h has the
+    component's held-out counts plus ``weight`` times its expected counts over o_1..o_t+lag
+    − 1, Σ_s P(state_s | those observations) q_s(value), the states' responsibilities from
+    forward–backward over them (one E-step of EM per new observation, as online EM for HMMs
+    does, Cappé 2011; the held-out counts are the MAP prior, each as heavy as one decoded
+    step). The component (0: the action the low level decided) is the one that changes with
+    who is demonstrating: a new subject's stir may look to the low level like subject 1's pour,
+    and the routine around it (a stir after a pour at the bowl, never a stir after a stir)
+    tells the model so. Causal: step t's posterior uses no observation after t + lag. Needs
+    :meth:`SequenceHMM.fit_factored_emissions`. Written here because hmmlearn's EM neither
+    takes soft evidence nor runs online."""
+    if hh.factor_counts is None:
+        raise ValueError("adapted_posteriors needs factored emissions (fit_factored_emissions)")
+    if not 0 <= component < len(hh.factor_counts):
+        raise ValueError(f"component {component} is not one of B_h's "
+                         f"{len(hh.factor_counts)} components")
+    if weight < 0 or any(int(l) != l or l < 0 for l in lags):
+        raise ValueError(f"weight must be ≥ 0 and lags whole numbers ≥ 0, got {weight!r}, "
+                         f"{list(lags)!r}")
+    T, n, K = len(observations), len(hh.states), len(hh.observations)
+    q = np.zeros((T, K))
+    for t, o in enumerate(observations):
+        if isinstance(o, (int, np.integer)):
+            q[t, int(o)] = 1.0
+        else:
+            hh.evidence(o)                       # the same checks as any soft evidence
+            q[t] = np.asarray(o, float) / np.sum(o)
+    ix = hh._factor_index[component]
+    values = np.zeros((T, hh.factor_counts[component].shape[1]))
+    np.add.at(values.T, ix, q.T)                 # (T, values) the component's share of q_t
+    counts = list(hh.factor_counts)
+    expected = np.zeros_like(counts[component])
+    smoothed = []                                # [t]: P(state_s | o_1..o_t), s ≤ t
+    for t in range(T):
+        counts[component] = hh.factor_counts[component] + weight * expected
+        ev = hh.factored(counts) @ q[:t + 1].T   # (n, t + 1) P(o_s | state) under this B_h
+        gamma = _forward_backward(hh.startprob, hh.transmat, ev.T)
+        smoothed.append(gamma)
+        expected = gamma.T @ values[:t + 1]
+    return {int(l): np.array([smoothed[min(t + int(l), T - 1)][t] for t in range(T)])
+            .reshape(T, n) for l in lags}
+
+
+def _forward_backward(pi: np.ndarray, A: np.ndarray, ev: np.ndarray) -> np.ndarray:
+    """(T, n) P(state_t | all T observations) from (T, n) evidence, scaled forward–backward
+    (Rabiner 1989, Eq. 27)."""
+    T, n = ev.shape
+    alpha, beta = np.empty((T, n)), np.ones((T, n))
+    for t in range(T):
+        a = (pi if t == 0 else alpha[t - 1] @ A) * ev[t]
+        alpha[t] = a / a.sum()
+    for t in range(T - 2, -1, -1):
+        b = A @ (ev[t + 1] * beta[t + 1])
+        beta[t] = b / b.sum()
+    g = alpha * beta
+    return g / g.sum(1, keepdims=True)
 
 
 def alike_blind(hh: SequenceHMM, label: Callable[[Hashable], Hashable]) -> SequenceHMM:

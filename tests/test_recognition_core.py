@@ -9,7 +9,7 @@ from pad.core import bayes, fusion
 from pad.core.context import manipulated_objects
 from pad.core.features import FEATURES, GROUPS, FeatureAssembler, feature_indices, feature_stream
 from pad.core.hmm import ActionHMMEnsemble, ActionHMMs, ModelFileError, windowed_forward
-from pad.core.sequence import SequenceHMM, alike_blind
+from pad.core.sequence import SequenceHMM, adapted_posteriors, alike_blind, product_alphabet
 
 
 def _toy(rng, n=12, T=40):
@@ -248,6 +248,86 @@ def test_alike_blind_is_chance_at_an_even_branch_and_the_routine_elsewhere():
     assert list(blind.fixed_lag(obs, 1).argmax(1)) == [0, 1, 2, 3]
     short = [blind.observation_index(x) for x in ("fill", "alike", "eat")]
     assert list(blind.fixed_lag(short, 1).argmax(1)) == [0, 2, 3]
+
+
+def _routine_hmm(alpha: float = 0.1) -> SequenceHMM:
+    """fill → pour or stir half and half; pour → stir; stir → eat → fill. Observations
+    (action, object) with one object, B_h counted from a held-out subject whose low level gets
+    every action right 9 times in 10."""
+    states = [("fill", "bowl"), ("pour", "bowl"), ("stir", "bowl"), ("eat", "bowl")]
+    hh = SequenceHMM(states, product_alphabet(("fill", "pour", "stir", "eat", ""),
+                                              ("bowl", "")))
+    hh.fit_transitions([[states[i] for i in (0, 1, 2, 3, 0, 2, 3)] * 20])
+    held = [(s, (b[0], "bowl"), 0.9 if b == s else 0.1 / 3)
+            for s in states for b in states for _ in range(10)]
+    return hh.fit_factored_emissions(held, alpha=alpha)
+
+
+def _draw_routine(hh: SequenceHMM, looks_like: dict, T: int, rng) -> tuple[list, list[int]]:
+    """A sequence of T steps from hh's π_h, A_h, each observed as the action its state
+    ``looks_like`` for this subject (soft evidence: 0.8 of the windows, the rest spread)."""
+    states, path = hh.states, [int(rng.choice(len(hh.states), p=hh.startprob))]
+    while len(path) < T:
+        path.append(int(rng.choice(len(states), p=hh.transmat[path[-1]])))
+    obs = []
+    for i in path:
+        shown = looks_like.get(states[i][0], states[i][0])
+        votes = {(a, "bowl"): (0.8 if a == shown else 0.05)
+                 for a in ("fill", "pour", "stir", "eat")}
+        obs.append(hh.soft(votes))
+    return obs, path
+
+
+def test_adapted_posteriors_without_weight_are_the_filter_and_the_fixed_lag():
+    hh = _routine_hmm()
+    obs, _ = _draw_routine(hh, {}, 30, np.random.default_rng(0))
+    post = adapted_posteriors(hh, obs, component=0, weight=0.0, lags=(0, 1, 3))
+    assert np.allclose(post[0], hh.filter(obs))
+    assert np.allclose(post[1], hh.fixed_lag(obs, 1))
+    assert np.allclose(post[3], hh.fixed_lag(obs, 3))
+    # decided observations (indices) are one-hot soft evidence
+    idx = [int(np.argmax(o)) for o in obs]
+    assert np.allclose(adapted_posteriors(hh, idx, weight=0.0, lags=(0,))[0], hh.filter(idx))
+
+
+def test_adapted_posteriors_are_causal_and_learn_a_new_subjects_look():
+    """A subject whose pour and stir look to the low level like the held-out subject's stir and
+    pour: with B_h fixed from the held-out subject, the branch after fill is decided wrong; adapted
+    online, the routine (a pour is always followed by a stir, a stir by eat) teaches B_h how
+    this subject's two look, and the branch is decided right. The adaptation uses no step after
+    t + lag."""
+    hh = _routine_hmm()
+    rng = np.random.default_rng(1)
+    obs, path = _draw_routine(hh, {"stir": "pour", "pour": "stir"}, 400, rng)
+    fixed = hh.filter(obs).argmax(1)
+    post = adapted_posteriors(hh, obs, component=0, weight=1.0, lags=(0, 1))
+    truth = np.asarray(path)
+    late = slice(200, None)                           # once the subject has been seen a while
+    acc_fixed = np.mean(fixed[late] == truth[late])
+    acc_adapted = np.mean(post[0].argmax(1)[late] == truth[late])
+    assert acc_adapted > acc_fixed + 0.1, (acc_fixed, acc_adapted)
+    assert hh.factor_counts[0][2].argmax() == 2       # the held-out counts are left as they were
+    # causal: changing step 250 changes nothing before it online, and nothing before 249 at
+    # lag 1
+    other = list(obs)
+    other[250] = hh.soft({("eat", "bowl"): 1.0})
+    post2 = adapted_posteriors(hh, other, component=0, weight=1.0, lags=(0, 1))
+    assert np.allclose(post2[0][:250], post[0][:250])
+    assert np.allclose(post2[1][:249], post[1][:249])
+    assert not np.allclose(post2[0][250], post[0][250])
+
+
+def test_adapted_posteriors_refuse_what_they_cannot_adapt():
+    plain = SequenceHMM(["a", "b"], ["x", "y"]).fit_emissions([("a", "x"), ("b", "y")])
+    with pytest.raises(ValueError, match="factored emissions"):
+        adapted_posteriors(plain, [0, 1])
+    hh = _routine_hmm()
+    with pytest.raises(ValueError, match="component 2"):
+        adapted_posteriors(hh, [0], component=2)
+    with pytest.raises(ValueError, match="weight must be"):
+        adapted_posteriors(hh, [0], weight=-1.0)
+    with pytest.raises(ValueError, match="soft evidence"):
+        adapted_posteriors(hh, [np.zeros(3)])
 
 
 def test_fixed_lag_and_smoothing_are_the_posteriors_given_the_steps_after():
