@@ -58,6 +58,8 @@ def test_eval_breakfast_small_gives_every_level_with_its_pictures(tmp_path):
     assert 0.5 <= alone["online"] <= 1.0 and 0.5 <= alone["one step late"] <= 1.0
     pooled = res["alike_votes_pooled"]
     assert 0.5 <= pooled["online"] <= 1.0 and 0.5 <= pooled["one step late"] <= 1.0
+    adapted = res["adapted_to_subject"]
+    assert 0.5 <= adapted["online"] <= 1.0 and 0.5 <= adapted["one step late"] <= 1.0
     # ... and `pad eval breakfast-routine` finds the same level on the same seed's routines,
     # drawn without rendering them
     from pad.evals.actions import evaluate_breakfast_routine

@@ -26,8 +26,8 @@ from pad.core import bayes, fusion
 from pad.core.anthropometry import Subject, subject_set
 from pad.core.features import FEATURES, GROUPS, feature_indices
 from pad.core.hmm import ActionHMMs
-from pad.core.sequence import (SequenceHMM, alike_blind, check_observation_kind,
-                               product_alphabet)
+from pad.core.sequence import (SequenceHMM, adapted_posteriors, alike_blind,
+                               check_observation_kind, product_alphabet)
 from pad.sims import actions as A
 from pad.sims import catalog
 from pad.sims import scenario as sc
@@ -347,6 +347,7 @@ def evaluate_breakfast(object_context: ObjectContext, train_repeats: int = 6,
     truth, dec, high_s = [], {"online": [], "lag1": [], "viterbi": []}, {}
     sources = online_error_sources([], [], [], [])
     pooled = {"online": [], "lag1": []}
+    adapted = {"online": [], "lag1": []}
     for r in tests:
         seen = observed_pairs(r, *cache[id(r)])
         obs = [hard for hard, _ in seen]
@@ -360,6 +361,12 @@ def evaluate_breakfast(object_context: ObjectContext, train_repeats: int = 6,
             for how, post in (("online", hh.filter(q)), ("lag1", hh.fixed_lag(q, 1))):
                 pooled[how] += [acts.index(pairs[int(p.argmax())][0]) if o is not None else -1
                                 for p, o in zip(post, obs)]
+        # the same high level with B_h's action component adapted online to this subject (one
+        # test recording is one subject's sessions), from the executions so far
+        for how, post in zip(("online", "lag1"), adapted_posteriors(hh, o_idx, 0, 1.0,
+                                                                   (0, 1)).values()):
+            adapted[how] += [acts.index(pairs[int(p.argmax())][0]) if o is not None else -1
+                             for p, o in zip(post, obs)]
         # online: each execution's decision from the executions so far (Fig. 3.9); one step
         # late: from those and the next one (fixed-lag smoothing); offline: the most likely
         # sequence of the finished session (an unseen execution stays unseen)
@@ -403,6 +410,7 @@ def evaluate_breakfast(object_context: ObjectContext, train_repeats: int = 6,
             "online_errors": sources,
             **({"alike_votes_pooled": online_and_late(truth, pooled, acts)}
                if evidence == "soft" else {}),
+            "adapted_to_subject": online_and_late(truth, adapted, acts),
             "routine_alone": {"alike": list(ALIKE_ACTIONS), **routine_alone(
                 train_pairs, [[(s.action, s.target) for s in r.segments] for r in tests],
                 acts, objects)},

@@ -225,6 +225,11 @@ def run(args, progress, print_md) -> dict:
             print_md("**the high level with pour/stir/fill's votes at one object pooled** (how "
                      "the votes split among them unheard; the share outside them still heard): "
                      f"online {c['online']:.3f}, one step late {c['one step late']:.3f}")
+        if "adapted_to_subject" in res:
+            c = res["adapted_to_subject"]
+            print_md("**the high level with B_h's action component adapted online to each test "
+                     f"subject**: online {c['online']:.3f}, one step late "
+                     f"{c['one step late']:.3f}")
         if "routine_alone" in res:
             c = res["routine_alone"]
             print_md(f"**the routine alone**, every object and other action right and "
