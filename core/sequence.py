@@ -88,6 +88,7 @@ class SequenceHMM:
         for s, o, w in map(_weighted, pairs):
             B[self.states.index(s), self.observations.index(o)] += w
         self.emissionprob = (B + alpha) / (B + alpha).sum(1, keepdims=True)
+        self.factor_counts = None            # this B_h is not factored: nothing to adapt
         return self
 
     def fit_factored_emissions(self, pairs: Iterable[tuple], alpha: float = 0.1
@@ -127,6 +128,8 @@ class SequenceHMM:
     def factored(self, counts: Sequence[np.ndarray]) -> np.ndarray:
         """(n, K) B_h from per-component counts (as :meth:`fit_factored_emissions` keeps them):
         the product of each component's additively smoothed P(o_j | state)."""
+        if self.factor_counts is None:
+            raise ValueError("B_h is not factored (fit_factored_emissions first)")
         B = np.ones((len(self.states), len(self.observations)))
         for c, ix in zip(counts, self._factor_index):
             B *= ((c + self._factor_alpha) / (c + self._factor_alpha).sum(1, keepdims=True))[:, ix]
@@ -219,24 +222,30 @@ class SequenceHMM:
 
 def adapted_posteriors(hh: SequenceHMM, observations: Sequence, component: int = 0,
                        weight: float = 1.0, lags: Sequence[int] = (0, 1)) -> dict[int, np.ndarray]:
-    """Online decoding with one component of the factored B_h adapted to the sequence being
-    decoded: {lag: (T, n) P(state_t | o_1..o_t+lag)}, where that posterior's B_h has the
-    component's held-out counts plus ``weight`` times its expected counts over o_1..o_t+lag
-    − 1, Σ_s P(state_s | those observations) q_s(value), the states' responsibilities from
-    forward–backward over them (one E-step of EM per new observation, as online EM for HMMs
-    does, Cappé 2011; the held-out counts are the MAP prior, each as heavy as one decoded
-    step). The component (0: the action the low level decided) is the one that changes with
-    who is demonstrating: a new subject's stir may look to the low level like subject 1's pour,
-    and the routine around it (a stir after a pour at the bowl, never a stir after a stir)
-    tells the model so. Causal: step t's posterior uses no observation after t + lag. Needs
-    :meth:`SequenceHMM.fit_factored_emissions`. Written here because hmmlearn's EM neither
-    takes soft evidence nor runs online."""
+    """Decoding with one component of the factored B_h adapted to the sequence being decoded:
+    {lag: (T, n) P(state_t | o_1..o_t+lag)}, where that posterior's B_h has the component's
+    held-out counts plus ``weight`` times the counts of o_1..o_t+lag − 1, each observation's
+    share of the component's values q_s(value) counted for each state by its responsibility
+    P(state_s | those observations) from forward–backward over them. That is one EM iteration
+    over the prefix per new observation, with the held-out counts as the MAP prior (each
+    held-out execution as heavy as one decoded one at weight 1). The observations are counted
+    as the held-out executions were (their window shares), which is not the exact E-step of the
+    soft evidence's mixture likelihood Σ_o B_h[s, o] q(o): that would weight each window share
+    by B_h[s, o] too and so adapt more slowly toward what B_h does not yet expect. The cost
+    grows with T² (a forward–backward over the prefix per step), fine for a session of a few
+    hundred executions, not a constant-cost online update.
+    The component (0: the action the low level decided) is the one that changes with who is
+    demonstrating: a new subject's stir may look to the low level like subject 1's pour, and
+    the routine around it (a stir after a pour at the bowl, never a stir after a stir) tells
+    the model so. Causal: step t's posterior uses no observation after t + lag. Needs
+    :meth:`SequenceHMM.fit_factored_emissions`. Written here because hmmlearn's EM takes no
+    soft evidence and does not factor B_h."""
     if hh.factor_counts is None:
         raise ValueError("adapted_posteriors needs factored emissions (fit_factored_emissions)")
     if not 0 <= component < len(hh.factor_counts):
         raise ValueError(f"component {component} is not one of B_h's "
                          f"{len(hh.factor_counts)} components")
-    if weight < 0 or any(int(l) != l or l < 0 for l in lags):
+    if not (np.isfinite(weight) and weight >= 0) or any(int(l) != l or l < 0 for l in lags):
         raise ValueError(f"weight must be ≥ 0 and lags whole numbers ≥ 0, got {weight!r}, "
                          f"{list(lags)!r}")
     T, n, K = len(observations), len(hh.states), len(hh.observations)

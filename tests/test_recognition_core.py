@@ -290,6 +290,38 @@ def test_adapted_posteriors_without_weight_are_the_filter_and_the_fixed_lag():
     assert np.allclose(adapted_posteriors(hh, idx, weight=0.0, lags=(0,))[0], hh.filter(idx))
 
 
+def test_adapted_posteriors_recount_the_action_factor_from_the_steps_before():
+    """Step by step by hand, with the HMM's own filter and fixed-lag smoother: B_h at step t is
+    the held-out action counts plus weight × Σ_{s<t} P(state_s | o_1..o_t−1) q_s(action), the
+    object factor as counted; online is the filter under it, one step late the smoother of
+    o_1..o_t+1 under the next step's B_h."""
+    import copy
+
+    hh = _routine_hmm()
+    obs, _ = _draw_routine(hh, {"stir": "pour", "pour": "stir"}, 12, np.random.default_rng(3))
+    w = 2.5
+    actions = list(dict.fromkeys(o[0] for o in hh.observations))
+    share = np.array([[sum(q[k] for k, o in enumerate(hh.observations) if o[0] == a)
+                       for a in actions] / q.sum() for q in obs])
+    ref, Bs = copy.copy(hh), []
+    for t in range(len(obs)):
+        expected = np.zeros_like(hh.factor_counts[0])
+        if t:
+            ref.emissionprob = Bs[-1]
+            gamma = ref.fixed_lag(obs[:t], t)
+            expected = gamma.T @ share[:t]
+        Bs.append(hh.factored([hh.factor_counts[0] + w * expected, hh.factor_counts[1]]))
+    online, late = [], []
+    for t in range(len(obs)):
+        ref.emissionprob = Bs[t]
+        online.append(ref.filter(obs[:t + 1])[-1])
+        ref.emissionprob = Bs[min(t + 1, len(obs) - 1)]
+        late.append(ref.fixed_lag(obs[:t + 2], 1)[t])
+    post = adapted_posteriors(hh, obs, component=0, weight=w, lags=(0, 1))
+    assert np.allclose(post[0], online) and np.allclose(post[1], late)
+    assert not np.allclose(post[0], hh.filter(obs))   # it did adapt
+
+
 def test_adapted_posteriors_are_causal_and_learn_a_new_subjects_look():
     """A subject whose pour and stir look to the low level like the held-out subject's stir and
     pour: with B_h fixed from the held-out subject, the branch after fill is decided wrong; adapted
@@ -321,11 +353,16 @@ def test_adapted_posteriors_refuse_what_they_cannot_adapt():
     plain = SequenceHMM(["a", "b"], ["x", "y"]).fit_emissions([("a", "x"), ("b", "y")])
     with pytest.raises(ValueError, match="factored emissions"):
         adapted_posteriors(plain, [0, 1])
+    refit = _routine_hmm()
+    refit.fit_emissions([(refit.states[0], refit.observations[0])])   # no longer factored
+    with pytest.raises(ValueError, match="factored emissions"):
+        adapted_posteriors(refit, [0])
     hh = _routine_hmm()
     with pytest.raises(ValueError, match="component 2"):
         adapted_posteriors(hh, [0], component=2)
-    with pytest.raises(ValueError, match="weight must be"):
-        adapted_posteriors(hh, [0], weight=-1.0)
+    for bad in (-1.0, float("nan")):
+        with pytest.raises(ValueError, match="weight must be"):
+            adapted_posteriors(hh, [0], weight=bad)
     with pytest.raises(ValueError, match="soft evidence"):
         adapted_posteriors(hh, [np.zeros(3)])
 

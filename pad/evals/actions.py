@@ -363,10 +363,10 @@ def evaluate_breakfast(object_context: ObjectContext, train_repeats: int = 6,
                                 for p, o in zip(post, obs)]
         # the same high level with B_h's action component adapted online to this subject (one
         # test recording is one subject's sessions), from the executions so far
-        for how, post in zip(("online", "lag1"), adapted_posteriors(hh, o_idx, 0, 1.0,
-                                                                   (0, 1)).values()):
+        post = adapted_posteriors(hh, o_idx, component=0, weight=1.0, lags=(0, 1))
+        for how, lag in (("online", 0), ("lag1", 1)):
             adapted[how] += [acts.index(pairs[int(p.argmax())][0]) if o is not None else -1
-                             for p, o in zip(post, obs)]
+                             for p, o in zip(post[lag], obs)]
         # online: each execution's decision from the executions so far (Fig. 3.9); one step
         # late: from those and the next one (fixed-lag smoothing); offline: the most likely
         # sequence of the finished session (an unseen execution stays unseen)
