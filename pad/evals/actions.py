@@ -351,6 +351,12 @@ def evaluate_breakfast(object_context: ObjectContext, train_repeats: int = 6,
     for r in tests:
         seen = observed_pairs(r, *cache[id(r)])
         obs = [hard for hard, _ in seen]
+
+        def actions_of(post) -> list[int]:
+            # each execution's action from a high level's posteriors (−1: not detected)
+            return [acts.index(pairs[int(p.argmax())][0]) if o is not None else -1
+                    for p, o in zip(post, obs)]
+
         o_idx = [observation(hh, hard, votes) for hard, votes in seen]
         t = [acts.index(s.action) for s in r.segments]
         truth += t
@@ -358,15 +364,13 @@ def evaluate_breakfast(object_context: ObjectContext, train_repeats: int = 6,
             # the same high level with the alike actions' votes at one object pooled: what
             # the split of the low level's votes among them adds online, or costs
             q = [hh.soft(pool_alike(votes, ALIKE_ACTIONS)) for _, votes in seen]
-            for how, post in (("online", hh.filter(q)), ("lag1", hh.fixed_lag(q, 1))):
-                pooled[how] += [acts.index(pairs[int(p.argmax())][0]) if o is not None else -1
-                                for p, o in zip(post, obs)]
+            pooled["online"] += actions_of(hh.filter(q))
+            pooled["lag1"] += actions_of(hh.fixed_lag(q, 1))
         # the same high level with B_h's action component adapted online to this subject (one
         # test recording is one subject's sessions), from the executions so far
         post = adapted_posteriors(hh, o_idx, component=0, weight=1.0, lags=(0, 1))
-        for how, lag in (("online", 0), ("lag1", 1)):
-            adapted[how] += [acts.index(pairs[int(p.argmax())][0]) if o is not None else -1
-                             for p, o in zip(post[lag], obs)]
+        adapted["online"] += actions_of(post[0])
+        adapted["lag1"] += actions_of(post[1])
         # online: each execution's decision from the executions so far (Fig. 3.9); one step
         # late: from those and the next one (fixed-lag smoothing); offline: the most likely
         # sequence of the finished session (an unseen execution stays unseen)
