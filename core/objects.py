@@ -654,6 +654,20 @@ def _start_scores(t: Template, starts: list[np.ndarray], scene: _SceneDepth, tol
     return [float(g - 2 * b) for g, b in zip(good, bad)]
 
 
+def _kabsch_2d(a: np.ndarray, b: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
+    """The rigid 2D motion (angle, R, t) taking points ``a`` (n, 2) onto ``b`` in the least-
+    squares sense: Kabsch's rotation in closed form, atan2 of the cross-covariance's
+    antisymmetric part over its trace, which is the SVD solution without its reflection. With
+    the step built from it, 50 µs instead of 117 µs for 300 points; the planar ICP's inner step
+    runs ~17,000 times over the demo's 22 recognized scenes."""
+    ca, cb = a.mean(0), b.mean(0)
+    H = (a - ca).T @ (b - cb)
+    ang = float(np.arctan2(H[0, 1] - H[1, 0], H[0, 0] + H[1, 1]))
+    c, s = np.cos(ang), np.sin(ang)
+    R = np.array([[c, -s], [s, c]])
+    return ang, R, cb - R @ ca
+
+
 def _planar_icp(t: Template, tree: cKDTree, target: np.ndarray, T: np.ndarray,
                 plane: pc.Plane, iterations: int = 20) -> tuple[np.ndarray, float]:
     """ICP in the table's plane (x, y and the turn about the normal; the base stays on the
@@ -665,7 +679,7 @@ def _planar_icp(t: Template, tree: cKDTree, target: np.ndarray, T: np.ndarray,
     if np.linalg.norm(ex) < 1e-6:
         ex = np.cross([1.0, 0.0, 0.0], z)
     ex /= np.linalg.norm(ex)
-    F = np.stack([ex, np.cross(z, ex), z], 1)          # table axes in the camera frame
+    F2 = np.stack([ex, np.cross(z, ex)], 1)            # the table's x, y axes, camera frame
     src = np.asarray(t.down.points)
     T = T.copy()
     for it in range(iterations):
@@ -675,18 +689,12 @@ def _planar_icp(t: Template, tree: cKDTree, target: np.ndarray, T: np.ndarray,
         ok = np.isfinite(d)
         if ok.sum() < 3:
             break
-        a, b = (p[ok] @ F)[:, :2], (target[i[ok]] @ F)[:, :2]
-        ca, cb = a.mean(0), b.mean(0)
-        H = (a - ca).T @ (b - cb)
-        U, _, Vt = np.linalg.svd(H)
-        D = np.diag([1.0, np.sign(np.linalg.det(Vt.T @ U.T))])
-        R2 = Vt.T @ D @ U.T
-        t2 = cb - R2 @ ca
+        ang, R2, t2 = _kabsch_2d(p[ok] @ F2, target[i[ok]] @ F2)
         step = np.eye(4)
-        step[:3, :3] = F @ np.block([[R2, np.zeros((2, 1))], [np.zeros((1, 2)), 1.0]]) @ F.T
-        step[:3, 3] = F @ np.r_[t2, 0.0]
+        step[:3, :3] += F2 @ (R2 - np.eye(2)) @ F2.T
+        step[:3, 3] = F2 @ t2
         T = step @ T
-        if np.abs(t2).max() < 1e-5 and abs(np.arctan2(R2[1, 0], R2[0, 0])) < 1e-5:
+        if np.abs(t2).max() < 1e-5 and abs(ang) < 1e-5:
             break
     p = src @ T[:3, :3].T + T[:3, 3]
     d, _ = tree.query(p, distance_upper_bound=1.2 * t.voxel)

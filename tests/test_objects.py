@@ -276,3 +276,27 @@ def test_same_points_tells_a_rescan_from_a_changed_set():
     assert not OB._same_points(block, rescan + [0.01, 0, 0])     # moved 1 cm
     assert not OB._same_points(block, rescan[:300])              # a part hidden
 
+
+
+def test_kabsch_2d_is_the_svd_solution_without_its_reflection():
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        a = rng.normal(size=(40, 2))
+        ang = rng.uniform(-np.pi, np.pi)
+        R = np.array([[np.cos(ang), -np.sin(ang)], [np.sin(ang), np.cos(ang)]])
+        b = a @ R.T + rng.uniform(-1, 1, 2) + rng.normal(0, 0.3, a.shape)
+        if rng.uniform() < 0.3:
+            b = b[::-1] * [1, -1]       # a reflection fits best: the rotation must stay proper
+        got_ang, got_R, got_t = OB._kabsch_2d(a, b)
+        H = (a - a.mean(0)).T @ (b - b.mean(0))
+        U, _, Vt = np.linalg.svd(H)
+        want = Vt.T @ np.diag([1.0, np.sign(np.linalg.det(Vt.T @ U.T))]) @ U.T
+        assert np.allclose(got_R, want, atol=1e-12)
+        assert np.isclose(np.linalg.det(got_R), 1.0)
+        assert np.isclose(np.arctan2(got_R[1, 0], got_R[0, 0]), got_ang)
+        assert np.allclose(got_t, b.mean(0) - want @ a.mean(0), atol=1e-12)
+    # noise-free: the motion itself
+    a = rng.normal(size=(10, 2))
+    R = np.array([[np.cos(0.7), -np.sin(0.7)], [np.sin(0.7), np.cos(0.7)]])
+    ang, got_R, t = OB._kabsch_2d(a, a @ R.T + [0.1, -0.2])
+    assert np.isclose(ang, 0.7) and np.allclose(t, [0.1, -0.2])
