@@ -28,13 +28,15 @@ from dataclasses import dataclass
 
 import numpy as np
 import open3d as o3d
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
 __all__ = [
     "Plane", "to_o3d", "from_o3d", "transform", "crop_distant", "find_plane", "above_plane",
-    "extract_above_plane", "cluster", "estimate_normals", "voxel_for", "downsample", "fpfh",
-    "color_histograms", "color_fpfh", "color_bins", "rgb_to_hsv", "settle", "icp",
-    "ransac_matching",
+    "extract_above_plane", "cluster", "cluster_dense", "estimate_normals", "voxel_for",
+    "downsample", "fpfh", "color_histograms", "color_fpfh", "color_bins", "rgb_to_hsv", "settle",
+    "icp", "ransac_matching",
 ]
 
 # Open3D warns on stdout (e.g. "too few correspondences after mutual filter, fall back"): the
@@ -207,8 +209,12 @@ def cluster(xyz: np.ndarray, eps: float = 0.008, min_points: int = 15) -> np.nda
     xyz = np.asarray(xyz, float)
     if len(xyz) == 0:
         return np.zeros(0, int)
-    labels = np.asarray(to_o3d(xyz).cluster_dbscan(eps=eps, min_points=min_points,
-                                                   print_progress=False), int)
+    return _by_size(np.asarray(to_o3d(xyz).cluster_dbscan(eps=eps, min_points=min_points,
+                                                          print_progress=False), int))
+
+
+def _by_size(labels: np.ndarray) -> np.ndarray:
+    """Cluster labels renumbered by decreasing size (stable), −1 kept."""
     if labels.max(initial=-1) < 0:
         return labels
     counts = np.bincount(labels[labels >= 0])
@@ -216,6 +222,104 @@ def cluster(xyz: np.ndarray, eps: float = 0.008, min_points: int = 15) -> np.nda
     remap = np.full(len(counts), -1)
     remap[order] = np.arange(len(counts))
     return np.where(labels >= 0, remap[np.maximum(labels, 0)], -1)
+
+
+def cluster_dense(xyz: np.ndarray, eps: float, min_points: int) -> np.ndarray:
+    """The labels of :func:`cluster` (DBSCAN) for a cloud many points deep within ``eps`` (a
+    fused 1 mm scan at 6 mm: ~110 neighbours a point, where Open3D's DBSCAN spends 0.9 s and
+    1.6 CPU-seconds), from a grid of eps/4 cells instead of every point's neighbours: 0.2 s.
+
+    A point is core if the cells wholly within ``eps`` of its cell hold ``min_points`` points,
+    else by its exact count. Core points in cells wholly within ``eps`` of each other are
+    linked without looking at them; cell pairs that may or may not hold a linked pair are
+    checked point by point, and only across the components the sure links left, one of them
+    not the largest. Border points go, as in Open3D's DBSCAN, to the first cluster it creates
+    (visiting points in order) that has a core point within ``eps``; the labels are then
+    :func:`cluster`'s (up to a point exactly ``eps`` from another). Written here because
+    neither Open3D's nor scikit-learn's DBSCAN exploits the density."""
+    xyz = np.asarray(xyz, float)
+    if len(xyz) == 0:
+        return np.zeros(0, int)
+    s = eps / 4
+    c = np.floor(xyz / s).astype(np.int64)
+    c -= c.min(0) - 6
+    dims = c.max(0) + 7
+    ukey, inv, cnt = np.unique(np.ravel_multi_index(c.T, dims), return_inverse=True,
+                               return_counts=True)
+    inv = inv.ravel()
+    cell = np.stack(np.unravel_index(ukey, dims), 1)
+    r = np.arange(-5, 6)
+    d = np.stack(np.meshgrid(r, r, r, indexing="ij"), -1).reshape(-1, 3)
+    sure = ((np.abs(d) + 1) ** 2).sum(1) * s * s < eps * eps     # every pair within eps
+    maybe = ~sure & ((np.maximum(np.abs(d) - 1, 0) ** 2).sum(1) * s * s < eps * eps)
+
+    def at(rows: np.ndarray, off: np.ndarray) -> np.ndarray:    # the cell at rows + off, or −1
+        k = np.ravel_multi_index((cell[rows] + off).T, dims)
+        j = np.minimum(np.searchsorted(ukey, k), len(ukey) - 1)
+        return np.where(ukey[j] == k, j, -1)
+
+    every = np.arange(len(ukey))
+    within = np.zeros(len(ukey), np.int64)
+    links = []
+    for off in d[sure]:
+        j = at(every, off)
+        ok = j >= 0
+        within[ok] += cnt[j[ok]]
+        links.append(np.stack([every[ok], j[ok]], 1))
+    core = within[inv] >= min_points
+    unsure = np.flatnonzero(~core)
+    if len(unsure):
+        core[unsure] = (cKDTree(xyz).query_ball_point(xyz[unsure], eps, return_length=True)
+                        >= min_points)
+    if not core.any():
+        return np.full(len(xyz), -1)
+    has_core = np.bincount(inv[core], minlength=len(ukey)) > 0
+    links = np.vstack(links)
+    links = links[has_core[links[:, 0]] & has_core[links[:, 1]]]
+
+    def components(e: np.ndarray) -> np.ndarray:
+        g = coo_matrix((np.ones(len(e), np.int8), (e[:, 0], e[:, 1])), shape=(len(ukey),) * 2)
+        return connected_components(g, directed=False)[1]
+
+    comp = components(links)
+    big = np.bincount(comp[has_core]).argmax()
+    rows = np.flatnonzero(has_core & (comp != big))
+    cand = []
+    for off in d[maybe]:
+        j = at(rows, off)
+        ok = j >= 0
+        ok[ok] = has_core[j[ok]] & (comp[j[ok]] != comp[rows[ok]])
+        cand.append(np.stack([rows[ok], j[ok]], 1))
+    cand = np.vstack(cand)
+    if len(cand):
+        # each cell's core points, padded with NaN, and the nearest pair of each candidate
+        order = np.argsort(inv, kind="stable")
+        slot = (np.cumsum(cnt) - cnt)[:, None] + np.arange(cnt.max())
+        idx = order[np.minimum(slot, len(order) - 1)]
+        use = (np.arange(cnt.max()) < cnt[:, None]) & core[idx]
+        pts = np.full(idx.shape + (3,), np.nan)
+        pts[use] = xyz[idx[use]]
+        linked = np.zeros(len(cand), bool)
+        step = max(1, 4_000_000 // int(cnt.max()) ** 2)
+        for k in range(0, len(cand), step):
+            a, b = pts[cand[k:k + step, 0]], pts[cand[k:k + step, 1]]
+            d2 = ((a[:, :, None] - b[:, None]) ** 2).sum(-1).reshape(len(a), -1)
+            linked[k:k + step] = np.fmin.reduce(d2, axis=1) <= eps * eps
+        comp = components(np.vstack([links, cand[linked]]))
+    # clusters numbered as DBSCAN creates them, by their first core point; a border point
+    # takes the first-created cluster with a core point within eps, as DBSCAN gives it
+    ci = np.flatnonzero(core)
+    first = np.full(comp.max() + 1, len(xyz))
+    np.minimum.at(first, comp[inv[ci]], ci)
+    rank = np.argsort(np.argsort(first, kind="stable"), kind="stable")
+    labels = np.full(len(xyz), -1)
+    labels[ci] = rank[comp[inv[ci]]]
+    border = np.flatnonzero(~core)
+    if len(border):
+        for b, nbs in zip(border, cKDTree(xyz[ci]).query_ball_point(xyz[border], eps)):
+            if nbs:
+                labels[b] = labels[ci[nbs]].min()
+    return _by_size(labels)
 
 
 # --- normals, density, descriptors --------------------------------------------------------------

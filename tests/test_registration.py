@@ -107,6 +107,64 @@ def test_scans_are_about_3000_points_in_the_part_frame(scanned):
     assert hi[2] == pytest.approx(0.020, abs=0.002)            # the board's top, 20 mm up
 
 
+def _pieces_and_specks(rng, side: float) -> np.ndarray:
+    """A fused 1 mm scan as the scanner makes one: a part's top (``side`` m square, 1 mm
+    apart), a bolt floating 1 cm above it (216 points), a 40-point chip and a 25-point fleck
+    off to the side, a thin rim 5.5–6.5 mm from the top's edge (sure and unsure links between
+    cells both), and lone specks of depth noise."""
+    g = np.arange(0.0, side, 0.001)
+    top = np.stack(np.meshgrid(g, g), -1).reshape(-1, 2)
+    top = np.c_[top, np.full(len(top), 0.02)] + rng.normal(0, 2e-4, (len(top), 3))
+    h = np.arange(0.0, 0.006, 0.001)
+    bolt = np.stack(np.meshgrid(h, h, h), -1).reshape(-1, 3) + [0.01, 0.01, 0.03]
+    chip = rng.normal([0.15, 0.0, 0.03], 0.001, (40, 3))
+    fleck = rng.normal([0.0, 0.15, 0.03], 0.001, (25, 3))
+    rim = np.c_[np.full(60, side + rng.uniform(0.0045, 0.0065, 60)),
+                np.linspace(0, side, 60), np.full(60, 0.02)]
+    specks = rng.uniform([-0.1, -0.1, 0.05], [0.2, 0.2, 0.1], (15, 3))
+    return np.vstack([top, bolt, chip, fleck, rim, specks])
+
+
+@pytest.mark.parametrize("side", [0.03, 0.08])
+def test_dense_clustering_gives_dbscans_labels(side):
+    rng = np.random.default_rng(0)
+    for xyz in (_pieces_and_specks(rng, side), _pieces_and_specks(rng, side)[::3]):
+        for eps, k in ((0.006, 6), (0.0025, 4)):
+            got = pc.cluster_dense(xyz, eps, k)
+            assert np.array_equal(got, pc.cluster(xyz, eps, k)), (len(xyz), eps, k)
+            assert got.max() >= 3        # pieces, and specks as noise: not a trivial case
+            assert (got < 0).any()
+    # a border point within eps of two clusters goes to the one DBSCAN creates first (the one
+    # holding the first point), here the longer line, listed first
+    x = np.r_[np.arange(0.061, 0.2, 0.001), np.arange(0.0, 0.0505, 0.001), 0.0555]
+    xyz = np.c_[x, np.full(len(x), 0.3), np.zeros(len(x))]
+    got = pc.cluster_dense(xyz, 0.006, 6)
+    assert np.array_equal(got, pc.cluster(xyz, 0.006, 6)) and got[-1] == got[0]
+    assert len(pc.cluster_dense(np.zeros((0, 3)), 0.006, 6)) == 0
+    assert np.all(pc.cluster_dense(np.eye(3), 0.006, 6) == -1)
+
+
+def test_a_scans_speck_filter_is_open3ds_dbscan():
+    """A fused scan of a bolted board: the dense clustering labels it as Open3D's DBSCAN."""
+    rng = np.random.default_rng(3)
+    cam = scans.scanner_camera()
+    seen = []
+    real = pc.cluster_dense
+
+    def spy(xyz, eps, min_points):
+        got = real(xyz, eps, min_points)
+        seen.append(np.array_equal(pc.cluster(xyz, eps, min_points), got))
+        return got
+
+    try:
+        pc.cluster_dense = spy
+        scans.scan_assembly("red board", {"bolt": scans.pose([0.043, 0.0, 0.054])}, rng, cam)
+    finally:
+        pc.cluster_dense = real
+        cam.close()
+    assert seen == [True]
+
+
 def test_register_recovers_a_rescan_at_a_random_pose(scanned):
     """The assembly (asymmetric) scanned twice; the second scan's random placement is found
     to < 2 mm and < 1°, at ~3,000 points, in well under a second."""
