@@ -229,29 +229,30 @@ def cluster_dense(xyz: np.ndarray, eps: float, min_points: int) -> np.ndarray:
     fused 1 mm scan at 6 mm: ~110 neighbours a point, where Open3D's DBSCAN spends 0.9 s and
     1.6 CPU-seconds), from a grid of eps/4 cells instead of every point's neighbours: 0.2 s.
 
-    A point is core if the cells wholly within ``eps`` of its cell hold ``min_points`` points,
-    else by its exact count. Core points in cells wholly within ``eps`` of each other are
-    linked without looking at them; cell pairs that may or may not hold a linked pair are
-    checked point by point, and only across the components the sure links left, one of them
-    not the largest. Border points go, as in Open3D's DBSCAN, to the first cluster it creates
-    (visiting points in order) that has a core point within ``eps``; the labels are then
-    :func:`cluster`'s (up to a point exactly ``eps`` from another). Written here because
+    A point is core if the cells whose every point is within ``eps`` of its cell's hold
+    ``min_points`` points (itself included, as Open3D counts), else by its exact count. Core
+    points in two such cells are linked without looking at them; what those sure links leave
+    apart is linked point by point, from the core points outside the largest component (every
+    link between two components has an end there). Border points go, as in Open3D's DBSCAN, to
+    the first cluster it creates (visiting points in order) with a core point within ``eps``;
+    neighbours are those closer than ``eps``, as Open3D's. The labels are then :func:`cluster`'s
+    (up to rounding at exactly ``eps``). The work grows with the points outside the largest
+    component: for a cloud of many similar pieces use :func:`cluster`. Written here because
     neither Open3D's nor scikit-learn's DBSCAN exploits the density."""
     xyz = np.asarray(xyz, float)
     if len(xyz) == 0:
         return np.zeros(0, int)
     s = eps / 4
     c = np.floor(xyz / s).astype(np.int64)
-    c -= c.min(0) - 6
-    dims = c.max(0) + 7
+    c -= c.min(0) - 3
+    dims = c.max(0) + 4
     ukey, inv, cnt = np.unique(np.ravel_multi_index(c.T, dims), return_inverse=True,
                                return_counts=True)
     inv = inv.ravel()
     cell = np.stack(np.unravel_index(ukey, dims), 1)
-    r = np.arange(-5, 6)
+    r = np.arange(-2, 3)
     d = np.stack(np.meshgrid(r, r, r, indexing="ij"), -1).reshape(-1, 3)
     sure = ((np.abs(d) + 1) ** 2).sum(1) * s * s < eps * eps     # every pair within eps
-    maybe = ~sure & ((np.maximum(np.abs(d) - 1, 0) ** 2).sum(1) * s * s < eps * eps)
 
     def at(rows: np.ndarray, off: np.ndarray) -> np.ndarray:    # the cell at rows + off, or −1
         k = np.ravel_multi_index((cell[rows] + off).T, dims)
@@ -267,9 +268,10 @@ def cluster_dense(xyz: np.ndarray, eps: float, min_points: int) -> np.ndarray:
         within[ok] += cnt[j[ok]]
         links.append(np.stack([every[ok], j[ok]], 1))
     core = within[inv] >= min_points
+    inside = np.nextafter(eps, 0)        # Open3D's radius is strict: neighbours closer than eps
     unsure = np.flatnonzero(~core)
     if len(unsure):
-        core[unsure] = (cKDTree(xyz).query_ball_point(xyz[unsure], eps, return_length=True)
+        core[unsure] = (cKDTree(xyz).query_ball_point(xyz[unsure], inside, return_length=True)
                         >= min_points)
     if not core.any():
         return np.full(len(xyz), -1)
@@ -282,33 +284,20 @@ def cluster_dense(xyz: np.ndarray, eps: float, min_points: int) -> np.ndarray:
         return connected_components(g, directed=False)[1]
 
     comp = components(links)
-    big = np.bincount(comp[has_core]).argmax()
-    rows = np.flatnonzero(has_core & (comp != big))
-    cand = []
-    for off in d[maybe]:
-        j = at(rows, off)
-        ok = j >= 0
-        ok[ok] = has_core[j[ok]] & (comp[j[ok]] != comp[rows[ok]])
-        cand.append(np.stack([rows[ok], j[ok]], 1))
-    cand = np.vstack(cand)
-    if len(cand):
-        # each cell's core points, padded with NaN, and the nearest pair of each candidate
-        order = np.argsort(inv, kind="stable")
-        slot = (np.cumsum(cnt) - cnt)[:, None] + np.arange(cnt.max())
-        idx = order[np.minimum(slot, len(order) - 1)]
-        use = (np.arange(cnt.max()) < cnt[:, None]) & core[idx]
-        pts = np.full(idx.shape + (3,), np.nan)
-        pts[use] = xyz[idx[use]]
-        linked = np.zeros(len(cand), bool)
-        step = max(1, 4_000_000 // int(cnt.max()) ** 2)
-        for k in range(0, len(cand), step):
-            a, b = pts[cand[k:k + step, 0]], pts[cand[k:k + step, 1]]
-            d2 = ((a[:, :, None] - b[:, None]) ** 2).sum(-1).reshape(len(a), -1)
-            linked[k:k + step] = np.fmin.reduce(d2, axis=1) <= eps * eps
-        comp = components(np.vstack([links, cand[linked]]))
+    # what the sure links leave apart, point by point: the core points outside the largest
+    # component and their core neighbours (any link between two components has an end there)
+    ci = np.flatnonzero(core)
+    core_tree = cKDTree(xyz[ci])
+    big = np.bincount(comp[inv[ci]]).argmax()
+    out = ci[comp[inv[ci]] != big]
+    if len(out):
+        near = cKDTree(xyz[out]).sparse_distance_matrix(core_tree, inside, output_type="ndarray")
+        e = np.stack([inv[out[near["i"]]], inv[ci[near["j"]]]], 1)
+        e = e[comp[e[:, 0]] != comp[e[:, 1]]]
+        if len(e):
+            comp = components(np.vstack([links, e]))
     # clusters numbered as DBSCAN creates them, by their first core point; a border point
     # takes the first-created cluster with a core point within eps, as DBSCAN gives it
-    ci = np.flatnonzero(core)
     first = np.full(comp.max() + 1, len(xyz))
     np.minimum.at(first, comp[inv[ci]], ci)
     rank = np.argsort(np.argsort(first, kind="stable"), kind="stable")
@@ -316,7 +305,7 @@ def cluster_dense(xyz: np.ndarray, eps: float, min_points: int) -> np.ndarray:
     labels[ci] = rank[comp[inv[ci]]]
     border = np.flatnonzero(~core)
     if len(border):
-        for b, nbs in zip(border, cKDTree(xyz[ci]).query_ball_point(xyz[border], eps)):
+        for b, nbs in zip(border, core_tree.query_ball_point(xyz[border], inside)):
             if nbs:
                 labels[b] = labels[ci[nbs]].min()
     return _by_size(labels)

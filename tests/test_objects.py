@@ -280,21 +280,26 @@ def test_same_points_tells_a_rescan_from_a_changed_set():
 
 def test_kabsch_2d_is_the_svd_solution_without_its_reflection():
     rng = np.random.default_rng(0)
+    mirrored = 0
     for _ in range(20):
         a = rng.normal(size=(40, 2))
         ang = rng.uniform(-np.pi, np.pi)
         R = np.array([[np.cos(ang), -np.sin(ang)], [np.sin(ang), np.cos(ang)]])
-        b = a @ R.T + rng.uniform(-1, 1, 2) + rng.normal(0, 0.3, a.shape)
-        if rng.uniform() < 0.3:
-            b = b[::-1] * [1, -1]       # a reflection fits best: the rotation must stay proper
+        if rng.uniform() < 0.5:         # a mirror image: a reflection fits best, det H < 0,
+            a_ = a * [1, -1]            # and the rotation must stay proper
+        else:
+            a_ = a
+        b = a_ @ R.T + rng.uniform(-1, 1, 2) + rng.normal(0, 0.3, a.shape)
         got_ang, got_R, got_t = OB._kabsch_2d(a, b)
         H = (a - a.mean(0)).T @ (b - b.mean(0))
         U, _, Vt = np.linalg.svd(H)
         want = Vt.T @ np.diag([1.0, np.sign(np.linalg.det(Vt.T @ U.T))]) @ U.T
+        mirrored += np.linalg.det(H) < 0
         assert np.allclose(got_R, want, atol=1e-12)
         assert np.isclose(np.linalg.det(got_R), 1.0)
         assert np.isclose(np.arctan2(got_R[1, 0], got_R[0, 0]), got_ang)
         assert np.allclose(got_t, b.mean(0) - want @ a.mean(0), atol=1e-12)
+    assert mirrored >= 5
     # noise-free: the motion itself
     a = rng.normal(size=(10, 2))
     R = np.array([[np.cos(0.7), -np.sin(0.7)], [np.sin(0.7), np.cos(0.7)]])

@@ -110,8 +110,8 @@ def test_scans_are_about_3000_points_in_the_part_frame(scanned):
 def _pieces_and_specks(rng, side: float) -> np.ndarray:
     """A fused 1 mm scan as the scanner makes one: a part's top (``side`` m square, 1 mm
     apart), a bolt floating 1 cm above it (216 points), a 40-point chip and a 25-point fleck
-    off to the side, a thin rim 5.5–6.5 mm from the top's edge (sure and unsure links between
-    cells both), and lone specks of depth noise."""
+    off to the side, a thin rim 5.5–7.5 mm from the top's last points (linked to it or not,
+    point by point), and lone specks of depth noise."""
     g = np.arange(0.0, side, 0.001)
     top = np.stack(np.meshgrid(g, g), -1).reshape(-1, 2)
     top = np.c_[top, np.full(len(top), 0.02)] + rng.normal(0, 2e-4, (len(top), 3))
@@ -135,19 +135,28 @@ def test_dense_clustering_gives_dbscans_labels(side):
             assert got.max() >= 3        # pieces, and specks as noise: not a trivial case
             assert (got < 0).any()
     # a border point within eps of two clusters goes to the one DBSCAN creates first (the one
-    # holding the first point), here the longer line, listed first
-    x = np.r_[np.arange(0.061, 0.2, 0.001), np.arange(0.0, 0.0505, 0.001), 0.0555]
+    # holding the first point): here the shorter line, listed first, and not the nearer one
+    x = np.r_[np.arange(0.0, 0.0505, 0.001), np.arange(0.061, 0.2, 0.001), 0.0559]
     xyz = np.c_[x, np.full(len(x), 0.3), np.zeros(len(x))]
     got = pc.cluster_dense(xyz, 0.006, 6)
-    assert np.array_equal(got, pc.cluster(xyz, 0.006, 6)) and got[-1] == got[0]
+    assert np.array_equal(got, pc.cluster(xyz, 0.006, 6))
+    assert got[-1] == got[0] == 1 and got[-2] == 0
+    # … the cluster of the first point, though the other's points come before its own near it
+    order = np.r_[0, np.arange(51, len(x) - 1), np.arange(1, 51), len(x) - 1]
+    got = pc.cluster_dense(xyz[order], 0.006, 6)
+    assert np.array_equal(got, pc.cluster(xyz[order], 0.006, 6)) and got[-1] == got[0]
+    # neighbours are those closer than eps, as Open3D's: on a line 1/8 apart (exact in binary)
+    # a point has 7 within 0.5 counting itself, 9 with those at exactly 0.5
+    line = np.c_[np.arange(40) * 0.125, np.zeros((40, 2))]
+    for k, want in ((8, -1), (7, 0)):
+        assert np.all(pc.cluster(line, 0.5, k) == want)
+        assert np.all(pc.cluster_dense(line, 0.5, k) == want)
     assert len(pc.cluster_dense(np.zeros((0, 3)), 0.006, 6)) == 0
     assert np.all(pc.cluster_dense(np.eye(3), 0.006, 6) == -1)
 
 
-def test_a_scans_speck_filter_is_open3ds_dbscan():
+def test_a_scans_speck_filter_is_open3ds_dbscan(monkeypatch):
     """A fused scan of a bolted board: the dense clustering labels it as Open3D's DBSCAN."""
-    rng = np.random.default_rng(3)
-    cam = scans.scanner_camera()
     seen = []
     real = pc.cluster_dense
 
@@ -156,11 +165,12 @@ def test_a_scans_speck_filter_is_open3ds_dbscan():
         seen.append(np.array_equal(pc.cluster(xyz, eps, min_points), got))
         return got
 
+    monkeypatch.setattr(pc, "cluster_dense", spy)
+    cam = scans.scanner_camera()
     try:
-        pc.cluster_dense = spy
-        scans.scan_assembly("red board", {"bolt": scans.pose([0.043, 0.0, 0.054])}, rng, cam)
+        scans.scan_assembly("red board", {"bolt": scans.pose([0.043, 0.0, 0.054])},
+                            np.random.default_rng(3), cam)
     finally:
-        pc.cluster_dense = real
         cam.close()
     assert seen == [True]
 
