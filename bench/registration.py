@@ -5,10 +5,15 @@ symmetric part registered from eight starts).
 - the whole state estimate (:func:`pad.core.registration.estimate_state`) on two threads
   (``core.parallel``) against one — the same state either way;
 - point-to-plane ICP from eight starts on two threads against one — the same poses;
-- the two RANSAC seeds on two threads against one after the other — the same poses.
+- the two RANSAC seeds on two threads against one after the other — the same poses;
+- the simulated scanner's speck filter (DBSCAN at 6 mm) over the step's fused 1 mm scan:
+  :func:`pad.core.pointcloud.cluster_dense` against Open3D's DBSCAN (:func:`~pad.core.
+  pointcloud.cluster`) — the same labels. (The scan given is the filtered one; the filter drops
+  a few dozen points of ~56 k.)
 
-Each figure is the median of ``--repeats`` alternating rounds; the scene is rendered and scanned
-once (seeded), as ``pad eval registration`` does it.
+Each figure is the median of ``--repeats`` alternating rounds, in wall and in process CPU
+seconds (Open3D's DBSCAN runs on every core); the scene is rendered and scanned once (seeded),
+as ``pad eval registration`` does it.
 """
 from __future__ import annotations
 
@@ -49,10 +54,12 @@ def nut_step(seed: int):
     raise RuntimeError("the task has fewer than four steps")
 
 
-def _timed(fn) -> tuple[float, list]:
-    t0 = time.perf_counter()
+def _timed(fn) -> tuple[float, float, list]:
+    """(wall s, this process's CPU s, the result as a list) of one call."""
+    t0, c0 = time.perf_counter(), time.process_time()
     out = fn()
-    return time.perf_counter() - t0, out if isinstance(out, list) else [out]
+    return (time.perf_counter() - t0, time.process_time() - c0,
+            out if isinstance(out, list) else [out])
 
 
 def measure(seed: int = 0, repeats: int = 5, progress=lambda s: None) -> dict:
@@ -93,26 +100,42 @@ def measure(seed: int = 0, repeats: int = 5, progress=lambda s: None) -> dict:
         return pc.ransac_matching(src, tgt, f_s, f_t, 1.5 * v, seed=seed + 7919 * h,
                                   iterations=50_000)[0]
 
-    # each figure: the same function on two threads (PAD) and on one (the baseline)
-    cases = {"state estimate, nut's step [s]": estimate, "ICP from 8 starts [s]": icp,
-             "RANSAC, 2 seeds [s]": lambda: parallel.pool_map(ransac, range(2))}
+    def on(n_threads, fn):                    # fn with core.parallel on n threads
+        def run():
+            parallel.THREADS = n_threads          # 1: pool_map runs the items one by one
+            return fn()
+        return run
+
+    # each figure: (PAD's way, the baseline, what each is)
+    def seeds():
+        return parallel.pool_map(ransac, range(2))
+
+    two, one = "2 threads", "1 thread"
+    cases = {"state estimate, nut's step [s]": (on(2, estimate), on(1, estimate), two, one),
+             "ICP from 8 starts [s]": (on(2, icp), on(1, icp), two, one),
+             "RANSAC, 2 seeds [s]": (on(2, seeds), on(1, seeds), two, one),
+             "scanner's speck filter, fused scan [s]": (
+                 lambda: pc.cluster_dense(cm, 0.006, 6), lambda: pc.cluster(cm, 0.006, 6),
+                 "grid DBSCAN", "Open3D DBSCAN")}
     figures, threads = {}, parallel.THREADS
     try:
-        for name, fn in cases.items():
-            progress(f"{name}: 2 threads against 1, {repeats} rounds")
-            t_ours, t_base, same = [], [], True
+        for name, (ours, base, ours_is, base_is) in cases.items():
+            progress(f"{name}: {ours_is} against {base_is}, {repeats} rounds")
+            t_ours, t_base, c_ours, c_base, same = [], [], [], [], True
             for _ in range(repeats):          # alternating, so a drift hits both alike
-                parallel.THREADS = 2
-                a, x = _timed(fn)
-                parallel.THREADS = 1          # pool_map then runs the items one after another
-                b, y = _timed(fn)
+                a, ca, x = _timed(ours)
+                b, cb, y = _timed(base)
                 t_ours.append(a)
                 t_base.append(b)
+                c_ours.append(ca)
+                c_base.append(cb)
                 same &= all(np.array_equal(p, q) for p, q in zip(x, y))
-            figures[name] = {"ours": "2 threads", "baseline": "1 thread",
+            figures[name] = {"ours": ours_is, "baseline": base_is,
                              "ours_s": round(float(np.median(t_ours)), 4),
                              "baseline_s": round(float(np.median(t_base)), 4),
                              "speedup": round(float(np.median(t_base) / np.median(t_ours)), 2),
+                             "ours_cpu_s": round(float(np.median(c_ours)), 4),
+                             "baseline_cpu_s": round(float(np.median(c_base)), 4),
                              "same_result": bool(same)}
     finally:
         parallel.THREADS = threads
@@ -129,12 +152,14 @@ def main(args) -> int:
                           lambda progress: measure(args.seed, args.repeats, progress))
     t = Table(title=f"pad bench registration: the six-step task's nut step (seed {args.seed}, "
                     f"median of {args.repeats} rounds)")
-    for col in ("figure", "PAD", "baseline", "speed-up", "same result"):
+    for col in ("figure", "PAD", "baseline", "speed-up", "CPU s (PAD / baseline)",
+                "same result"):
         t.add_column(col)
     for name, f in res["figures"].items():
         t.add_row(name, f"{f['ours_s']:.4f} ({f['ours']})", f"{f['baseline_s']:.4f} "
-                  f"({f['baseline']})", f"{f['speedup']:.2f}×", "yes" if f["same_result"] else
-                  "NO")
+                  f"({f['baseline']})", f"{f['speedup']:.2f}×",
+                  f"{f['ours_cpu_s']:.3f} / {f['baseline_cpu_s']:.3f}",
+                  "yes" if f["same_result"] else "NO")
     _console().print(t)
     if args.json:
         _print_json_last({**res, "environment": environment()})

@@ -657,9 +657,8 @@ def _start_scores(t: Template, starts: list[np.ndarray], scene: _SceneDepth, tol
 def _kabsch_2d(a: np.ndarray, b: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
     """The rigid 2D motion (angle, R, t) taking points ``a`` (n, 2) onto ``b`` in the least-
     squares sense: Kabsch's rotation in closed form, atan2 of the cross-covariance's
-    antisymmetric part over its trace, which is the SVD solution without its reflection. With
-    the step built from it, 50 µs instead of 117 µs for 300 points; the planar ICP's inner step
-    runs ~17,000 times over the demo's 22 recognized scenes."""
+    antisymmetric part over its trace, which is the SVD solution without its reflection, and
+    cheaper than the SVD in the planar ICP's inner step, which runs thousands of times a demo."""
     ca, cb = a.mean(0), b.mean(0)
     H = (a - ca).T @ (b - cb)
     ang = float(np.arctan2(H[0, 1] - H[1, 0], H[0, 0] + H[1, 1]))

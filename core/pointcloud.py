@@ -226,8 +226,9 @@ def _by_size(labels: np.ndarray) -> np.ndarray:
 
 def cluster_dense(xyz: np.ndarray, eps: float, min_points: int) -> np.ndarray:
     """The labels of :func:`cluster` (DBSCAN) for a cloud many points deep within ``eps`` (a
-    fused 1 mm scan at 6 mm: ~110 neighbours a point, where Open3D's DBSCAN spends 0.9 s and
-    1.6 CPU-seconds), from a grid of eps/4 cells instead of every point's neighbours: 0.2 s.
+    fused 1 mm scan at 6 mm: ~110 neighbours a point, where Open3D's DBSCAN is slow; ``pad
+    bench registration`` times both), from a grid of eps/4 cells instead of every point's
+    neighbours.
 
     A point is core if the cells whose every point is within ``eps`` of its cell's hold
     ``min_points`` points (itself included, as Open3D counts), else by its exact count. Core
@@ -254,19 +255,14 @@ def cluster_dense(xyz: np.ndarray, eps: float, min_points: int) -> np.ndarray:
     d = np.stack(np.meshgrid(r, r, r, indexing="ij"), -1).reshape(-1, 3)
     sure = ((np.abs(d) + 1) ** 2).sum(1) * s * s < eps * eps     # every pair within eps
 
-    def at(rows: np.ndarray, off: np.ndarray) -> np.ndarray:    # the cell at rows + off, or −1
-        k = np.ravel_multi_index((cell[rows] + off).T, dims)
-        j = np.minimum(np.searchsorted(ukey, k), len(ukey) - 1)
-        return np.where(ukey[j] == k, j, -1)
-
-    every = np.arange(len(ukey))
     within = np.zeros(len(ukey), np.int64)
     links = []
-    for off in d[sure]:
-        j = at(every, off)
-        ok = j >= 0
+    for off in d[sure]:                     # each cell's neighbour at off (−1: none there)
+        k = np.ravel_multi_index((cell + off).T, dims)
+        j = np.minimum(np.searchsorted(ukey, k), len(ukey) - 1)
+        ok = ukey[j] == k
         within[ok] += cnt[j[ok]]
-        links.append(np.stack([every[ok], j[ok]], 1))
+        links.append(np.stack([np.flatnonzero(ok), j[ok]], 1))
     core = within[inv] >= min_points
     inside = np.nextafter(eps, 0)        # Open3D's radius is strict: neighbours closer than eps
     unsure = np.flatnonzero(~core)

@@ -142,7 +142,8 @@ def _capture_merged(camera: rgbd.RGBDCamera, bodies: dict[str, np.ndarray], view
         xyz, rgb = pc.from_o3d(pc.to_o3d(xyz, rgb).voxel_down_sample(FUSE_VOXEL))
     else:
         xyz, rgb = _fuse(xyz, rgb, 4 * points)
-    # DBSCAN; over the 1 mm fused assembly, from the grid (the same labels, a seventh of the CPU)
+    # DBSCAN; over the 1 mm fused assembly from the grid: the same labels, faster (pad bench
+    # registration)
     lab = (pc.cluster_dense if points is None else pc.cluster)(xyz, eps=0.006, min_points=6)
     sizes = np.bincount(lab[lab >= 0]) if (lab >= 0).any() else np.zeros(1, int)
     # the object's pieces (a floating bolt is one) are big; specks of noise are not

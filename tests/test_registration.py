@@ -328,12 +328,13 @@ def test_bad_arguments_raise():
 
 
 def test_registration_benchmark_compares_like_with_like():
-    """``pad bench registration``: each threaded figure against its one-thread baseline gives
-    the identical result (the timings themselves are the benchmark's, not asserted)."""
+    """``pad bench registration``: each figure against its baseline (one thread; Open3D's
+    DBSCAN) gives the identical result (the timings themselves are the benchmark's, not
+    asserted)."""
     from pad.bench.registration import measure
     res = measure(seed=0, repeats=1)
     assert set(res["figures"]) == {"state estimate, nut's step [s]", "ICP from 8 starts [s]",
-                                   "RANSAC, 2 seeds [s]"}
+                                   "RANSAC, 2 seeds [s]", "scanner's speck filter, fused scan [s]"}
     assert all(f["same_result"] and f["ours_s"] > 0 and f["baseline_s"] > 0
                for f in res["figures"].values())
 
