@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import os
 import threading
 import time
 from importlib import resources
@@ -378,6 +379,7 @@ def run_demo(args) -> int:
     big = max(summary["actors"].items(), key=lambda kv: kv[1].get("peak_rss_mb", 0))
     console.print(f"graph memory: peak {summary['memory_mb']:.0f} MB (the actors' PSS summed), "
                   f"largest actor {big[0]} {big[1].get('peak_rss_mb', 0):.0f} MB RSS")
+    console.print(cpu_line(summary, wall))
     console.print(f"skill script: {script_path}  (`pad script show {script_path}`)")
     console.print(f"recording: {rrd}  (open with `rerun {rrd}`; `pad rrd info {rrd}`)")
     if args.json:
@@ -389,6 +391,9 @@ def run_demo(args) -> int:
                           "perception_ratio": (round(perception_s / demo_s, 3)
                                                if perception_s is not None and demo_s else None),
                           "memory_mb": summary["memory_mb"],
+                          "cpu_s": summary["cpu_s"],
+                          "machine_busy": machine_busy(summary["cpu_s"], wall),
+                          "actor_cpu_s": {n: a["cpu_s"] for n, a in summary["actors"].items()},
                           "actor_peak_rss_mb": {n: a.get("peak_rss_mb")
                                                 for n, a in summary["actors"].items()},
                           "counts": counts, "replay": {"sent": sent, "received": got,
@@ -408,12 +413,29 @@ def run_demo(args) -> int:
     return 0 if ok else 1
 
 
+def machine_busy(cpu_s: float, wall_s: float) -> float | None:
+    """The share of the machine the graph used: its actors' CPU seconds over wall seconds × cores
+    (1.0: every core busy all the time, where a real-time demonstration falls behind)."""
+    cores = os.cpu_count() or 1
+    return round(cpu_s / (wall_s * cores), 3) if wall_s > 0 else None
+
+
+def cpu_line(summary: dict, wall_s: float, top: int = 4) -> str:
+    """One line: the graph's CPU seconds, the share of the machine, the busiest actors."""
+    by = sorted(((a["cpu_s"] or 0.0, n) for n, a in summary["actors"].items()), reverse=True)
+    busy = machine_busy(summary["cpu_s"], wall_s)
+    return (f"graph CPU: {summary['cpu_s']:.0f} s over {wall_s:.0f} s on {os.cpu_count()} cores"
+            + (f" ({busy:.0%} of the machine)" if busy is not None else "") + "; busiest: "
+            + ", ".join(f"{n} {c:.0f} s" for c, n in by[:top]))
+
+
 def perception_time_s(rows) -> float | None:
-    """[s, publish clock] from the first sensor (or simulator truth) message to the last
-    compiled script step: how long perception took to turn the demonstration into its script.
-    None if no step was compiled."""
-    steps = [r.t_pub for r in rows if r.key == "pad/script/step"]
-    inputs = [r.t_pub for r in rows if r.key.startswith(("pad/sensor/", "pad/truth/"))]
+    """[s, the recorder's clock] from the first sensor (or simulator truth) message to the last
+    compiled script step, as they arrived: how long perception took to turn the demonstration
+    into its script. The arrival clock, not the publication stamps: a replay republishes the
+    recorded bytes, stamps of the original run included. None if no step was compiled."""
+    steps = [r.recv_ns for r in rows if r.key == "pad/script/step"]
+    inputs = [r.recv_ns for r in rows if r.key.startswith(("pad/sensor/", "pad/truth/"))]
     if not steps or not inputs:
         return None
     return round((max(steps) - min(inputs)) / 1e9, 2)

@@ -45,7 +45,7 @@ QUIET_WINDOW_S = 1.5   # [s] quiescent: every heartbeat of this window shows the
 FRESH_S = 0.8          # [s] … and the last one is this recent (a busy actor's loop sends none)
 BLOCKED_S = 60.0  # [s] a running actor without a heartbeat this long is reported as blocked
 STABLE_S = 10.0   # [s] an actor that ran this long before crashing restarts with the first backoff
-MEMORY_EVERY_S = 1.0  # [s] the actors' memory is sampled this often
+SAMPLE_EVERY_S = 1.0  # [s] the actors' memory and CPU time are sampled this often
 
 
 class LaunchError(RuntimeError):
@@ -70,6 +70,13 @@ class Child:
     stalls: list[float] = field(default_factory=list)  # [s] silences it came back from
     progressed_at: float = 0.0   # [monotonic s] last heartbeat with changed message counts
     peak_rss_kb: int = 0         # the process's high-water resident set (VmHWM), last seen
+    cpu_s: float = 0.0           # [s] user + system CPU of the running process, last seen
+    cpu_before_s: float = 0.0    # [s] … and of its crashed predecessors (each as last seen)
+
+    @property
+    def cpu_total_s(self) -> float:
+        """[s] The CPU this actor has used, every restart's process included."""
+        return self.cpu_before_s + self.cpu_s
 
 
 def actor_command(spec: ActorSpec, endpoint: str, wait_for_start: bool = True) -> list[str]:
@@ -93,16 +100,16 @@ class Launcher:
         self._lock = threading.Lock()
         self.session: zenoh.Session | None = None
         self.peak_pss_kb = 0       # the graph's memory: the largest sum of the actors' PSS seen
-        self._memory_at = 0.0
+        self._sampled_at = 0.0
         self.started_at: float | None = None   # [monotonic s] the sources' go
 
-    def _sample_memory(self, now: float) -> None:
-        """Once a second: each local actor's high-water RSS, and the sum of their proportional
-        set sizes (shared library pages split between the processes sharing them, so the sum is
-        what the graph occupies, not N copies of numpy)."""
-        if now - self._memory_at < MEMORY_EVERY_S:
+    def _sample_resources(self, now: float) -> None:
+        """Once a second: each local actor's high-water RSS and CPU time so far, and the sum of
+        their proportional set sizes (shared library pages split between the processes sharing
+        them, so the sum is what the graph occupies, not N copies of numpy)."""
+        if now - self._sampled_at < SAMPLE_EVERY_S:
             return
-        self._memory_at = now
+        self._sampled_at = now
         total = 0
         for c in self.children.values():
             if c.proc is None or c.proc.poll() is not None:
@@ -110,7 +117,14 @@ class Launcher:
             hwm, pss = process_memory_kb(c.proc.pid)
             c.peak_rss_kb = max(c.peak_rss_kb, hwm)
             total += pss
+            self._sample_cpu(c)
         self.peak_pss_kb = max(self.peak_pss_kb, total)
+
+    @staticmethod
+    def _sample_cpu(c: Child) -> None:
+        cpu = process_cpu_s(c.proc.pid)
+        if cpu is not None:
+            c.cpu_s = max(c.cpu_s, cpu)
 
     # --- processes -------------------------------------------------------------------------------
     def _spawn(self, child: Child) -> None:
@@ -170,7 +184,7 @@ class Launcher:
             deadline = time.monotonic() + STARTUP_TIMEOUT_S
             while missing and not self._stop.is_set():
                 missing = alive.wait_for(set(self.children), 0.2)
-                self._sample_memory(time.monotonic())
+                self._sample_resources(time.monotonic())
                 for name, child in self.children.items():
                     code = child.proc.poll() if child.proc is not None else None
                     if code is not None and name in missing:
@@ -210,7 +224,7 @@ class Launcher:
             now = time.monotonic()
             for child in self.children.values():
                 self._check(child, now)
-            self._sample_memory(now)
+            self._sample_resources(now)
             if self.on_update is not None:
                 self.on_update(self)
             if stop_when and all(self.children[n].done for n in stop_when):
@@ -301,6 +315,9 @@ class Launcher:
             self._watch_heartbeat(child, now)
             return
         child.exit_code = code
+        # the exited process is reaped: its CPU time counts as last sampled (short by at most
+        # what it used in its last second)
+        child.cpu_before_s, child.cpu_s = child.cpu_total_s, 0.0
         spec = child.spec
         wants = spec.restart == "always" or (spec.restart == "on-failure" and code != 0)
         if wants and child.restarts < spec.max_restarts:
@@ -321,6 +338,8 @@ class Launcher:
 
     def _stop_all(self) -> None:
         live = [c for c in self.children.values() if c.proc is not None and c.proc.poll() is None]
+        for c in live:   # the CPU time each used until the graph was told to stop
+            self._sample_cpu(c)
         # done actors are lingering sources: they hold data other actors may still be reading,
         # so everything stops together
         for c in live:
@@ -377,6 +396,8 @@ class Launcher:
             "endpoint": self.endpoint,
             "wall_s": round(wall_s, 3),
             "memory_mb": round(self.peak_pss_kb / 1024, 1),
+            # [s] user + system CPU of the local actors until they were told to stop
+            "cpu_s": round(sum(c.cpu_total_s for c in self.children.values()), 2),
             "actors": {
                 name: {"kind": c.spec.kind, "exit_code": c.exit_code, "restarts": c.restarts,
                        "restart_s": [round(t, 3) for t in c.restart_times],
@@ -386,6 +407,7 @@ class Launcher:
                        "dropped": c.status.dropped if c.status else None,
                        "stalls_s": [round(x, 2) for x in c.stalls],
                        "peak_rss_mb": round(c.peak_rss_kb / 1024, 1),
+                       "cpu_s": None if c.spec.remote else round(c.cpu_total_s, 2),
                        "unresponsive": c.unresponsive_since is not None,
                        # a restart's state rebuild from the recorder's history (bus.history)
                        "rebuilt_s": _figure(c.status, "rebuilt_s"),
@@ -414,6 +436,20 @@ def process_memory_kb(pid: int) -> tuple[int, int]:
     return hwm, pss
 
 
+_TICKS_PER_S = os.sysconf("SC_CLK_TCK") if hasattr(os, "sysconf") else 100
+
+
+def process_cpu_s(pid: int) -> float | None:
+    """[s] The user + system CPU time a process has used, all its threads included (utime and
+    stime of /proc/PID/stat, Linux); None if it is gone or the kernel does not say."""
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            fields = f.read().rsplit(")", 1)[1].split()
+        return (int(fields[11]) + int(fields[12])) / _TICKS_PER_S   # fields 14 and 15
+    except (OSError, IndexError, ValueError):
+        return None
+
+
 def _process_state(pid: int) -> str:
     """The kernel's one-letter state of a process (R, S, T = stopped, …); '' if unknown."""
     try:
@@ -430,7 +466,7 @@ def status_table(launcher: Launcher):
     t = Table(title=f"graph {launcher.graph.name} on {launcher.endpoint}", expand=False,
               caption=f"graph memory (PSS summed): {launcher.peak_pss_kb / 1024:.0f} MB at peak")
     for col in ("actor", "kind", "pid", "state", "in", "out", "rejected", "dropped", "queue",
-                "restarts", "peak RSS MB"):
+                "restarts", "peak RSS MB", "CPU s"):
         t.add_column(col, justify="right" if col not in ("actor", "kind", "state") else "left")
     for name, c in launcher.children.items():
         st = c.status
@@ -443,5 +479,6 @@ def status_table(launcher: Launcher):
                   *(str(getattr(st, f)) if st else "-" for f in ("msgs_in", "msgs_out", "rejected",
                                                                   "dropped")),
                   f"{st.queue_depth}/{st.queue_capacity}" if st else "-", str(c.restarts),
-                  f"{c.peak_rss_kb / 1024:.0f}" if c.peak_rss_kb else "-")
+                  f"{c.peak_rss_kb / 1024:.0f}" if c.peak_rss_kb else "-",
+                  f"{c.cpu_total_s:.1f}" if c.cpu_total_s else "-")
     return t

@@ -103,3 +103,51 @@ def test_process_memory_reads_this_process_and_a_gone_one():
     hwm, pss = process_memory_kb(os.getpid())
     assert hwm > 10_000 and 0 < pss <= hwm + 1   # this interpreter with numpy: > 10 MB
     assert process_memory_kb(2 ** 22 + 12345) == (0, 0)   # above pid_max's default
+
+
+def test_process_cpu_time_reads_this_process_and_a_gone_one():
+    import os
+
+    from pad.launcher import process_cpu_s
+
+    t = os.times()
+    assert abs(process_cpu_s(os.getpid()) - (t.user + t.system)) < 0.05
+    assert process_cpu_s(2 ** 22 + 12345) is None
+
+
+def _burner(seconds: float):
+    """A process that uses ``seconds`` of CPU, then sleeps until it is stopped."""
+    import subprocess
+    import sys
+
+    return subprocess.Popen([sys.executable, "-c", (
+        "import time\nt = time.process_time()\nwhile time.process_time() - t < %r: pass\n"
+        "print('burnt', flush=True)\ntime.sleep(60)" % seconds)], stdout=subprocess.PIPE,
+        text=True)
+
+
+def test_an_actors_cpu_time_counts_every_restart_and_the_time_until_the_stop():
+    """The launcher's CPU figure per actor: sampled while it runs, kept when the process
+    crashes and is restarted, and read once more just before the graph stops it."""
+    from pad.launcher import Launcher
+
+    g = parse_graph('[actors.ticker]\nrestart = "on-failure"\n', "q.toml")
+    la = Launcher(g, endpoint="tcp/127.0.0.1:1")
+    c = la.children["ticker"]
+    c.proc = _burner(0.3)
+    assert c.proc.stdout.readline().strip() == "burnt"
+    la._sample_resources(100.0)
+    first = c.cpu_s
+    assert 0.3 <= first < 1.5                 # the burn and the interpreter's start
+    c.proc.kill()
+    c.proc.wait()
+    la._check(c, 101.0)                        # the crash: a restart is scheduled
+    assert c.proc is None and c.restarts == 1 and c.cpu_before_s == first and c.cpu_s == 0.0
+    c.proc = _burner(0.2)                      # (the restart, without a bus to join)
+    assert c.proc.stdout.readline().strip() == "burnt"
+    la._stop_all()                             # not sampled since: the stop reads it
+    assert c.proc.returncode == -15
+    assert 0.2 <= c.cpu_s < 1.4
+    summary = la.summary(2.0)
+    assert summary["actors"]["ticker"]["cpu_s"] == round(first + c.cpu_s, 2)
+    assert summary["cpu_s"] == round(first + c.cpu_s, 2)

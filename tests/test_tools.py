@@ -58,6 +58,11 @@ def test_demo_runs_end_to_end(tmp_path, endpoint, small_pad_model):
     assert counts["pad/recog/objects"] > 0 and counts["pad/recog/low"] > 0
     assert counts["pad/recog/step"] >= 1
     assert counts["pad/recog/state"] == counts["pad/recog/step"] == counts["pad/script/step"]
+    # every actor's CPU time is reported; the object recognizer's is a real share of it
+    cpu = res["actor_cpu_s"]
+    assert set(cpu) >= {"objects", "actions", "scanner", "recorder"}
+    assert abs(sum(cpu.values()) - res["cpu_s"]) < 0.05 and cpu["objects"] > 1.0
+    assert 0.0 < res["machine_busy"] <= 1.05
     # the simulated Baxter took every compiled step: done, or failed with the reason
     executed = res["executed"]["steps"]
     assert [e["step"] for e in executed] == list(range(counts["pad/script/step"]))
@@ -79,7 +84,24 @@ def test_demo_runs_end_to_end(tmp_path, endpoint, small_pad_model):
     assert r2.returncode == 0, r2.stdout + r2.stderr
     res2 = json.loads(r2.stdout.strip().splitlines()[-1])
     assert res2["same_script"] is True and res2["steps_right"] == res["steps_right"]
+    # perception is timed on this run's clock: the replayed bytes carry the first run's stamps
+    assert 0 < res2["perception_s"] < res2["wall_s"] and 0 < res["perception_s"] < res["wall_s"]
     assert res2["counts"].get("pad/truth/body", 0) == 0   # no simulator in that graph
+
+
+def test_perception_time_is_read_on_the_recorders_clock():
+    """A replay republishes recorded bytes, publication stamps of the first run included: the
+    perception time runs from the first sensor message's arrival to the last script step's."""
+    from types import SimpleNamespace as Row
+
+    from pad.demo import perception_time_s
+
+    first_run = 1_000 * 10 ** 9
+    rows = [Row(key="pad/sensor/skeleton", t_pub=first_run, recv_ns=5_000 * 10 ** 9),
+            Row(key="pad/recog/low", t_pub=5_001 * 10 ** 9, recv_ns=5_001 * 10 ** 9),
+            Row(key="pad/script/step", t_pub=5_020 * 10 ** 9, recv_ns=5_020 * 10 ** 9 + 5)]
+    assert perception_time_s(rows) == 20.0
+    assert perception_time_s(rows[:2]) is None       # no step compiled
 
 
 def test_demo_trains_first_when_the_model_is_missing_or_the_default_one_is_stale(tmp_path,
