@@ -194,7 +194,9 @@ async def run_actions(node: Node, cfg: ActionsConfig) -> None:
             continue
         try:
             if stream == "objects":   # scene at T: the objects of the frames in (T_prev, T]
-                merge.push(stream, hdr.t_src, (key, hdr, msg), state["last_det"] + 1, now)
+                # and its stream has passed T itself: the next scene is ordered at T + 1, so the
+                # frame at exactly T is released with this scene, not held for the next one
+                merge.push(stream, hdr.t_src + 1, (key, hdr, msg), state["last_det"] + 1, now)
                 state["last_det"] = hdr.t_src
             else:
                 merge.push(stream, hdr.t_src, (key, hdr, msg), now=now)

@@ -5,8 +5,9 @@ own graph — its own router and endpoint, so its own key space; nothing is shar
 each recording, the latency of each stage: the wall time from a sensor message's publication to
 the publication of the result for the same sensor time (Kinect frame → low-level likelihoods,
 scene cloud → object detections), and the recorder's lag (arrival − publication of everything),
-over the second half of each demonstration (steady state: the start has the Lazy Susan
-templates to learn and the scenes held meanwhile; the whole run's figures are in the JSON). The
+over the second half of each demonstration up to its last scene (steady state: the start has
+the Lazy Susan templates to learn and the scenes held meanwhile, and the frames after the last
+scene wait for the end of the stream; the whole run's figures are in the JSON). The
 action recognizer waits for the object detections of a frame's time (the sensor-time merge), so
 its latency includes the object recognizer's.
 The baseline is N = 1 in the same run: each figure also comes as a ratio to it.
@@ -36,6 +37,7 @@ from pad.provenance import environment
 #: stage → (the sensor key, the result key)
 STAGES = {"actions (Kinect frame → pad/recog/low)": ("pad/sensor/skeleton", "pad/recog/low"),
           "objects (scene cloud → pad/recog/objects)": ("pad/sensor/cloud", "pad/recog/objects")}
+_OBJECTS = "objects (scene cloud → pad/recog/objects)"
 SCAN_PERIOD_S = 1.0   # [s] the demo's scene clouds (rgbd_rate_hz = 1)
 LIMIT_S = {"objects (scene cloud → pad/recog/objects)": 4.0,
            "actions (Kinect frame → pad/recog/low)": 4.0 + SCAN_PERIOD_S}
@@ -46,8 +48,12 @@ def stage_latencies(rows, steady: bool = False) -> dict[str, np.ndarray]:
     """[s] each stage's latency per result, and the recorder's lag, from one recording's rows
     (pure: :class:`pad.recording.RawRow`-like objects with key, t_src, t_pub, recv_ns). With
     ``steady``, only the second half of the demonstration (by sensor time): the start has the
-    Lazy Susan templates to learn and a backlog of scenes held meanwhile."""
+    Lazy Susan templates to learn and a backlog of scenes held meanwhile. The frames after the
+    last scene are left out there too: no scene covers them, so the sensor-time merge holds them
+    until the graph declares the sources finished (the end of the stream, after its drain), at
+    whatever load."""
     out = {}
+    scenes = [r.t_src for r in rows if r.key == STAGES[_OBJECTS][0]]
     for stage, (src, dst) in STAGES.items():
         sent = {}
         for r in rows:
@@ -56,7 +62,8 @@ def stage_latencies(rows, steady: bool = False) -> dict[str, np.ndarray]:
         late = [r for r in rows if r.key == dst and r.t_src in sent]
         if steady and late:
             mid = (min(r.t_src for r in late) + max(r.t_src for r in late)) / 2
-            late = [r for r in late if r.t_src >= mid]
+            last = max(scenes) if scenes and stage != _OBJECTS else float("inf")
+            late = [r for r in late if mid <= r.t_src <= last]
         out[stage] = np.array([(r.t_pub - sent[r.t_src]) / 1e9 for r in late])
     recorded = [r for r in rows if r.t_pub > 0]
     if steady and recorded:
@@ -116,6 +123,7 @@ def run_level(n: int, out: Path, model: str) -> dict:
         rows = read_raw(folder / "recording.rrd") if (folder / "recording.rrd").is_file() else []
         demos.append({"exit": p.returncode, "steps_right": res.get("steps_right"),
                       "steps": res.get("steps"), "wall_s": res.get("wall_s"),
+                      "cpu_s": res.get("cpu_s"), "actor_cpu_s": res.get("actor_cpu_s") or {},
                       "stages": {k: _stats(v) for k, v in stage_latencies(rows, True).items()},
                       "stages_whole_run": {k: _stats(v)
                                            for k, v in stage_latencies(rows).items()}})
@@ -127,8 +135,22 @@ def run_level(n: int, out: Path, model: str) -> dict:
                 worst[k] = max(worst.get(k, 0.0), s["p95_s"])
     sustained = (all(d["exit"] == 0 and d["steps"] == 6 for d in demos)
                  and all(worst.get(k, np.inf) < lim for k, lim in LIMIT_S.items()))
+    cpu = sum(d["cpu_s"] or 0.0 for d in demos)
     return {"n": n, "wall_s": round(wall, 1), "demos": demos, "worst_p95_s": worst,
-            "sustained": bool(sustained)}
+            "sustained": bool(sustained), "cpu_s": round(cpu, 1),
+            # the graphs' CPU over the level's wall time × cores: near 1, the machine is saturated
+            "machine_busy": round(cpu / (wall * (os.cpu_count() or 1)), 3),
+            "busiest_actor": busiest_actor(demos)}
+
+
+def busiest_actor(demos: list[dict]) -> tuple[str, float] | None:
+    """(name, CPU s summed over the demos) of the actor that used the most CPU."""
+    by: dict[str, float] = {}
+    for d in demos:
+        for name, c in d["actor_cpu_s"].items():
+            by[name] = by.get(name, 0.0) + (c or 0.0)
+    name = max(by, key=by.get, default=None)
+    return None if name is None else (name, round(by[name], 1))
 
 
 def main(args) -> int:
@@ -168,12 +190,15 @@ def main(args) -> int:
     for k in base:
         t.add_column(k)
     t.add_column("steps right")
+    t.add_column("CPU s: graphs, machine busy, busiest actor")
     t.add_column("sustained?")
     for lv in levels:
         t.add_row(str(lv["n"]), *(f"{lv['worst_p95_s'].get(k, float('nan')):.2f} s "
                                   f"(×{lv['ratio_to_one'].get(k) or float('nan'):.1f})"
                                   for k in base),
                   ", ".join(f"{d['steps_right']}/{d['steps']}" for d in lv["demos"]),
+                  f"{lv['cpu_s']:.0f}, {lv['machine_busy']:.0%}"
+                  + (", {} {:.0f}".format(*lv["busiest_actor"]) if lv["busiest_actor"] else ""),
                   "yes" if lv["sustained"] else "no")
     c = _console()
     c.print(t)

@@ -11,7 +11,10 @@ none of the libraries PAD uses does it for in-process items; it is twenty lines.
 
 An object detection of the scene at time T describes the objects for the frames since the
 previous scan: it is ordered just after the previous scan's time (so the frames in (T_prev, T]
-meet it), and moves its stream's watermark to T.
+meet it), and moves its stream's watermark to T + 1 — the next scene is ordered at T + 1, so
+nothing of that stream can still come at or before T, and the frame at exactly T is released
+with its own scene (a watermark of T held it, strictly, for the next scan: a whole scan period
+and that scan's recognition later, one frame in every scan period). The order is the same.
 """
 from __future__ import annotations
 

@@ -12,7 +12,9 @@ def _streams():
     return {"skeleton": skel, "glove": glove, "objects": det}
 
 
-def _run(order, streams):
+def _run(order, streams, passed: int = 1):
+    """The action recognizer's use: a scene at T is ordered at T_prev + 1 and moves its stream's
+    watermark to T + ``passed`` (1: it has passed T itself; 0, before session 27: T)."""
     m = SensorTimeMerge(("objects", "glove", "skeleton"))
     pos = {k: 0 for k in streams}
     out, last_det = [], -1
@@ -20,7 +22,7 @@ def _run(order, streams):
         s, t = streams[k][pos[k]]
         pos[k] += 1
         if s == "objects":
-            m.push(s, t, (s, t), order_t_ns=last_det + 1)
+            m.push(s, t + passed, (s, t), order_t_ns=last_det + 1)
             last_det = t
         else:
             m.push(s, t, (s, t))
@@ -44,6 +46,21 @@ def test_every_interleaving_gives_the_same_sequence():
     i_frame = ref.index(("skeleton", 750))
     assert ref.index(("objects", 1400)) < i_frame < ref.index(("objects", 2100))
     assert ref.index(("glove", 750)) < i_frame
+    # a scene's watermark past its own time releases sooner, in the same order
+    assert _run(order, streams, passed=0)[1] == ref
+
+
+def test_the_frame_at_a_scenes_own_time_comes_out_with_that_scene():
+    """A frame at exactly T is covered by the scene at T: once that scene and the glove past T
+    are in, it is out — not held for the next scan, a scan period and a recognition later."""
+    streams = {"skeleton": [("skeleton", 650), ("skeleton", 700), ("skeleton", 750)],
+               "glove": [("glove", t) for t in range(0, 760, 10)],
+               "objects": [("objects", 0), ("objects", 700)]}
+    order = ["glove"] * 76 + ["skeleton"] * 3 + ["objects"] * 2
+    released, _ = _run(order, streams)
+    assert ("skeleton", 700) in released and ("skeleton", 750) not in released
+    held, _ = _run(order, streams, passed=0)      # the watermark at T: held for the next scan
+    assert ("skeleton", 650) in held and ("skeleton", 700) not in held
 
 
 def test_held_until_every_stream_has_passed_and_fallback_after_max_wait():
