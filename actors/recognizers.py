@@ -129,7 +129,9 @@ async def run_actions(node: Node, cfg: ActionsConfig) -> None:
     # the same script.
     merge = SensorTimeMerge(cfg.streams(), cfg.max_wait_s or float("inf"),
                             silent_after_s=cfg.silent_after_s or float("inf"),
-                            may_fall_silent=("skeleton", "glove", "force"))
+                            may_fall_silent=("skeleton", "glove", "force"),
+                            # the next scene is ordered at T + 1: the frame at T goes with scene T
+                            closed_at_mark=("objects",) if "objects" in cfg.streams() else ())
     state = {"last_t": 0, "last_det": -(1 << 62)}
 
     def process(key, hdr, msg):
@@ -194,9 +196,7 @@ async def run_actions(node: Node, cfg: ActionsConfig) -> None:
             continue
         try:
             if stream == "objects":   # scene at T: the objects of the frames in (T_prev, T]
-                # and its stream has passed T itself: the next scene is ordered at T + 1, so the
-                # frame at exactly T is released with this scene, not held for the next one
-                merge.push(stream, hdr.t_src + 1, (key, hdr, msg), state["last_det"] + 1, now)
+                merge.push(stream, hdr.t_src, (key, hdr, msg), state["last_det"] + 1, now)
                 state["last_det"] = hdr.t_src
             else:
                 merge.push(stream, hdr.t_src, (key, hdr, msg), now=now)

@@ -32,7 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pad.provenance import environment
+from pad.provenance import environment, usable_cpus
 
 #: stage → (the sensor key, the result key)
 STAGES = {"actions (Kinect frame → pad/recog/low)": ("pad/sensor/skeleton", "pad/recog/low"),
@@ -139,7 +139,7 @@ def run_level(n: int, out: Path, model: str) -> dict:
     return {"n": n, "wall_s": round(wall, 1), "demos": demos, "worst_p95_s": worst,
             "sustained": bool(sustained), "cpu_s": round(cpu, 1),
             # the graphs' CPU over the level's wall time × cores: near 1, the machine is saturated
-            "machine_busy": round(cpu / (wall * (os.cpu_count() or 1)), 3),
+            "machine_busy": round(cpu / (wall * usable_cpus()), 3),
             "busiest_actor": busiest_actor(demos)}
 
 
@@ -184,7 +184,7 @@ def main(args) -> int:
     res = {"benchmark": "load", "max": args.max, "levels": levels,
            "sustained": max([lv["n"] for lv in levels if lv["sustained"]], default=0),
            "bottleneck": bottleneck(levels[0]["worst_p95_s"]), "cpus": os.cpu_count()}
-    t = Table(title=f"parallel demonstrations in real time on {os.cpu_count()} CPUs (worst "
+    t = Table(title=f"parallel demonstrations in real time on {usable_cpus()} CPUs (worst "
                     "95th-percentile latency, second half of each; × the one-demonstration run)")
     t.add_column("demonstrations")
     for k in base:

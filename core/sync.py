@@ -11,10 +11,11 @@ none of the libraries PAD uses does it for in-process items; it is twenty lines.
 
 An object detection of the scene at time T describes the objects for the frames since the
 previous scan: it is ordered just after the previous scan's time (so the frames in (T_prev, T]
-meet it), and moves its stream's watermark to T + 1 — the next scene is ordered at T + 1, so
-nothing of that stream can still come at or before T, and the frame at exactly T is released
-with its own scene (a watermark of T held it, strictly, for the next scan: a whole scan period
-and that scan's recognition later, one frame in every scan period). The order is the same.
+meet it), and moves its stream's watermark to T. The stream is *closed at its mark*
+(``closed_at_mark``): its next item is ordered at T + 1, so nothing of it can still come at T,
+and the frame at exactly T is released with its own scene (held strictly before the mark, it
+waited for the next scan: a scan period and that scan's recognition later, one frame in every
+scan period). Only when items come out changes, not their order.
 """
 from __future__ import annotations
 
@@ -28,19 +29,28 @@ class SensorTimeMerge:
     ``push(stream, t_ns, item, order_t_ns=None, now=0.0)``: ``t_ns`` moves the stream's
     watermark; the item is ordered at ``order_t_ns`` (default ``t_ns``), ties broken by the
     stream's position in ``streams`` and then by arrival. ``ready(now)`` pops what every stream
-    has passed (strictly; or reached, with ``inclusive``) — and, as a liveness fallback, items
-    held longer than ``max_wait_s`` of wall time. A stream silent for ``silent_after_s`` of wall
-    time while another still sends (a sensor that died) is left out of the watermark until it
-    sends again; ``silent`` names those, ``changes`` lists each (stream, silent?) event for the
-    caller to report. ``flush()`` pops everything (the streams have ended).
+    has passed (strictly; or reached, with ``inclusive``, and for the ``closed_at_mark``
+    streams, whose next item is always ordered after their mark) — and, as a liveness
+    fallback, items held longer than ``max_wait_s`` of wall time. A stream silent for
+    ``silent_after_s`` of wall time while another still sends (a sensor that died) is left out
+    of the watermark until it sends again; ``silent`` names those, ``changes`` lists each
+    (stream, silent?) event for the caller to report. ``flush()`` pops everything (the streams
+    have ended).
     """
 
     def __init__(self, streams: Sequence[str], max_wait_s: float = float("inf"),
                  inclusive: bool = False, silent_after_s: float = float("inf"),
-                 may_fall_silent: Sequence[str] | None = None):
+                 may_fall_silent: Sequence[str] | None = None,
+                 closed_at_mark: Sequence[str] = ()):
         if not streams:
             raise ValueError("streams: at least one stream to merge")
         self.streams = tuple(streams)
+        unknown = sorted(set(closed_at_mark) - set(self.streams))
+        if unknown:
+            raise ValueError(f"closed_at_mark: {', '.join(unknown)} not among the streams")
+        # streams that have passed their mark itself: each item is ordered before its own time
+        # (a scene at T at the previous scene's time + 1), so the next comes after the mark
+        self.closed_at_mark = frozenset(closed_at_mark)
         self._rank = {s: i for i, s in enumerate(self.streams)}
         self._mark = {s: -(1 << 62) for s in self.streams}
         self._heap: list[tuple[int, int, int, float, Any]] = []
@@ -84,10 +94,13 @@ class SensorTimeMerge:
         heapq.heappush(self._heap, (key, self._rank[stream], self._n, now, item))
         self._n += 1
 
-    def watermark(self) -> int:
-        """The time every stream but the silent ones has reached [ns]."""
-        live = [m for s, m in self._mark.items() if s not in self.silent]
-        return min(live) if live else max(self._mark.values())
+    def _release_before(self) -> int:
+        """[ns] Items ordered before this can come out: every stream but the silent ones has
+        passed it — strictly before its mark, or up to the mark itself with ``inclusive`` or
+        for a ``closed_at_mark`` stream."""
+        live = [m + (self.inclusive or s in self.closed_at_mark)
+                for s, m in self._mark.items() if s not in self.silent]
+        return min(live) if live else max(self._mark.values()) + self.inclusive
 
     def _find_silent(self, now: float) -> None:
         """A stream is silent when a stream already past it in sensor time sent within the
@@ -112,10 +125,9 @@ class SensorTimeMerge:
 
     def ready(self, now: float = 0.0) -> list[Any]:
         self._find_silent(now)
-        w, out, h = self.watermark(), [], self._heap
-        # strictly before the watermark: a stream may still send another item at exactly w
-        while h and (h[0][0] < w or (self.inclusive and h[0][0] == w)
-                     or now - h[0][3] > self.max_wait_s):
+        w, out, h = self._release_before(), [], self._heap
+        # strictly before the watermark: a stream may still send another item at exactly it
+        while h and (h[0][0] < w or now - h[0][3] > self.max_wait_s):
             out.append(heapq.heappop(h)[4])
         return out
 

@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import os
 import threading
 import time
 from importlib import resources
@@ -32,6 +31,7 @@ from scipy.spatial.transform import Rotation
 
 from pad import schemas as S
 from pad.graph import parse_graph
+from pad.provenance import usable_cpus
 
 
 DEFAULT_MODEL = "pad-out/models/pad-actions"
@@ -392,6 +392,7 @@ def run_demo(args) -> int:
                                                if perception_s is not None and demo_s else None),
                           "memory_mb": summary["memory_mb"],
                           "cpu_s": summary["cpu_s"],
+                          "launcher_cpu_s": summary["launcher_cpu_s"],
                           "machine_busy": machine_busy(summary["cpu_s"], wall),
                           "actor_cpu_s": {n: a["cpu_s"] for n, a in summary["actors"].items()},
                           "actor_peak_rss_mb": {n: a.get("peak_rss_mb")
@@ -414,19 +415,20 @@ def run_demo(args) -> int:
 
 
 def machine_busy(cpu_s: float, wall_s: float) -> float | None:
-    """The share of the machine the graph used: its actors' CPU seconds over wall seconds × cores
-    (1.0: every core busy all the time, where a real-time demonstration falls behind)."""
-    cores = os.cpu_count() or 1
-    return round(cpu_s / (wall_s * cores), 3) if wall_s > 0 else None
+    """The share of the machine the graph used: its CPU seconds (the actors' and the
+    launcher's) over wall seconds × usable cores (1.0: every core busy all the time, where a
+    real-time demonstration falls behind). Other programs' load is not in it."""
+    return round(cpu_s / (wall_s * usable_cpus()), 3) if wall_s > 0 else None
 
 
 def cpu_line(summary: dict, wall_s: float, top: int = 4) -> str:
     """One line: the graph's CPU seconds, the share of the machine, the busiest actors."""
     by = sorted(((a["cpu_s"] or 0.0, n) for n, a in summary["actors"].items()), reverse=True)
     busy = machine_busy(summary["cpu_s"], wall_s)
-    return (f"graph CPU: {summary['cpu_s']:.0f} s over {wall_s:.0f} s on {os.cpu_count()} cores"
+    return (f"graph CPU: {summary['cpu_s']:.0f} s over {wall_s:.0f} s on {usable_cpus()} cores"
             + (f" ({busy:.0%} of the machine)" if busy is not None else "") + "; busiest: "
-            + ", ".join(f"{n} {c:.0f} s" for c, n in by[:top]))
+            + ", ".join(f"{n} {c:.0f} s" for c, n in by[:top])
+            + f"; the launcher and its router {summary['launcher_cpu_s']:.0f} s")
 
 
 def perception_time_s(rows) -> float | None:

@@ -102,6 +102,8 @@ class Launcher:
         self.peak_pss_kb = 0       # the graph's memory: the largest sum of the actors' PSS seen
         self._sampled_at = 0.0
         self.started_at: float | None = None   # [monotonic s] the sources' go
+        self.cpu_s = 0.0   # [s] this process's own CPU while it ran the graph: its router, the
+        #                    supervision, the status table (all its threads)
 
     def _sample_resources(self, now: float) -> None:
         """Once a second: each local actor's high-water RSS and CPU time so far, and the sum of
@@ -170,7 +172,7 @@ class Launcher:
         status_sub = self.session.declare_subscriber(keys.STATUS_ALL, self._on_status)
         alive = Tokens(self.session, keys.ALIVE.format(actor=""))
         started_token = finished_token = None
-        t0 = time.monotonic()
+        t0, cpu0 = time.monotonic(), time.process_time()
         try:
             for child in self.children.values():
                 if not child.spec.remote:
@@ -209,6 +211,7 @@ class Launcher:
             alive.undeclare()
             status_sub.undeclare()
             self.session.close()
+            self.cpu_s = time.process_time() - cpu0
         return self.summary(time.monotonic() - t0)
 
     def _supervise(self):
@@ -396,8 +399,10 @@ class Launcher:
             "endpoint": self.endpoint,
             "wall_s": round(wall_s, 3),
             "memory_mb": round(self.peak_pss_kb / 1024, 1),
-            # [s] user + system CPU of the local actors until they were told to stop
-            "cpu_s": round(sum(c.cpu_total_s for c in self.children.values()), 2),
+            # [s] user + system CPU of the local actors until they were told to stop, and of
+            # the launcher itself (its router among it), which the total includes
+            "cpu_s": round(sum(c.cpu_total_s for c in self.children.values()) + self.cpu_s, 2),
+            "launcher_cpu_s": round(self.cpu_s, 2),
             "actors": {
                 name: {"kind": c.spec.kind, "exit_code": c.exit_code, "restarts": c.restarts,
                        "restart_s": [round(t, 3) for t in c.restart_times],

@@ -28,3 +28,12 @@ def environment() -> dict:
             versions[name] = None
     return {"python": platform.python_version(), "machine": platform.machine(),
             "system": platform.system(), "cpus": os.cpu_count(), "packages": versions}
+
+
+def usable_cpus() -> int:
+    """The CPUs this process may run on (its affinity mask, which a container or ``taskset``
+    narrows; ``os.cpu_count()`` where the system does not say)."""
+    try:
+        return len(os.sched_getaffinity(0)) or 1
+    except (AttributeError, OSError):
+        return os.cpu_count() or 1

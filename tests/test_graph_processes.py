@@ -57,7 +57,9 @@ params = {{ rate_hz = 0, count = 10000 }}
     assert all(a["peak_rss_mb"] > 20 for a in summary["actors"].values())
     # … and their CPU time: every process used some (imports alone take tenths of a second)
     assert all(a["cpu_s"] > 0.05 for a in summary["actors"].values())
-    assert abs(sum(a["cpu_s"] for a in summary["actors"].values()) - summary["cpu_s"]) < 0.05
+    actors_cpu = sum(a["cpu_s"] for a in summary["actors"].values())
+    assert summary["launcher_cpu_s"] > 0   # its router carried the 10,000 ticks
+    assert abs(actors_cpu + summary["launcher_cpu_s"] - summary["cpu_s"]) < 0.05
 
     # the subscriber in the launched graph lost nothing published after launch
     stats = json.loads(report.read_text())["streams"]["pad/test/tick ticker"]

@@ -317,3 +317,54 @@ def test_actions_actor_survives_faulty_sensors_and_counts_what_it_refuses(model_
     assert any("time went backwards" in w for w in why)
     assert any("not after the previous one" in w or "did not advance" in w for w in why)
     assert len(node.outputs["pad/recog/low"]) > 100
+
+
+def test_actions_actor_releases_the_frame_at_a_scenes_time_with_that_scene(model_dir,
+                                                                            monkeypatch):
+    """The sensor-time merge with the objects stream: the scene at T covers the frames in
+    (T_prev, T]. When its detections come (late, as they do), the frame at exactly T is
+    recognized at once; the frames after T wait for the next scene (here: the end)."""
+    from pad.actors.recognizers import ActionsConfig, run_actions
+    from pad.testing import _FakePublisher, run_actor
+
+    rec = record("pad", subject_set("fine:1")[0], 1, 3)
+    vocabulary = list(RecognizerModel.load(model_dir).parts)
+
+    def scene(t):
+        return ("pad/recog/objects", S.ObjectDetections(
+            labels=[], classes=[], T_world_object=np.zeros((0, 4, 4)), fitness=np.zeros(0),
+            rmse=np.zeros(0), vocabulary=vocabulary, posterior=np.zeros((0, len(vocabulary)))),
+            t)
+
+    ms = 1_000_000
+    inputs = [scene(0)]
+    for k in range(1, 31):                     # frames at 50 ms … 1.5 s
+        for i in range((k - 1) * 5 + 1, k * 5 + 1):
+            t_i = i * 10 * ms                  # glove and force at 100 Hz
+            inputs.append(("pad/sensor/glove", S.GloveFrame(angles=rec.glove[i]), t_i))
+            inputs.append(("pad/sensor/force", S.ForceFrame(
+                force=rec.force[i].astype(np.float32), valid=rec.force_valid[i]), t_i))
+        inputs.append(("pad/sensor/skeleton", S.SkeletonFrame(
+            joints=rec.joints[k].astype(np.float32), tracked=np.ones(20, bool),
+            arm_angles=rec.arm_angles[k].astype(np.float32)), k * 50 * ms))
+    inputs.append(scene(1000 * ms))            # the scene at 1 s, after the frames to 1.5 s
+    with_scene = len(inputs)                   # inputs taken once it is in
+    inputs += [("pad/sensor/glove", S.GloveFrame(angles=rec.glove[200]), 1600 * ms),
+               ("pad/sensor/force", S.ForceFrame(force=rec.force[200].astype(np.float32),
+                                                 valid=rec.force_valid[200]), 1600 * ms)]
+    seen_at: dict[int, int] = {}               # frame time → inputs taken when published
+    put = _FakePublisher.put
+
+    def spy(self, msg, t_src=None):
+        if self.key == "pad/recog/low":
+            seen_at[t_src] = self.node.counters.msgs_in
+        return put(self, msg, t_src)
+
+    monkeypatch.setattr(_FakePublisher, "put", spy)
+    node = run_actor(run_actions, ActionsConfig(model=str(model_dir),
+                                                sync="objects,glove,force,skeleton"), inputs)
+    assert not node.rejections
+    # the frames at 0.75 … 1.0 s (a window needs 15 frames) come out with the scene at 1 s —
+    # the one at 1.0 s too — and those after it only at the end (no scene covers them)
+    assert [seen_at[k * 50 * ms] for k in range(15, 22)] == [with_scene] * 6 + [len(inputs)]
+    assert all(seen_at[k * 50 * ms] == len(inputs) for k in range(21, 31))

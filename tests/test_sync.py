@@ -12,17 +12,18 @@ def _streams():
     return {"skeleton": skel, "glove": glove, "objects": det}
 
 
-def _run(order, streams, passed: int = 1):
-    """The action recognizer's use: a scene at T is ordered at T_prev + 1 and moves its stream's
-    watermark to T + ``passed`` (1: it has passed T itself; 0, before session 27: T)."""
-    m = SensorTimeMerge(("objects", "glove", "skeleton"))
+def _run(order, streams, closed: bool = True, inclusive: bool = False):
+    """The action recognizer's use: a scene at T is ordered at T_prev + 1, its stream closed at
+    its mark (``closed``; before session 27 it was not, and the frame at T waited)."""
+    m = SensorTimeMerge(("objects", "glove", "skeleton"), inclusive=inclusive,
+                        closed_at_mark=("objects",) if closed else ())
     pos = {k: 0 for k in streams}
     out, last_det = [], -1
     for k in order:
         s, t = streams[k][pos[k]]
         pos[k] += 1
         if s == "objects":
-            m.push(s, t + passed, (s, t), order_t_ns=last_det + 1)
+            m.push(s, t, (s, t), order_t_ns=last_det + 1)
             last_det = t
         else:
             m.push(s, t, (s, t))
@@ -46,8 +47,9 @@ def test_every_interleaving_gives_the_same_sequence():
     i_frame = ref.index(("skeleton", 750))
     assert ref.index(("objects", 1400)) < i_frame < ref.index(("objects", 2100))
     assert ref.index(("glove", 750)) < i_frame
-    # a scene's watermark past its own time releases sooner, in the same order
-    assert _run(order, streams, passed=0)[1] == ref
+    # a stream closed at its mark releases sooner, in the same order; with ``inclusive`` too
+    assert _run(order, streams, closed=False)[1] == ref
+    assert _run(order, streams, inclusive=True)[1] == ref
 
 
 def test_the_frame_at_a_scenes_own_time_comes_out_with_that_scene():
@@ -59,8 +61,23 @@ def test_the_frame_at_a_scenes_own_time_comes_out_with_that_scene():
     order = ["glove"] * 76 + ["skeleton"] * 3 + ["objects"] * 2
     released, _ = _run(order, streams)
     assert ("skeleton", 700) in released and ("skeleton", 750) not in released
-    held, _ = _run(order, streams, passed=0)      # the watermark at T: held for the next scan
+    held, _ = _run(order, streams, closed=False)  # strictly before T: held for the next scan
     assert ("skeleton", 650) in held and ("skeleton", 700) not in held
+
+
+def test_a_closed_stream_is_not_ahead_of_a_stream_at_its_mark():
+    """A scene at T that comes late, at the end of the sources, is not a stream past the last
+    frame at T: the frames' stream has not gone silent (a recognizer catching up)."""
+    m = SensorTimeMerge(("objects", "skeleton"), silent_after_s=2.0,
+                        may_fall_silent=("skeleton",), closed_at_mark=("objects",))
+    m.push("objects", 0, "o0", order_t_ns=-1, now=0.0)
+    m.push("skeleton", 1000, "s1000", now=0.1)
+    assert m.ready(now=0.1) == ["o0"]
+    m.push("objects", 1000, "o1000", order_t_ns=1, now=20.0)     # 20 s late
+    assert m.ready(now=20.0) == ["o1000"] and m.silent == set() and m.changes == []
+    assert m.flush() == ["s1000"]
+    with pytest.raises(ValueError, match="closed_at_mark: glove not among the streams"):
+        SensorTimeMerge(("objects",), closed_at_mark=("glove",))
 
 
 def test_held_until_every_stream_has_passed_and_fallback_after_max_wait():

@@ -61,7 +61,8 @@ def test_demo_runs_end_to_end(tmp_path, endpoint, small_pad_model):
     # every actor's CPU time is reported; the object recognizer's is a real share of it
     cpu = res["actor_cpu_s"]
     assert set(cpu) >= {"objects", "actions", "scanner", "recorder"}
-    assert abs(sum(cpu.values()) - res["cpu_s"]) < 0.05 and cpu["objects"] > 1.0
+    assert abs(sum(cpu.values()) + res["launcher_cpu_s"] - res["cpu_s"]) < 0.05
+    assert cpu["objects"] > 1.0 and res["launcher_cpu_s"] > 0
     assert 0.0 < res["machine_busy"] <= 1.05
     # the simulated Baxter took every compiled step: done, or failed with the reason
     executed = res["executed"]["steps"]
