@@ -428,7 +428,7 @@ def cpu_line(summary: dict, wall_s: float, top: int = 4) -> str:
     return (f"graph CPU: {summary['cpu_s']:.0f} s over {wall_s:.0f} s on {usable_cpus()} cores"
             + (f" ({busy:.0%} of the machine)" if busy is not None else "") + "; busiest: "
             + ", ".join(f"{n} {c:.0f} s" for c, n in by[:top])
-            + f"; the launcher and its router {summary['launcher_cpu_s']:.0f} s")
+            + f"; launcher (its router) {summary['launcher_cpu_s']:.0f} s")
 
 
 def perception_time_s(rows) -> float | None:
