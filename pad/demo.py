@@ -332,7 +332,7 @@ def run_demo(args) -> int:
                   "[green]yes[/]" if right else "[red]no[/]", ds, end_section=True)
     console.print(t)
     demo_s = sum(1 for r in source_rows if r.key == "pad/truth/body") / 100.0
-    perception_s = perception_time_s(rows)
+    perception_s = perception_time_s(rows, replayed=bool(args.replay))
     t2 = Table(title="streams")
     for col in ("key", "messages", "rate on the sensor clock"):
         t2.add_column(col)
@@ -431,13 +431,17 @@ def cpu_line(summary: dict, wall_s: float, top: int = 4) -> str:
             + f"; launcher (its router) {summary['launcher_cpu_s']:.0f} s")
 
 
-def perception_time_s(rows) -> float | None:
-    """[s, the recorder's clock] from the first sensor (or simulator truth) message to the last
-    compiled script step, as they arrived: how long perception took to turn the demonstration
-    into its script. The arrival clock, not the publication stamps: a replay republishes the
-    recorded bytes, stamps of the original run included. None if no step was compiled."""
-    steps = [r.recv_ns for r in rows if r.key == "pad/script/step"]
-    inputs = [r.recv_ns for r in rows if r.key.startswith(("pad/sensor/", "pad/truth/"))]
+def perception_time_s(rows, replayed: bool = False) -> float | None:
+    """[s] From the first sensor (or simulator truth) message to the last compiled script step:
+    how long perception took to turn the demonstration into its script. On the publication
+    stamps — a restarted recorder stamps what it recovers with the time it recovered it — but
+    for a replay (``replayed``) on the recorder's arrival clock: a replay republishes the
+    recorded bytes, the first run's stamps included. None if no step was compiled."""
+    def at(r):
+        return r.recv_ns if replayed else r.t_pub
+
+    steps = [at(r) for r in rows if r.key == "pad/script/step"]
+    inputs = [at(r) for r in rows if r.key.startswith(("pad/sensor/", "pad/truth/"))]
     if not steps or not inputs:
         return None
     return round((max(steps) - min(inputs)) / 1e9, 2)

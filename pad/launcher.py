@@ -469,7 +469,9 @@ def status_table(launcher: Launcher):
     from rich.table import Table
 
     t = Table(title=f"graph {launcher.graph.name} on {launcher.endpoint}", expand=False,
-              caption=f"graph memory (PSS summed): {launcher.peak_pss_kb / 1024:.0f} MB at peak")
+              caption=f"graph memory (PSS summed): {launcher.peak_pss_kb / 1024:.0f} MB at peak; "
+                      f"the actors' CPU: "
+                      f"{sum(c.cpu_total_s for c in launcher.children.values()):.0f} s")
     for col in ("actor", "kind", "pid", "state", "in", "out", "rejected", "dropped", "queue",
                 "restarts", "peak RSS MB", "CPU s"):
         t.add_column(col, justify="right" if col not in ("actor", "kind", "state") else "left")

@@ -90,19 +90,24 @@ def test_demo_runs_end_to_end(tmp_path, endpoint, small_pad_model):
     assert res2["counts"].get("pad/truth/body", 0) == 0   # no simulator in that graph
 
 
-def test_perception_time_is_read_on_the_recorders_clock():
-    """A replay republishes recorded bytes, publication stamps of the first run included: the
-    perception time runs from the first sensor message's arrival to the last script step's."""
+def test_perception_time_of_a_replay_is_read_on_the_recorders_clock():
+    """A replay republishes recorded bytes, publication stamps of the first run included: its
+    perception time runs from the first sensor message's arrival to the last script step's. A
+    live run's is on the publication stamps (a restarted recorder stamps what it recovers
+    with the time it recovered it)."""
     from types import SimpleNamespace as Row
 
     from pad.demo import perception_time_s
 
-    first_run = 1_000 * 10 ** 9
-    rows = [Row(key="pad/sensor/skeleton", t_pub=first_run, recv_ns=5_000 * 10 ** 9),
-            Row(key="pad/recog/low", t_pub=5_001 * 10 ** 9, recv_ns=5_001 * 10 ** 9),
-            Row(key="pad/script/step", t_pub=5_020 * 10 ** 9, recv_ns=5_020 * 10 ** 9 + 5)]
-    assert perception_time_s(rows) == 20.0
-    assert perception_time_s(rows[:2]) is None       # no step compiled
+    s = 10 ** 9
+    replay = [Row(key="pad/sensor/skeleton", t_pub=1_000 * s, recv_ns=5_000 * s),
+              Row(key="pad/recog/low", t_pub=5_001 * s, recv_ns=5_001 * s),
+              Row(key="pad/script/step", t_pub=5_020 * s, recv_ns=5_020 * s + 5)]
+    assert perception_time_s(replay, replayed=True) == 20.0
+    assert perception_time_s(replay[:2], replayed=True) is None      # no step compiled
+    recovered = [Row(key="pad/sensor/skeleton", t_pub=5_000 * s, recv_ns=5_015 * s),
+                 Row(key="pad/script/step", t_pub=5_030 * s, recv_ns=5_030 * s)]
+    assert perception_time_s(recovered) == 30.0
 
 
 def test_demo_trains_first_when_the_model_is_missing_or_the_default_one_is_stale(tmp_path,
