@@ -314,10 +314,13 @@ def cmd_topic(args) -> int:
             n = [0]
             done = threading.Event()
 
+            from pad.bus import keys
+
             def on_sample(s):
                 payload = s.payload.to_bytes()
+                want = keys.schema_of(str(s.key_expr))   # the schema the key carries, if PAD's
                 try:
-                    hdr, msg = S.decode(payload, str(s.key_expr))
+                    hdr, msg = S.decode(payload, str(s.key_expr), (want,) if want else None)
                     text = f"{s.key_expr} {hdr.schema} v{hdr.v} src={hdr.src} seq={hdr.seq}: {msg}"
                 except S.SchemaError as e:
                     text = f"{s.key_expr} REJECTED: {e}"
@@ -356,6 +359,12 @@ def cmd_topic(args) -> int:
                 msg = cls(**fields)
             except (ValueError, TypeError) as e:
                 raise UserError(f"pad topic pub: {e}") from None
+            from pad.bus import keys
+
+            want = keys.schema_of(args.key)
+            if want is not None and want is not cls:
+                raise UserError(f"pad topic pub: {args.key} carries {want.SCHEMA}, not "
+                                f"{cls.SCHEMA} (`pad schemas` lists each key's schema)")
             pub = Publisher(session, args.key, cls, args.src)
             time.sleep(0.5)  # let the subscriptions arrive
             for i in range(args.count):

@@ -218,3 +218,14 @@ def test_the_byte_level_finiteness_check_misses_no_nan_or_inf(bad):
         with pytest.raises(S.SchemaError, match="NaN"):
             S.decode(msgpack.packb(d), "pad/sensor/glove", (S.GloveFrame,))
     assert S.decode(good, "pad/sensor/glove", (S.GloveFrame,))[1].angles[0, 2] == np.float32(-3e38)
+
+
+def test_every_key_names_the_schema_it_carries():
+    """bus.keys.schema_of: fixed keys, per-actor keys (pad/status/{actor}), and None for keys
+    PAD does not define (`pad topic echo` then takes any registered schema)."""
+    from pad.bus import keys
+
+    assert keys.schema_of("pad/sensor/force") is S.ForceFrame
+    assert keys.schema_of("pad/status/objects") is S.Status
+    assert keys.schema_of("pad/error/actions") is S.Rejection
+    assert keys.schema_of("pad/status/a/b") is None and keys.schema_of("pad/mine") is None

@@ -5,7 +5,10 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
+
+from pad import schemas as S
 
 
 from .conftest import run_pad
@@ -13,14 +16,21 @@ from .conftest import run_pad
 
 def test_topic_pub_echo_list_and_hz(router, endpoint):
     echo = subprocess.Popen([sys.executable, "-m", "pad.cli", "topic", "echo", "pad/sensor/force",
-                             "--count", "3", "--timeout", "60"], stdout=subprocess.PIPE, text=True)
+                             "--count", "4", "--timeout", "60"], stdout=subprocess.PIPE, text=True)
     time.sleep(2.0)
     r = run_pad("topic", "pub", "pad/sensor/force", "--schema", "pad.ForceFrame", "--count", "3",
                 "--data", '{"force": [0.1, 0.2, 0.3, 0.4], "valid": [true, true, true, false]}')
     assert r.returncode == 0, r.stderr
+    # a well-formed message of another schema on the key: echo rejects it, naming the key's
+    router.put("pad/sensor/force", S.encode(S.Tick(n=0, values=np.zeros(16)), src="wrong",
+                                            seq=0, t_src=1, t_pub=1))
     out, _ = echo.communicate(timeout=60)
     lines = [ln for ln in out.splitlines() if ln.startswith("pad/sensor/force")]
-    assert len(lines) == 3 and "pad.ForceFrame v1 src=cli seq=0" in lines[0]
+    assert len(lines) == 4 and "pad.ForceFrame v1 src=cli seq=0" in lines[0]
+    assert "REJECTED" in lines[3] and "this key carries pad.ForceFrame" in lines[3]
+    wrong = run_pad("topic", "pub", "pad/sensor/force", "--schema", "pad.Tick",
+                    "--data", '{"n": 0, "values": [0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0]}')
+    assert wrong.returncode == 2 and "carries pad.ForceFrame, not pad.Tick" in wrong.stderr
 
     bad = run_pad("topic", "pub", "pad/sensor/force", "--schema", "pad.ForceFrame",
                   "--data", '{"force": [2, 0, 0, 0], "valid": [true, true, true, true]}')
