@@ -709,6 +709,13 @@ async def serve(run: RunFn, cfg: Any, *, name: str, kind: str, bus: BusConfig,
             await task
         except asyncio.CancelledError:
             pass
+        except (ValueError, OSError) as e:
+            if node._token is not None:      # it was running: a fault, with its traceback
+                log.exception("actor %s failed", name)
+                code = 1
+            else:   # before it was ready: its parameters or files (a model, a recording)
+                log.error("actor %s cannot start: %s", name, _one_line(e))
+                code = 2
         except Exception:
             log.exception("actor %s failed", name)
             code = 1
@@ -732,3 +739,12 @@ async def serve(run: RunFn, cfg: Any, *, name: str, kind: str, bus: BusConfig,
         node.close()
         session.close()
     return code
+
+
+def _one_line(e: BaseException) -> str:
+    """An error as one line: OSError's file and reason, else its text."""
+    if isinstance(e, OSError) and e.filename:
+        return f"{e.filename}: {e.strerror}"
+    if isinstance(e, UnicodeDecodeError):
+        return f"a file is not UTF-8 text ({e.reason} at byte {e.start})"
+    return str(e)

@@ -413,7 +413,8 @@ class ActionHMMs:
             with np.load(path, allow_pickle=False) as z:
                 header = json.loads(bytes(z["header"]).decode())
                 arrays = {k: z[k] for k in z.files if k != "header"}
-        except (OSError, ValueError, KeyError, zipfile.BadZipFile, json.JSONDecodeError) as e:
+        except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile,
+                json.JSONDecodeError) as e:
             raise ModelFileError(f"{path}: not a PAD action-HMM file ({e})") from None
         if header.get("format") != FORMAT:
             raise ModelFileError(f"{path}: format is {header.get('format')!r}, expected {FORMAT!r}")

@@ -101,8 +101,10 @@ class RecognizerModel:
             raise ModelFileError(f"{head}: no such model file (train one with `pad train`)")
         try:
             h = json.loads(head.read_text())
-        except ValueError as e:
+        except ValueError as e:     # UnicodeDecodeError among them
             raise ModelFileError(f"{head}: not JSON ({e})") from None
+        if not isinstance(h, dict):
+            raise ModelFileError(f"{head}: a JSON object expected, got {type(h).__name__}")
         if h.get("format") != MODEL_FORMAT or h.get("version") != MODEL_VERSION:
             raise ModelFileError(f"{head}: format {h.get('format')!r} version "
                                  f"{h.get('version')!r}, expected {MODEL_FORMAT!r} "
@@ -115,6 +117,11 @@ class RecognizerModel:
             raise ModelFileError(f"{head}: trained on features version {version} but this PAD "
                                  f"computes version {FEATURES_VERSION} (2: the wrist angles as "
                                  "motion): retrain with `pad train`")
+        for k, kind in (("actions", list), ("parts", list), ("tools", list),
+                        ("object_classes", list), ("side", int)):
+            if not isinstance(h.get(k), kind) or isinstance(h.get(k), bool):
+                what = "an integer" if kind is int else "a list"
+                raise ModelFileError(f"{head}: field {k!r} must be {what}, got {h.get(k)!r}")
         bank = ActionHMMs.load(folder / "action_hmms.npz", expect_features=len(FEATURES))
         if set(bank.actions) != set(h["actions"]):
             raise ModelFileError(f"{folder / 'action_hmms.npz'}: actions {bank.actions} do not "
@@ -122,8 +129,8 @@ class RecognizerModel:
         try:
             with np.load(folder / "priors.npz") as z:
                 p_apt, p_dec = z["p_a_given_pt"], z["p_decided"]
-        except (OSError, KeyError, ValueError) as e:
-            raise ModelFileError(f"{folder / 'priors.npz'}: {e}") from None
+        except (OSError, KeyError, ValueError, EOFError) as e:
+            raise ModelFileError(f"{folder / 'priors.npz'}: {e or type(e).__name__}") from None
         want = (len(h["parts"]), len(h["tools"]), len(h["actions"]))
         if p_apt.shape != want:
             raise ModelFileError(f"{folder / 'priors.npz'}: P(A | P, T) has shape "

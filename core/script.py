@@ -214,9 +214,15 @@ def parse_step(step_json: str, where: str = "step") -> SkillStep:
 
 def read(path: str | Path, **vocab) -> SkillScript:
     path = Path(path)
+    if path.is_dir():
+        raise ScriptError(f"{path}: a folder, not a skill script file")
     if not path.is_file():
         raise ScriptError(f"{path}: no such file")
-    return parse(path.read_text(), str(path), **vocab)
+    try:
+        text = path.read_text()
+    except UnicodeDecodeError:
+        raise ScriptError(f"{path}: not a text (JSON) file") from None
+    return parse(text, str(path), **vocab)
 
 
 def _check_T(T, at: str) -> np.ndarray:

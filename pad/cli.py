@@ -9,6 +9,7 @@ import argparse
 import asyncio
 import dataclasses
 import json
+import math
 import logging
 import signal
 import sys
@@ -349,14 +350,28 @@ def cmd_topic(args) -> int:
         elif args.topic_cmd == "pub":
             from pad.bus import Publisher
 
+            if "*" in args.key or "$" in args.key:
+                raise UserError(f"pad topic pub: {args.key!r} is a pattern; publish on one key")
             try:
                 cls = S.latest(args.schema)
-                fields = json.loads(args.data)
+                try:
+                    fields = json.loads(args.data)
+                except ValueError as e:
+                    raise ValueError(f"--data is not JSON ({e})") from None
+                if not isinstance(fields, dict):
+                    raise ValueError(f"--data must be a JSON object of {cls.SCHEMA}'s fields, "
+                                     f"got {type(fields).__name__}")
                 for spec in cls.FIELDS:
                     if spec.type.__name__ == "ndarray" and spec.name in fields:
                         import numpy as np
-                        fields[spec.name] = np.asarray(fields[spec.name], dtype=spec.meta.dtype)
+                        try:
+                            fields[spec.name] = np.asarray(fields[spec.name],
+                                                           dtype=spec.meta.dtype)
+                        except (ValueError, TypeError) as e:
+                            raise ValueError(f"field {spec.name!r}: {e}") from None
                 msg = cls(**fields)
+                # what every subscriber will check (types, ranges, finiteness), checked first
+                S.decode(S.encode(msg, src=args.src, seq=0, t_src=0, t_pub=0), args.key, (cls,))
             except (ValueError, TypeError) as e:
                 raise UserError(f"pad topic pub: {e}") from None
             from pad.bus import keys
@@ -536,13 +551,18 @@ def cmd_sim_reach(args) -> int:
 
 
 def check_out_folder(out: str, option: str = "--out") -> None:
-    """A folder to write into: it, or the nearest of its parents that exists, must be a folder
-    (checked before any work, not found out when the first file is written)."""
+    """A folder to write into: it, or the nearest of its parents that exists, must be a folder,
+    and it is made now (checked before any work, not found out when the first file is
+    written: an --out under /proc fails here)."""
     p = Path(out)
     while not p.exists() and p != p.parent:
         p = p.parent
     if p.exists() and not p.is_dir():
         raise UserError(f"{option} {out}: {p} is a file, not a folder")
+    try:
+        Path(out).mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise UserError(f"{option} {out}: cannot make the folder ({e.strerror})") from None
 
 
 def cmd_dataset(args) -> int:
@@ -808,6 +828,8 @@ def _number(kind, low: float, inclusive: bool = True, high: float | None = None)
             v = kind(text)
         except ValueError:
             raise argparse.ArgumentTypeError(f"{text!r} is not {what}") from None
+        if kind is float and not math.isfinite(v):
+            raise argparse.ArgumentTypeError(f"{text!r} is not a finite number")
         if not (v >= low if inclusive else v > low) or (high is not None and not v < high):
             raise argparse.ArgumentTypeError(f"{text} must be {limits}")
         return v
@@ -833,7 +855,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--pipeline", default="pad", choices=("pad", "table-lift", "bus-check"),
                    help="the same as TASK")
     p.add_argument("--out", default="pad-out/demo", help="output folder (recording, reports)")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=COUNT, default=0)
     p.add_argument("--subject", default="fine:1", help="fine:ID, breakfast:ID or random:N:SEED")
     p.add_argument("--speed", default="realtime", choices=("realtime", "max"),
                    help="real time, or as fast as possible")
@@ -867,7 +889,7 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--speed", default="realtime", choices=("realtime", "max"),
                    help="realtime: the scene at 10 fps (78 s), the flood over its first 50 s; "
                         "max: both as fast as they go (for small counts)")
-    q.add_argument("--seed", type=int, default=0)
+    q.add_argument("--seed", type=COUNT, default=0)
     q.add_argument("--out", default="pad-out/chaos", help="folder for the two recordings")
     q.add_argument("--json", action="store_true")
     q.set_defaults(fn=cmd_chaos)
@@ -876,7 +898,7 @@ def build_parser() -> argparse.ArgumentParser:
                                       "compared with a clean run")
     q.add_argument("--faults", default="drop=0.2,nan=0.02,dup=0.02,swap=0.02")
     q.add_argument("--silence", default="glove=25", metavar="SENSOR=SECONDS")
-    q.add_argument("--seed", type=int, default=0)
+    q.add_argument("--seed", type=COUNT, default=0)
     q.add_argument("--out", default="pad-out/chaos-sensors", help="folder for the two demos")
     q.add_argument("--json", action="store_true")
     q.set_defaults(fn=cmd_chaos_sensors)
@@ -885,7 +907,7 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--actors", default="", help="comma-separated actors (default: all 15)")
     q.add_argument("--at", type=_number(float, 0, False, 1), default=0.4,
                    help="kill time as a fraction of the clean run's perception time")
-    q.add_argument("--seed", type=int, default=0)
+    q.add_argument("--seed", type=COUNT, default=0)
     q.add_argument("--out", default="pad-out/chaos-kill", help="folder for the demos")
     q.add_argument("--json", action="store_true")
     q.set_defaults(fn=cmd_chaos_kill)
@@ -993,7 +1015,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="executions per action, training subject")
     q.add_argument("--test", type=POSITIVE_INT, default=8,
                    help="executions per action, each test subject")
-    q.add_argument("--seed", type=int, default=0)
+    q.add_argument("--seed", type=COUNT, default=0)
     q.add_argument("--png", default="pad-out/separability.png", help="confusion matrices picture")
     q.add_argument("--json", action="store_true")
     q.set_defaults(fn=cmd_sim)
@@ -1007,7 +1029,7 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--repeats", type=POSITIVE_INT, default=None,
                    help="repeats of the scenario's actions (default 2; an assembly routine is "
                         "performed once)")
-    q.add_argument("--seed", type=int, default=0)
+    q.add_argument("--seed", type=COUNT, default=0)
     q.add_argument("--json", action="store_true")
     q.set_defaults(fn=cmd_sim_reach)
 
@@ -1017,7 +1039,7 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--scenario", required=True, help="pad | four-step | fine | pad-actions | breakfast")
     q.add_argument("--subjects", default="fine", help="breakfast | fine | fine:1,2 | random:N:SEED")
     q.add_argument("--repeats", type=POSITIVE_INT, default=1)
-    q.add_argument("--seed", type=int, default=0)
+    q.add_argument("--seed", type=COUNT, default=0)
     q.add_argument("--out", required=True)
     q.add_argument("--json", action="store_true")
     q.set_defaults(fn=cmd_dataset)
@@ -1036,7 +1058,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("execute", help="run a skill script on the simulated Baxter, through the "
                                        "executor actor")
     p.add_argument("file", help="a pad.SkillScript JSON file (`pad demo` writes one)")
-    p.add_argument("--seed", type=int, default=0, help="table layout, tracker noise, calibration")
+    p.add_argument("--seed", type=COUNT, default=0, help="table layout, tracker noise, calibration")
     p.add_argument("--out", default="pad-out/execute", help="output folder (the recording)")
     p.add_argument("--json", action="store_true")
     p.set_defaults(fn=lambda a: __import__("pad.execute_cmd", fromlist=["run_execute"])
@@ -1048,7 +1070,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="training sessions of the 9 actions")
     p.add_argument("--objects", default=str(OBJECT_CONFUSION),
                    help="the object recognizer's measured confusion (JSON)")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=COUNT, default=0)
     p.add_argument("--evidence", choices=EVIDENCE, default="soft",
                    help="what the high-level HMM is trained on and given of each step: the "
                         "share of its windows deciding each action (soft) or its decided "
@@ -1075,7 +1097,7 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--json", action="store_true")
     q.set_defaults(fn=cmd_bench)
     q = bs.add_parser("recognition", help="the online recognition stack against hmmlearn score()")
-    q.add_argument("--seed", type=int, default=0)
+    q.add_argument("--seed", type=COUNT, default=0)
     q.add_argument("--repeats", type=POSITIVE_INT, default=3, help="training session repeats")
     q.add_argument("--frames", type=POSITIVE_INT, default=4000, help="frames through the stack")
     q.add_argument("--baseline-frames", type=int, default=600, help="frames through hmmlearn")
@@ -1084,7 +1106,7 @@ def build_parser() -> argparse.ArgumentParser:
     q.set_defaults(fn=cmd_bench)
     q = bs.add_parser("registration", help="the nut's state estimate, multi-start ICP and "
                                            "RANSAC seeds against one thread / one start")
-    q.add_argument("--seed", type=int, default=0)
+    q.add_argument("--seed", type=COUNT, default=0)
     q.add_argument("--repeats", type=POSITIVE_INT, default=5, help="alternating rounds (median)")
     q.add_argument("--json", action="store_true")
     q.set_defaults(fn=cmd_bench)
@@ -1095,7 +1117,7 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--json", action="store_true")
     q.set_defaults(fn=cmd_bench)
     q = bs.add_parser("sim", help="the simulated demonstrator and body sensors against real time")
-    q.add_argument("--seed", type=int, default=0)
+    q.add_argument("--seed", type=COUNT, default=0)
     q.add_argument("--json", action="store_true")
     q.set_defaults(fn=cmd_bench)
     return ap
@@ -1111,10 +1133,25 @@ def main(argv: list[str] | None = None) -> int:
     except UserError as e:
         print(f"pad: error: {e}", file=sys.stderr)
         return EXIT_USAGE
-    except (FileExistsError, NotADirectoryError, IsADirectoryError, PermissionError) as e:
-        # a path the user gave that is the wrong kind of thing (a file where a folder goes)
+    except (FileExistsError, NotADirectoryError, IsADirectoryError, PermissionError,
+            FileNotFoundError) as e:
+        # a path the user gave that is the wrong kind of thing (a file where a folder goes), or
+        # one that cannot be made (an --out under /proc)
         print(f"pad: error: {e.filename}: {e.strerror}" if e.filename else f"pad: error: {e}",
               file=sys.stderr)
+        return EXIT_USAGE
+    except UnicodeDecodeError as e:   # a file the user gave is not text (each reader names it
+        print(f"pad: error: a file given is not UTF-8 text ({e.reason} at byte {e.start})",
+              file=sys.stderr)      # where it can; this is the fallback)
+        return EXIT_USAGE
+    except Exception as e:
+        import zenoh
+
+        if not isinstance(e, zenoh.ZError):
+            raise
+        # a key expression or endpoint zenoh refused (`pad topic echo 'a//b'`)
+        text = (str(e).splitlines() or [type(e).__name__])[0].split(" at /")[0]  # no Rust paths
+        print(f"pad: error: zenoh: {text}", file=sys.stderr)
         return EXIT_USAGE
     except KeyboardInterrupt:
         return 130

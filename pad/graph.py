@@ -22,6 +22,7 @@ A graph file is TOML, the one place where the wiring lives (like dora's ``datafl
 """
 from __future__ import annotations
 
+import math
 import re
 import tomllib
 from dataclasses import dataclass, field
@@ -98,6 +99,8 @@ def parse_graph(text: str, source: str = "<graph>") -> Graph:
     if unknown:
         raise err(unknown[0], None, "unknown table (expected [graph] and [actors.NAME])")
     g = doc.get("graph", {})
+    if not isinstance(g, dict):
+        raise err("graph", None, "must be a table")
     known_g = {"name", "endpoint", "stop_when", "drain_s", "finish_ignores", "unresponsive_s"}
     for k in g:
         if k not in known_g:
@@ -126,7 +129,7 @@ def parse_graph(text: str, source: str = "<graph>") -> Graph:
         if type(max_restarts) is not int or max_restarts < 0:
             raise err(table, "max_restarts", f"must be an integer ≥ 0, got {max_restarts!r}")
         backoff = t.get("backoff_s", 0.2)
-        if type(backoff) not in (int, float) or backoff < 0:
+        if type(backoff) not in (int, float) or not backoff >= 0 or not math.isfinite(backoff):
             raise err(table, "backoff_s", f"must be a number ≥ 0, got {backoff!r}")
         params = t.get("params", {})
         if not isinstance(params, dict):
@@ -141,24 +144,30 @@ def parse_graph(text: str, source: str = "<graph>") -> Graph:
         if type(remote) is not bool:
             raise err(table, "remote", f"must be true or false, got {remote!r}")
         specs.append(ActorSpec(name, kind, params, restart, max_restarts, float(backoff), remote))
-    stop_when = tuple(g.get("stop_when", ()))
+    stop_when = g.get("stop_when", [])
+    if not isinstance(stop_when, list) or not all(isinstance(n, str) for n in stop_when):
+        raise err("graph", "stop_when", f"must be a list of actor names, got {stop_when!r}")
+    stop_when = tuple(stop_when)
     names = {s.name for s in specs}
     for n in stop_when:
         if n not in names:
             raise err("graph", "stop_when", f"names {n!r}, which is not an actor of this graph")
     ignores = g.get("finish_ignores", [])
-    if not isinstance(ignores, list):
+    if not isinstance(ignores, list) or not all(isinstance(n, str) for n in ignores):
         raise err("graph", "finish_ignores", f"must be a list of actor names, got {ignores!r}")
     for n in ignores:
         if n not in names:
             raise err("graph", "finish_ignores",
                       f"names {n!r}, which is not an actor of this graph")
     drain = g.get("drain_s", 1.0)
-    if type(drain) not in (int, float) or drain < 0:
+    if type(drain) not in (int, float) or not drain >= 0 or not math.isfinite(drain):
         raise err("graph", "drain_s", f"must be a number ≥ 0, got {drain!r}")
     unresp = g.get("unresponsive_s", 5.0)
-    if type(unresp) not in (int, float) or unresp <= 0:
+    if type(unresp) not in (int, float) or not unresp > 0 or not math.isfinite(unresp):
         raise err("graph", "unresponsive_s", f"must be a number > 0, got {unresp!r}")
+    for k in ("name", "endpoint"):
+        if k in g and not isinstance(g[k], str):
+            raise err("graph", k, f"must be a string, got {g[k]!r}")
     return Graph(g.get("name", Path(source).stem), tuple(specs), g.get("endpoint"), stop_when,
                  float(drain), source, finish_ignores=tuple(ignores),
                  unresponsive_s=float(unresp))
@@ -170,4 +179,6 @@ def load_graph(path: str | Path) -> Graph:
         text = path.read_text()
     except OSError as e:
         raise GraphError(f"{path}: cannot read ({e.strerror})") from None
+    except UnicodeDecodeError:
+        raise GraphError(f"{path}: not a text (TOML) file") from None
     return parse_graph(text, str(path))

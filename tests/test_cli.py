@@ -78,6 +78,8 @@ def test_readme_carries_the_current_schema_reference():
     (("actor", "ticker", "--inbox", "0"), "--inbox"),
     (("demo", "bus-check", "--frames", "0"), "--frames"),
     (("train", "--repeats", "0"), "--repeats"),
+    (("eval", "breakfast", "--seed", "-1"), "--seed"),        # numpy refuses negative seeds
+    (("bench", "sim", "--seed", "-1"), "--seed"),
 ])
 def test_bad_option_values_are_usage_errors_naming_the_option(args, option):
     r = run_pad(*args)
@@ -93,6 +95,46 @@ def test_wrong_kinds_of_input_name_the_mistake(tmp_path):
     _one_line_error(run_pad("dataset", "generate", "--scenario", "fine", "--subjects", "fine:1",
                             "--out", str(a_file / "x")), "a-file is a file, not a folder")
     _one_line_error(run_pad("execute", str(a_file)), "a-file: not JSON")
+
+
+def test_files_that_are_not_text_and_keys_zenoh_refuses_are_one_line_errors(tmp_path,
+                                                                            endpoint):
+    """Session 27's battery of a careless user's inputs, each once: a binary file given as a
+    script, a graph or a model; an --out that cannot be made; key expressions zenoh refuses;
+    an infinite duration; a message pub would send that no subscriber accepts."""
+    garbage = tmp_path / "garbage"
+    garbage.write_bytes(b"\xff\xfe\x00 not text")
+    _one_line_error(run_pad("script", "show", str(garbage)), "garbage: not a text (JSON) file")
+    _one_line_error(run_pad("script", "show", str(tmp_path)), "a folder, not a skill script")
+    _one_line_error(run_pad("up", str(garbage)), "garbage: not a text (TOML) file")
+    model = tmp_path / "model"
+    model.mkdir()
+    (model / "model.json").write_text("[1]")
+    _one_line_error(run_pad("demo", "--model", str(model), "--out", str(tmp_path / "d")),
+                    "model.json: a JSON object expected, got list")
+    _one_line_error(run_pad("dataset", "generate", "--scenario", "fine", "--subjects", "fine:1",
+                            "--out", "/proc/pad-x"), "--out /proc/pad-x: cannot make the folder")
+    _one_line_error(run_pad("topic", "echo", "a//b", "--timeout", "1"), "zenoh: Invalid Key Expr")
+    r = run_pad("topic", "echo", "a//b", "--timeout", "1")
+    assert "/root/" not in r.stderr and ".rs:" not in r.stderr     # no Rust source paths
+    _one_line_error(run_pad("topic", "pub", "pad/**", "--schema", "pad.Tick", "--data", "{}"),
+                    "'pad/**' is a pattern")
+    tick = '{"n": "x", "values": [0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0]}'
+    _one_line_error(run_pad("topic", "pub", "pad/test/tick", "--schema", "pad.Tick", "--data",
+                            tick), "field 'n'")
+    _one_line_error(run_pad("topic", "pub", "pad/test/tick", "--schema", "pad.Tick", "--data",
+                            "null"), "--data must be a JSON object")
+    r = run_pad("topic", "list", "--duration", "inf")
+    assert r.returncode == 2 and "Traceback" not in r.stderr and "finite" in r.stderr
+
+
+def test_an_actor_that_cannot_start_says_why_in_one_line(tmp_path):
+    """Its parameters name a file that is not there: one line, exit code 2 — not a traceback
+    (after it is ready, a fault keeps its traceback for the developer)."""
+    r = run_pad("actor", "actions", "--no-wait", "--param", f"model={tmp_path / 'none'}",
+                timeout=120)
+    assert r.returncode == 2, (r.returncode, r.stderr)
+    assert "Traceback" not in r.stderr and "cannot start" in r.stderr and "none" in r.stderr
 
 
 def test_demo_checks_its_options_before_it_touches_the_last_script(tmp_path, small_pad_model):

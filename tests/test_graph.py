@@ -37,6 +37,15 @@ def test_good_graph_parses():
     ("[graph]\nname = 'x'\n", "the graph lists no actors"),
     ("[actors.ticker\n", "g.toml: "),
     ("[actors.'bad name']\nkind = 'ticker'\n", "becomes one key chunk"),
+    # session 27: a NaN never ends a graph's drain, and the wrong types crashed the parser
+    ("[graph]\ndrain_s = nan\n[actors.ticker]\n", "[graph.drain_s] must be a number ≥ 0, got nan"),
+    ("[graph]\nunresponsive_s = inf\n[actors.ticker]\n", "[graph.unresponsive_s] must be"),
+    ("[actors.ticker]\nbackoff_s = nan\n", "[actors.ticker.backoff_s] must be a number ≥ 0"),
+    ("graph = 5\n[actors.ticker]\n", "[graph] must be a table"),
+    ("[graph]\nstop_when = 'ticker'\n[actors.ticker]\n", "[graph.stop_when] must be a list"),
+    ("[graph]\nfinish_ignores = [[1]]\n[actors.ticker]\n", "[graph.finish_ignores] must be"),
+    ("[graph]\nname = 5\n[actors.ticker]\n", "[graph.name] must be a string, got 5"),
+    ("[graph]\nendpoint = 5\n[actors.ticker]\n", "[graph.endpoint] must be a string"),
 ])
 def test_mistakes_name_file_line_and_key(text, words):
     with pytest.raises(GraphError) as e:

@@ -15,12 +15,14 @@ OBJECT_CONFUSION = Path(__file__).with_name("object_confusion.json")
 
 
 def add_parsers(sub, fn) -> None:
+    from pad.cli import COUNT      # (pad.cli imports this module only when it builds its parser)
+
     p = sub.add_parser("eval", help="reproduce the dissertation's result tables")
     es = p.add_subparsers(dest="eval_cmd", required=True)
 
     def finish(q):
         """The options every evaluation ends with: --seed, --out (pictures), --json."""
-        q.add_argument("--seed", type=int, default=0)
+        q.add_argument("--seed", type=COUNT, default=0)
         q.add_argument("--out", default="pad-out/eval", help="folder for the PNG pictures")
         q.add_argument("--json", action="store_true")
         q.set_defaults(fn=fn)
