@@ -9,8 +9,8 @@ import argparse
 import asyncio
 import dataclasses
 import json
-import math
 import logging
+import math
 import signal
 import sys
 import time
