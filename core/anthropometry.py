@@ -160,9 +160,13 @@ def subject_set(spec: str) -> tuple[Subject, ...]:
     if name == "random":
         n, _, seed = rest.partition(":")
         try:
-            return random_subjects(int(n), int(seed or 0))
+            n_, seed_ = int(n), int(seed or 0)
         except ValueError:
             raise ValueError(f"subjects {spec!r}: expected random:N:SEED with integers") from None
+        if n_ < 1 or seed_ < 0:
+            raise ValueError(f"subjects {spec!r}: expected random:N:SEED with N ≥ 1 and "
+                             "SEED ≥ 0")
+        return random_subjects(n_, seed_)
     table = {"breakfast": BREAKFAST_SUBJECTS, "fine": FINE_SUBJECTS}.get(name)
     if table is None:
         raise ValueError(f"subjects {spec!r}: expected breakfast, fine or random:N:SEED "

@@ -225,7 +225,7 @@ def cmd_replay(args) -> int:
     else:
         try:
             speed = float(args.speed)
-            if speed <= 0:
+            if not speed > 0 or not math.isfinite(speed):
                 raise ValueError
         except ValueError:
             raise UserError(f"--speed {args.speed!r}: expected a positive number or 'max'") from None
@@ -483,6 +483,9 @@ def cmd_sim(args) -> int:
         subjects = subject_set(args.subjects)
     except ValueError as e:
         raise UserError(str(e)) from None
+    if Path(args.png).is_dir():
+        raise UserError(f"--png {args.png}: a folder; give the picture's file name")
+    check_out_folder(str(Path(args.png).parent), "--png")
     n_actions = len({a for acts, _ in GROUPS.values() for a in acts})
     advance, close = _progress(n_actions * len(subjects), "rendering executions")
     try:
@@ -610,6 +613,7 @@ def run_with_status(title: str, work):
 def cmd_eval(args) -> int:
     from pad.evals.cli import run
 
+    check_out_folder(args.out)   # its pictures: a file there fails now, not after the run
     res = run_with_status(f"pad eval {args.eval_cmd}",
                           lambda progress: run(args, progress,
                                                print_md=lambda md: print(md + "\n")))
@@ -625,6 +629,7 @@ def cmd_eval(args) -> int:
 def cmd_train(args) -> int:
     from pad.training import train_pad_model
 
+    check_out_folder(args.out)   # the model folder
     model = run_with_status("pad train", lambda progress: train_pad_model(
         args.out, args.objects, args.repeats, args.seed, progress, args.evidence,
         args.votes_from))
@@ -713,6 +718,8 @@ def cmd_chaos_kill(args) -> int:
     from pad.chaos import kills
 
     actors = [a.strip() for a in args.actors.split(",") if a.strip()] if args.actors else None
+    if args.actors and not actors:
+        raise UserError(f"--actors {args.actors!r}: no actor named (leave it out for all)")
     check_out_folder(args.out)
     _stop_children_on_sigterm()
     try:
@@ -962,7 +969,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--replace", action="append", default=[], metavar="GLOB",
                    help="replay these keys and mute the live publishers on them (repeatable)")
     p.add_argument("--loop", action="store_true")
-    p.add_argument("--wait-subscribers", type=float, default=2.0, metavar="S",
+    p.add_argument("--wait-subscribers", type=NONNEG_FLOAT, default=2.0, metavar="S",
                    help="wait up to S seconds for subscribers on every key before sending")
     p.add_argument("--json", action="store_true")
     _bus_args(p)
@@ -1092,7 +1099,7 @@ def build_parser() -> argparse.ArgumentParser:
     q = bs.add_parser("bus", help="PAD's bus layer against raw zenoh + msgpack")
     q.add_argument("--count", type=POSITIVE_INT, default=100_000,
                    help="messages per throughput run")
-    q.add_argument("--pings", type=int, default=2000, help="round trips per latency run")
+    q.add_argument("--pings", type=POSITIVE_INT, default=2000, help="round trips per latency run")
     q.add_argument("--repeats", type=POSITIVE_INT, default=5, help="alternating rounds (median)")
     q.add_argument("--json", action="store_true")
     q.set_defaults(fn=cmd_bench)
@@ -1100,7 +1107,8 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--seed", type=COUNT, default=0)
     q.add_argument("--repeats", type=POSITIVE_INT, default=3, help="training session repeats")
     q.add_argument("--frames", type=POSITIVE_INT, default=4000, help="frames through the stack")
-    q.add_argument("--baseline-frames", type=int, default=600, help="frames through hmmlearn")
+    q.add_argument("--baseline-frames", type=POSITIVE_INT, default=600,
+                   help="frames through hmmlearn")
     q.add_argument("--rounds", type=POSITIVE_INT, default=5, help="alternating rounds (median)")
     q.add_argument("--json", action="store_true")
     q.set_defaults(fn=cmd_bench)

@@ -44,6 +44,8 @@ def run_execute(args) -> int:
     from pad.recording import read_raw
 
     script = read_skill_script(args.file)
+    if not script.steps:
+        raise UserError(f"{args.file}: the script has no steps to execute")
     check_out_folder(args.out)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)

@@ -80,6 +80,9 @@ def test_readme_carries_the_current_schema_reference():
     (("train", "--repeats", "0"), "--repeats"),
     (("eval", "breakfast", "--seed", "-1"), "--seed"),        # numpy refuses negative seeds
     (("bench", "sim", "--seed", "-1"), "--seed"),
+    (("bench", "recognition", "--baseline-frames", "0"), "--baseline-frames"),
+    (("bench", "bus", "--pings", "0"), "--pings"),
+    (("replay", "x.rrd", "--wait-subscribers", "-5"), "--wait-subscribers"),
 ])
 def test_bad_option_values_are_usage_errors_naming_the_option(args, option):
     r = run_pad(*args)
@@ -126,6 +129,19 @@ def test_files_that_are_not_text_and_keys_zenoh_refuses_are_one_line_errors(tmp_
                             "null"), "--data must be a JSON object")
     r = run_pad("topic", "list", "--duration", "inf")
     assert r.returncode == 2 and "Traceback" not in r.stderr and "finite" in r.stderr
+    # checked before any work: counts of nothing, a file where the output folder goes, an
+    # empty script, a folder as a picture's name
+    _one_line_error(run_pad("dataset", "generate", "--scenario", "fine", "--subjects",
+                            "random:0:1", "--out", str(tmp_path / "ds")), "N ≥ 1")
+    _one_line_error(run_pad("train", "--out", str(garbage)), "is a file, not a folder")
+    _one_line_error(run_pad("eval", "registration", "--out", str(garbage)),
+                    "is a file, not a folder")
+    empty = tmp_path / "empty.json"
+    empty.write_text('{"format": "pad.SkillScript", "version": 1, "steps": []}')
+    _one_line_error(run_pad("execute", str(empty)), "no steps to execute")
+    _one_line_error(run_pad("sim", "separability", "--png", str(tmp_path)), "a folder")
+    _one_line_error(run_pad("replay", str(garbage), "--speed", "nan"), "--speed")
+    _one_line_error(run_pad("chaos", "kill", "--actors", ","), "no actor named")
 
 
 def test_an_actor_that_cannot_start_says_why_in_one_line(tmp_path):
