@@ -278,9 +278,24 @@ def cmd_rrd_info(args) -> int:
 
 # --- topics -------------------------------------------------------------------------------------
 
+def _warn_if_alone(session, args, wait_s: float = 1.0) -> None:
+    """One line on stderr when the session reached no router and no peer within ``wait_s``:
+    zenoh's peer mode does not fail on an endpoint nobody listens on, so a wrong --connect or
+    PAD_ENDPOINT would otherwise look like a quiet bus."""
+    deadline = time.monotonic() + wait_s
+    while time.monotonic() < deadline:
+        if list(session.info.routers_zid()) or list(session.info.peers_zid()):
+            return
+        time.sleep(0.05)
+    from pad.bus.session import default_endpoint
+
+    where = ", ".join(args.connect) or default_endpoint()
+    print(f"pad: warning: nothing reached at {where} (no router, no peer): is a graph or "
+          "`pad router` running there? (--connect, PAD_ENDPOINT)", file=sys.stderr)
+
+
 def cmd_topic(args) -> int:
     import threading
-
 
     session = _session(args)
     lock = threading.Lock()
@@ -299,6 +314,7 @@ def cmd_topic(args) -> int:
                             e[1] = "?"
 
             sub = session.declare_subscriber(args.key, on_sample)
+            _warn_if_alone(session, args)
             time.sleep(args.duration)
             sub.undeclare()
             from pad.bus import keys
@@ -332,11 +348,13 @@ def cmd_topic(args) -> int:
                         done.set()
 
             sub = session.declare_subscriber(args.key, on_sample)
+            _warn_if_alone(session, args)
             done.wait(args.timeout or None)
             sub.undeclare()
         elif args.topic_cmd == "hz":
             stamps: list[float] = []
             sub = session.declare_subscriber(args.key, lambda s: stamps.append(time.monotonic()))
+            _warn_if_alone(session, args)
             t_end = time.monotonic() + args.duration
             while time.monotonic() < t_end:
                 time.sleep(min(1.0, max(0.0, t_end - time.monotonic())))
@@ -381,6 +399,7 @@ def cmd_topic(args) -> int:
                 raise UserError(f"pad topic pub: {args.key} carries {want.SCHEMA}, not "
                                 f"{cls.SCHEMA} (`pad schemas` lists each key's schema)")
             pub = Publisher(session, args.key, cls, args.src)
+            _warn_if_alone(session, args, 0.5)
             time.sleep(0.5)  # let the subscriptions arrive
             for i in range(args.count):
                 pub.put(msg)

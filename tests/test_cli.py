@@ -271,3 +271,11 @@ def test_recognition_benchmark_scores_like_hmmlearn_over_alternating_rounds():
     assert res["max_abs_loglik_difference"] < 1e-9
     assert res["rounds"] == 2 and len(res["speedup_per_round"]) == 2
     assert res["models"] == 10 and res["frames"] == 300 and res["baseline_frames"] == 100
+
+
+def test_topic_commands_say_when_nothing_is_reachable(endpoint):
+    """zenoh's peer mode opens on an endpoint nobody listens on: a wrong --connect would look
+    like a quiet bus, so the topic commands say so (a warning; listening goes on)."""
+    r = run_pad("topic", "list", "--duration", "0.5")
+    assert r.returncode == 0 and "Traceback" not in r.stderr
+    assert f"nothing reached at {endpoint}" in r.stderr

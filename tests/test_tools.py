@@ -41,6 +41,7 @@ def test_topic_pub_echo_list_and_hz(router, endpoint):
     try:
         hz = run_pad("topic", "hz", "pad/test/tick", "--duration", "4", "--json")
         assert hz.returncode == 0, hz.stderr
+        assert "nothing reached" not in hz.stderr     # a router is there: no warning
         rate = json.loads(hz.stdout.strip().splitlines()[-1])["rate_hz"]
         assert 20 < rate < 80, rate  # a 50 Hz source, measured on a busy 2-core machine
         ls = run_pad("topic", "list", "--duration", "2", "--json")
