@@ -714,7 +714,9 @@ async def serve(run: RunFn, cfg: Any, *, name: str, kind: str, bus: BusConfig,
                 log.exception("actor %s failed", name)
                 code = 1
             else:   # before it was ready: its parameters or files (a model, a recording)
-                log.error("actor %s cannot start: %s", name, _one_line(e))
+                from pad.errors import one_line
+
+                log.error("actor %s cannot start: %s", name, one_line(e))
                 code = 2
         except Exception:
             log.exception("actor %s failed", name)
@@ -739,12 +741,3 @@ async def serve(run: RunFn, cfg: Any, *, name: str, kind: str, bus: BusConfig,
         node.close()
         session.close()
     return code
-
-
-def _one_line(e: BaseException) -> str:
-    """An error as one line: OSError's file and reason, else its text."""
-    if isinstance(e, OSError) and e.filename:
-        return f"{e.filename}: {e.strerror}"
-    if isinstance(e, UnicodeDecodeError):
-        return f"a file is not UTF-8 text ({e.reason} at byte {e.start})"
-    return str(e)

@@ -87,13 +87,16 @@ LOSSLESS = frozenset(s.key for s in KEYS if s.lossless and "{" not in s.key)
 SCHEMA_OF = {s.key: s.schema for s in KEYS if "{" not in s.key}
 
 
+#: each per-actor key as a pattern (``pad/status/*``) → the schema it carries
+_PER_ACTOR = tuple((re.sub(r"\{[^}]+\}", "*", s.key), s.schema) for s in KEYS if "{" in s.key)
+
+
 def schema_of(key: str) -> type | None:
     """The schema a data key carries — a fixed key of :data:`KEYS` or one of its per-actor
     keys (``pad/status/objects``); None for a key PAD does not define."""
     if key in SCHEMA_OF:
         return SCHEMA_OF[key]
-    return next((s.schema for s in KEYS if "{" in s.key
-                 and glob_match(key, re.sub(r"\{[^}]+\}", "*", s.key))), None)
+    return next((schema for pattern, schema in _PER_ACTOR if glob_match(key, pattern)), None)
 
 
 def check_actor_name(name: str) -> str:

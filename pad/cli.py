@@ -21,7 +21,7 @@ from pad import schemas as S
 EXIT_USAGE = 2
 
 
-from pad.errors import UserError  # noqa: E402  (re-exported: pad.cli.UserError)
+from pad.errors import UserError, one_line  # noqa: E402  (UserError re-exported: pad.cli.UserError)
 
 
 def _console():
@@ -1161,17 +1161,18 @@ def main(argv: list[str] | None = None) -> int:
         print(f"pad: error: {e}", file=sys.stderr)
         return EXIT_USAGE
     except (FileExistsError, NotADirectoryError, IsADirectoryError, PermissionError,
-            FileNotFoundError) as e:
-        # a path the user gave that is the wrong kind of thing (a file where a folder goes), or
-        # one that cannot be made (an --out under /proc)
-        print(f"pad: error: {e.filename}: {e.strerror}" if e.filename else f"pad: error: {e}",
-              file=sys.stderr)
+            FileNotFoundError, UnicodeDecodeError) as e:
+        # a path the user gave that is the wrong kind of thing (a file where a folder goes), one
+        # that cannot be made (an --out under /proc), or a file that is not text (each reader
+        # names it where it can; this is the fallback)
+        print(f"pad: error: {one_line(e)}", file=sys.stderr)
         return EXIT_USAGE
-    except UnicodeDecodeError as e:   # a file the user gave is not text (each reader names it
-        print(f"pad: error: a file given is not UTF-8 text ({e.reason} at byte {e.start})",
-              file=sys.stderr)      # where it can; this is the fallback)
-        return EXIT_USAGE
-    except Exception as e:
+    except KeyboardInterrupt:
+        return 130
+    except BrokenPipeError:  # `pad ... | head`
+        sys.stderr.close()
+        return 0
+    except Exception as e:   # (after BrokenPipeError, an Exception too)
         import zenoh
 
         if not isinstance(e, zenoh.ZError):
@@ -1180,11 +1181,6 @@ def main(argv: list[str] | None = None) -> int:
         text = (str(e).splitlines() or [type(e).__name__])[0].split(" at /")[0]  # no Rust paths
         print(f"pad: error: zenoh: {text}", file=sys.stderr)
         return EXIT_USAGE
-    except KeyboardInterrupt:
-        return 130
-    except BrokenPipeError:  # `pad ... | head`
-        sys.stderr.close()
-        return 0
 
 
 if __name__ == "__main__":

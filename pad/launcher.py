@@ -105,6 +105,11 @@ class Launcher:
         self.cpu_s = 0.0   # [s] this process's own CPU while it ran the graph: its router, the
         #                    supervision, the status table (all its threads)
 
+    @property
+    def actors_cpu_s(self) -> float:
+        """[s] The local actors' CPU so far, every restart's process included."""
+        return sum(c.cpu_total_s for c in self.children.values())
+
     def _sample_resources(self, now: float) -> None:
         """Once a second: each local actor's high-water RSS and CPU time so far, and the sum of
         their proportional set sizes (shared library pages split between the processes sharing
@@ -401,7 +406,7 @@ class Launcher:
             "memory_mb": round(self.peak_pss_kb / 1024, 1),
             # [s] user + system CPU of the local actors until they were told to stop, and of
             # the launcher itself (its router among it), which the total includes
-            "cpu_s": round(sum(c.cpu_total_s for c in self.children.values()) + self.cpu_s, 2),
+            "cpu_s": round(self.actors_cpu_s + self.cpu_s, 2),
             "launcher_cpu_s": round(self.cpu_s, 2),
             "actors": {
                 name: {"kind": c.spec.kind, "exit_code": c.exit_code, "restarts": c.restarts,
@@ -470,8 +475,7 @@ def status_table(launcher: Launcher):
 
     t = Table(title=f"graph {launcher.graph.name} on {launcher.endpoint}", expand=False,
               caption=f"graph memory (PSS summed): {launcher.peak_pss_kb / 1024:.0f} MB at peak; "
-                      f"the actors' CPU: "
-                      f"{sum(c.cpu_total_s for c in launcher.children.values()):.0f} s")
+                      f"the actors' CPU: {launcher.actors_cpu_s:.0f} s")
     for col in ("actor", "kind", "pid", "state", "in", "out", "rejected", "dropped", "queue",
                 "restarts", "peak RSS MB", "CPU s"):
         t.add_column(col, justify="right" if col not in ("actor", "kind", "state") else "left")

@@ -279,3 +279,29 @@ def test_topic_commands_say_when_nothing_is_reachable(endpoint):
     r = run_pad("topic", "list", "--duration", "0.5")
     assert r.returncode == 0 and "Traceback" not in r.stderr
     assert f"nothing reached at {endpoint}" in r.stderr
+
+
+def test_a_closed_pipe_ends_quietly_and_zenohs_refusal_is_one_line(monkeypatch, capsys):
+    """`pad … | head`: the reader closing the pipe is exit 0, not a traceback — the handler for
+    zenoh's errors (an Exception like BrokenPipeError) must not catch it first."""
+    import io
+
+    import zenoh
+
+    import pad.cli as cli
+
+    def closed(args):
+        raise BrokenPipeError(32, "Broken pipe")
+
+    monkeypatch.setattr(cli, "cmd_schemas", closed)
+    monkeypatch.setattr(cli.sys, "stderr", io.StringIO())
+    assert cli.main(["schemas"]) == 0
+
+    def refused(args):
+        raise zenoh.ZError("Invalid Key Expr `a//b`: empty chunks at /root/x.rs:1.")
+
+    monkeypatch.setattr(cli, "cmd_schemas", refused)
+    err = io.StringIO()
+    monkeypatch.setattr(cli.sys, "stderr", err)
+    assert cli.main(["schemas"]) == 2
+    assert err.getvalue() == "pad: error: zenoh: Invalid Key Expr `a//b`: empty chunks\n"
