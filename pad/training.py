@@ -25,8 +25,9 @@ from pad.sims import catalog
 #: model made under an older one (2: inserting is trained with the bolt and with the screw;
 #: 3: the simulator keeps a tool in the hand and a long part within reach; 4: the high-level HMM;
 #: 5: its B_h counted from the held-out steps' window votes, the soft evidence it is then given;
-#: 6: the wrist angles as motion, features version 2)
-PROTOCOL = 6
+#: 6: the wrist angles as motion, features version 2; 7: no two objects on the table overlap, the
+#: tools lie along the table's depth)
+PROTOCOL = 7
 #: assembly routines the high level's transitions are counted from (orders only), and those
 #: the training subject performs for its emissions
 ROUTINES = 500

@@ -214,15 +214,16 @@ def layout_for(steps: list[Step], side: int, style_stand_off: float,
             if o is not None and o not in names:
                 names.append(o)
     x0 = style_stand_off + 0.10 * reach
-    # rows across the acting hand's side, each object turned to face the subject (its x axis
-    # radial, a tool's handle towards them) and spaced by its footprint so that nothing overlaps:
-    # 4 cm between neighbours, a row as deep as its deepest object + 4 cm; the short objects
-    # (parts, breakfast things) and every part, long or not, in the front row, the long tools
-    # (and the cereal box) behind them, handles forward: a long board behind the tools lay beyond
-    # the subjects' reach (the arm's IK missed the saw strokes on it by 13-19 cm for three of
-    # the four test subjects of ch. 4)
+    # rows across the acting hand's side, spaced by each object's width: 4 cm between
+    # neighbours, a row as deep as its deepest object + 4 cm; the short objects (parts, breakfast
+    # things) and every part, long or not, in the front row, the long tools (and the cereal box)
+    # behind them, handles forward: a long board behind the tools lay beyond the subjects' reach
+    # (the arm's IK missed the saw strokes on it by 13-19 cm for three of the four test subjects
+    # of ch. 4). A short object faces the subject (its x axis radial) within ±0.25 rad, a long one
+    # lies along the table's depth, a tool's handle towards them, within ±0.1 rad (:func:`_facing`);
+    # the turned footprints are then cleared of each other (below)
     order = sorted(names, key=lambda n: (catalog.get(n).kind != "part"
-                                         and catalog.get(n).size[0] > 0.16, names.index(n)))
+                                         and catalog.get(n).size[0] > LONG_M, names.index(n)))
     spot: dict[str, tuple[float, float]] = {}
     y_edge, x_row, depth, budget = 0.06 * reach, x0, 0.0, 0.62 * reach
     for name in order:
@@ -235,12 +236,94 @@ def layout_for(steps: list[Step], side: int, style_stand_off: float,
         y_edge += w + 0.04
         depth = max(depth, sx)
     spots = [spot[n] for n in names]
-    out = {}
+    out, turn = {}, {}
     for name, (x, y) in zip(names, spots):   # jitter within the 4 cm gaps
         p = np.array([x + rng.uniform(-0.015, 0.015), y + rng.uniform(-0.015, 0.015), TABLE_HEIGHT])
-        yaw = np.arctan2(p[1], p[0]) + rng.uniform(-0.25, 0.25)
-        out[name] = (p, float(yaw))
+        turn[name] = rng.uniform(-0.25, 0.25)
+        out[name] = (p, _facing(name, p, turn[name]))
+    # an object turned from the row's direction spans more of the row than its width (a wrench
+    # beside a screwdriver, both turned ~55° to face the subject, went through it): in the order
+    # the rows were filled, one that comes within LAYOUT_CLEARANCE of those before it moves along
+    # its row, away from the centre line, until it is clear, or, where that would take it past
+    # the row's end, to the start of a new row behind all of them (the others keep their places)
+    placed: list[np.ndarray] = []
+    for name in order:
+        p, yaw = out[name]
+        for _ in range(400):
+            poly = footprint_polygon(name, p, yaw)
+            if all(polygon_gap(poly, q) >= LAYOUT_CLEARANCE for q in placed):
+                break
+            if np.abs(poly[:, 1]).max() > budget and placed:
+                behind = max(q[:, 0].max() for q in placed) + 0.04
+                half = np.abs(poly - p[:2]).max(0)
+                p = np.array([behind + half[0], side * -(0.06 * reach + half[1]), p[2]])
+            else:
+                p = p + [0.0, -side * 0.005, 0.0]
+            yaw = _facing(name, p, turn[name])
+        else:
+            raise ValueError(f"no clear place on the table for {name!r}")
+        placed.append(poly)
+        out[name] = (p, yaw)
     return out
+
+
+#: [m] an object longer than this is long: a long tool (and the cereal box) is laid behind the
+#: short objects, and every long object lies along the table's depth (:func:`_facing`)
+LONG_M = 0.16
+#: a long object's turn from the table's depth, as a share of the layout's ±0.25 rad jitter
+LONG_TURN = 0.4
+
+
+def _facing(name: str, p: np.ndarray, turn: float) -> float:
+    """[rad] The yaw of catalog object ``name`` laid at ``p`` [m, W] with jitter ``turn``: a long
+    object along the table's depth (x), a tool's handle towards the subject, as long things are
+    laid side by side (turned to face the subject, one at the row's end spans a third of the
+    row: a 45 cm saw at 50°); a short one faces the subject, its x axis radial."""
+    if catalog.get(name).size[0] > LONG_M:
+        return float(LONG_TURN * turn)
+    return float(np.arctan2(p[1], p[0]) + turn)
+
+
+#: [m] the least gap between two objects' footprints in a layout: its 4 cm gaps less twice the
+#: ±1.5 cm jitter
+LAYOUT_CLEARANCE = 0.01
+
+
+def footprint_polygon(name: str, pos, yaw: float) -> np.ndarray:
+    """(K, 2) corners [m, W], in order, of catalog object ``name``'s footprint at ``pos`` turned
+    by ``yaw``: its base box, or for a rotationally symmetric object the 16-gon around its
+    circle."""
+    o = catalog.get(name)
+    if o.symmetric:
+        r = max(o.size[:2]) / 2 / np.cos(np.pi / 16)
+        a = np.arange(16) * (2 * np.pi / 16)
+        pts = np.c_[r * np.cos(a), r * np.sin(a)]
+    else:
+        hx, hy = o.size[0] / 2, o.size[1] / 2
+        pts = np.array([[-hx, -hy], [hx, -hy], [hx, hy], [-hx, hy]])
+    c, s = np.cos(yaw), np.sin(yaw)
+    return pts @ np.array([[c, s], [-s, c]]) + np.asarray(pos, float)[:2]
+
+
+def polygon_gap(a: np.ndarray, b: np.ndarray) -> float:
+    """[m] The distance between two convex polygons (corners in order), 0 if they overlap.
+    (Separating axes, then the nearest vertex–edge pair: a few lines, where a geometry library
+    would be a dependency for one test of a layout.)"""
+    for p in (a, b):
+        e = np.roll(p, -1, 0) - p
+        n = np.c_[e[:, 1], -e[:, 0]]
+        pa, pb = a @ n.T, b @ n.T
+        if np.any((pa.max(0) < pb.min(0)) | (pb.max(0) < pa.min(0))):
+            break
+    else:
+        return 0.0
+
+    def to_edges(x, p):
+        s0, d = p, np.roll(p, -1, 0) - p
+        t = np.clip(np.einsum("ijk,jk->ij", x[:, None] - s0[None], d) / (d * d).sum(1), 0, 1)
+        return np.linalg.norm(x[:, None] - (s0[None] + t[..., None] * d[None]), axis=2).min()
+
+    return float(min(to_edges(a, b), to_edges(b, a)))
 
 
 def render(steps: list[Step], subject: Subject, seed: int, *, side: int = -1,

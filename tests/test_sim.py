@@ -171,6 +171,44 @@ def test_the_work_lies_in_the_front_row():
         assert tl.ik_residual[i0:i1].max() < 0.04, s.action
 
 
+def test_polygon_gap_on_known_shapes():
+    sq = np.array([[0, 0], [1, 0], [1, 1], [0, 1]], float)
+    assert sc.polygon_gap(sq, sq + [3, 0]) == pytest.approx(2.0)
+    assert sc.polygon_gap(sq, sq + [2, 2]) == pytest.approx(np.sqrt(2))     # corner to corner
+    assert sc.polygon_gap(sq, sq + [0.5, 0.5]) == 0.0                       # overlapping
+    assert sc.polygon_gap(sq, sq * 0.2 + 0.4) == 0.0                        # one inside
+    diamond = np.array([[0, -1], [1, 0], [0, 1], [-1, 0]], float) + [2.5, 0.5]
+    assert sc.polygon_gap(sq, diamond) == pytest.approx(0.5)                # vertex to edge
+    hammer = sc.footprint_polygon("hammer", [0.4, 0.2, 0.9], np.pi / 2)
+    assert np.ptp(hammer[:, 1]) == pytest.approx(0.30) and np.ptp(hammer[:, 0]) == pytest.approx(
+        0.03)
+
+
+@pytest.mark.parametrize("scenario", sc.SCENARIOS)
+def test_no_two_objects_on_the_table_overlap(scenario):
+    """Turned to face the subject, a long tool spans more of its row than its width: a wrench
+    went through the screwdriver beside it in 28 of 40 six-step layouts, and the scene camera
+    saw one blob (the object recognizer found neither, or only the screwdriver). Every layout keeps its objects'
+    footprints LAYOUT_CLEARANCE apart, on the table's acting side, and the same seed gives the
+    same layout."""
+    for who in ("fine:1", "fine:2", "breakfast:3"):
+        subj = AN.subject_set(who)[0]
+        for seed in range(12):
+            steps, side = sc.steps_for(scenario, np.random.default_rng(seed), 1)
+            lay = sc.layout_for(steps, side, subj.style.stand_off, np.random.default_rng(seed),
+                                reach=subj.height_m / 1.75)
+            again = sc.layout_for(steps, side, subj.style.stand_off,
+                                  np.random.default_rng(seed), reach=subj.height_m / 1.75)
+            assert all(np.array_equal(lay[n][0], again[n][0]) for n in lay)
+            names = [n for n in lay if n in catalog.CATALOG]
+            feet = {n: sc.footprint_polygon(n, *lay[n]) for n in names}
+            for i, a in enumerate(names):
+                assert (feet[a][:, 1] * side <= 0.01).all(), (who, seed, a)
+                for b in names[i + 1:]:
+                    gap = sc.polygon_gap(feet[a], feet[b])
+                    assert gap >= sc.LAYOUT_CLEARANCE - 1e-9, (who, seed, a, b, gap)
+
+
 def test_a_tool_in_the_hand_goes_where_the_hand_goes(monkeypatch):
     """Where the arm cannot follow the asked path, the tool stays in the hand: its offset from
     the palm the arm reached is that of the grasp (before: the saw went on along the path,
