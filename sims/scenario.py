@@ -219,9 +219,9 @@ def layout_for(steps: list[Step], side: int, style_stand_off: float,
     # things) and every part, long or not, in the front row, the long tools (and the cereal box)
     # behind them, handles forward: a long board behind the tools lay beyond the subjects' reach
     # (the arm's IK missed the saw strokes on it by 13-19 cm for three of the four test subjects
-    # of ch. 4). A short object faces the subject (its x axis radial) within ±0.25 rad, a long one
-    # lies along the table's depth, a tool's handle towards them, within ±0.1 rad (:func:`_facing`);
-    # the turned footprints are then cleared of each other (below)
+    # of ch. 4). An elongated object lies along the table's depth, a tool's handle towards the
+    # subject, within ±0.1 rad, any other faces the subject (its x axis radial) within ±0.25 rad
+    # (:func:`_facing`); the turned footprints are then cleared of each other (below)
     order = sorted(names, key=lambda n: (catalog.get(n).kind != "part"
                                          and catalog.get(n).size[0] > LONG_M, names.index(n)))
     spot: dict[str, tuple[float, float]] = {}
@@ -245,7 +245,8 @@ def layout_for(steps: list[Step], side: int, style_stand_off: float,
     # beside a screwdriver, both turned ~55° to face the subject, went through it): in the order
     # the rows were filled, one that comes within LAYOUT_CLEARANCE of those before it moves along
     # its row, away from the centre line, until it is clear, or, where that would take it past
-    # the row's end, to the start of a new row behind all of them (the others keep their places)
+    # the row's end, to the start of a new row behind all of those (the ones before it keep their
+    # places; one after it may then have to move in its turn)
     placed: list[np.ndarray] = []
     for name in order:
         p, yaw = out[name]
@@ -268,19 +269,25 @@ def layout_for(steps: list[Step], side: int, style_stand_off: float,
 
 
 #: [m] an object longer than this is long: a long tool (and the cereal box) is laid behind the
-#: short objects, and every long object lies along the table's depth (:func:`_facing`)
+#: short objects
 LONG_M = 0.16
-#: a long object's turn from the table's depth, as a share of the layout's ±0.25 rad jitter
-LONG_TURN = 0.4
+#: an object at least this many times as long as it is wide is elongated: it lies along the
+#: table's depth (:func:`_facing`)
+ELONGATED = 2.0
+#: an elongated object's turn from the table's depth, as a share of the layout's ±0.25 rad jitter
+ALONG_TURN = 0.4
 
 
 def _facing(name: str, p: np.ndarray, turn: float) -> float:
-    """[rad] The yaw of catalog object ``name`` laid at ``p`` [m, W] with jitter ``turn``: a long
-    object along the table's depth (x), a tool's handle towards the subject, as long things are
-    laid side by side (turned to face the subject, one at the row's end spans a third of the
-    row: a 45 cm saw at 50°); a short one faces the subject, its x axis radial."""
-    if catalog.get(name).size[0] > LONG_M:
-        return float(LONG_TURN * turn)
+    """[rad] The yaw of catalog object ``name`` laid at ``p`` [m, W] with jitter ``turn``: an
+    elongated object (the tools, the long and blue boards, the G clamp, the cereal box) along
+    the table's depth (x), a tool's handle towards the subject, as such things are laid side by
+    side (turned to face the subject, one at the row's end spans up to two thirds of the row: a
+    45 cm saw at 50°, 34 cm); any other (the red board, the milk box, the round ones) faces the
+    subject, its x axis radial."""
+    sx, sy, _ = catalog.get(name).size
+    if sx >= ELONGATED * sy:
+        return float(ALONG_TURN * turn)
     return float(np.arctan2(p[1], p[0]) + turn)
 
 
@@ -320,7 +327,9 @@ def polygon_gap(a: np.ndarray, b: np.ndarray) -> float:
 
     def to_edges(x, p):
         s0, d = p, np.roll(p, -1, 0) - p
-        t = np.clip(np.einsum("ijk,jk->ij", x[:, None] - s0[None], d) / (d * d).sum(1), 0, 1)
+        length2 = (d * d).sum(1)      # a repeated corner: a zero-length edge, its end point
+        t = np.clip(np.einsum("ijk,jk->ij", x[:, None] - s0[None], d)
+                    / np.where(length2 > 0, length2, 1.0), 0, 1)
         return np.linalg.norm(x[:, None] - (s0[None] + t[..., None] * d[None]), axis=2).min()
 
     return float(min(to_edges(a, b), to_edges(b, a)))

@@ -179,6 +179,8 @@ def test_polygon_gap_on_known_shapes():
     assert sc.polygon_gap(sq, sq * 0.2 + 0.4) == 0.0                        # one inside
     diamond = np.array([[0, -1], [1, 0], [0, 1], [-1, 0]], float) + [2.5, 0.5]
     assert sc.polygon_gap(sq, diamond) == pytest.approx(0.5)                # vertex to edge
+    assert sc.polygon_gap(sq + [2, 0], np.zeros((1, 2))) == pytest.approx(2.0)   # a point
+    assert sc.polygon_gap(np.zeros((1, 2)), sq + [2, 0]) == pytest.approx(2.0)
     hammer = sc.footprint_polygon("hammer", [0.4, 0.2, 0.9], np.pi / 2)
     assert np.ptp(hammer[:, 1]) == pytest.approx(0.30) and np.ptp(hammer[:, 0]) == pytest.approx(
         0.03)
@@ -188,13 +190,16 @@ def test_polygon_gap_on_known_shapes():
 def test_no_two_objects_on_the_table_overlap(scenario):
     """Turned to face the subject, a long tool spans more of its row than its width: a wrench
     went through the screwdriver beside it in 28 of 40 six-step layouts, and the scene camera
-    saw one blob (the object recognizer found neither, or only the screwdriver). Every layout keeps its objects'
-    footprints LAYOUT_CLEARANCE apart, on the table's acting side, and the same seed gives the
-    same layout."""
+    saw one blob (the object recognizer found neither, or only the screwdriver). Every layout
+    keeps its objects' footprints LAYOUT_CLEARANCE apart, on the table's acting side, the
+    elongated ones along the table's depth, and the same seed gives the same layout."""
+    sessions = [(seed, 1) for seed in range(12)]
+    if scenario != "assembly":     # the evaluations' sessions: each action twice, shuffled
+        sessions += [(seed, 2) for seed in range(6)]
     for who in ("fine:1", "fine:2", "breakfast:3"):
         subj = AN.subject_set(who)[0]
-        for seed in range(12):
-            steps, side = sc.steps_for(scenario, np.random.default_rng(seed), 1)
+        for seed, repeats in sessions:
+            steps, side = sc.steps_for(scenario, np.random.default_rng(seed), repeats)
             lay = sc.layout_for(steps, side, subj.style.stand_off, np.random.default_rng(seed),
                                 reach=subj.height_m / 1.75)
             again = sc.layout_for(steps, side, subj.style.stand_off,
@@ -204,6 +209,9 @@ def test_no_two_objects_on_the_table_overlap(scenario):
             feet = {n: sc.footprint_polygon(n, *lay[n]) for n in names}
             for i, a in enumerate(names):
                 assert (feet[a][:, 1] * side <= 0.01).all(), (who, seed, a)
+                sx, sy, _ = catalog.get(a).size
+                if sx >= sc.ELONGATED * sy:      # along the table's depth, ±0.1 rad
+                    assert abs(lay[a][1]) <= 0.1 + 1e-9, (who, seed, a, lay[a][1])
                 for b in names[i + 1:]:
                     gap = sc.polygon_gap(feet[a], feet[b])
                     assert gap >= sc.LAYOUT_CLEARANCE - 1e-9, (who, seed, a, b, gap)
