@@ -216,8 +216,8 @@ def layout_for(steps: list[Step], side: int, style_stand_off: float,
     x0 = style_stand_off + 0.10 * reach
     # rows across the acting hand's side, spaced by each object's width: 4 cm between
     # neighbours, a row as deep as its deepest object + 4 cm; the short objects (parts, breakfast
-    # things) and every part, long or not, in the front row, the long tools (and the cereal box)
-    # behind them, handles forward: a long board behind the tools lay beyond the subjects' reach
+    # things) and every part, long or not, first (in the front row, as far as it holds them), the
+    # long tools (and the cereal box) after them, handles forward: a long board behind the tools lay beyond the subjects' reach
     # (the arm's IK missed the saw strokes on it by 13-19 cm for three of the four test subjects
     # of ch. 4). An elongated object lies along the table's depth, a tool's handle towards the
     # subject, within ±0.1 rad, any other faces the subject (its x axis radial) within ±0.25 rad
