@@ -572,6 +572,54 @@ def cmd_sim_reach(args) -> int:
     return 0
 
 
+def cmd_sim_layout(args) -> int:
+    from pad.core.anthropometry import subject_set
+    from pad.sims.layout import layout_report
+
+    try:
+        subjects = subject_set(args.subjects)
+    except ValueError as e:
+        raise UserError(str(e)) from None
+    seeds = range(args.first_seed, args.first_seed + args.seeds)
+    if Path(args.png).is_dir():
+        raise UserError(f"--png {args.png}: a folder; give the picture's file name")
+    check_out_folder(str(Path(args.png).parent), "--png")
+    advance, close = _progress(len(seeds), f"laying out {args.scenario} sessions")
+    try:
+        res = layout_report(args.scenario, subjects, seeds, args.train_repeats,
+                            args.test_repeats, args.routines, progress=advance)
+    except ValueError as e:
+        raise UserError(str(e)) from None
+    finally:
+        close()
+    from rich.table import Table
+
+    t = Table(title=f"{args.scenario}: layouts with each problem, of {res['layouts']} "
+                    f"(seeds {seeds.start}–{seeds.stop - 1})")
+    t.add_column("problem")
+    t.add_column("all")
+    for sid, r in res["subjects"].items():
+        t.add_column(f"subject {sid} ({r['height_cm']:.0f} cm, {r['layouts']})")
+    for k, v in res["counts"].items():
+        t.add_row(k, str(v), *(str(r[k]) for r in res["subjects"].values()))
+    _console().print(t)
+    for k, ex in res["examples"].items():
+        for e in ex:
+            print(f"  {k}: subject {e['subject']}, session seed {e['session_seed']}: "
+                  f"{', '.join(e['objects'])}")
+    from pad.plots import table_layouts
+    from pad.sims.scenario import TABLE_CORNERS
+
+    png = table_layouts(args.png, [(f"subject {sid}, session seed {s}", feet)
+                                   for sid, s, feet in res.pop("first_layouts")],
+                        TABLE_CORNERS, title=f"{args.scenario}: each subject's first layout "
+                                             f"of seed {seeds.start} (top view)")
+    print(f"layouts: {png}")
+    if args.json:
+        _print_json_last({**res, "png": str(png)})
+    return 0
+
+
 def check_out_folder(out: str, option: str = "--out") -> None:
     """A folder to write into: it, or the nearest of its parents that exists, must be a folder,
     and it is made now (checked before any work, not found out when the first file is
@@ -1058,6 +1106,27 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--seed", type=COUNT, default=0)
     q.add_argument("--json", action="store_true")
     q.set_defaults(fn=cmd_sim_reach)
+
+    q = ss.add_parser("layout", help="is every layout a table one could lay: objects clear of "
+                                     "each other, on the table, parts not behind others")
+    q.add_argument("--scenario", default="fine", help="pad | four-step | fine | pad-actions | "
+                                                      "breakfast | assembly")
+    q.add_argument("--subjects", default="fine", help="breakfast | fine | random:N:SEED; the "
+                                                     "first as the training subject, the "
+                                                     "others as test subjects")
+    q.add_argument("--seeds", type=POSITIVE_INT, default=40,
+                   help="evaluation seeds, from --first-seed")
+    q.add_argument("--first-seed", type=COUNT, default=0)
+    q.add_argument("--train-repeats", type=POSITIVE_INT, default=10,
+                   help="the training subject's repeats (the evaluations': 10, breakfast 6)")
+    q.add_argument("--test-repeats", type=POSITIVE_INT, default=4,
+                   help="each test subject's repeats (the evaluations': 4, breakfast 3)")
+    q.add_argument("--routines", type=POSITIVE_INT, default=8,
+                   help="assembly: routines per subject (as `pad eval routines`)")
+    q.add_argument("--png", default="pad-out/layouts.png",
+                   help="picture of each subject's first layout")
+    q.add_argument("--json", action="store_true")
+    q.set_defaults(fn=cmd_sim_layout)
 
     p = sub.add_parser("dataset", help="simulated training and test sets")
     ds = p.add_subparsers(dest="dataset_cmd", required=True)

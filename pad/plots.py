@@ -50,3 +50,43 @@ def confusion_grid(path: str | Path, panels: list[tuple[str, list[str], np.ndarr
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
+
+
+def table_layouts(path: str | Path, panels: list[tuple[str, dict[str, np.ndarray]]],
+                  table: np.ndarray, title: str = "") -> Path:
+    """One top view per (title, object name → (K, 2) footprint corners [m, W]) on the table
+    top ``table`` ((4, ≥2) corners [m, W]): the subject stands at the bottom (x = 0), the far
+    edge at the top, the left hand's side (+y) on the left."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    n = len(panels)
+    cols = min(n, 3)
+    rows = (n + cols - 1) // cols
+    fig, axes = plt.subplots(rows, cols, figsize=(4.4 * cols, 3.9 * rows), squeeze=False)
+    for ax in axes.ravel()[n:]:
+        ax.axis("off")
+    t = np.asarray(table, float)[:, :2]
+    for ax, (name, feet) in zip(axes.ravel(), panels):
+        ax.fill(t[:, 1], t[:, 0], color="0.9", zorder=0)
+        for i, (obj, f) in enumerate(feet.items()):
+            ax.fill(f[:, 1], f[:, 0], alpha=0.6, color=f"C{i % 10}", zorder=1)
+            c = f.mean(0)
+            ax.text(c[1], c[0], obj, fontsize=6, ha="center", va="center", zorder=2)
+        ax.plot(0.0, 0.0, "k^", ms=8)          # the subject, at W's origin
+        ax.set_aspect("equal")
+        ax.invert_xaxis()                       # +y (the left hand's side) on the left
+        ax.set_xlabel("y [m]", fontsize=8)
+        ax.set_ylabel("x [m]", fontsize=8)
+        ax.set_title(name, fontsize=8)
+        ax.tick_params(labelsize=7)
+    if title:
+        fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

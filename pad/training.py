@@ -26,8 +26,9 @@ from pad.sims import catalog
 #: 3: the simulator keeps a tool in the hand and a long part within reach; 4: the high-level HMM;
 #: 5: its B_h counted from the held-out steps' window votes, the soft evidence it is then given;
 #: 6: the wrist angles as motion, features version 2; 7: no two objects on the table overlap, the
-#: elongated ones lie along the table's depth)
-PROTOCOL = 7
+#: elongated ones lie along the table's depth; 8: every object's centre on the table, the PAD
+#: actions' objects across the centre line where the acting side is full)
+PROTOCOL = 8
 #: assembly routines the high level's transitions are counted from (orders only), and those
 #: the training subject performs for its emissions
 ROUTINES = 500

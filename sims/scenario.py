@@ -27,6 +27,12 @@ TABLE_HEIGHT = 0.90   # [m] a standing work table (kitchen counter height)
 TABLE_CORNERS = np.array([[0.10, -0.6, TABLE_HEIGHT], [0.10, 0.6, TABLE_HEIGHT],
                           [1.00, 0.6, TABLE_HEIGHT], [1.00, -0.6, TABLE_HEIGHT]])
 RATE_HZ = 100.0       # truth rate: the glove's and the force sensors'
+#: [m] the table top's far edge (x) and half-width (|y|) in W
+TABLE_FAR_X = float(TABLE_CORNERS[:, 0].max())
+TABLE_HALF_WIDTH = float(np.abs(TABLE_CORNERS[:, 1]).max())
+#: [m] a layout's rows end this far inside the table's side: its ±1.5 cm jitter and a 5 mm
+#: step of the clearing pass keep every object's centre on the table
+SIDE_MARGIN = 0.02
 
 
 @dataclass(frozen=True)
@@ -204,7 +210,8 @@ BOLT_STANDS_OUT = 0.034   # [m] an inserted bolt stands 34 mm proud until hammer
 
 def layout_for(steps: list[Step], side: int, style_stand_off: float,
                rng: np.random.Generator, reach: float = 1.0) -> dict[str, tuple[np.ndarray, float]]:
-    """Place every object the steps use on the table, on the acting hand's side, with jitter.
+    """Place every object the steps use on the table, on the acting hand's side (across the
+    centre line when that side is full), with jitter.
 
     ``reach`` scales the layout (a short subject keeps things closer: height / 1.75 m).
     """
@@ -224,17 +231,41 @@ def layout_for(steps: list[Step], side: int, style_stand_off: float,
     # (:func:`_facing`); the turned footprints are then cleared of each other (below)
     order = sorted(names, key=lambda n: (catalog.get(n).kind != "part"
                                          and catalog.get(n).size[0] > LONG_M, names.index(n)))
+    # a row ends at 0.62 × reach from the centre line or SIDE_MARGIN inside the table's side,
+    # whichever is nearer (a tall subject's rows ran past the table: a wrench wholly beside it).
+    # When the acting side's row is full, a part goes to the front row across the centre line
+    # while that holds it, and an object whose centre would lie past the far edge (it would
+    # fall) to the rows across the centre line (the nine PAD actions' objects do not fit on one
+    # side of the table: a short subject's went three rows deep, the last beyond the table)
     spot: dict[str, tuple[float, float]] = {}
-    y_edge, x_row, depth, budget = 0.06 * reach, x0, 0.0, 0.62 * reach
+    budget = min(0.62 * reach, TABLE_HALF_WIDTH - SIDE_MARGIN)
+    rows = {b: {"x": x0, "y": 0.06 * reach, "depth": 0.0, "row": 0} for b in (-side, side)}
+
+    def fits(r: dict, w: float) -> bool:
+        return r["y"] + w <= budget or r["depth"] == 0
+
     for name in order:
         sx, sy, _ = catalog.get(name).size
         w = max(sy, 0.03)
-        if y_edge + w > budget and depth > 0:
-            x_row += depth + 0.04
-            y_edge, depth = 0.06 * reach, 0.0
-        spot[name] = (x_row + sx / 2, side * -(y_edge + w / 2))
-        y_edge += w + 0.04
-        depth = max(depth, sx)
+        band = -side
+        if not fits(rows[band], w):
+            if (catalog.get(name).kind == "part" and rows[side]["row"] == 0
+                    and fits(rows[side], w)):
+                band = side
+            else:
+                r = rows[band]
+                r.update(x=r["x"] + r["depth"] + 0.04, y=0.06 * reach, depth=0.0,
+                         row=r["row"] + 1)
+        if band == -side and rows[band]["x"] + sx / 2 > TABLE_FAR_X:
+            band = side
+            if not fits(rows[band], w):
+                r = rows[band]
+                r.update(x=r["x"] + r["depth"] + 0.04, y=0.06 * reach, depth=0.0,
+                         row=r["row"] + 1)
+        r = rows[band]
+        spot[name] = (r["x"] + sx / 2, band * (r["y"] + w / 2))
+        r["y"] += w + 0.04
+        r["depth"] = max(r["depth"], sx)
     spots = [spot[n] for n in names]
     out, turn = {}, {}
     for name, (x, y) in zip(names, spots):   # jitter within the 4 cm gaps
@@ -245,21 +276,23 @@ def layout_for(steps: list[Step], side: int, style_stand_off: float,
     # beside a screwdriver, both turned ~55° to face the subject, went through it): in the order
     # the rows were filled, one that comes within LAYOUT_CLEARANCE of those before it moves along
     # its row, away from the centre line, until it is clear, or, where that would take it past
-    # the row's end, to the start of a new row behind all of those (the ones before it keep their
-    # places; one after it may then have to move in its turn)
+    # the row's end, to the start of a new row behind all of those on its side of the centre
+    # line (the ones before it keep their places; one after it may then have to move in its turn)
     placed: list[np.ndarray] = []
     for name in order:
         p, yaw = out[name]
+        away = np.sign(p[1])      # its side of the centre line
         for _ in range(400):
             poly = footprint_polygon(name, p, yaw)
             if all(polygon_gap(poly, q) >= LAYOUT_CLEARANCE for q in placed):
                 break
-            if np.abs(poly[:, 1]).max() > budget and placed:
-                behind = max(q[:, 0].max() for q in placed) + 0.04
+            mine = [q for q in placed if np.sign(q[:, 1].mean()) == away]
+            if np.abs(poly[:, 1]).max() > budget and mine:
+                behind = max(q[:, 0].max() for q in mine) + 0.04
                 half = np.abs(poly - p[:2]).max(0)
-                p = np.array([behind + half[0], side * -(0.06 * reach + half[1]), p[2]])
+                p = np.array([behind + half[0], away * (0.06 * reach + half[1]), p[2]])
             else:
-                p = p + [0.0, -side * 0.005, 0.0]
+                p = p + [0.0, away * 0.005, 0.0]
             yaw = _facing(name, p, turn[name])
         else:
             raise ValueError(f"no clear place on the table for {name!r}")

@@ -9,6 +9,7 @@ from pad.sims import actions as A
 from pad.sims import catalog
 from pad.sims import scenario as sc
 from pad.sims import sensors as M
+from pad.sims.layout import EDGES, layout_problems
 
 from .conftest import run_pad
 
@@ -191,8 +192,11 @@ def test_no_two_objects_on_the_table_overlap(scenario):
     """Turned to face the subject, a long tool spans more of its row than its width: a wrench
     went through the screwdriver beside it in 28 of 40 six-step layouts, and the scene camera
     saw one blob (the object recognizer found neither, or only the screwdriver). Every layout
-    keeps its objects' footprints LAYOUT_CLEARANCE apart, on the table's acting side, the
-    elongated ones along the table's depth, and the same seed gives the same layout."""
+    keeps its objects' footprints LAYOUT_CLEARANCE apart, the elongated ones along the table's
+    depth, every centre on the table (a tall subject's rows ran past its side, a short one's
+    PAD actions' rows past its far edge), no part behind another object, on the acting side
+    except where it is full (only the nine PAD actions' objects, and a few assembly routines'),
+    and the same seed gives the same layout."""
     sessions = [(seed, 1) for seed in range(12)]
     if scenario != "assembly":     # the evaluations' sessions: each action twice, shuffled
         sessions += [(seed, 2) for seed in range(6)]
@@ -207,14 +211,37 @@ def test_no_two_objects_on_the_table_overlap(scenario):
             assert all(np.array_equal(lay[n][0], again[n][0]) for n in lay)
             names = [n for n in lay if n in catalog.CATALOG]
             feet = {n: sc.footprint_polygon(n, *lay[n]) for n in names}
-            for i, a in enumerate(names):
-                assert (feet[a][:, 1] * side <= 0.01).all(), (who, seed, a)
+            pr = layout_problems(lay)
+            assert not pr.overlaps and not pr.parts_behind, (who, seed, pr)
+            assert not any(pr.past[(e, "centre")] for e in EDGES), (who, seed, pr.past)
+            across = [a for a in names if (feet[a][:, 1] * side > 0.01).any()]
+            assert not across or scenario in ("pad-actions", "assembly"), (who, seed, across)
+            for a in names:
                 sx, sy, _ = catalog.get(a).size
                 if sx >= sc.ELONGATED * sy:      # along the table's depth, ±0.1 rad
                     assert abs(lay[a][1]) <= 0.1 + 1e-9, (who, seed, a, lay[a][1])
-                for b in names[i + 1:]:
-                    gap = sc.polygon_gap(feet[a], feet[b])
-                    assert gap >= sc.LAYOUT_CLEARANCE - 1e-9, (who, seed, a, b, gap)
+
+
+def test_layout_problems_finds_each_problem():
+    """The checks of `pad sim layout` on hand-made layouts: each problem found, named, and a
+    clear layout clean."""
+    z = sc.TABLE_HEIGHT
+    clear = {"red board": (np.array([0.30, 0.20, z]), 0.0), "bolt": (np.array([0.30, 0.40, z]), 0.0),
+             "hammer": (np.array([0.60, 0.20, z]), 0.0)}
+    pr = layout_problems(clear)
+    assert not pr.overlaps and not pr.parts_behind and not any(pr.past.values())
+    bad = dict(clear, bolt=(np.array([0.30, 0.21, z]), 0.0),        # on the board
+               wrench=(np.array([0.50, 0.61, z]), 0.0),   # y 0.59-0.63: its centre past the side
+               nut=(np.array([0.80, 0.20, z]), 0.0),      # behind the board (and the hammer)
+               saw=(np.array([0.95, -0.30, z]), 0.0))     # x 0.725-1.175: its tip over the edge
+    pr = layout_problems(bad)
+    assert [(a, b) for a, b, _ in pr.overlaps] == [("red board", "bolt")]
+    assert pr.past[("side", "partly")] == pr.past[("side", "centre")] == ["wrench"]
+    assert pr.past[("side", "wholly")] == []
+    assert pr.past[("far", "partly")] == ["saw"] and pr.past[("far", "centre")] == []
+    assert pr.parts_behind == [("nut", "red board")]
+    gone = dict(clear, wrench=(np.array([0.50, -0.63, z]), 0.0))   # y from -0.61 to -0.65
+    assert layout_problems(gone).past[("side", "wholly")] == ["wrench"]
 
 
 def test_a_tool_in_the_hand_goes_where_the_hand_goes(monkeypatch):
@@ -514,6 +541,26 @@ def test_pad_sim_reach_takes_each_scenarios_own_repeats():
     p = run_pad("sim", "reach", "--scenario", "assembly", "--subjects", "random:1:0",
                 "--repeats", "2")
     assert p.returncode != 0 and "one routine (repeats 1), got 2" in p.stderr
+    assert "Traceback" not in p.stderr
+
+
+def test_pad_sim_layout_reports_the_evaluations_layouts_clean(tmp_path):
+    """``pad sim layout --json``: the PAD actions' layouts as the evaluation lays them (subject
+    1's training and held-out sessions, each test subject's), counted per problem, none of the
+    ones the layout rules out, the picture written; a bad scenario is a one-line error."""
+    import json
+
+    png = tmp_path / "lay.png"
+    p = run_pad("sim", "layout", "--scenario", "pad-actions", "--seeds", "2", "--png", str(png),
+                "--json")
+    assert p.returncode == 0, p.stderr
+    res = json.loads(p.stdout.strip().splitlines()[-1])
+    assert res["layouts"] == 2 * 6 and res["subjects"]["1"]["layouts"] == 4
+    for k in ("overlap", "past side, centre", "past far, centre", "part behind another object"):
+        assert res["counts"][k] == 0, (k, res["examples"][k])
+    assert png.stat().st_size > 10_000 and res["png"] == str(png)
+    p = run_pad("sim", "layout", "--scenario", "kitchen", "--seeds", "1", "--png", str(png))
+    assert p.returncode != 0 and "unknown scenario 'kitchen'" in p.stderr
     assert "Traceback" not in p.stderr
 
 
