@@ -30,9 +30,11 @@ RATE_HZ = 100.0       # truth rate: the glove's and the force sensors'
 #: [m] the table top's far edge (x) and half-width (|y|) in W
 TABLE_FAR_X = float(TABLE_CORNERS[:, 0].max())
 TABLE_HALF_WIDTH = float(np.abs(TABLE_CORNERS[:, 1]).max())
-#: [m] a layout's rows end this far inside the table's side: its ±1.5 cm jitter and a 5 mm
-#: step of the clearing pass keep every object's centre on the table
-SIDE_MARGIN = 0.02
+#: [m] a layout's rows end this far inside the table's side: at its edge, the ±1.5 cm jitter
+#: and a 5 mm step of the clearing pass keep every object's centre on the table (a corner may
+#: overhang by as much; 2 cm inside put a 185 cm subject's bowl in a second row, its ways to it
+#: missed by up to 0.15 m)
+SIDE_MARGIN = 0.0
 
 
 @dataclass(frozen=True)
@@ -231,7 +233,7 @@ def layout_for(steps: list[Step], side: int, style_stand_off: float,
     # (:func:`_facing`); the turned footprints are then cleared of each other (below)
     order = sorted(names, key=lambda n: (catalog.get(n).kind != "part"
                                          and catalog.get(n).size[0] > LONG_M, names.index(n)))
-    # a row ends at 0.62 × reach from the centre line or SIDE_MARGIN inside the table's side,
+    # a row ends at 0.62 × reach from the centre line or at the table's side (SIDE_MARGIN),
     # whichever is nearer (a tall subject's rows ran past the table: a wrench wholly beside it).
     # When the acting side's row is full, a part goes to the front row across the centre line
     # while that holds it, and an object whose centre would lie past the far edge (it would
@@ -254,13 +256,13 @@ def layout_for(steps: list[Step], side: int, style_stand_off: float,
                 band = side
             else:
                 r = rows[band]
-                r.update(x=r["x"] + r["depth"] + 0.04, y=0.06 * reach, depth=0.0,
+                r.update(x=r["x"] + (r["depth"] + 0.04), y=0.06 * reach, depth=0.0,
                          row=r["row"] + 1)
         if band == -side and rows[band]["x"] + sx / 2 > TABLE_FAR_X:
             band = side
             if not fits(rows[band], w):
                 r = rows[band]
-                r.update(x=r["x"] + r["depth"] + 0.04, y=0.06 * reach, depth=0.0,
+                r.update(x=r["x"] + (r["depth"] + 0.04), y=0.06 * reach, depth=0.0,
                          row=r["row"] + 1)
         r = rows[band]
         spot[name] = (r["x"] + sx / 2, band * (r["y"] + w / 2))
