@@ -603,6 +603,8 @@ def cmd_sim_layout(args) -> int:
     for k, v in res["counts"].items():
         t.add_row(k, str(v), *(str(r[k]) for r in res["subjects"].values()))
     _console().print(t)
+    print(f"the most any object reaches past the table: its side {res['overhang_cm']['side']} cm, "
+          f"its far edge {res['overhang_cm']['far']} cm")
     for k, ex in res["examples"].items():
         for e in ex:
             print(f"  {k}: subject {e['subject']}, session seed {e['session_seed']}: "

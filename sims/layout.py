@@ -35,6 +35,7 @@ class LayoutProblems:
     overlaps: list[tuple[str, str, float]] = field(default_factory=list)  # (a, b, gap [m])
     past: dict[tuple[str, str], list[str]] = field(default_factory=dict)  # (edge, extent) → names
     parts_behind: list[tuple[str, str]] = field(default_factory=list)     # (part, in front of it)
+    overhang: dict[str, float] = field(default_factory=dict)  # edge → the most past it [m], ≥ 0
 
     def any_past(self, edge: str, extent: str) -> bool:
         return bool(self.past.get((edge, extent)))
@@ -45,7 +46,8 @@ def layout_problems(layout: dict[str, tuple[np.ndarray, float]]) -> LayoutProble
     against the table (:data:`pad.sims.scenario.TABLE_CORNERS`) and itself."""
     names = [n for n in layout if n in catalog.CATALOG]
     feet = {n: sc.footprint_polygon(n, *layout[n]) for n in names}
-    out = LayoutProblems(past={(e, x): [] for e in EDGES for x in EXTENTS})
+    out = LayoutProblems(past={(e, x): [] for e in EDGES for x in EXTENTS},
+                         overhang={e: 0.0 for e in EDGES})
     for i, a in enumerate(names):
         for b in names[i + 1:]:
             gap = sc.polygon_gap(feet[a], feet[b])
@@ -53,6 +55,9 @@ def layout_problems(layout: dict[str, tuple[np.ndarray, float]]) -> LayoutProble
                 out.overlaps.append((a, b, gap))
     for n in names:
         f, c = feet[n], np.asarray(layout[n][0], float)[:2]
+        out.overhang["side"] = max(out.overhang["side"],
+                                   float(np.abs(f[:, 1]).max() - sc.TABLE_HALF_WIDTH))
+        out.overhang["far"] = max(out.overhang["far"], float(f[:, 0].max() - sc.TABLE_FAR_X))
         beyond = {"side": (np.abs(f[:, 1]) > sc.TABLE_HALF_WIDTH, abs(c[1]) > sc.TABLE_HALF_WIDTH),
                   "far": (f[:, 0] > sc.TABLE_FAR_X, c[0] > sc.TABLE_FAR_X)}
         for edge, (corners, centre) in beyond.items():
@@ -104,7 +109,8 @@ def layout_report(scenario: str, subjects: tuple[Subject, ...], seeds: range,
                   train_repeats: int, test_repeats: int, routines: int = 8,
                   progress: Callable[[str], None] = lambda s: None, examples: int = 5) -> dict:
     """Counts of layouts with each problem (:func:`layout_problems`) over ``seeds``, overall
-    and per subject, the first ``examples`` of each problem (subject, session seed, names), so
+    and per subject, the most any footprint reaches past the table's side and far edge
+    (``overhang_cm``, 0 if none does), the first ``examples`` of each problem (subject, session seed, names), so
     a layout can be rendered again, and ``first_layouts``: each subject's first layout of the
     first seed as (subject id, session seed, name → footprint corners [m, W]) to draw."""
     if scenario not in sc.SCENARIOS:
@@ -122,6 +128,7 @@ def layout_report(scenario: str, subjects: tuple[Subject, ...], seeds: range,
     per = {s.id: {"height_cm": round(s.height_m * 100, 1), "layouts": 0, **{k: 0 for k in kinds}}
            for s in subjects}
     shown: dict[str, list] = {k: [] for k in kinds}
+    overhang = {e: 0.0 for e in EDGES}
     n, first = 0, []
     for seed in seeds:
         progress(f"{scenario}: seed {seed}")
@@ -133,6 +140,7 @@ def layout_report(scenario: str, subjects: tuple[Subject, ...], seeds: range,
                                            if k in catalog.CATALOG}))
             per[subj.id]["layouts"] += 1
             pr = layout_problems(lay)
+            overhang = {e: max(overhang[e], pr.overhang[e]) for e in EDGES}
             found = {"overlap": [f"{a}/{b} {1000 * g:.0f} mm" for a, b, g in pr.overlaps],
                      "part behind another object": [f"{p} behind {q}"
                                                     for p, q in pr.parts_behind]}
@@ -146,5 +154,6 @@ def layout_report(scenario: str, subjects: tuple[Subject, ...], seeds: range,
                                          "objects": what})
     return {"scenario": scenario, "layouts": n, "counts": total, "subjects": per,
             "examples": shown, "seeds": [seeds.start, seeds.stop - 1],
+            "overhang_cm": {e: round(100 * v, 1) for e, v in overhang.items()},
             "train_repeats": train_repeats, "test_repeats": test_repeats,
             "routines": routines, "first_layouts": first}

@@ -240,6 +240,9 @@ def test_layout_problems_finds_each_problem():
     assert pr.past[("side", "wholly")] == []
     assert pr.past[("far", "partly")] == ["saw"] and pr.past[("far", "centre")] == []
     assert pr.parts_behind == [("nut", "red board")]
+    assert pr.overhang["side"] == pytest.approx(0.63 - 0.6) and pr.overhang["far"] == pytest.approx(
+        0.95 + 0.225 - 1.0)
+    assert layout_problems(clear).overhang == {"side": 0.0, "far": 0.0}
     gone = dict(clear, wrench=(np.array([0.50, -0.63, z]), 0.0))   # y from -0.61 to -0.65
     assert layout_problems(gone).past[("side", "wholly")] == ["wrench"]
 
