@@ -502,9 +502,7 @@ def cmd_sim(args) -> int:
         subjects = subject_set(args.subjects)
     except ValueError as e:
         raise UserError(str(e)) from None
-    if Path(args.png).is_dir():
-        raise UserError(f"--png {args.png}: a folder; give the picture's file name")
-    check_out_folder(str(Path(args.png).parent), "--png")
+    check_png(args.png)
     n_actions = len({a for acts, _ in GROUPS.values() for a in acts})
     advance, close = _progress(n_actions * len(subjects), "rendering executions")
     try:
@@ -580,10 +578,13 @@ def cmd_sim_layout(args) -> int:
         subjects = subject_set(args.subjects)
     except ValueError as e:
         raise UserError(str(e)) from None
+    from pad.sims.scenario import SCENARIOS
+
+    if args.scenario not in SCENARIOS:
+        raise UserError(f"--scenario {args.scenario!r}: unknown scenario (known: "
+                        f"{', '.join(SCENARIOS)})")
     seeds = range(args.first_seed, args.first_seed + args.seeds)
-    if Path(args.png).is_dir():
-        raise UserError(f"--png {args.png}: a folder; give the picture's file name")
-    check_out_folder(str(Path(args.png).parent), "--png")
+    check_png(args.png)
     advance, close = _progress(len(seeds), f"laying out {args.scenario} sessions")
     try:
         res = layout_report(args.scenario, subjects, seeds, args.train_repeats,
@@ -620,6 +621,16 @@ def cmd_sim_layout(args) -> int:
     if args.json:
         _print_json_last({**res, "png": str(png)})
     return 0
+
+
+def check_png(path: str, option: str = "--png") -> None:
+    """A picture's file name: not a folder, ending in .png (matplotlib would otherwise add the
+    suffix, or fail on another one, after the work), its folder made now."""
+    if Path(path).is_dir():
+        raise UserError(f"{option} {path}: a folder; give the picture's file name")
+    if Path(path).suffix.lower() != ".png":
+        raise UserError(f"{option} {path}: give a .png file name")
+    check_out_folder(str(Path(path).parent), option)
 
 
 def check_out_folder(out: str, option: str = "--out") -> None:

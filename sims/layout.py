@@ -8,7 +8,8 @@ repeats), and counts the layouts where
   would see one blob),
 - an object reaches past the table's side or far edge (``partly``: a corner of its footprint;
   ``centre``: its centre, so a real one would fall; ``wholly``: all of it),
-- a part lies behind another object (something between it and the subject: a reach over it).
+- a part lies behind another object (something between it and the subject, over at least
+  :data:`HIDING_OVERLAP` of the part's width: a reach over it).
 
 Pure: only the layouts are drawn, nothing is rendered, so a few hundred layouts take seconds.
 """
@@ -25,6 +26,8 @@ from . import catalog
 from . import scenario as sc
 
 EDGES = ("side", "far")
+#: [m] an object in front of a part hides it when their stretches of y overlap by this much
+HIDING_OVERLAP = 0.01
 EXTENTS = ("partly", "centre", "wholly")
 
 
@@ -68,10 +71,13 @@ def layout_problems(layout: dict[str, tuple[np.ndarray, float]]) -> LayoutProble
     for p in names:
         if catalog.get(p).kind != "part":
             continue
-        for q in names:       # q between p and the subject: nearer, across the same stretch of y
+        for q in names:       # q between p and the subject: all of it nearer (in x), across at
+            # least HIDING_OVERLAP of the same stretch of y (straight columns, not lines of
+            # sight from the subject: a neighbour in the row whose turned corner passes the
+            # part's by a millimetre is not in front of it)
             if q != p and feet[q][:, 0].max() <= feet[p][:, 0].min() and (
                     min(feet[p][:, 1].max(), feet[q][:, 1].max())
-                    > max(feet[p][:, 1].min(), feet[q][:, 1].min())):
+                    - max(feet[p][:, 1].min(), feet[q][:, 1].min()) >= HIDING_OVERLAP):
                 out.parts_behind.append((p, q))
                 break
     return out

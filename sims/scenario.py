@@ -35,6 +35,8 @@ TABLE_HALF_WIDTH = float(np.abs(TABLE_CORNERS[:, 1]).max())
 #: overhang by as much; 2 cm inside put a 185 cm subject's bowl in a second row, its ways to it
 #: missed by up to 0.15 m)
 SIDE_MARGIN = 0.0
+#: [m] each object's place in a layout is jittered by up to this along x and y
+LAYOUT_JITTER = 0.015
 
 
 @dataclass(frozen=True)
@@ -246,32 +248,36 @@ def layout_for(steps: list[Step], side: int, style_stand_off: float,
     def fits(r: dict, w: float) -> bool:
         return r["y"] + w <= budget or r["depth"] == 0
 
+    def new_row(r: dict) -> None:
+        r.update(x=r["x"] + (r["depth"] + 0.04), y=0.06 * reach, depth=0.0, row=r["row"] + 1)
+
     for name in order:
         sx, sy, _ = catalog.get(name).size
         w = max(sy, 0.03)
-        band = -side
-        if not fits(rows[band], w):
-            if (catalog.get(name).kind == "part" and rows[side]["row"] == 0
-                    and fits(rows[side], w)):
-                band = side
-            else:
-                r = rows[band]
-                r.update(x=r["x"] + (r["depth"] + 0.04), y=0.06 * reach, depth=0.0,
-                         row=r["row"] + 1)
-        if band == -side and rows[band]["x"] + sx / 2 > TABLE_FAR_X:
+        band, part = -side, catalog.get(name).kind == "part"
+        # a part the acting side's front row does not hold (full, or a short tool sorted among
+        # the parts opened a second row) goes to the front row across the centre line
+        if part and (rows[band]["row"] > 0 or not fits(rows[band], w)) \
+                and rows[side]["row"] == 0 and fits(rows[side], w):
+            band = side
+        elif not fits(rows[band], w):
+            new_row(rows[band])
+        if band == -side and rows[band]["x"] + sx / 2 + LAYOUT_JITTER > TABLE_FAR_X:
             band = side
             if not fits(rows[band], w):
-                r = rows[band]
-                r.update(x=r["x"] + (r["depth"] + 0.04), y=0.06 * reach, depth=0.0,
-                         row=r["row"] + 1)
+                new_row(rows[band])
         r = rows[band]
+        if r["x"] + sx / 2 + LAYOUT_JITTER > TABLE_FAR_X:
+            raise ValueError(f"the table does not hold the layout: no room for {name!r} on "
+                             "either side (its centre would lie past the far edge)")
         spot[name] = (r["x"] + sx / 2, band * (r["y"] + w / 2))
         r["y"] += w + 0.04
         r["depth"] = max(r["depth"], sx)
     spots = [spot[n] for n in names]
     out, turn = {}, {}
     for name, (x, y) in zip(names, spots):   # jitter within the 4 cm gaps
-        p = np.array([x + rng.uniform(-0.015, 0.015), y + rng.uniform(-0.015, 0.015), TABLE_HEIGHT])
+        p = np.array([x + rng.uniform(-LAYOUT_JITTER, LAYOUT_JITTER),
+                      y + rng.uniform(-LAYOUT_JITTER, LAYOUT_JITTER), TABLE_HEIGHT])
         turn[name] = rng.uniform(-0.25, 0.25)
         out[name] = (p, _facing(name, p, turn[name]))
     # an object turned from the row's direction spans more of the row than its width (a wrench
@@ -288,11 +294,20 @@ def layout_for(steps: list[Step], side: int, style_stand_off: float,
             poly = footprint_polygon(name, p, yaw)
             if all(polygon_gap(poly, q) >= LAYOUT_CLEARANCE for q in placed):
                 break
-            mine = [q for q in placed if np.sign(q[:, 1].mean()) == away]
-            if np.abs(poly[:, 1]).max() > budget and mine:
-                behind = max(q[:, 0].max() for q in mine) + 0.04
+            if np.abs(poly[:, 1]).max() > budget and placed:
                 half = np.abs(poly - p[:2]).max(0)
-                p = np.array([behind + half[0], away * (0.06 * reach + half[1]), p[2]])
+                for sgn in (away, -away):    # a new row on its side, or else across the line
+                    mine = [q[:, 0].max() + 0.04 for q in placed
+                            if np.sign(q[:, 1].mean()) == sgn]
+                    x = max(mine, default=x0) + half[0]
+                    if x + LAYOUT_JITTER <= TABLE_FAR_X:
+                        break
+                else:
+                    raise ValueError(f"the table does not hold the layout: no clear place for "
+                                     f"{name!r} (a new row behind the others would put its "
+                                     "centre past the far edge on either side)")
+                away = sgn
+                p = np.array([x, away * (0.06 * reach + half[1]), p[2]])
             else:
                 p = p + [0.0, away * 0.005, 0.0]
             yaw = _facing(name, p, turn[name])

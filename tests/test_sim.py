@@ -195,13 +195,20 @@ def test_no_two_objects_on_the_table_overlap(scenario):
     keeps its objects' footprints LAYOUT_CLEARANCE apart, the elongated ones along the table's
     depth, every centre on the table (a tall subject's rows ran past its side, a short one's
     PAD actions' rows past its far edge), no part behind another object, on the acting side
-    except where it is full (only the nine PAD actions' objects, and a few assembly routines'),
-    and the same seed gives the same layout."""
+    except where it is full (the nine PAD actions' objects, a few assembly routines', a short
+    subject's fine actions'; never the six-step, four-step or breakfast tables), and the same
+    seed gives the same layout — for the tables' subjects and the generator's shortest and
+    the model's tallest (150 and 220 cm)."""
     sessions = [(seed, 1) for seed in range(12)]
     if scenario != "assembly":     # the evaluations' sessions: each action twice, shuffled
         sessions += [(seed, 2) for seed in range(6)]
-    for who in ("fine:1", "fine:2", "breakfast:3"):
-        subj = AN.subject_set(who)[0]
+    import dataclasses
+
+    short = AN.subject_set("fine:2")[0]
+    subjects = [AN.subject_set(who)[0] for who in ("fine:1", "fine:2", "breakfast:3")]
+    subjects += [dataclasses.replace(short, id=f"{h:.0f}cm", height_cm=h) for h in (150.0, 220.0)]
+    for subj in subjects:
+        who = subj.id
         for seed, repeats in sessions:
             steps, side = sc.steps_for(scenario, np.random.default_rng(seed), repeats)
             lay = sc.layout_for(steps, side, subj.style.stand_off, np.random.default_rng(seed),
@@ -215,7 +222,8 @@ def test_no_two_objects_on_the_table_overlap(scenario):
             assert not pr.overlaps and not pr.parts_behind, (who, seed, pr)
             assert not any(pr.past[(e, "centre")] for e in EDGES), (who, seed, pr.past)
             across = [a for a in names if (feet[a][:, 1] * side > 0.01).any()]
-            assert not across or scenario in ("pad-actions", "assembly"), (who, seed, across)
+            assert not across or scenario in ("fine", "pad-actions", "assembly"), (who, seed,
+                                                                                across)
             for a in names:
                 sx, sy, _ = catalog.get(a).size
                 if sx >= sc.ELONGATED * sy:      # along the table's depth, ±0.1 rad
@@ -562,9 +570,13 @@ def test_pad_sim_layout_reports_the_evaluations_layouts_clean(tmp_path):
     for k in ("overlap", "past side, centre", "past far, centre", "part behind another object"):
         assert res["counts"][k] == 0, (k, res["examples"][k])
     assert png.stat().st_size > 10_000 and res["png"] == str(png)
-    p = run_pad("sim", "layout", "--scenario", "kitchen", "--seeds", "1", "--png", str(png))
-    assert p.returncode != 0 and "unknown scenario 'kitchen'" in p.stderr
-    assert "Traceback" not in p.stderr
+    for bad, said in ((("--scenario", "kitchen"), "'kitchen': unknown scenario"),
+                      (("--png", str(tmp_path / "lay.xyz")), "give a .png file name"),
+                      (("--png", str(tmp_path)), "a folder")):
+        p = run_pad("sim", "layout", "--seeds", "1", *(("--png", str(png)) if "--png" not in bad
+                                                       else ()), *bad)
+        assert p.returncode != 0 and said in p.stderr, p.stderr
+        assert "Traceback" not in p.stderr and len(p.stderr.strip().splitlines()) == 1, p.stderr
 
 
 def test_arm_fk_builds_its_rotations_in_one_pass_with_the_same_numbers():
