@@ -570,10 +570,20 @@ def cmd_sim_reach(args) -> int:
     return 0
 
 
+# what `pad eval <scenario>` lays by default: subjects, training and test repeats
+EVAL_LAYOUT_DEFAULTS = {"breakfast": ("breakfast", 6, 3)}
+OTHER_EVAL_LAYOUT_DEFAULTS = ("fine", 10, 4)
+
+
 def cmd_sim_layout(args) -> int:
     from pad.core.anthropometry import subject_set
     from pad.sims.layout import layout_report
 
+    subjects_d, train_d, test_d = EVAL_LAYOUT_DEFAULTS.get(args.scenario,
+                                                           OTHER_EVAL_LAYOUT_DEFAULTS)
+    args.subjects = args.subjects or subjects_d
+    args.train_repeats = args.train_repeats or train_d
+    args.test_repeats = args.test_repeats or test_d
     try:
         subjects = subject_set(args.subjects)
     except ValueError as e:
@@ -1124,16 +1134,19 @@ def build_parser() -> argparse.ArgumentParser:
                                      "each other, on the table, parts not behind others")
     q.add_argument("--scenario", default="fine", help="pad | four-step | fine | pad-actions | "
                                                       "breakfast | assembly")
-    q.add_argument("--subjects", default="fine", help="breakfast | fine | random:N:SEED; the "
-                                                     "first as the training subject, the "
-                                                     "others as test subjects")
+    q.add_argument("--subjects", default=None, help="breakfast | fine | random:N:SEED; the "
+                                                   "first as the training subject, the others "
+                                                   "as test subjects (default: the scenario's "
+                                                   "evaluation's, breakfast or fine)")
     q.add_argument("--seeds", type=POSITIVE_INT, default=40,
                    help="evaluation seeds, from --first-seed")
     q.add_argument("--first-seed", type=COUNT, default=0)
-    q.add_argument("--train-repeats", type=POSITIVE_INT, default=10,
-                   help="the training subject's repeats (the evaluations': 10, breakfast 6)")
-    q.add_argument("--test-repeats", type=POSITIVE_INT, default=4,
-                   help="each test subject's repeats (the evaluations': 4, breakfast 3)")
+    q.add_argument("--train-repeats", type=POSITIVE_INT, default=None,
+                   help="the training subject's repeats (default: the evaluations', 10, "
+                        "breakfast 6)")
+    q.add_argument("--test-repeats", type=POSITIVE_INT, default=None,
+                   help="each test subject's repeats (default: the evaluations', 4, "
+                        "breakfast 3)")
     q.add_argument("--routines", type=POSITIVE_INT, default=8,
                    help="assembly: routines per subject (as `pad eval routines`)")
     q.add_argument("--png", default="pad-out/layouts.png",

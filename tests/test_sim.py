@@ -558,7 +558,8 @@ def test_pad_sim_reach_takes_each_scenarios_own_repeats():
 def test_pad_sim_layout_reports_the_evaluations_layouts_clean(tmp_path):
     """``pad sim layout --json``: the PAD actions' layouts as the evaluation lays them (subject
     1's training and held-out sessions, each test subject's), counted per problem, none of the
-    ones the layout rules out, the picture written; a bad scenario is a one-line error."""
+    ones the layout rules out, the picture written; breakfast's by default with its own subjects
+    and repeats; a bad scenario is a one-line error."""
     import json
 
     png = tmp_path / "lay.png"
@@ -570,6 +571,13 @@ def test_pad_sim_layout_reports_the_evaluations_layouts_clean(tmp_path):
     for k in ("overlap", "past side, centre", "past far, centre", "part behind another object"):
         assert res["counts"][k] == 0, (k, res["examples"][k])
     assert png.stat().st_size > 10_000 and res["png"] == str(png)
+    # breakfast's default is what `pad eval breakfast` lays: its four subjects, 6 / 3 repeats
+    p = run_pad("sim", "layout", "--scenario", "breakfast", "--seeds", "1", "--png", str(png),
+                "--json")
+    assert p.returncode == 0, p.stderr
+    res = json.loads(p.stdout.strip().splitlines()[-1])
+    assert sorted(res["subjects"]) == ["1", "2", "3", "4"], res["subjects"]
+    assert (res["train_repeats"], res["test_repeats"]) == (6, 3)
     for bad, said in ((("--scenario", "kitchen"), "'kitchen': unknown scenario"),
                       (("--png", str(tmp_path / "lay.xyz")), "give a .png file name"),
                       (("--png", str(tmp_path)), "a folder")):
