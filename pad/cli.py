@@ -570,18 +570,16 @@ def cmd_sim_reach(args) -> int:
     return 0
 
 
-# what `pad eval <scenario>` lays by default: subjects, training and test repeats
-EVAL_LAYOUT_DEFAULTS = {"breakfast": ("breakfast", 6, 3)}
-OTHER_EVAL_LAYOUT_DEFAULTS = ("fine", 10, 4)
-
-
 def cmd_sim_layout(args) -> int:
     from pad.core.anthropometry import subject_set
     from pad.sims.layout import layout_report
 
-    subjects_d, train_d, test_d = EVAL_LAYOUT_DEFAULTS.get(args.scenario,
-                                                           OTHER_EVAL_LAYOUT_DEFAULTS)
-    args.subjects = args.subjects or subjects_d
+    from pad.evals.cli import EVAL_DEFAULTS
+
+    # by default what the scenario's evaluation lays (the others as fine's), its subject table
+    # with the training subject, subject 1, first
+    test_subjects, train_d, test_d = EVAL_DEFAULTS.get(args.scenario, EVAL_DEFAULTS["fine"])
+    args.subjects = args.subjects or test_subjects.split(":")[0]
     args.train_repeats = args.train_repeats or train_d
     args.test_repeats = args.test_repeats or test_d
     try:

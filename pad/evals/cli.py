@@ -12,6 +12,10 @@ from pad.core.sequence import EVIDENCE, VOTES_FROM
 
 #: the object recognizer's measured confusion, written by ``pad eval objects --save-confusion``
 OBJECT_CONFUSION = Path(__file__).with_name("object_confusion.json")
+#: each simulated evaluation's defaults: test subjects, the training subject's repeats, each test
+#: subject's (``pad sim layout`` lays the same sessions from them)
+EVAL_DEFAULTS = {"breakfast": ("breakfast:2,3,4", 6, 3), "fine": ("fine:2,3,4,5", 10, 4),
+                 "pad-actions": ("fine:2,3,4,5", 10, 4)}
 
 
 def add_parsers(sub, fn) -> None:
@@ -51,17 +55,17 @@ def add_parsers(sub, fn) -> None:
                    help="whose window decisions the high-level HMM observes, with the object "
                         "under the hand: the low-level HMMs' (low), or the Bayesian model's "
                         "(mid, the dissertation's), which counts P(A | O) twice")
-    common(q, "breakfast:2,3,4", 6, 3, unit="routines until each action is performed this often")
+    common(q, *EVAL_DEFAULTS["breakfast"], unit="routines until each action is performed this often")
     q = es.add_parser("breakfast-routine",
                       help="ch. 3: the high level when the routine alone tells pour/stir/fill "
                            "at one object apart, on the routines `pad eval breakfast --seed K` "
                            "draws for many K (no simulation)")
     q.add_argument("--seeds", type=int, default=1000, help="how many seeds, from --first-seed")
     q.add_argument("--first-seed", type=int, default=0)
-    q.add_argument("--train-repeats", type=int, default=6,
+    q.add_argument("--train-repeats", type=int, default=EVAL_DEFAULTS["breakfast"][1],
                    help="routines until each action is performed this often by the training "
                         "subject (as `pad eval breakfast`)")
-    q.add_argument("--test-repeats", type=int, default=3,
+    q.add_argument("--test-repeats", type=int, default=EVAL_DEFAULTS["breakfast"][2],
                    help="the same for each test subject (as `pad eval breakfast`)")
     q.add_argument("--test-sessions", type=int, default=3,
                    help="test subjects per seed (breakfast:2,3,4 and random:3 both have 3)")
@@ -69,8 +73,9 @@ def add_parsers(sub, fn) -> None:
     q.add_argument("--json", action="store_true")
     q.set_defaults(fn=fn)
     common(es.add_parser("fine", help="ch. 4: Tables 4.3, 4.5-4.7, Fig. 4.17"),
-           "fine:2,3,4,5", 10, 4)
-    common(es.add_parser("pad-actions", help="5.4.2: Tables 5.2, 5.3"), "fine:2,3,4,5", 10, 4)
+           *EVAL_DEFAULTS["fine"])
+    common(es.add_parser("pad-actions", help="5.4.2: Tables 5.2, 5.3"),
+           *EVAL_DEFAULTS["pad-actions"])
     q = es.add_parser("skeleton-real", help="low-level HMMs on real Kinect skeletons (Table 3.7)")
     q.add_argument("--dataset", choices=("utkinect",), default="utkinect")
     q.add_argument("--path", required=True, help="the dataset's folder")
