@@ -572,9 +572,8 @@ def cmd_sim_reach(args) -> int:
 
 def cmd_sim_layout(args) -> int:
     from pad.core.anthropometry import subject_set
-    from pad.sims.layout import layout_report
-
     from pad.evals.cli import EVAL_DEFAULTS
+    from pad.sims.layout import layout_report
 
     # by default what the scenario's evaluation lays (the others as fine's), its subject table
     # with the training subject, subject 1, first

@@ -552,8 +552,8 @@ def _solve(b: _Builder, model: HumanModel, subject: Subject, side: int, rate: fl
     # (a saw stroke beyond the subject's reach missed it by up to 0.2 m) the tool stays in the
     # hand instead of going on along the path without it. Known limit: in the 9-action sessions
     # the long tools' homes in the back row are beyond reach too (the way to them misses by
-    # up to 0.27 m for subject 1, 0.36 m for others since session 29), so such a tool joins the hand at
-    # pick-up and returns to its home at put-down by that miss; the six-step task misses by
+    # up to 0.27 m for subject 1, 0.36 m for others since session 29), so such a tool joins the
+    # hand at pick-up and returns to its home at put-down by that miss; the six-step task misses by
     # < 3 mm for subject 1 (124 mm on the 155 cm subject 2's way to the screwdriver)
     # (``pad sim reach`` prints these misses per subject and action)
     pos = d["pos"].copy()

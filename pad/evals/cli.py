@@ -55,7 +55,8 @@ def add_parsers(sub, fn) -> None:
                    help="whose window decisions the high-level HMM observes, with the object "
                         "under the hand: the low-level HMMs' (low), or the Bayesian model's "
                         "(mid, the dissertation's), which counts P(A | O) twice")
-    common(q, *EVAL_DEFAULTS["breakfast"], unit="routines until each action is performed this often")
+    common(q, *EVAL_DEFAULTS["breakfast"],
+           unit="routines until each action is performed this often")
     q = es.add_parser("breakfast-routine",
                       help="ch. 3: the high level when the routine alone tells pour/stir/fill "
                            "at one object apart, on the routines `pad eval breakfast --seed K` "
