@@ -492,6 +492,18 @@ def _progress(total: int, label: str):
     return advance, close
 
 
+def _with_progress(total: int, label: str, work):
+    """``work(advance)`` under a :func:`_progress` bar, closed however it ends; its ValueError (a
+    user's bad argument, said by the core) becomes a UserError."""
+    advance, close = _progress(total, label)
+    try:
+        return work(advance)
+    except ValueError as e:
+        raise UserError(str(e)) from None
+    finally:
+        close()
+
+
 def cmd_sim(args) -> int:
     import numpy as np
 
@@ -504,13 +516,9 @@ def cmd_sim(args) -> int:
         raise UserError(str(e)) from None
     check_png(args.png)
     n_actions = len({a for acts, _ in GROUPS.values() for a in acts})
-    advance, close = _progress(n_actions * len(subjects), "rendering executions")
-    try:
-        res = separability(subjects, args.train, args.test, args.seed, progress=advance)
-    except ValueError as e:
-        raise UserError(str(e)) from None
-    finally:
-        close()
+    res = _with_progress(n_actions * len(subjects), "rendering executions",
+                         lambda advance: separability(subjects, args.train, args.test, args.seed,
+                                                      progress=advance))
     from rich.table import Table
 
     t = Table(title=f"motion-only separability: nearest centroid, trained on subject "
@@ -542,14 +550,10 @@ def cmd_sim_reach(args) -> int:
         subjects = subject_set(args.subjects)
     except ValueError as e:
         raise UserError(str(e)) from None
-    advance, close = _progress(len(subjects), f"rendering {args.scenario} sessions")
-    try:
-        repeats = args.repeats if args.repeats is not None else default_repeats(args.scenario)
-        res = reach_report(args.scenario, subjects, repeats, args.seed, progress=advance)
-    except ValueError as e:
-        raise UserError(str(e)) from None
-    finally:
-        close()
+    repeats = args.repeats if args.repeats is not None else default_repeats(args.scenario)
+    res = _with_progress(len(subjects), f"rendering {args.scenario} sessions",
+                         lambda advance: reach_report(args.scenario, subjects, repeats, args.seed,
+                                                      progress=advance))
     from rich.table import Table
 
     t = Table(title=f"{args.scenario}: the arm's worst IK miss (mm) during the action · on the "
@@ -592,14 +596,10 @@ def cmd_sim_layout(args) -> int:
                         f"{', '.join(SCENARIOS)})")
     seeds = range(args.first_seed, args.first_seed + args.seeds)
     check_png(args.png)
-    advance, close = _progress(len(seeds), f"laying out {args.scenario} sessions")
-    try:
-        res = layout_report(args.scenario, subjects, seeds, args.train_repeats,
-                            args.test_repeats, args.routines, progress=advance)
-    except ValueError as e:
-        raise UserError(str(e)) from None
-    finally:
-        close()
+    res = _with_progress(len(seeds), f"laying out {args.scenario} sessions",
+                         lambda advance: layout_report(args.scenario, subjects, seeds,
+                                                       args.train_repeats, args.test_repeats,
+                                                       args.routines, progress=advance))
     from rich.table import Table
 
     t = Table(title=f"{args.scenario}: layouts with each problem, of {res['layouts']} "
@@ -666,14 +666,9 @@ def cmd_dataset(args) -> int:
     except ValueError as e:
         raise UserError(str(e)) from None
     check_out_folder(args.out)
-    advance, close = _progress(len(subjects) * args.repeats, f"dataset {args.scenario}")
-    try:
-        metas = generate(args.scenario, subjects, args.repeats, args.seed, Path(args.out),
-                         progress=advance)
-    except ValueError as e:
-        raise UserError(str(e)) from None
-    finally:
-        close()
+    metas = _with_progress(len(subjects) * args.repeats, f"dataset {args.scenario}",
+                           lambda advance: generate(args.scenario, subjects, args.repeats,
+                                                    args.seed, Path(args.out), progress=advance))
     frames = sum(m["frames"] for m in metas)
     print(f"wrote {len(metas)} recordings ({frames / 100:.0f} s of demonstration) to {args.out}")
     if args.json:

@@ -6,22 +6,40 @@ from pathlib import Path
 import numpy as np
 
 
-def confusion_grid(path: str | Path, panels: list[tuple[str, list[str], np.ndarray]],
-                   title: str = "") -> Path:
-    """One heatmap per (title, column labels, confusion counts rows=true, cols=decided),
-    normalised per row, with the counts written in the cells. The rows are the first
-    ``conf.shape[0]`` labels; extra columns (e.g. "not detected") come last."""
+def _panel_axes(n: int, width: float, height: float):
+    """(plt, fig, axes) for ``n`` panels, up to three a row, each ``width`` × ``height`` inches,
+    the grid's unused axes hidden (matplotlib's Agg backend: no screen needed)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    n = len(panels)
     cols = min(n, 3)
     rows = (n + cols - 1) // cols
-    fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, 3.8 * rows), squeeze=False)
+    fig, axes = plt.subplots(rows, cols, figsize=(width * cols, height * rows), squeeze=False)
     for ax in axes.ravel()[n:]:
         ax.axis("off")
+    return plt, fig, axes
+
+
+def _save(plt, fig, path: str | Path, title: str) -> Path:
+    """Title ``fig``, lay it out, write it to ``path`` (its folder made) and close it."""
+    if title:
+        fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def confusion_grid(path: str | Path, panels: list[tuple[str, list[str], np.ndarray]],
+                   title: str = "") -> Path:
+    """One heatmap per (title, column labels, confusion counts rows=true, cols=decided),
+    normalised per row, with the counts written in the cells. The rows are the first
+    ``conf.shape[0]`` labels; extra columns (e.g. "not detected") come last."""
+    plt, fig, axes = _panel_axes(len(panels), 4.2, 3.8)
     for ax, (name, labels, conf) in zip(axes.ravel(), panels):
         conf = np.asarray(conf, float)
         frac = conf / np.maximum(conf.sum(1, keepdims=True), 1)
@@ -42,14 +60,7 @@ def confusion_grid(path: str | Path, panels: list[tuple[str, list[str], np.ndarr
             for j in range(nc):
                 ax.text(j, i, f"{int(conf[i, j])}", ha="center", va="center", fontsize=8,
                         color="white" if frac[i, j] > 0.5 else "black")
-    if title:
-        fig.suptitle(title, fontsize=10)
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(plt, fig, path, title)
 
 
 def table_layouts(path: str | Path, panels: list[tuple[str, dict[str, np.ndarray]]],
@@ -57,17 +68,7 @@ def table_layouts(path: str | Path, panels: list[tuple[str, dict[str, np.ndarray
     """One top view per (title, object name → (K, 2) footprint corners [m, W]) on the table
     top ``table`` ((4, ≥2) corners [m, W]): the subject stands at the bottom (x = 0), the far
     edge at the top, the left hand's side (+y) on the left."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    n = len(panels)
-    cols = min(n, 3)
-    rows = (n + cols - 1) // cols
-    fig, axes = plt.subplots(rows, cols, figsize=(4.4 * cols, 3.9 * rows), squeeze=False)
-    for ax in axes.ravel()[n:]:
-        ax.axis("off")
+    plt, fig, axes = _panel_axes(len(panels), 4.4, 3.9)
     t = np.asarray(table, float)[:, :2]
     for ax, (name, feet) in zip(axes.ravel(), panels):
         ax.fill(t[:, 1], t[:, 0], color="0.9", zorder=0)
@@ -82,11 +83,4 @@ def table_layouts(path: str | Path, panels: list[tuple[str, dict[str, np.ndarray
         ax.set_ylabel("x [m]", fontsize=8)
         ax.set_title(name, fontsize=8)
         ax.tick_params(labelsize=7)
-    if title:
-        fig.suptitle(title, fontsize=10)
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(plt, fig, path, title)

@@ -228,9 +228,9 @@ def layout_for(steps: list[Step], side: int, style_stand_off: float,
     # rows across the acting hand's side, spaced by each object's width: 4 cm between
     # neighbours, a row as deep as its deepest object + 4 cm; the short objects (parts, breakfast
     # things) and every part, long or not, first (in the front row, as far as it holds them), the
-    # long tools (and the cereal box) after them, handles forward: a long board behind the tools lay beyond the subjects' reach
-    # (the arm's IK missed the saw strokes on it by 13-19 cm for three of the four test subjects
-    # of ch. 4). An elongated object lies along the table's depth, a tool's handle towards the
+    # long tools (and the cereal box) after them, handles forward: a long board behind the tools
+    # lay beyond the subjects' reach (the arm's IK missed the saw strokes on it by 13-19 cm for
+    # three of the four test subjects of ch. 4). An elongated object lies along the table's depth, a tool's handle towards the
     # subject, within ±0.1 rad, any other faces the subject (its x axis radial) within ±0.25 rad
     # (:func:`_facing`); the turned footprints are then cleared of each other (below)
     order = sorted(names, key=lambda n: (catalog.get(n).kind != "part"
@@ -251,6 +251,9 @@ def layout_for(steps: list[Step], side: int, style_stand_off: float,
     def new_row(r: dict) -> None:
         r.update(x=r["x"] + (r["depth"] + 0.04), y=0.06 * reach, depth=0.0, row=r["row"] + 1)
 
+    def past_far(x_centre: float) -> bool:   # jittered, the centre could lie past the far edge
+        return x_centre + LAYOUT_JITTER > TABLE_FAR_X
+
     for name in order:
         sx, sy, _ = catalog.get(name).size
         w = max(sy, 0.03)
@@ -262,12 +265,12 @@ def layout_for(steps: list[Step], side: int, style_stand_off: float,
             band = side
         elif not fits(rows[band], w):
             new_row(rows[band])
-        if band == -side and rows[band]["x"] + sx / 2 + LAYOUT_JITTER > TABLE_FAR_X:
+        if band == -side and past_far(rows[band]["x"] + sx / 2):
             band = side
             if not fits(rows[band], w):
                 new_row(rows[band])
         r = rows[band]
-        if r["x"] + sx / 2 + LAYOUT_JITTER > TABLE_FAR_X:
+        if past_far(r["x"] + sx / 2):
             raise ValueError(f"the table does not hold the layout: no room for {name!r} on "
                              "either side (its centre would lie past the far edge)")
         spot[name] = (r["x"] + sx / 2, band * (r["y"] + w / 2))
@@ -300,7 +303,7 @@ def layout_for(steps: list[Step], side: int, style_stand_off: float,
                     mine = [q[:, 0].max() + 0.04 for q in placed
                             if np.sign(q[:, 1].mean()) == sgn]
                     x = max(mine, default=x0) + half[0]
-                    if x + LAYOUT_JITTER <= TABLE_FAR_X:
+                    if not past_far(x):
                         break
                 else:
                     raise ValueError(f"the table does not hold the layout: no clear place for "
