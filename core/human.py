@@ -48,6 +48,13 @@ FINGER_LIMITS = np.deg2rad(np.array([
 ], dtype=float))
 
 ORIENT_WEIGHT = 0.1   # [m/rad]: 1 rad of hand orientation error weighs like 10 cm of position
+#: the torso bends further forward when a target lies beyond this share of the straight arm's
+#: reach (:meth:`HumanModel.lean_to_reach`) ...
+REACH_FRACTION = 0.95
+#: [rad] ... by at most this much (35°) beyond the subject's own lean ...
+MAX_EXTRA_LEAN = np.deg2rad(35.0)
+#: [s] ... starting this long before the far target is reached (:func:`anticipated_lean`)
+LEAN_LEAD_S = 0.4
 
 
 # Elementary rotations, batched over the shape of ``a``. Filled in place: with np.stack of nested
@@ -132,27 +139,48 @@ class HumanModel:
         self.subject = subject
         self.seg: Segments = segments(subject)
         # tall subjects lean further over the same table
-        lean = subject.style.lean + 0.5 * max(0.0, subject.height_m - 1.70)
-        self.R_torso = _ry(np.array(lean))              # torso leans forward about the hips
+        self.lean = subject.style.lean + 0.5 * max(0.0, subject.height_m - 1.70)   # [rad]
+        self.R_torso = _ry(np.array(self.lean))         # torso leans forward about the hips
         self.hip_center = np.array([0.0, 0.0, self.seg.hip_height])
         up = self.seg.shoulder_height - self.seg.hip_height
-        self.shoulder_center = self.hip_center + self.R_torso @ np.array([0.0, 0.0, up])
+        self._up = np.array([0.0, 0.0, up])
+        self.shoulder_center = self.hip_center + self.R_torso @ self._up
         s = self.seg.shoulder_half_width
-        self.shoulders = {side: self.hip_center + self.R_torso @ np.array([0.0, -side * s, up])
+        self._shoulder_offset = {side: np.array([0.0, -side * s, up]) for side in (1, -1)}
+        self.shoulders = {side: self.hip_center + self.R_torso @ self._shoulder_offset[side]
                           for side in (1, -1)}          # 1 = right, -1 = left
+        #: [m] shoulder to palm with the arm straight
+        self.arm_reach = self.seg.upper_arm + self.seg.forearm + 0.5 * self.seg.hand
         st = subject.style
         self.rest = np.array([0.25, st.elbow_out, 0.0, 1.2, 0.0, 0.0, 0.0, 0.0])
 
     # --- forward kinematics --------------------------------------------------------------------
-    def arm_fk(self, q: np.ndarray, side: int = 1) -> ArmPose:
-        """FK of the right (``side=1``) or left (``-1``) arm; ``q`` shape (..., 8) [rad]."""
+    def torso(self, lean: np.ndarray | float | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """The torso's rotation (..., 3, 3) and the shoulder centre (..., 3) [m, B] when it
+        leans ``lean`` [rad] (shape (...)) further forward than the subject's own lean, about
+        the hips; None: the subject's own."""
+        if lean is None:
+            return self.R_torso, self.shoulder_center
+        R = _ry(self.lean + np.asarray(lean, float))
+        return R, self.hip_center + R @ self._up
+
+    def arm_fk(self, q: np.ndarray, side: int = 1, lean: np.ndarray | float | None = None
+               ) -> ArmPose:
+        """FK of the right (``side=1``) or left (``-1``) arm; ``q`` shape (..., 8) [rad].
+        ``lean`` [rad], broadcast against ``q``'s leading shape: the torso's lean beyond the
+        subject's own (bending over the table to reach further, :meth:`lean_to_reach`)."""
         q = np.asarray(q, dtype=float)
         seg = self.seg
         r = _arm_rotations(q, side)   # the eight joints' elementary rotations, (..., 8, 3, 3)
-        R_sh = self.R_torso @ r[..., 0, :, :] @ r[..., 1, :, :] @ r[..., 2, :, :]
+        R_t, _ = self.torso(lean)
+        R_sh = R_t @ r[..., 0, :, :] @ r[..., 1, :, :] @ r[..., 2, :, :]
         R_el = R_sh @ r[..., 3, :, :] @ r[..., 4, :, :]
         R_hand = R_el @ r[..., 5, :, :] @ r[..., 6, :, :] @ r[..., 7, :, :]
-        sh = np.broadcast_to(self.shoulders[side], q.shape[:-1] + (3,))
+        if lean is None:
+            sh = np.broadcast_to(self.shoulders[side], q.shape[:-1] + (3,))
+        else:
+            sh = np.broadcast_to(self.hip_center + R_t @ self._shoulder_offset[side],
+                                 q.shape[:-1] + (3,))
         elbow = sh - seg.upper_arm * R_sh[..., :, 2]
         wrist = elbow - seg.forearm * R_el[..., :, 2]
         palm = wrist - 0.5 * seg.hand * R_hand[..., :, 2]
@@ -170,21 +198,24 @@ class HumanModel:
         tip_t = base_t - 0.35 * L * R_t[..., :, 2]
         return np.stack([tip_i, tip_t], axis=-2)
 
-    def kinect_joints(self, q_right: np.ndarray, q_left: np.ndarray) -> np.ndarray:
-        """The 20 Kinect v1 joints (..., 20, 3) in body frame B, standing, for both arms' angles."""
-        r, l = self.arm_fk(q_right, 1), self.arm_fk(q_left, -1)
+    def kinect_joints(self, q_right: np.ndarray, q_left: np.ndarray,
+                      lean: np.ndarray | None = None) -> np.ndarray:
+        """The 20 Kinect v1 joints (..., 20, 3) in body frame B, standing, for both arms' angles
+        and the torso's ``lean`` (..., ) [rad] beyond the subject's own (None: none)."""
+        r, l = self.arm_fk(q_right, 1, lean), self.arm_fk(q_left, -1, lean)
         shape = r.palm.shape[:-1]
         seg = self.seg
         out = np.empty(shape + (20, 3))
         hip = self.hip_center
+        R_t, sc = self.torso(lean)
 
         def put(i, p):
             out[..., i, :] = p
 
         put(0, hip)
-        put(1, hip + 0.45 * (self.shoulder_center - hip))
-        put(2, self.shoulder_center)
-        put(3, self.shoulder_center + self.R_torso @ np.array([0, 0, seg.head_height - seg.shoulder_height]))
+        put(1, hip + 0.45 * (sc - hip))
+        put(2, sc)
+        put(3, sc + R_t @ np.array([0, 0, seg.head_height - seg.shoulder_height]))
         for base, arm in ((4, l), (8, r)):
             put(base, arm.shoulder)
             put(base + 1, arm.elbow)
@@ -201,8 +232,10 @@ class HumanModel:
     # --- inverse kinematics --------------------------------------------------------------------
     def arm_ik(self, palm: np.ndarray, R_hand: np.ndarray | None, q0: np.ndarray, side: int = 1,
                *, tol: float = 1e-4, max_iter: int = 100, damping: float = 0.01,
-               posture_gain: float = 0.05) -> tuple[np.ndarray, float]:
-        """Joint angles putting the palm at ``palm`` [m, B], then the hand at ``R_hand``.
+               posture_gain: float = 0.05, lean: float | None = None
+               ) -> tuple[np.ndarray, float]:
+        """Joint angles putting the palm at ``palm`` [m, B], then the hand at ``R_hand``, with
+        the torso leaning ``lean`` [rad] beyond the subject's own (None: none).
 
         Task-priority damped least squares: the palm position is the primary task; the hand
         orientation is pursued in the position task's null space (it yields where the arm cannot
@@ -222,7 +255,7 @@ class HumanModel:
         for _ in range(max_iter):
             qs[0] = q
             np.add(q, eye, out=qs[1:])
-            pose = self.arm_fk(qs, side)
+            pose = self.arm_fk(qs, side, lean)
             E = self._errors(pose, palm, R_hand)        # (9, 3|6): unperturbed, then each joint
             e = E[0]
             err = float(np.sqrt(e[:3] @ e[:3]))
@@ -243,7 +276,7 @@ class HumanModel:
             q = np.clip(q + dq, lo, hi)
             if err < tol and step < 1e-3:
                 break
-        pose = self.arm_fk(q, side)
+        pose = self.arm_fk(q, side, lean)
         return q, float(np.linalg.norm(pose.palm - palm))
 
     @staticmethod
@@ -267,8 +300,10 @@ class HumanModel:
         return out
 
     def solve_trajectory(self, palms: np.ndarray, R_hands: np.ndarray | None, side: int = 1,
-                         q0: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
-        """IK along a trajectory: (q (T, 8), palm error (T,) [m]).
+                         q0: np.ndarray | None = None, lean: np.ndarray | None = None
+                         ) -> tuple[np.ndarray, np.ndarray]:
+        """IK along a trajectory: (q (T, 8), palm error (T,) [m]), with the torso leaning
+        ``lean`` (T,) [rad] beyond the subject's own at each frame (None: none).
 
         Each frame starts from the last solution extrapolated by its velocity, so a smooth path
         needs two or three iterations a frame.
@@ -280,9 +315,57 @@ class HumanModel:
             guess = q + 0.8 * (q - q_prev)
             q_prev = q
             q, res[t] = self.arm_ik(palms[t], None if R_hands is None else R_hands[t], guess, side,
-                                    max_iter=30)
+                                    max_iter=30, lean=None if lean is None else float(lean[t]))
             qs[t] = q
         return qs, res
+
+    # --- bending over the table ----------------------------------------------------------------
+    def lean_to_reach(self, palms: np.ndarray, side: int = 1, *,
+                      fraction: float = REACH_FRACTION, max_lean: float = MAX_EXTRA_LEAN
+                      ) -> np.ndarray:
+        """(T,) [rad] how much further than the subject's own lean the torso must bend, about
+        the hips, to bring each palm target (T, 3) [m, B] within ``fraction`` of the straight
+        arm's reach (:attr:`arm_reach`) of the shoulder; 0 where it already is, ``max_lean``
+        where even that is not enough. One standing over a bench bends forward to reach its far
+        side rather than locking the arm straight; the dissertation's subjects did (Fig. 5.10),
+        a fixed lean left the far tools up to 0.36 m out of reach.
+
+        Bisection on the lean: over [0, ``max_lean``] the shoulder swings forward and down
+        towards a target ahead of it, so its distance falls with the lean.
+        """
+        palms = np.asarray(palms, float).reshape(-1, 3)
+        limit = fraction * self.arm_reach
+        off = self._shoulder_offset[side]
+
+        def too_far(lean):
+            sh = self.hip_center + _ry(self.lean + lean) @ off
+            return np.linalg.norm(palms - sh, axis=-1) > limit
+
+        lo, hi = np.zeros(len(palms)), np.full(len(palms), float(max_lean))
+        need = too_far(lo)
+        lo[~need] = hi[~need] = 0.0
+        ok_at_max = ~too_far(hi)
+        for _ in range(30):   # 30 halvings: below 1e-9 rad
+            mid = 0.5 * (lo + hi)
+            far = too_far(mid)
+            lo, hi = np.where(far, mid, lo), np.where(far, hi, mid)
+        return np.where(need, np.where(ok_at_max, hi, max_lean), 0.0)
+
+
+def anticipated_lean(lean: np.ndarray, rate: float, lead_s: float = LEAN_LEAD_S) -> np.ndarray:
+    """(T,) [rad] the lean ``lean`` (T,) at ``rate`` [Hz] as a body performs it, smoothly and
+    ahead of need: the running maximum over ±``lead_s`` [s], under a Gaussian of σ =
+    ``lead_s`` / 3. So the bend starts up to 2 ``lead_s`` before the far target is reached and
+    ends as long after, and no frame gets less than 99.7 % of what it needs (the Gaussian's mass
+    within ±3σ)."""
+    from scipy.ndimage import gaussian_filter1d, maximum_filter1d
+
+    lean = np.asarray(lean, float)
+    if not np.any(lean > 0):
+        return np.zeros_like(lean)
+    w = max(1, int(round(lead_s * rate)))
+    return gaussian_filter1d(maximum_filter1d(lean, size=2 * w + 1, mode="nearest"),
+                             sigma=w / 3, mode="nearest")
 
 
 def within_limits(q: np.ndarray, limits: np.ndarray = ARM_LIMITS, tol: float = 1e-9) -> bool:

@@ -567,6 +567,8 @@ def cmd_sim_reach(args) -> int:
 
     for a in sorted({a for r in res.values() for a in r["actions"]}):
         t.add_row(a, *(cell(r["actions"].get(a)) for r in res.values()))
+    t.add_row("torso bend", *(f"{r['lean_max_deg']:.0f}° · {100 * r['lean_share']:.0f} % of the time"
+                              for r in res.values()), style="italic")
     _console().print(t)
     if args.json:
         _print_json_last({"scenario": args.scenario, "subjects": res, "repeats": repeats,

@@ -27,8 +27,9 @@ from pad.sims import catalog
 #: 5: its B_h counted from the held-out steps' window votes, the soft evidence it is then given;
 #: 6: the wrist angles as motion, features version 2; 7: no two objects on the table overlap, the
 #: elongated ones lie along the table's depth; 8: every object's centre on the table, the PAD
-#: actions' objects across the centre line where the acting side is full)
-PROTOCOL = 8
+#: actions' objects across the centre line where the acting side is full; 9: the torso bends over
+#: the table for what lies beyond the standing arm)
+PROTOCOL = 9
 #: assembly routines the high level's transitions are counted from (orders only), and those
 #: the training subject performs for its emissions
 ROUTINES = 500

@@ -9,7 +9,9 @@ fine`` / ``pad-actions`` / ``breakfast``; each action performed at least ``repea
 where the evaluations use 10 and 4 — breakfast 6 and 3 — for the training subject and each test
 subject) and prints, per subject and action,
 the worst miss *during* the action and *on the way to it* (the reach, the grasp of its tool or
-part, the carry), so that a layout or a subject that the arm cannot serve shows as a number.
+part, the carry), so that a layout or a subject that the arm cannot serve shows as a number; and
+per subject how far the torso bent over the table to reach (:meth:`HumanModel.lean_to_reach`):
+the largest bend beyond the subject's own lean [°] and the share of the session bent over 1°.
 """
 from __future__ import annotations
 
@@ -53,8 +55,13 @@ def reach_report(scenario: str, subjects: tuple[Subject, ...], repeats: int, see
     for i, subj in enumerate(subjects):
         s = sc.session_seed(seed, "train") if i == 0 else sc.session_seed(seed, "test", i - 1)
         progress(f"{scenario}: subject {subj.id}")
-        misses = session_misses(sc.session(scenario, subj, repeats, s))
+        tl = sc.session(scenario, subj, repeats, s)
+        misses = session_misses(tl)
+        lean = np.zeros(tl.n) if tl.lean is None else np.asarray(tl.lean)
         out[subj.id] = {
+            # the torso's bend over the table beyond the subject's own lean
+            "lean_max_deg": round(float(np.rad2deg(lean.max())), 1),
+            "lean_share": round(float(np.mean(lean > np.deg2rad(1.0))), 3),
             "height_cm": round(subj.height_m * 100, 1),
             "actions": {a: {k: {"median_mm": round(1000 * float(np.median(v)), 1),
                                 "max_mm": round(1000 * float(np.max(v)), 1)}

@@ -17,7 +17,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
 from pad.core.anthropometry import Subject
-from pad.core.human import ARM_LIMITS, FINGER_LIMITS, HumanModel
+from pad.core.human import ARM_LIMITS, FINGER_LIMITS, HumanModel, anticipated_lean
 
 from . import actions as A
 from . import catalog
@@ -91,6 +91,7 @@ class Timeline:
     obj_yaw: np.ndarray             # (T, N) [rad]
     segments: list[Segment] = field(default_factory=list)
     ik_residual: np.ndarray | None = None   # (T,) palm position error [m] of the acting arm
+    lean: np.ndarray | None = None   # (T,) [rad] the torso's bend beyond the subject's own lean
 
     @property
     def n(self) -> int:
@@ -544,12 +545,16 @@ def _solve(b: _Builder, model: HumanModel, subject: Subject, side: int, rate: fl
     n = len(d["palm"])
     step = max(1, int(round(rate / IK_RATE_HZ)))
     keys = np.unique(np.r_[np.arange(0, n, step), n - 1])
-    q_keys, _ = model.solve_trajectory(d["palm"][keys], d["R"][keys], side, q0=model.rest)
+    # the torso bends over the table for what lies beyond the arm's reach (none: the fixed lean)
+    lean = anticipated_lean(model.lean_to_reach(d["palm"], side), rate)
+    bent = bool(np.any(lean > 0))
+    q_keys, _ = model.solve_trajectory(d["palm"][keys], d["R"][keys], side, q0=model.rest,
+                                       lean=lean[keys] if bent else None)
     q_act = CubicSpline(keys, q_keys, axis=0)(np.arange(n))
     q_act = np.clip(q_act + d["overlay"], ARM_LIMITS[:, 0], ARM_LIMITS[:, 1])
     # what the hand really did, against what was asked (position of the palm before overlays)
     miss = model.arm_fk(np.clip(q_act - d["overlay"], ARM_LIMITS[:, 0], ARM_LIMITS[:, 1]),
-                        side).palm - d["palm"]
+                        side, lean if bent else None).palm - d["palm"]
     res = np.linalg.norm(miss, axis=1)
     # an object in the hand goes where the hand went: where the arm cannot follow the asked path
     # (a saw stroke beyond the subject's reach missed it by up to 0.2 m) the tool stays in the
@@ -569,7 +574,8 @@ def _solve(b: _Builder, model: HumanModel, subject: Subject, side: int, rate: fl
     q_right, q_left = (q_act, q_other) if side == 1 else (q_other, q_act)
     fingers = np.clip(d["fingers"], FINGER_LIMITS[:, 0], FINGER_LIMITS[:, 1])
     return Timeline(subject, side, rate, q_right, q_left, fingers,
-                    np.clip(d["force"], 0.0, None), b.names, pos, d["yaw"], b.segments, res)
+                    np.clip(d["force"], 0.0, None), b.names, pos, d["yaw"], b.segments, res,
+                    lean if bent else None)
 
 
 # --- the dissertation's scenarios ----------------------------------------------------------------
@@ -778,4 +784,4 @@ def session(scenario: str, subject: Subject, repeats: int, seed: int) -> Timelin
 
 def kinect_joints(tl: Timeline) -> np.ndarray:
     """The 20 Kinect joints (T, 20, 3) [m] in W of every frame of a timeline."""
-    return HumanModel(tl.subject).kinect_joints(tl.q_right, tl.q_left)
+    return HumanModel(tl.subject).kinect_joints(tl.q_right, tl.q_left, tl.lean)

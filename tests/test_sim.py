@@ -262,14 +262,15 @@ def test_a_tool_in_the_hand_goes_where_the_hand_goes(monkeypatch):
     steps = [sc.Step("sawing", "long board", "saw"),
              sc.Step("rasping", "long board", "wood planer")]
     subj = AN.subject_set("fine:5")[0]
-    far = {"saw": (np.array([0.45, 0.30, sc.TABLE_HEIGHT]), 0.3),
-           "wood planer": (np.array([0.45, 0.42, sc.TABLE_HEIGHT]), 0.3),
-           "long board": (np.array([0.75, 0.20, sc.TABLE_HEIGHT]), 0.2)}
+    # beyond the arm even with the torso bent over the table as far as it goes
+    far = {"saw": (np.array([0.70, 0.30, sc.TABLE_HEIGHT]), 0.3),
+           "wood planer": (np.array([0.70, 0.42, sc.TABLE_HEIGHT]), 0.3),
+           "long board": (np.array([1.10, 0.20, sc.TABLE_HEIGHT]), 0.2)}
     monkeypatch.setattr(sc, "layout_for", lambda *a, **k: {k_: (p.copy(), y)
                                                           for k_, (p, y) in far.items()})
     tl = sc.render(steps, subj, 13)
     assert tl.ik_residual.max() > 0.05        # the path is out of reach: the arm misses it
-    palm = HumanModel(subj).arm_fk(tl.q_acting(), tl.side).palm
+    palm = HumanModel(subj).arm_fk(tl.q_acting(), tl.side, tl.lean).palm
     for s in tl.segments:
         i0, i1 = int(np.ceil(s.t0 * tl.rate)), int(s.t1 * tl.rate)
         d = np.linalg.norm(palm[i0:i1] - tl.obj_pos[i0:i1, tl.objects.index(s.tool)], axis=1)
@@ -520,7 +521,8 @@ def test_confusion_matrices_come_as_a_picture(tmp_path):
 def test_reach_report_sees_the_six_step_task_within_reach_and_a_far_layout_out_of_it(
         monkeypatch):
     """``pad sim reach``: the six-step task's hand path is reached to a few mm; hammering on a
-    board moved beyond the arm shows a miss of decimetres during the action."""
+    board moved beyond the arm, even bent over the table, shows a miss of decimetres during the
+    action."""
     from pad.sims.reach import reach_report, session_misses
 
     subj = AN.subject_set("fine:1")
@@ -530,7 +532,7 @@ def test_reach_report_sees_the_six_step_task_within_reach_and_a_far_layout_out_o
     steps = [sc.Step("hammering", "long board", "hammer")]
     real = sc.layout_for
     monkeypatch.setattr(sc, "layout_for", lambda *a, **k: {
-        n: ((np.array([0.95, 0.3, sc.TABLE_HEIGHT]), y) if n == "long board" else (p, y))
+        n: ((np.array([1.25, 0.3, sc.TABLE_HEIGHT]), y) if n == "long board" else (p, y))
         for n, (p, y) in real(*a, **k).items()})
     far = session_misses(sc.render(steps, subj[0], 3))["hammering"]
     assert min(far["action"]) > 0.1
@@ -602,3 +604,50 @@ def test_arm_fk_builds_its_rotations_in_one_pass_with_the_same_numbers():
         for j, w in enumerate(want):
             assert r[..., j, :, :].tobytes() == w.tobytes(), (side, j)
         assert _arm_rotations(q[1, 2], side).tobytes() == r[1, 2].tobytes()
+
+
+def test_the_torso_bends_over_the_table_only_for_what_lies_beyond_the_arm():
+    """``HumanModel.lean_to_reach``: no bend for a target within reach; for a far one the bent
+    shoulder is ``REACH_FRACTION`` of the straight arm from it, and the IK then reaches what it
+    missed by centimetres; the cap where not even that is enough. ``anticipated_lean``: the bend
+    starts before it is needed, meets the need, has no jump, and no need gives no bend."""
+    from pad.core.human import MAX_EXTRA_LEAN, REACH_FRACTION, anticipated_lean
+
+    m = HumanModel(AN.FINE_SUBJECTS[0])
+    sh = m.shoulders[1]
+    near, far, beyond = (sh + np.array(v) for v in ([0.3, 0, -0.3], [0.75, 0, -0.35],
+                                                    [2.0, 0, -0.4]))
+    lean = m.lean_to_reach(np.stack([near, far, beyond]), 1)
+    assert lean[0] == 0.0 and 0 < lean[1] < MAX_EXTRA_LEAN and lean[2] == MAX_EXTRA_LEAN
+    bent = m.arm_fk(m.rest, 1, lean[1]).shoulder
+    assert abs(np.linalg.norm(far - bent) - REACH_FRACTION * m.arm_reach) < 1e-6
+    assert m.arm_ik(far, None, m.rest, 1)[1] > 0.05
+    assert m.arm_ik(far, None, m.rest, 1, lean=float(lean[1]))[1] < 0.002
+    rate, need = 30.0, np.zeros(300)
+    need[150:180] = 0.3
+    done = anticipated_lean(need, rate)
+    assert np.all(done[150:180] >= 0.997 * 0.3)
+    assert done[150 - int(0.4 * rate)] > 0.05 and done[:100].max() < 1e-6
+    assert np.abs(np.diff(done)).max() < 0.3 / 8
+    assert not anticipated_lean(np.zeros(10), rate).any()
+
+
+def test_the_far_tools_are_reached_bent_over_the_table_and_the_skeleton_shows_the_bend():
+    """The PAD actions' long tools lie in the back row, beyond the standing arm (the way to them
+    missed by up to 0.27 m for subject 1 with a fixed lean): the torso bends and the hand gets
+    there; the Kinect skeleton's spine tilts by the bend."""
+    from pad.sims.reach import session_misses
+
+    subj = AN.subject_set("fine:1")[0]
+    tl = sc.session("pad-actions", subj, 1, sc.session_seed(0, "train"))
+    assert tl.lean is not None and np.rad2deg(tl.lean.max()) > 5
+    worst_way = max(max(r["approach"]) for r in session_misses(tl).values())
+    assert worst_way < 0.03, worst_way
+    j = sc.kinect_joints(tl)
+    spine = j[:, 2] - j[:, 0]                        # hip centre → shoulder centre
+    tilt = np.arctan2(spine[:, 0], spine[:, 2])
+    own = HumanModel(subj).lean
+    np.testing.assert_allclose(tilt, own + tl.lean, atol=1e-9)
+    upright = HumanModel(subj).kinect_joints(tl.q_right, tl.q_left)
+    t = int(np.argmax(tl.lean))
+    assert j[t, 2, 0] - upright[t, 2, 0] > 0.04     # the shoulders came forward over the table
