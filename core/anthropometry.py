@@ -42,7 +42,8 @@ class Style:
     tempo : duration factor of every action (1 = nominal; > 1 slower).
     amplitude : scale of every action's motion amplitude.
     elbow_out : preferred elbow abduction [rad] (the IK's posture bias).
-    lean : forward lean of the torso [rad].
+    lean : forward lean of the torso standing at the table [rad] (for what lies beyond the
+        arm it bends further, :meth:`pad.core.human.HumanModel.lean_to_reach`).
     stand_off : distance of the hip centre from the table edge [m].
     grip : scale of fingertip forces.
     """

@@ -53,7 +53,8 @@ ORIENT_WEIGHT = 0.1   # [m/rad]: 1 rad of hand orientation error weighs like 10 
 REACH_FRACTION = 0.95
 #: [rad] ... by at most this much (35°) beyond the subject's own lean ...
 MAX_EXTRA_LEAN = np.deg2rad(35.0)
-#: [s] ... starting this long before the far target is reached (:func:`anticipated_lean`)
+#: [s] ... held this long on each side of the need, and eased in and out over 4/3 as long again
+#: (:func:`anticipated_lean`)
 LEAN_LEAD_S = 0.4
 
 
@@ -325,39 +326,43 @@ class HumanModel:
                       ) -> np.ndarray:
         """(T,) [rad] how much further than the subject's own lean the torso must bend, about
         the hips, to bring each palm target (T, 3) [m, B] within ``fraction`` of the straight
-        arm's reach (:attr:`arm_reach`) of the shoulder; 0 where it already is, ``max_lean``
-        where even that is not enough. One standing over a bench bends forward to reach its far
-        side rather than locking the arm straight; the dissertation's subjects did (Fig. 5.10),
-        a fixed lean left the far tools up to 0.36 m out of reach.
+        arm's reach (:attr:`arm_reach`) of the shoulder; 0 where it already is or where bending
+        forward does not bring it nearer (a target behind or above the shoulder's swing), and
+        where even the full bend is not enough the bend that comes nearest, at most
+        ``max_lean``. One standing over a bench bends forward to reach its far side rather than
+        locking the arm straight; with a fixed lean the far tools lay up to 0.37 m out of reach.
 
-        Bisection on the lean: over [0, ``max_lean``] the shoulder swings forward and down
-        towards a target ahead of it, so its distance falls with the lean.
+        Bisection on the lean: the shoulder swings on a circle about the hips, so its distance
+        to a target falls with the lean up to the bend that points the trunk at the target
+        (``top``; beyond the cap for anything on the table) and rises after it; the search stays
+        below ``top``.
         """
         palms = np.asarray(palms, float).reshape(-1, 3)
         limit = fraction * self.arm_reach
         off = self._shoulder_offset[side]
+        v = palms - self.hip_center
+        top = np.clip(np.arctan2(v[:, 0], v[:, 2]) - self.lean, 0.0, float(max_lean))
 
         def too_far(lean):
             sh = self.hip_center + _ry(self.lean + lean) @ off
             return np.linalg.norm(palms - sh, axis=-1) > limit
 
-        lo, hi = np.zeros(len(palms)), np.full(len(palms), float(max_lean))
-        need = too_far(lo)
-        lo[~need] = hi[~need] = 0.0
-        ok_at_max = ~too_far(hi)
+        need = too_far(np.zeros(len(palms))) & (top > 0)
+        lo, hi = np.zeros(len(palms)), np.where(need, top, 0.0)
+        ok_at_top = ~too_far(hi)
         for _ in range(30):   # 30 halvings: below 1e-9 rad
             mid = 0.5 * (lo + hi)
             far = too_far(mid)
             lo, hi = np.where(far, mid, lo), np.where(far, hi, mid)
-        return np.where(need, np.where(ok_at_max, hi, max_lean), 0.0)
+        return np.where(need, np.where(ok_at_top, hi, top), 0.0)
 
 
 def anticipated_lean(lean: np.ndarray, rate: float, lead_s: float = LEAN_LEAD_S) -> np.ndarray:
     """(T,) [rad] the lean ``lean`` (T,) at ``rate`` [Hz] as a body performs it, smoothly and
     ahead of need: the running maximum over ±``lead_s`` [s], under a Gaussian of σ =
-    ``lead_s`` / 3. So the bend starts up to 2 ``lead_s`` before the far target is reached and
-    ends as long after, and no frame gets less than 99.7 % of what it needs (the Gaussian's mass
-    within ±3σ)."""
+    ``lead_s`` / 3 (scipy's, to 4σ). So the bend starts about 2.3 ``lead_s`` before the far
+    target is reached (``lead_s`` + 4σ) and ends as long after, and no frame gets less than
+    99.7 % of what it needs (the Gaussian's mass within ±3σ)."""
     from scipy.ndimage import gaussian_filter1d, maximum_filter1d
 
     lean = np.asarray(lean, float)

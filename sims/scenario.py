@@ -91,7 +91,8 @@ class Timeline:
     obj_yaw: np.ndarray             # (T, N) [rad]
     segments: list[Segment] = field(default_factory=list)
     ik_residual: np.ndarray | None = None   # (T,) palm position error [m] of the acting arm
-    lean: np.ndarray | None = None   # (T,) [rad] the torso's bend beyond the subject's own lean
+    lean: np.ndarray | None = None   # (T,) [rad] the torso's bend beyond the subject's own
+    #                                  lean (HumanModel.lean_to_reach); None: it never bent
 
     @property
     def n(self) -> int:
@@ -558,11 +559,10 @@ def _solve(b: _Builder, model: HumanModel, subject: Subject, side: int, rate: fl
     res = np.linalg.norm(miss, axis=1)
     # an object in the hand goes where the hand went: where the arm cannot follow the asked path
     # (a saw stroke beyond the subject's reach missed it by up to 0.2 m) the tool stays in the
-    # hand instead of going on along the path without it. Known limit: in the 9-action sessions
-    # the long tools' homes in the back row are beyond reach too (the way to them misses by
-    # up to 0.27 m for subject 1, 0.36 m for others since session 29), so such a tool joins the
-    # hand at pick-up and returns to its home at put-down by that miss; the six-step task misses by
-    # < 3 mm for subject 1 (124 mm on the 155 cm subject 2's way to the screwdriver)
+    # hand instead of going on along the path without it. With the torso bent over the table
+    # the ways to the 9-action sessions' back-row tools miss by at most 78 mm (0.36-0.37 m
+    # without), and such a tool joins the hand at pick-up and returns to its home at put-down by
+    # what is left
     # (``pad sim reach`` prints these misses per subject and action)
     pos = d["pos"].copy()
     held = np.flatnonzero(d["carried"] >= 0)
@@ -571,6 +571,13 @@ def _solve(b: _Builder, model: HumanModel, subject: Subject, side: int, rate: fl
     ph = rng.uniform(0, 2 * np.pi, 8)
     q_other = model.rest + 0.02 * np.sin(0.5 * t[:, None] + ph[None, :])
     q_other = np.clip(q_other, ARM_LIMITS[:, 0], ARM_LIMITS[:, 1])
+    if bent:   # the other hand stays where it hung, not carried by the torso into the table
+        rest = model.arm_fk(q_other[keys], -side)
+        q_o, _ = model.solve_trajectory(rest.palm, rest.R_hand, -side, q0=q_other[keys[0]],
+                                        lean=lean[keys])
+        q_o = np.clip(CubicSpline(keys, q_o, axis=0)(np.arange(n)), ARM_LIMITS[:, 0],
+                      ARM_LIMITS[:, 1])
+        q_other = np.where((lean > 0)[:, None], q_o, q_other)
     q_right, q_left = (q_act, q_other) if side == 1 else (q_other, q_act)
     fingers = np.clip(d["fingers"], FINGER_LIMITS[:, 0], FINGER_LIMITS[:, 1])
     return Timeline(subject, side, rate, q_right, q_left, fingers,

@@ -630,6 +630,9 @@ def test_the_torso_bends_over_the_table_only_for_what_lies_beyond_the_arm():
     assert done[150 - int(0.4 * rate)] > 0.05 and done[:100].max() < 1e-6
     assert np.abs(np.diff(done)).max() < 0.3 / 8
     assert not anticipated_lean(np.zeros(10), rate).any()
+    q = np.tile(m.rest, (3, 1))      # no bend is the fixed lean, whichever way it is asked for
+    np.testing.assert_allclose(m.kinect_joints(q, q, np.zeros(3)), m.kinect_joints(q, q),
+                               atol=1e-12)
 
 
 def test_the_far_tools_are_reached_bent_over_the_table_and_the_skeleton_shows_the_bend():
@@ -648,6 +651,17 @@ def test_the_far_tools_are_reached_bent_over_the_table_and_the_skeleton_shows_th
     tilt = np.arctan2(spine[:, 0], spine[:, 2])
     own = HumanModel(subj).lean
     np.testing.assert_allclose(tilt, own + tl.lean, atol=1e-9)
+    neck = j[:, 3] - j[:, 2]                         # shoulder centre → head: bends with it
+    np.testing.assert_allclose(np.arctan2(neck[:, 0], neck[:, 2]), own + tl.lean, atol=1e-9)
     upright = HumanModel(subj).kinect_joints(tl.q_right, tl.q_left)
     t = int(np.argmax(tl.lean))
     assert j[t, 2, 0] - upright[t, 2, 0] > 0.04     # the shoulders came forward over the table
+    # the other hand stays where it hung (a little sway), above the table, not carried into it
+    idle = j[:, 7] if tl.side == 1 else j[:, 11]
+    assert np.abs(idle - idle[0]).max() < 0.03 and idle[:, 2].min() > sc.TABLE_HEIGHT
+
+
+def test_a_session_within_reach_does_not_bend(pad_timeline):
+    """The six-step task for subject 1 (the demo's) lies within the arm: no bend, the session
+    is what it was before the bend existed."""
+    assert pad_timeline.lean is None
