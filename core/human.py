@@ -1,4 +1,5 @@
-"""Kinematic model of a human upper body: forward kinematics, joint limits and IK.
+"""Kinematic model of a human upper body: forward kinematics, joint limits, IK, and the torso's
+bend over a table for what lies beyond the standing arm (:meth:`HumanModel.lean_to_reach`).
 
 Body frame B: origin on the floor between the feet, x forward, y to the subject's left, z up [m].
 Each arm has 8 joints (all [rad]):

@@ -551,6 +551,7 @@ def test_pad_sim_reach_takes_each_scenarios_own_repeats():
     assert p.returncode == 0, p.stderr
     res = json.loads(p.stdout.strip().splitlines()[-1])
     assert res["repeats"] == 1 and res["subjects"]["r0-0"]["actions"]
+    assert {"lean_max_deg", "lean_share"} <= set(res["subjects"]["r0-0"])   # the torso's bend
     p = run_pad("sim", "reach", "--scenario", "assembly", "--subjects", "random:1:0",
                 "--repeats", "2")
     assert p.returncode != 0 and "one routine (repeats 1), got 2" in p.stderr
