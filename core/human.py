@@ -166,6 +166,12 @@ class HumanModel:
         R = _ry(self.lean + np.asarray(lean, float))
         return R, self.hip_center + R @ self._up
 
+    def shoulder(self, side: int, lean: np.ndarray | float) -> np.ndarray:
+        """(..., 3) [m, B] the ``side`` arm's shoulder when the torso leans ``lean`` [rad]
+        (shape (...)) further forward than the subject's own lean, about the hips."""
+        R = _ry(self.lean + np.asarray(lean, float))
+        return self.hip_center + R @ self._shoulder_offset[side]
+
     def arm_fk(self, q: np.ndarray, side: int = 1, lean: np.ndarray | float | None = None
                ) -> ArmPose:
         """FK of the right (``side=1``) or left (``-1``) arm; ``q`` shape (..., 8) [rad].
@@ -178,11 +184,8 @@ class HumanModel:
         R_sh = R_t @ r[..., 0, :, :] @ r[..., 1, :, :] @ r[..., 2, :, :]
         R_el = R_sh @ r[..., 3, :, :] @ r[..., 4, :, :]
         R_hand = R_el @ r[..., 5, :, :] @ r[..., 6, :, :] @ r[..., 7, :, :]
-        if lean is None:
-            sh = np.broadcast_to(self.shoulders[side], q.shape[:-1] + (3,))
-        else:
-            sh = np.broadcast_to(self.hip_center + R_t @ self._shoulder_offset[side],
-                                 q.shape[:-1] + (3,))
+        sh = np.broadcast_to(self.shoulders[side] if lean is None else self.shoulder(side, lean),
+                             q.shape[:-1] + (3,))
         elbow = sh - seg.upper_arm * R_sh[..., :, 2]
         wrist = elbow - seg.forearm * R_el[..., :, 2]
         palm = wrist - 0.5 * seg.hand * R_hand[..., :, 2]
@@ -340,13 +343,11 @@ class HumanModel:
         """
         palms = np.asarray(palms, float).reshape(-1, 3)
         limit = fraction * self.arm_reach
-        off = self._shoulder_offset[side]
         v = palms - self.hip_center
         top = np.clip(np.arctan2(v[:, 0], v[:, 2]) - self.lean, 0.0, float(max_lean))
 
         def too_far(lean):
-            sh = self.hip_center + _ry(self.lean + lean) @ off
-            return np.linalg.norm(palms - sh, axis=-1) > limit
+            return np.linalg.norm(palms - self.shoulder(side, lean), axis=-1) > limit
 
         need = too_far(np.zeros(len(palms))) & (top > 0)
         lo, hi = np.zeros(len(palms)), np.where(need, top, 0.0)

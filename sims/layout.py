@@ -116,9 +116,10 @@ def layout_report(scenario: str, subjects: tuple[Subject, ...], seeds: range,
                   progress: Callable[[str], None] = lambda s: None, examples: int = 5) -> dict:
     """Counts of layouts with each problem (:func:`layout_problems`) over ``seeds``, overall
     and per subject, the most any footprint reaches past the table's side and far edge
-    (``overhang_cm``, 0 if none does), the first ``examples`` of each problem (subject, session seed, names), so
-    a layout can be rendered again, and ``first_layouts``: each subject's first layout of the
-    first seed as (subject id, session seed, name → footprint corners [m, W]) to draw."""
+    (``overhang_cm``, 0 if none does), the first ``examples`` of each problem (subject, session
+    seed, names), so a layout can be rendered again, and ``first_layouts``: each subject's first
+    layout of the first seed as (subject id, session seed, name → footprint corners [m, W]) to
+    draw."""
     if scenario not in sc.SCENARIOS:
         raise ValueError(f"unknown scenario {scenario!r} (known: {', '.join(sc.SCENARIOS)})")
     if not subjects:
