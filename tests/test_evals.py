@@ -141,11 +141,48 @@ def test_eval_fine_small_reports_the_fusion_tables_and_rejects_bad_options(tmp_p
     assert set(res["hard_classes"]) == set(res["levels"])
     assert set(res["hard_classes"]["Type 1: arm motion HMMs"]["per_class"]) == {
         "sawing", "rasping"}
+    # where the final level's errors are: each wrong execution counted once, the fine actions
+    # all with a tool in use
+    e, conf = res["final_level_errors"], np.asarray(t["confusion"])
+    assert e["level"] == "Type 6: feature-level fusion + Bayesian model"
+    assert e["n"] == conf.sum() - np.trace(conf[:, :7])
+    assert e["not detected"] == conf[:, -1].sum()
+    assert e["n"] == sum(e[k] for k in ("not detected", "tool in use not seen",
+                                        "another tool seen", "part not seen or taken for another",
+                                        "objects seen right"))
+    assert e["executions with a tool in use"] == t["n"]
     bad = run_pad("eval", "fine", "--train-repeats", "0")
     assert bad.returncode == 2 and "--train-repeats must be ≥ 1" in bad.stderr
     assert "Traceback" not in bad.stderr
     missing = run_pad("eval", "breakfast", "--objects", str(tmp_path / "none.json"))
     assert missing.returncode == 2 and "none.json: no object confusion file" in missing.stderr
+
+
+def test_assembly_error_sources_count_each_error_once_under_the_first_reason_that_applies():
+    from pad.evals.actions import assembly_error_sources, execution_object
+
+    rows = [("drilling", "drilling", "blue board", "blue board", "drill", None),   # right
+            ("drilling", None, "blue board", "blue board", "drill", "drill"),      # not detected
+            ("drilling", "inserting", "blue board", "blue board", "drill", None),  # tool missed
+            ("fixing", "screwing", "red board", "red board", "G clamp", "screwdriver"),
+            ("aligning", "inserting", "nut", "blue board", None, None),            # part
+            ("inserting", "aligning", "screw", "screw", None, "saw"),              # a tool seen
+            ("sawing", "rasping", "long board", "long board", "saw", "saw")]       # motion
+    assert assembly_error_sources(rows) == {
+        "n": 6, "not detected": 1, "tool in use not seen": 1, "another tool seen": 2,
+        "part not seen or taken for another": 1, "objects seen right": 1,
+        "executions with a tool in use": 5, "their tool not seen": 2,
+        "their tool taken for another": 1}
+    assert assembly_error_sources([])["n"] == 0
+
+    class Seg:            # an execution's frames; its windows (15 frames) start at f0..f1-14
+        f0, f1 = 2, 20
+    seen = np.array([0] * 2 + [-1] * 4 + [3] * 3 + [-1] * 11)
+    assert execution_object(seen, Seg, 15) == -1          # its 4 windows (2..5) see none
+    seen[2:6] = 3
+    assert execution_object(seen, Seg, 15) == 3
+    Seg.f1 = 10                                           # shorter than a window: none
+    assert execution_object(seen, Seg, 15) == -1
 
 
 def test_execution_pairs_are_the_observed_levels_window_shares_with_the_object_under_the_hand():

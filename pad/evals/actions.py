@@ -548,6 +548,59 @@ def online_error_sources(truth, online, lag1, object_wrong) -> dict[str, int]:
 
 # --- ch. 4 and 5.4.2: fine and PAD actions ------------------------------------------------------
 
+def execution_object(seen: np.ndarray, seg, W: int) -> int:
+    """The object recognizer's decision over one execution: the most frequent decided class
+    index among its windows (``seen`` (N,) per window, −1 none or not detected), −1 for none."""
+    d = np.asarray(seen, int)[_window_range(seg, W)]
+    return int(np.bincount(d + 1).argmax()) - 1 if len(d) else -1
+
+
+def assembly_error_sources(executions: list[tuple]) -> dict[str, int]:
+    """Where a fine or PAD level's errors are: ``executions`` of (action, decided action or
+    None for "not detected", part, part seen, tool in use, tool seen), objects as names, None
+    for none or not seen. Each error is counted once, under the first that applies: not
+    detected (the motion level's threshold), the tool in use not seen, another tool seen, the
+    part not seen or taken for another, or else the objects seen right (the motion evidence
+    outweighed them). Over every execution, how often the drawn object recognizer missed the
+    tool in use or took it for another: one seed's figure moves with these draws."""
+    out = dict.fromkeys(("n", "not detected", "tool in use not seen", "another tool seen",
+                         "part not seen or taken for another", "objects seen right",
+                         "executions with a tool in use", "their tool not seen",
+                         "their tool taken for another"), 0)
+    for action, decided, part, part_seen, tool, tool_seen in executions:
+        if tool is not None:
+            out["executions with a tool in use"] += 1
+            out["their tool not seen"] += tool_seen is None
+            out["their tool taken for another"] += tool_seen not in (None, tool)
+        if decided == action:
+            continue
+        out["n"] += 1
+        why = ("not detected" if decided is None else
+               "tool in use not seen" if tool is not None and tool_seen is None else
+               "another tool seen" if tool_seen != tool else
+               "part not seen or taken for another" if part_seen != part else
+               "objects seen right")
+        out[why] += 1
+    return out
+
+
+def final_level_errors(tests: list[Recording], cache: dict, acts, parts, tools, W: int) -> dict:
+    """:func:`assembly_error_sources` of the final level (Type 6, Table 4.7 / 5.3) over the
+    test executions, from ``cache`` (each recording's levels and objects seen)."""
+    rows = []
+    for rec in tests:
+        post, det = cache[id(rec)]["selected+bayes"]
+        part_seen, tool_seen = cache[id(rec)]["objects seen"]
+        decided = post.argmax(1)
+        for s in rec.segments:
+            a, p, t = (segment_vote(decided, det, s, W), execution_object(part_seen, s, W),
+                       execution_object(tool_seen, s, W))
+            rows.append((s.action, acts[a] if a >= 0 else None, s.target,
+                         parts[p] if p >= 0 else None, s.tool, tools[t] if t >= 0 else None))
+    return {"level": "Type 6: feature-level fusion + Bayesian model",
+            **assembly_error_sources(rows)}
+
+
 def select(train: Recording, actions) -> tuple[dict[str, list[str]], tuple[int, ...], np.ndarray]:
     """Feature-level fusion's selection (Eq. 4.3, Table 4.3): per action, the candidate features
     with ρ over :data:`FEATURE_THRESHOLD`; the HMMs use the union (4.4.2: "they are all
@@ -589,8 +642,8 @@ def evaluate_assembly(scenario: str, object_context: ObjectContext, train_repeat
         for g, bank in banks.items():
             _, L, det = window_level(bank, rec)
             out[g] = (L[:, _align(bank.actions, acts)], det)
-        p_part, _ = _context_per_window(rec, "part", object_context, parts, rng, W)
-        p_tool, _ = _context_per_window(rec, "tool", object_context, tools, rng, W,
+        p_part, part_seen = _context_per_window(rec, "part", object_context, parts, rng, W)
+        p_tool, tool_seen = _context_per_window(rec, "tool", object_context, tools, rng, W,
                                         reach=TOOL_REACH_M, moved=TOOL_MOVED_M)
         prior = ptm.prior(p_part, p_tool)
         G = np.stack([out[g][0] for g in ("arm", "fingers", "force")], 1)     # (N, 3, I)
@@ -601,6 +654,7 @@ def evaluate_assembly(scenario: str, object_context: ObjectContext, train_repeat
         out["decision+bayes"] = (bayes.normalise(L_dec * prior), det_any)
         out["selected+bayes"] = (bayes.normalise(out["selected"][0] * prior),
                                  out["selected"][1])
+        out["objects seen"] = (part_seen, tool_seen)
         return out
 
     progress("scoring the test sessions")
@@ -625,4 +679,5 @@ def evaluate_assembly(scenario: str, object_context: ObjectContext, train_repeat
                                               "union": [FEATURES[i] for i in union]},
             "levels": tables,
             "hard_classes": report.hard_classes(tables, A.HARD_GROUPS["sawing/rasping (arm)"]),
+            "final_level_errors": final_level_errors(tests, cache, acts, parts, tools, W),
             "per_subject": per_subject}
