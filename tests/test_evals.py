@@ -147,9 +147,10 @@ def test_eval_fine_small_reports_the_fusion_tables_and_rejects_bad_options(tmp_p
     assert e["level"] == "Type 6: feature-level fusion + Bayesian model"
     assert e["n"] == conf.sum() - np.trace(conf[:, :7])
     assert e["not detected"] == conf[:, -1].sum()
-    assert e["n"] == sum(e[k] for k in ("not detected", "tool in use not seen",
-                                        "another tool seen", "part not seen or taken for another",
-                                        "objects seen right"))
+    assert e["n"] == sum(e[k] for k in (
+        "not detected", "tool by the hand not the one in use", "tool in use not seen",
+        "another tool seen", "part by the hand not the one acted on",
+        "part not seen or taken for another", "objects seen right"))
     assert e["executions with a tool in use"] == t["n"]
     bad = run_pad("eval", "fine", "--train-repeats", "0")
     assert bad.returncode == 2 and "--train-repeats must be ≥ 1" in bad.stderr
@@ -161,17 +162,24 @@ def test_eval_fine_small_reports_the_fusion_tables_and_rejects_bad_options(tmp_p
 def test_assembly_error_sources_count_each_error_once_under_the_first_reason_that_applies():
     from pad.evals.actions import assembly_error_sources, execution_object
 
-    rows = [("drilling", "drilling", "blue board", "blue board", "drill", None),   # right
-            ("drilling", None, "blue board", "blue board", "drill", "drill"),      # not detected
-            ("drilling", "inserting", "blue board", "blue board", "drill", None),  # tool missed
-            ("fixing", "screwing", "red board", "red board", "G clamp", "screwdriver"),
-            ("aligning", "inserting", "nut", "blue board", None, None),            # part
-            ("inserting", "aligning", "screw", "screw", None, "saw"),              # a tool seen
-            ("sawing", "rasping", "long board", "long board", "saw", "saw")]       # motion
+    # (action, decided, part, part by the hand, part seen, tool, tool by the hand, tool seen)
+    bh, rb, d, g = "blue board", "red board", "drill", "G clamp"
+    rows = [("drilling", "drilling", bh, bh, bh, d, d, None),                    # right
+            ("drilling", None, bh, bh, bh, d, d, d),                             # not detected
+            ("drilling", "inserting", bh, bh, bh, d, None, None),                # not by hand
+            ("drilling", "inserting", bh, bh, bh, d, d, None),                   # tool missed
+            ("fixing", "screwing", rb, rb, rb, g, g, "screwdriver"),             # another tool
+            ("inserting", "aligning", "screw", "screw", "screw", None, None, "saw"),
+            ("aligning", "inserting", "nut", bh, bh, None, None, None),          # part by hand
+            ("aligning", "inserting", "nut", "nut", bh, None, None, None),       # part seen
+            ("sawing", "rasping", "long board", "long board", "long board", "saw", "saw",
+             "saw")]                                                             # the motion
     assert assembly_error_sources(rows) == {
-        "n": 6, "not detected": 1, "tool in use not seen": 1, "another tool seen": 2,
-        "part not seen or taken for another": 1, "objects seen right": 1,
-        "executions with a tool in use": 5, "their tool not seen": 2,
+        "n": 8, "not detected": 1, "tool by the hand not the one in use": 1,
+        "tool in use not seen": 1, "another tool seen": 2,
+        "part by the hand not the one acted on": 1, "part not seen or taken for another": 1,
+        "objects seen right": 1, "executions with a tool in use": 6,
+        "their tool not by the hand": 1, "their tool not seen": 2,
         "their tool taken for another": 1}
     assert assembly_error_sources([])["n"] == 0
 

@@ -556,47 +556,70 @@ def execution_object(seen: np.ndarray, seg, W: int) -> int:
 
 
 def assembly_error_sources(executions: list[tuple]) -> dict[str, int]:
-    """Where a fine or PAD level's errors are: ``executions`` of (action, decided action or
-    None for "not detected", part, part seen, tool in use, tool seen), objects as names, None
-    for none or not seen. Each error is counted once, under the first that applies: not
-    detected (the motion level's threshold), the tool in use not seen, another tool seen, the
-    part not seen or taken for another, or else the objects seen right (the motion evidence
-    outweighed them). Over every execution, how often the drawn object recognizer missed the
-    tool in use or took it for another: one seed's figure moves with these draws."""
-    out = dict.fromkeys(("n", "not detected", "tool in use not seen", "another tool seen",
+    """Where a fine or PAD level's errors are. ``executions`` of (action, decided action or
+    None for "not detected", part acted on, part by the hand, part seen, tool in use, tool by
+    the hand, tool seen): objects as class names, None for none or not seen; "by the hand" is
+    what :func:`nearest` finds there (the simulator's geometry and the rule of 3.4.1), "seen"
+    what the drawn object recognizer made of it. Each error is counted once, under the first
+    that applies: not detected (the motion level's threshold); the tool by the hand not the
+    one in use; the tool in use not seen; another tool seen; the part by the hand not the one
+    acted on; the part not seen or taken for another; or else the objects seen right (the
+    motion evidence outvoted them). Over every execution with a tool in use: how often it was
+    not by the hand, and, when it was, how often the draw missed it or took it for another."""
+    out = dict.fromkeys(("n", "not detected", "tool by the hand not the one in use",
+                         "tool in use not seen", "another tool seen",
+                         "part by the hand not the one acted on",
                          "part not seen or taken for another", "objects seen right",
-                         "executions with a tool in use", "their tool not seen",
-                         "their tool taken for another"), 0)
-    for action, decided, part, part_seen, tool, tool_seen in executions:
+                         "executions with a tool in use", "their tool not by the hand",
+                         "their tool not seen", "their tool taken for another"), 0)
+    for action, decided, part, part_near, part_seen, tool, tool_near, tool_seen in executions:
         if tool is not None:
             out["executions with a tool in use"] += 1
-            out["their tool not seen"] += tool_seen is None
-            out["their tool taken for another"] += tool_seen not in (None, tool)
+            out["their tool not by the hand"] += tool_near != tool
+            out["their tool not seen"] += tool_near == tool and tool_seen is None
+            out["their tool taken for another"] += tool_near == tool and tool_seen not in (
+                None, tool)
         if decided == action:
             continue
         out["n"] += 1
         why = ("not detected" if decided is None else
+               "tool by the hand not the one in use" if tool_near != tool else
                "tool in use not seen" if tool is not None and tool_seen is None else
                "another tool seen" if tool_seen != tool else
+               "part by the hand not the one acted on" if part_near != part else
                "part not seen or taken for another" if part_seen != part else
                "objects seen right")
         out[why] += 1
     return out
 
 
+def _by_hand(rec: Recording, kind: str, among: list[str], W: int, **rule) -> np.ndarray:
+    """(N windows,) index in ``among`` of the class of the object of ``kind`` :func:`nearest`
+    finds by the hand at each window's last frame, −1 none."""
+    near = nearest(rec, kind, **rule)[W - 1:]
+    return np.array([among.index(rec.objects[i]) if i >= 0 else -1 for i in near], int)
+
+
 def final_level_errors(tests: list[Recording], cache: dict, acts, parts, tools, W: int) -> dict:
     """:func:`assembly_error_sources` of the final level (Type 6, Table 4.7 / 5.3) over the
     test executions, from ``cache`` (each recording's levels and objects seen)."""
+    def name(among, i: int):
+        return among[i] if i >= 0 else None
+
     rows = []
     for rec in tests:
         post, det = cache[id(rec)]["selected+bayes"]
         part_seen, tool_seen = cache[id(rec)]["objects seen"]
+        part_near = _by_hand(rec, "part", parts, W)
+        tool_near = _by_hand(rec, "tool", tools, W, reach=TOOL_REACH_M, moved=TOOL_MOVED_M)
         decided = post.argmax(1)
         for s in rec.segments:
-            a, p, t = (segment_vote(decided, det, s, W), execution_object(part_seen, s, W),
-                       execution_object(tool_seen, s, W))
-            rows.append((s.action, acts[a] if a >= 0 else None, s.target,
-                         parts[p] if p >= 0 else None, s.tool, tools[t] if t >= 0 else None))
+            rows.append((s.action, name(acts, segment_vote(decided, det, s, W)), s.target,
+                         *(name(parts, execution_object(x, s, W)) for x in (part_near,
+                                                                           part_seen)),
+                         s.tool,
+                         *(name(tools, execution_object(x, s, W)) for x in (tool_near,
+                                                                           tool_seen))))
     return {"level": "Type 6: feature-level fusion + Bayesian model",
             **assembly_error_sources(rows)}
 
