@@ -148,9 +148,10 @@ def test_eval_fine_small_reports_the_fusion_tables_and_rejects_bad_options(tmp_p
     assert e["n"] == conf.sum() - np.trace(conf[:, :7])
     assert e["not detected"] == conf[:, -1].sum()
     assert e["n"] == sum(e[k] for k in (
-        "not detected", "tool by the hand not the one in use", "tool in use not seen",
-        "another tool seen", "part by the hand not the one acted on",
-        "part not seen or taken for another", "objects seen right"))
+        "not detected", "no tool by the hand", "another tool by the hand",
+        "tool in use not seen", "another tool seen", "no part by the hand",
+        "another part by the hand", "part not seen or taken for another",
+        "objects seen right"))
     assert e["executions with a tool in use"] == t["n"]
     bad = run_pad("eval", "fine", "--train-repeats", "0")
     assert bad.returncode == 2 and "--train-repeats must be ≥ 1" in bad.stderr
@@ -160,37 +161,62 @@ def test_eval_fine_small_reports_the_fusion_tables_and_rejects_bad_options(tmp_p
 
 
 def test_assembly_error_sources_count_each_error_once_under_the_first_reason_that_applies():
-    from pad.evals.actions import assembly_error_sources, execution_object
+    from pad.evals.actions import assembly_error_sources
 
     # (action, decided, part, part by the hand, part seen, tool, tool by the hand, tool seen)
-    bh, rb, d, g = "blue board", "red board", "drill", "G clamp"
-    rows = [("drilling", "drilling", bh, bh, bh, d, d, None),                    # right
-            ("drilling", None, bh, bh, bh, d, d, d),                             # not detected
-            ("drilling", "inserting", bh, bh, bh, d, None, None),                # not by hand
-            ("drilling", "inserting", bh, bh, bh, d, d, None),                   # tool missed
-            ("fixing", "screwing", rb, rb, rb, g, g, "screwdriver"),             # another tool
+    bb, rb, d, g = "blue board", "red board", "drill", "G clamp"
+    rows = [("drilling", "drilling", bb, bb, bb, d, d, None),                    # right
+            ("drilling", None, bb, bb, bb, d, d, d),                             # not detected
+            ("drilling", "inserting", bb, bb, bb, d, None, None),                # no tool near
+            ("drilling", "screwing", bb, bb, bb, d, "screwdriver", "screwdriver"),
+            ("inserting", "drilling", "screw", "screw", "screw", None, d, d),    # a tool near
+            ("drilling", "inserting", bb, bb, bb, d, d, None),                   # tool missed
+            ("fixing", "screwing", rb, rb, rb, g, g, "screwdriver"),             # another seen
             ("inserting", "aligning", "screw", "screw", "screw", None, None, "saw"),
-            ("aligning", "inserting", "nut", bh, bh, None, None, None),          # part by hand
-            ("aligning", "inserting", "nut", "nut", bh, None, None, None),       # part seen
+            ("aligning", "inserting", "nut", None, None, None, None, None),      # no part near
+            ("aligning", "inserting", "nut", bb, bb, None, None, None),          # another part
+            ("aligning", "inserting", "nut", "nut", bb, None, None, None),       # part seen
             ("sawing", "rasping", "long board", "long board", "long board", "saw", "saw",
              "saw")]                                                             # the motion
     assert assembly_error_sources(rows) == {
-        "n": 8, "not detected": 1, "tool by the hand not the one in use": 1,
-        "tool in use not seen": 1, "another tool seen": 2,
-        "part by the hand not the one acted on": 1, "part not seen or taken for another": 1,
-        "objects seen right": 1, "executions with a tool in use": 6,
-        "their tool not by the hand": 1, "their tool not seen": 2,
+        "n": 11, "not detected": 1, "no tool by the hand": 1, "another tool by the hand": 2,
+        "tool in use not seen": 1, "another tool seen": 2, "no part by the hand": 1,
+        "another part by the hand": 1, "part not seen or taken for another": 1,
+        "objects seen right": 1, "executions with a tool in use": 7,
+        "their tool not by the hand": 2, "their tool not seen": 2,
         "their tool taken for another": 1}
     assert assembly_error_sources([])["n"] == 0
 
-    class Seg:            # an execution's frames; its windows (15 frames) start at f0..f1-14
+
+def test_execution_object_is_the_mode_over_the_executions_windows_none_a_vote_too():
+    from pad.evals.actions import _by_hand, execution_object
+
+    class Seg:            # frames 2..19; its windows (15 frames) are those starting at 2..5
         f0, f1 = 2, 20
-    seen = np.array([0] * 2 + [-1] * 4 + [3] * 3 + [-1] * 11)
-    assert execution_object(seen, Seg, 15) == -1          # its 4 windows (2..5) see none
-    seen[2:6] = 3
-    assert execution_object(seen, Seg, 15) == 3
+    a = np.arange(20)
+    assert execution_object(a, Seg, 15) == 2              # the first window: 2, not 1
+    assert execution_object(a[::-1].copy(), Seg, 15) == 14    # the last window, 5: not 13
+    tie = np.array([0, 0, 3, 3, -1, -1] + [7] * 14)
+    assert execution_object(tie, Seg, 15) == -1           # none wins a tie with a class
+    only = np.zeros(20, bool)
+    only[2:4] = True
+    assert execution_object(tie, Seg, 15, only=only) == 3       # over the windows asked for
+    assert execution_object(tie, Seg, 15, only=np.zeros(20, bool)) == -1
     Seg.f1 = 10                                           # shorter than a window: none
-    assert execution_object(seen, Seg, 15) == -1
+    assert execution_object(a, Seg, 15) == -1
+
+    # by the hand, at each window's last frame: a drill moved off its place into the hand
+    # from frame 17 on is the tool of windows 3, 4, 5 (ending at frames 17, 18, 19)
+    from types import SimpleNamespace
+    T = 20
+    pos = np.zeros((T, 2, 3))
+    pos[:, 1] = [0.5, 0.5, 0.0]                           # a saw that never moves
+    pos[17:, 0] = [0.1, 0.0, 0.0]
+    hand = np.tile([0.1, 0.0, 0.05], (T, 1))
+    rec = SimpleNamespace(objects=["drill", "saw"], hand=hand, obj_pos=pos, X=np.zeros((T, 1)))
+    tools = ["saw", "drill"]
+    near = _by_hand(rec, "tool", tools, 15, reach=0.15, moved=0.05)
+    assert near.tolist() == [-1, -1, -1, 1, 1, 1]
 
 
 def test_execution_pairs_are_the_observed_levels_window_shares_with_the_object_under_the_hand():

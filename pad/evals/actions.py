@@ -548,10 +548,16 @@ def online_error_sources(truth, online, lag1, object_wrong) -> dict[str, int]:
 
 # --- ch. 4 and 5.4.2: fine and PAD actions ------------------------------------------------------
 
-def execution_object(seen: np.ndarray, seg, W: int) -> int:
-    """The object recognizer's decision over one execution: the most frequent decided class
-    index among its windows (``seen`` (N,) per window, −1 none or not detected), −1 for none."""
-    d = np.asarray(seen, int)[_window_range(seg, W)]
+def execution_object(per_window: np.ndarray, seg, W: int, only: np.ndarray | None = None) -> int:
+    """One execution's object: the most frequent class index (``per_window`` (N,), −1 for
+    none) over its windows (:func:`segment_vote`'s), or over those of them where ``only`` (N,)
+    bool holds; −1 if there are none. "None" is a vote like a class and wins a tie with one:
+    this says what the level above was given in most windows, where :func:`execution_pairs`
+    asks which class was seen at all."""
+    sl = _window_range(seg, W)
+    d = np.asarray(per_window, int)[sl]
+    if only is not None:
+        d = d[np.asarray(only, bool)[sl]]
     return int(np.bincount(d + 1).argmax()) - 1 if len(d) else -1
 
 
@@ -560,18 +566,20 @@ def assembly_error_sources(executions: list[tuple]) -> dict[str, int]:
     None for "not detected", part acted on, part by the hand, part seen, tool in use, tool by
     the hand, tool seen): objects as class names, None for none or not seen; "by the hand" is
     what :func:`nearest` finds there (the simulator's geometry and the rule of 3.4.1), "seen"
-    what the drawn object recognizer made of it. Each error is counted once, under the first
-    that applies: not detected (the motion level's threshold); the tool by the hand not the
-    one in use; the tool in use not seen; another tool seen; the part by the hand not the one
-    acted on; the part not seen or taken for another; or else the objects seen right (the
-    motion evidence outvoted them). Over every execution with a tool in use: how often it was
-    not by the hand, and, when it was, how often the draw missed it or took it for another."""
-    out = dict.fromkeys(("n", "not detected", "tool by the hand not the one in use",
-                         "tool in use not seen", "another tool seen",
-                         "part by the hand not the one acted on",
-                         "part not seen or taken for another", "objects seen right",
-                         "executions with a tool in use", "their tool not by the hand",
-                         "their tool not seen", "their tool taken for another"), 0)
+    what the drawn object recognizer made of that object. Each error is counted once, under
+    the first that applies: not detected (the motion level's threshold); no tool by the hand
+    while one is in use; another tool by the hand (also one by the hand while none is in use);
+    the tool in use not seen (missed, or taken for an object of another kind); another tool
+    seen; no part by the hand; another part by the hand; the part not seen or taken for
+    another; or else the objects seen right (the motion evidence outvoted them). Over every
+    execution with a tool in use: how often it was not by the hand, and, when it was, how
+    often the draw did not see it as a tool or took it for another."""
+    out = dict.fromkeys((
+        "n", "not detected", "no tool by the hand", "another tool by the hand",
+        "tool in use not seen", "another tool seen", "no part by the hand",
+        "another part by the hand", "part not seen or taken for another", "objects seen right",
+        "executions with a tool in use", "their tool not by the hand", "their tool not seen",
+        "their tool taken for another"), 0)
     for action, decided, part, part_near, part_seen, tool, tool_near, tool_seen in executions:
         if tool is not None:
             out["executions with a tool in use"] += 1
@@ -583,10 +591,12 @@ def assembly_error_sources(executions: list[tuple]) -> dict[str, int]:
             continue
         out["n"] += 1
         why = ("not detected" if decided is None else
-               "tool by the hand not the one in use" if tool_near != tool else
+               "no tool by the hand" if tool is not None and tool_near is None else
+               "another tool by the hand" if tool_near != tool else
                "tool in use not seen" if tool is not None and tool_seen is None else
                "another tool seen" if tool_seen != tool else
-               "part by the hand not the one acted on" if part_near != part else
+               "no part by the hand" if part_near is None else
+               "another part by the hand" if part_near != part else
                "part not seen or taken for another" if part_seen != part else
                "objects seen right")
         out[why] += 1
@@ -594,32 +604,37 @@ def assembly_error_sources(executions: list[tuple]) -> dict[str, int]:
 
 
 def _by_hand(rec: Recording, kind: str, among: list[str], W: int, **rule) -> np.ndarray:
-    """(N windows,) index in ``among`` of the class of the object of ``kind`` :func:`nearest`
-    finds by the hand at each window's last frame, −1 none."""
+    """(N windows,) index in ``among`` of the class of the object of ``kind`` that
+    :func:`nearest` finds by the hand (3.4.1) at each window's last frame, −1 none: the
+    windows of :func:`_context_per_window`."""
     near = nearest(rec, kind, **rule)[W - 1:]
     return np.array([among.index(rec.objects[i]) if i >= 0 else -1 for i in near], int)
 
 
 def final_level_errors(tests: list[Recording], cache: dict, acts, parts, tools, W: int) -> dict:
     """:func:`assembly_error_sources` of the final level (Type 6, Table 4.7 / 5.3) over the
-    test executions, from ``cache`` (each recording's levels and objects seen)."""
+    test executions, from ``cache`` (each recording's levels and objects seen). An object's
+    "seen" is taken over the windows where it was the one by the hand, so that a draw is not
+    blamed for windows where the hand was elsewhere."""
     def name(among, i: int):
         return among[i] if i >= 0 else None
 
     rows = []
     for rec in tests:
         post, det = cache[id(rec)]["selected+bayes"]
-        part_seen, tool_seen = cache[id(rec)]["objects seen"]
-        part_near = _by_hand(rec, "part", parts, W)
-        tool_near = _by_hand(rec, "tool", tools, W, reach=TOOL_REACH_M, moved=TOOL_MOVED_M)
         decided = post.argmax(1)
+        seen = dict(zip(("part", "tool"), cache[id(rec)]["objects seen"]))
+        near = {"part": _by_hand(rec, "part", parts, W),
+                "tool": _by_hand(rec, "tool", tools, W, reach=TOOL_REACH_M, moved=TOOL_MOVED_M)}
         for s in rec.segments:
+            objs = []
+            for kind, among in (("part", parts), ("tool", tools)):
+                k = execution_object(near[kind], s, W)
+                objs.append((name(among, k), name(among, execution_object(
+                    seen[kind], s, W, only=(near[kind] == k) & (k >= 0)))))
+            (part_near, part_seen), (tool_near, tool_seen) = objs
             rows.append((s.action, name(acts, segment_vote(decided, det, s, W)), s.target,
-                         *(name(parts, execution_object(x, s, W)) for x in (part_near,
-                                                                           part_seen)),
-                         s.tool,
-                         *(name(tools, execution_object(x, s, W)) for x in (tool_near,
-                                                                           tool_seen))))
+                         part_near, part_seen, s.tool, tool_near, tool_seen))
     return {"level": "Type 6: feature-level fusion + Bayesian model",
             **assembly_error_sources(rows)}
 

@@ -231,17 +231,18 @@ def run(args, progress, print_md) -> dict:
         if "final_level_errors" in res:
             e = res["final_level_errors"]
             print_md(f"**the final level's {e['n']} error{'s' * (e['n'] != 1)}** ({e['level']}): "
-                     f"not detected {e['not detected']}; the tool by the hand not the one in "
-                     f"use {e['tool by the hand not the one in use']}; the tool in use not seen "
+                     f"not detected {e['not detected']}; no tool by the hand "
+                     f"{e['no tool by the hand']}, another tool by the hand "
+                     f"{e['another tool by the hand']}; the tool in use not seen "
                      f"{e['tool in use not seen']}, another tool seen {e['another tool seen']}; "
-                     "the part by the hand not the one acted on "
-                     f"{e['part by the hand not the one acted on']}; the part not seen or taken "
-                     f"for another {e['part not seen or taken for another']}; the objects seen "
+                     f"no part by the hand {e['no part by the hand']}, another part by the "
+                     f"hand {e['another part by the hand']}; the part not seen or taken for "
+                     f"another {e['part not seen or taken for another']}; the objects seen "
                      f"right {e['objects seen right']}. Of the "
                      f"{e['executions with a tool in use']} executions with a tool in use, it "
                      f"was not by the hand in {e['their tool not by the hand']}; the object "
-                     f"recognizer's draw missed it in {e['their tool not seen']} and took it "
-                     f"for another in {e['their tool taken for another']}")
+                     f"recognizer's draw did not see it as a tool in {e['their tool not seen']} "
+                     f"and took it for another in {e['their tool taken for another']}")
         if "alike_votes_pooled" in res:
             c = res["alike_votes_pooled"]
             print_md("**the high level with pour/stir/fill's votes at one object pooled** (how "
