@@ -28,8 +28,9 @@ from pad.sims import catalog
 #: 6: the wrist angles as motion, features version 2; 7: no two objects on the table overlap, the
 #: elongated ones lie along the table's depth; 8: every object's centre on the table, the PAD
 #: actions' objects across the centre line where the acting side is full; 9: the torso bends over
-#: the table for what lies beyond the standing arm)
-PROTOCOL = 9
+#: the table for what lies beyond the standing arm; 10: P(decided | true) from the object
+#: confusion re-measured at the current recognizer, stale since session 20 by one wrench scene)
+PROTOCOL = 10
 #: assembly routines the high level's transitions are counted from (orders only), and those
 #: the training subject performs for its emissions
 ROUTINES = 500
