@@ -145,7 +145,7 @@ def test_eval_fine_small_reports_the_fusion_tables_and_rejects_bad_options(tmp_p
     # all with a tool in use
     e, conf = res["final_level_errors"], np.asarray(t["confusion"])
     assert e["level"] == "Type 6: feature-level fusion + Bayesian model"
-    assert e["n"] == conf.sum() - np.trace(conf[:, :7])
+    assert e["n"] == conf.sum() - np.trace(conf[:, :conf.shape[0]])
     assert e["not detected"] == conf[:, -1].sum()
     assert e["n"] == sum(e[k] for k in (
         "not detected", "no tool by the hand", "another tool by the hand",

@@ -37,6 +37,7 @@ from .recordings import Recording, record_many
 
 TOOL_REACH_M = 0.15        # a tool this close to the hand ...
 TOOL_MOVED_M = 0.05        # ... and this far from where it lay on the table is in use
+TOOL_IN_USE = {"reach": TOOL_REACH_M, "moved": TOOL_MOVED_M}   # :func:`nearest`'s rule for it
 FEATURE_THRESHOLD = 0.10   # ρ_ij over this keeps feature i for action j (Eq. 4.3)
 CANDIDATES = ("arm", "fingers", "force")   # feature-level fusion chooses among these features
 
@@ -611,9 +612,12 @@ def _by_hand(rec: Recording, kind: str, among: list[str], W: int, **rule) -> np.
     return np.array([among.index(rec.objects[i]) if i >= 0 else -1 for i in near], int)
 
 
-def final_level_errors(tests: list[Recording], cache: dict, acts, parts, tools, W: int) -> dict:
-    """:func:`assembly_error_sources` of the final level (Type 6, Table 4.7 / 5.3) over the
-    test executions, from ``cache`` (each recording's levels and objects seen). An object's
+def final_level_errors(tests: list[Recording], cache: dict, seen_by_rec: dict, level: str,
+                       acts, parts, tools, W: int) -> dict:
+    """:func:`assembly_error_sources` of the final level (Type 6, Table 4.7 / 5.3, named
+    ``level``) over the test executions, from ``cache`` (each recording's levels) and
+    ``seen_by_rec`` (each recording's (part, tool) windows seen, of
+    :func:`_context_per_window`). An object's
     "seen" is taken over the windows where it was the one by the hand, so that a draw is not
     blamed for windows where the hand was elsewhere."""
     def name(among, i: int):
@@ -623,9 +627,9 @@ def final_level_errors(tests: list[Recording], cache: dict, acts, parts, tools, 
     for rec in tests:
         post, det = cache[id(rec)]["selected+bayes"]
         decided = post.argmax(1)
-        seen = dict(zip(("part", "tool"), cache[id(rec)]["objects seen"]))
+        seen = dict(zip(("part", "tool"), seen_by_rec[id(rec)]))
         near = {"part": _by_hand(rec, "part", parts, W),
-                "tool": _by_hand(rec, "tool", tools, W, reach=TOOL_REACH_M, moved=TOOL_MOVED_M)}
+                "tool": _by_hand(rec, "tool", tools, W, **TOOL_IN_USE)}
         for s in rec.segments:
             objs = []
             for kind, among in (("part", parts), ("tool", tools)):
@@ -635,8 +639,7 @@ def final_level_errors(tests: list[Recording], cache: dict, acts, parts, tools, 
             (part_near, part_seen), (tool_near, tool_seen) = objs
             rows.append((s.action, name(acts, segment_vote(decided, det, s, W)), s.target,
                          part_near, part_seen, s.tool, tool_near, tool_seen))
-    return {"level": "Type 6: feature-level fusion + Bayesian model",
-            **assembly_error_sources(rows)}
+    return {"level": level, **assembly_error_sources(rows)}
 
 
 def select(train: Recording, actions) -> tuple[dict[str, list[str]], tuple[int, ...], np.ndarray]:
@@ -682,7 +685,7 @@ def evaluate_assembly(scenario: str, object_context: ObjectContext, train_repeat
             out[g] = (L[:, _align(bank.actions, acts)], det)
         p_part, part_seen = _context_per_window(rec, "part", object_context, parts, rng, W)
         p_tool, tool_seen = _context_per_window(rec, "tool", object_context, tools, rng, W,
-                                        reach=TOOL_REACH_M, moved=TOOL_MOVED_M)
+                                                **TOOL_IN_USE)
         prior = ptm.prior(p_part, p_tool)
         G = np.stack([out[g][0] for g in ("arm", "fingers", "force")], 1)     # (N, 3, I)
         dec_fused, chosen = fusion.decision_fusion(G)
@@ -692,11 +695,12 @@ def evaluate_assembly(scenario: str, object_context: ObjectContext, train_repeat
         out["decision+bayes"] = (bayes.normalise(L_dec * prior), det_any)
         out["selected+bayes"] = (bayes.normalise(out["selected"][0] * prior),
                                  out["selected"][1])
-        out["objects seen"] = (part_seen, tool_seen)
-        return out
+        return out, (part_seen, tool_seen)
 
     progress("scoring the test sessions")
-    cache = {id(r): levels(r) for r in tests}
+    scored = {id(r): levels(r) for r in tests}
+    cache = {k: v[0] for k, v in scored.items()}
+    seen_by_rec = {k: v[1] for k, v in scored.items()}
     names = {"arm": "Type 1: arm motion HMMs", "fingers": "Type 2: finger motion HMMs",
              "force": "Type 3: force HMMs", "selected": "Type 4: selected-feature HMMs",
              "decision": "decision-level fusion", "decision+bayes":
@@ -717,5 +721,7 @@ def evaluate_assembly(scenario: str, object_context: ObjectContext, train_repeat
                                               "union": [FEATURES[i] for i in union]},
             "levels": tables,
             "hard_classes": report.hard_classes(tables, A.HARD_GROUPS["sawing/rasping (arm)"]),
-            "final_level_errors": final_level_errors(tests, cache, acts, parts, tools, W),
+            "final_level_errors": final_level_errors(tests, cache, seen_by_rec,
+                                                     names["selected+bayes"], acts, parts,
+                                                     tools, W),
             "per_subject": per_subject}
