@@ -617,9 +617,9 @@ def final_level_errors(tests: list[Recording], cache: dict, seen_by_rec: dict, l
     """:func:`assembly_error_sources` of the final level (Type 6, Table 4.7 / 5.3, named
     ``level``) over the test executions, from ``cache`` (each recording's levels) and
     ``seen_by_rec`` (each recording's (part, tool) windows seen, of
-    :func:`_context_per_window`). An object's
-    "seen" is taken over the windows where it was the one by the hand, so that a draw is not
-    blamed for windows where the hand was elsewhere."""
+    :func:`_context_per_window`). An object's "seen" is taken over the windows where it was
+    the one by the hand, so that a draw is not blamed for windows where the hand was
+    elsewhere."""
     def name(among, i: int):
         return among[i] if i >= 0 else None
 
