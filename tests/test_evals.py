@@ -189,7 +189,7 @@ def test_assembly_error_sources_count_each_error_once_under_the_first_reason_tha
 
 
 def test_execution_object_is_the_mode_over_the_executions_windows_none_a_vote_too():
-    from pad.evals.actions import _by_hand, execution_object
+    from pad.evals.actions import _by_hand, execution_object, nearest
 
     class Seg:            # frames 2..19; its windows (15 frames) are those starting at 2..5
         f0, f1 = 2, 20
@@ -215,7 +215,7 @@ def test_execution_object_is_the_mode_over_the_executions_windows_none_a_vote_to
     hand = np.tile([0.1, 0.0, 0.05], (T, 1))
     rec = SimpleNamespace(objects=["drill", "saw"], hand=hand, obj_pos=pos, X=np.zeros((T, 1)))
     tools = ["saw", "drill"]
-    near = _by_hand(rec, "tool", tools, 15, reach=0.15, moved=0.05)
+    near = _by_hand(rec, nearest(rec, "tool", reach=0.15, moved=0.05), tools, 15)
     assert near.tolist() == [-1, -1, -1, 1, 1, 1]
 
 

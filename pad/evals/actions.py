@@ -166,15 +166,18 @@ def nearest(rec: Recording, kind: str, reach: float | None = None,
 
 def _context_per_window(rec: Recording, kind: str, ctx: ObjectContext, among: list[str],
                         rng: np.random.Generator, W: int, reach: float | None = None,
-                        moved: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+                        moved: float | None = None, near: np.ndarray | None = None
+                        ) -> tuple[np.ndarray, np.ndarray]:
     """The object context of each window, at its last frame, of the object of ``kind`` by the
     hand: (N windows, len(among) [+1 for N/A]) P(O | ψ_o), and (N,) the decided class's index
     in ``among`` (−1: nothing by the hand, or not detected). Each object instance's class is
     drawn once per execution (an instance outside executions keeps its decision from the last
     one). With ``reach`` (a tool in the hand), nothing by the hand or a tool not seen as one is
     the N/A column, as the live recognizer reads a tool it does not see; a part or object not
-    seen as one is a uniform P(O | ψ_o)."""
-    near = nearest(rec, kind, reach, moved)
+    seen as one is a uniform P(O | ψ_o). ``near``: :func:`nearest`'s (T,) answer with the same
+    rule, if the caller has it already."""
+    if near is None:
+        near = nearest(rec, kind, reach, moved)
     N = max(len(rec.X) - W + 1, 0)
     na = reach is not None
     out = np.zeros((N, len(among) + na))
@@ -604,22 +607,22 @@ def assembly_error_sources(executions: list[tuple]) -> dict[str, int]:
     return out
 
 
-def _by_hand(rec: Recording, kind: str, among: list[str], W: int, **rule) -> np.ndarray:
-    """(N windows,) index in ``among`` of the class of the object of ``kind`` that
-    :func:`nearest` finds by the hand (3.4.1) at each window's last frame, −1 none: the
+def _by_hand(rec: Recording, near: np.ndarray, among: list[str], W: int) -> np.ndarray:
+    """(N windows,) index in ``among`` of the class of the object by the hand (``near`` (T,),
+    :func:`nearest`'s instance per frame, 3.4.1) at each window's last frame, −1 none: the
     windows of :func:`_context_per_window`."""
-    near = nearest(rec, kind, **rule)[W - 1:]
-    return np.array([among.index(rec.objects[i]) if i >= 0 else -1 for i in near], int)
+    return np.array([among.index(rec.objects[i]) if i >= 0 else -1 for i in near[W - 1:]],
+                    int)
 
 
 def final_level_errors(tests: list[Recording], cache: dict, seen_by_rec: dict, level: str,
                        acts, parts, tools, W: int) -> dict:
     """:func:`assembly_error_sources` of the final level (Type 6, Table 4.7 / 5.3, named
     ``level``) over the test executions, from ``cache`` (each recording's levels) and
-    ``seen_by_rec`` (each recording's (part, tool) windows seen, of
-    :func:`_context_per_window`). An object's "seen" is taken over the windows where it was
-    the one by the hand, so that a draw is not blamed for windows where the hand was
-    elsewhere."""
+    ``seen_by_rec`` (each recording's part and tool seen per window, of
+    :func:`_context_per_window`, and by the hand per frame, of :func:`nearest`). An object's
+    "seen" is taken over the windows where it was the one by the hand, so that a draw is not
+    blamed for windows where the hand was elsewhere."""
     def name(among, i: int):
         return among[i] if i >= 0 else None
 
@@ -627,9 +630,10 @@ def final_level_errors(tests: list[Recording], cache: dict, seen_by_rec: dict, l
     for rec in tests:
         post, det = cache[id(rec)]["selected+bayes"]
         decided = post.argmax(1)
-        seen = dict(zip(("part", "tool"), seen_by_rec[id(rec)]))
-        near = {"part": _by_hand(rec, "part", parts, W),
-                "tool": _by_hand(rec, "tool", tools, W, **TOOL_IN_USE)}
+        part_seen, tool_seen, part_near, tool_near = seen_by_rec[id(rec)]
+        seen = {"part": part_seen, "tool": tool_seen}
+        near = {"part": _by_hand(rec, part_near, parts, W),
+                "tool": _by_hand(rec, tool_near, tools, W)}
         for s in rec.segments:
             objs = []
             for kind, among in (("part", parts), ("tool", tools)):
@@ -683,9 +687,11 @@ def evaluate_assembly(scenario: str, object_context: ObjectContext, train_repeat
         for g, bank in banks.items():
             _, L, det = window_level(bank, rec)
             out[g] = (L[:, _align(bank.actions, acts)], det)
-        p_part, part_seen = _context_per_window(rec, "part", object_context, parts, rng, W)
+        part_near, tool_near = nearest(rec, "part"), nearest(rec, "tool", **TOOL_IN_USE)
+        p_part, part_seen = _context_per_window(rec, "part", object_context, parts, rng, W,
+                                                near=part_near)
         p_tool, tool_seen = _context_per_window(rec, "tool", object_context, tools, rng, W,
-                                                **TOOL_IN_USE)
+                                                **TOOL_IN_USE, near=tool_near)
         prior = ptm.prior(p_part, p_tool)
         G = np.stack([out[g][0] for g in ("arm", "fingers", "force")], 1)     # (N, 3, I)
         dec_fused, chosen = fusion.decision_fusion(G)
@@ -695,7 +701,7 @@ def evaluate_assembly(scenario: str, object_context: ObjectContext, train_repeat
         out["decision+bayes"] = (bayes.normalise(L_dec * prior), det_any)
         out["selected+bayes"] = (bayes.normalise(out["selected"][0] * prior),
                                  out["selected"][1])
-        return out, (part_seen, tool_seen)
+        return out, (part_seen, tool_seen, part_near, tool_near)
 
     progress("scoring the test sessions")
     scored = {id(r): levels(r) for r in tests}
