@@ -296,7 +296,7 @@ def evaluate_breakfast(object_context: ObjectContext, train_repeats: int = 6,
     whose transitions and object emissions already carry what Eq. 3.3 adds per window,
     P(A | O) P(O | ψ_o); given the Bayesian model's decisions it counts that prior twice, and
     where the prior outweighs a window's likelihood (pours and stirs on the bowl both called
-    "eat") the low level's evidence never reaches it (README, session 14)."""
+    "eat") the low level's evidence never reaches it (docs/HISTORY.md, session 14)."""
     check_observation_kind(evidence, votes_from)
     setup = Setup("breakfast", tuple(A.BREAKFAST_ACTIONS), subject_set("breakfast:1")[0],
                   subject_set(test_subjects), train_repeats, test_repeats, seed, emission,
