@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import dataclasses
 import importlib
+import math
 import typing
 from types import SimpleNamespace
 from typing import Any
@@ -56,6 +57,14 @@ def load(kind: str) -> SimpleNamespace:
 
 
 def _convert(kind: str, name: str, tp: Any, value: Any) -> Any:
+    out = _convert_type(kind, name, tp, value)
+    if tp is float and not math.isfinite(out):   # NaN passes every range check (nan < 0 is
+        raise ActorError(f"actor {kind!r}: parameter {name!r}: expected a finite number, "
+                         f"got {value!r}")        # False); 0 says "none" where a limit is off
+    return out
+
+
+def _convert_type(kind: str, name: str, tp: Any, value: Any) -> Any:
     def bad(want: str) -> ActorError:
         return ActorError(f"actor {kind!r}: parameter {name!r}: expected {want}, got {value!r}")
 

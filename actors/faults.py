@@ -11,6 +11,7 @@ one. What the consumers must do with it: reject what does not decode or goes bac
 from __future__ import annotations
 
 import copy
+import math
 from dataclasses import dataclass, fields
 
 import msgspec
@@ -50,6 +51,8 @@ class SensorFaults:
                 kw[name] = float(value)
             except ValueError:
                 raise ValueError(f"faults: {name} needs a number, got {value!r}") from None
+            if not math.isfinite(kw[name]):
+                raise ValueError(f"faults: {name} needs a finite number, got {value!r}")
         return cls(**kw)
 
     @property

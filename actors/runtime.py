@@ -667,6 +667,21 @@ async def stop_when_orphaned(node: "Node", parent: int, every: float = PARENT_CH
         await asyncio.sleep(every)
 
 
+def _start_error(e: BaseException) -> str | None:
+    """One line for an actor that cannot start because of what it was given — a parameter
+    (a value, a key expression Zenoh refuses), a file (a model, a recording) — else None."""
+    from pad.errors import one_line
+    from pad.recording import RecordingError
+
+    if isinstance(e, zenoh.ZError):
+        from pad.bus.session import zenoh_reason
+
+        return f"zenoh: {zenoh_reason(e)}"
+    if isinstance(e, (ValueError, OSError, RecordingError)):
+        return one_line(e)
+    return None
+
+
 async def serve(run: RunFn, cfg: Any, *, name: str, kind: str, bus: BusConfig,
                 wait_for_start: bool = True, inbox_capacity: int = 4096,
                 linger: bool = False, parent: int | None = None) -> int:
@@ -709,18 +724,14 @@ async def serve(run: RunFn, cfg: Any, *, name: str, kind: str, bus: BusConfig,
             await task
         except asyncio.CancelledError:
             pass
-        except (ValueError, OSError) as e:
-            if node._token is not None:      # it was running: a fault, with its traceback
+        except Exception as e:
+            reason = _start_error(e) if node._token is None else None
+            if reason is None:   # running (a fault), or not a parameter's or a file's: traceback
                 log.exception("actor %s failed", name)
                 code = 1
             else:   # before it was ready: its parameters or files (a model, a recording)
-                from pad.errors import one_line
-
-                log.error("actor %s cannot start: %s", name, one_line(e))
+                log.error("actor %s cannot start: %s", name, reason)
                 code = 2
-        except Exception:
-            log.exception("actor %s failed", name)
-            code = 1
         if code == 0 and not node._stop.is_set():   # finished by itself
             node.state = "done"
             node._status.put(node.status())

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import threading
 import time
 from collections import deque
@@ -82,13 +83,47 @@ class BusConfig:
         return conf
 
 
+#: A Zenoh locator as PAD's endpoints write it: PROTOCOL/HOST:PORT (a host name, an IPv4 or a
+#: bracketed IPv6 address), optionally with Zenoh's ?metadata or #configuration suffix; or a
+#: unix socket path.
+_ENDPOINT = re.compile(r"^(?:(tcp|udp|tls|quic|ws)/(?:\[[0-9a-fA-F:.]+\]|[^\s/:\[\]?#]+):(\d{1,5})"
+                       r"|unixsock-stream/\S+?)(?:[?#]\S*)?$")
+
+
+def check_endpoint(endpoint: str) -> None:
+    """A ValueError naming ``endpoint`` unless it is a locator Zenoh can open (checked here so
+    that a typo reads as one line, not as Zenoh's JSON5 error with its Rust source path)."""
+    m = _ENDPOINT.match(endpoint)
+    if not m or (m.group(2) is not None and int(m.group(2)) > 65535):
+        raise ValueError(f"endpoint {endpoint!r} is not PROTOCOL/HOST:PORT with a port ≤ 65535 "
+                         "(e.g. tcp/127.0.0.1:7447; PROTOCOL tcp, udp, tls, quic or ws) or "
+                         "unixsock-stream/PATH")
+
+
+def zenoh_reason(e: BaseException) -> str:
+    """Zenoh's error as one line for a user: its first line, without the Rust source path and
+    the JSON5 wrapping it comes in."""
+    text = (str(e).strip().splitlines() or [type(e).__name__])[0]
+    text = re.sub(r"\s+at /\S+\.rs:\d+\.?", "", text)
+    m = re.search(r'msg: "(.*?)"', text)
+    return (m.group(1) if m else text).strip().rstrip(".")
+
+
 def open_session(cfg: BusConfig) -> zenoh.Session:
-    """Open a Zenoh session; a clear error when e.g. the listen port is taken."""
+    """Open a Zenoh session; a clear error when an endpoint is mistyped or e.g. the listen port
+    is taken, naming the endpoints it was given."""
+    for ep in (*cfg.listen, *cfg.connect):
+        try:
+            check_endpoint(ep)
+        except ValueError as e:
+            raise ConnectionError(f"cannot open the bus: {e}") from None
+    where = "; ".join(filter(None, (cfg.listen and f"listen {', '.join(cfg.listen)}",
+                                    cfg.connect and f"connect {', '.join(cfg.connect)}")))
     try:
         return zenoh.open(cfg.to_zenoh())
     except zenoh.ZError as e:
-        where = ", ".join(cfg.listen or cfg.connect)
-        raise ConnectionError(f"cannot open the bus ({cfg.mode} on {where}): {e}") from None
+        raise ConnectionError(f"cannot open the bus ({cfg.mode}, {where}): "
+                              f"{zenoh_reason(e)}") from None
 
 
 class Tokens:
@@ -145,6 +180,8 @@ class Publisher:
     def __init__(self, session: zenoh.Session, key: str, schema: type, src: str, *,
                  lossless: bool = True, replaced: Tokens | None = None,
                  on_put: Callable[[], None] | None = None):
+        if "*" in key or "$" in key:
+            raise ValueError(f"{key!r} is a key pattern; a publisher puts on one key")
         self.key, self.schema, self.src = key, schema, src
         self._prefix = S.header_prefix(schema, src)
         self._encode = S.encoder(schema)

@@ -157,7 +157,7 @@ def random_subjects(n: int, seed: int) -> tuple[Subject, ...]:
 
 def subject_set(spec: str) -> tuple[Subject, ...]:
     """Parse ``breakfast``, ``fine``, ``breakfast:1,3``, or ``random:N:SEED`` into subjects."""
-    name, _, rest = spec.partition(":")
+    name, sep, rest = spec.partition(":")
     if name == "random":
         n, _, seed = rest.partition(":")
         try:
@@ -173,8 +173,13 @@ def subject_set(spec: str) -> tuple[Subject, ...]:
         raise ValueError(f"subjects {spec!r}: expected breakfast, fine or random:N:SEED "
                          "(optionally :ID,ID)")
     if not rest:
+        if sep:   # "fine:" — ids were meant and none came
+            raise ValueError(f"subjects {spec!r}: no ids after ':' (e.g. {name}:2,3)")
         return table
     ids = rest.split(",")
+    twice = sorted({i for i in ids if ids.count(i) > 1})
+    if twice:
+        raise ValueError(f"subjects {spec!r}: subject {twice[0]!r} is listed twice")
     unknown = [i for i in ids if i not in {s.id for s in table}]
     if unknown:
         raise ValueError(f"subjects {spec!r}: no subject {unknown[0]!r} in the {name} table "

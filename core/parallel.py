@@ -73,9 +73,32 @@ def process_map(fn: Callable[[T], R], items: Iterable[T], workers: int | None = 
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
     res: list = [None] * len(items)
-    with ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn")) as ex:
+    ex = ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn"),
+                             initializer=_leave_ctrl_c_to_the_parent)
+    try:
         futs = {ex.submit(fn, x): i for i, x in enumerate(items)}
         for n, fut in enumerate(as_completed(futs)):
             res[futs[fut]] = fut.result()
             progress(n + 1, len(items))
+    except BaseException:
+        # Ctrl-C (or a worker's error): stop now, not after every queued item has run —
+        # `with` would wait for them. Python 3.14 has terminate_workers(); before it, the
+        # executor's own process table.
+        ex.shutdown(wait=False, cancel_futures=True)
+        stop = getattr(ex, "terminate_workers", None)
+        if stop is not None:
+            stop()
+        else:
+            for proc in list((getattr(ex, "_processes", None) or {}).values()):
+                proc.terminate()
+        raise
+    ex.shutdown()
     return res
+
+
+def _leave_ctrl_c_to_the_parent() -> None:
+    """A worker's start: Ctrl-C reaches the whole process group, and the parent stops the
+    workers; a worker of its own would print a KeyboardInterrupt traceback each."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)

@@ -20,6 +20,7 @@ No bus, no clock: the actor feeds frames in and publishes what comes out.
 from __future__ import annotations
 
 import json
+import zipfile
 from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -129,7 +130,7 @@ class RecognizerModel:
         try:
             with np.load(folder / "priors.npz") as z:
                 p_apt, p_dec = z["p_a_given_pt"], z["p_decided"]
-        except (OSError, KeyError, ValueError, EOFError) as e:
+        except (OSError, KeyError, ValueError, EOFError, zipfile.BadZipFile) as e:
             raise ModelFileError(f"{folder / 'priors.npz'}: {e or type(e).__name__}") from None
         want = (len(h["parts"]), len(h["tools"]), len(h["actions"]))
         if p_apt.shape != want:
@@ -223,8 +224,8 @@ def _load_high_level(path: Path, head, model: RecognizerModel
         with np.load(path) as z:
             arrays = {k: np.asarray(z[k], float) for k in ("startprob", "transmat",
                                                            "emissionprob")}
-    except (OSError, KeyError, ValueError) as e:
-        raise ModelFileError(f"{path}: {e}") from None
+    except (OSError, KeyError, ValueError, EOFError, zipfile.BadZipFile) as e:
+        raise ModelFileError(f"{path}: not a readable .npz ({e or type(e).__name__})") from None
     n, k = len(states), len(obs)
     for key, shape in (("startprob", (n,)), ("transmat", (n, n)), ("emissionprob", (n, k))):
         a = arrays[key]

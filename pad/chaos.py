@@ -316,7 +316,7 @@ class Killer:
             at_s = float(when)
         except ValueError:
             at_s = -1.0
-        if not sep or at_s < 0:
+        if not sep or not 0 <= at_s < float("inf"):   # (NaN fails both)
             raise UserError(f"--kill {spec}: write ACTOR@SECONDS, e.g. registrar@15")
         if name not in actors:
             raise UserError(f"--kill {spec}: no actor {name!r} in the graph (it has "

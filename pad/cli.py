@@ -225,10 +225,11 @@ def cmd_replay(args) -> int:
     else:
         try:
             speed = float(args.speed)
-            if not speed > 0 or not math.isfinite(speed):
+            if not speed >= MIN_RATE or not math.isfinite(speed):
                 raise ValueError
         except ValueError:
-            raise UserError(f"--speed {args.speed!r}: expected a positive number or 'max'") from None
+            raise UserError(f"--speed {args.speed!r}: expected a number ≥ {MIN_RATE:g} "
+                            "or 'max'") from None
     rows = _read_rrd(args.file)
     p = plan(rows, tuple(args.only), tuple(args.replace))
     if not p.rows:
@@ -356,6 +357,7 @@ def cmd_topic(args) -> int:
             sub = session.declare_subscriber(args.key, lambda s: stamps.append(time.monotonic()))
             _warn_if_alone(session, args)
             t_end = time.monotonic() + args.duration
+            rate = 0.0
             while time.monotonic() < t_end:
                 time.sleep(min(1.0, max(0.0, t_end - time.monotonic())))
                 recent = [t for t in stamps if t > time.monotonic() - args.window]
@@ -382,9 +384,14 @@ def cmd_topic(args) -> int:
                 for spec in cls.FIELDS:
                     if spec.type.__name__ == "ndarray" and spec.name in fields:
                         import numpy as np
+                        raw = fields[spec.name]
+                        if np.dtype(spec.meta.dtype) == np.bool_ and any(   # numpy makes any
+                                not isinstance(x, (bool, int)) or x not in (0, 1)  # object True
+                                for x in np.ravel(np.asarray(raw, dtype=object))):
+                            raise ValueError(f"field {spec.name!r}: expected true/false (or 1/0) "
+                                             f"values, got {raw!r}")
                         try:
-                            fields[spec.name] = np.asarray(fields[spec.name],
-                                                           dtype=spec.meta.dtype)
+                            fields[spec.name] = np.asarray(raw, dtype=spec.meta.dtype)
                         except (ValueError, TypeError) as e:
                             raise ValueError(f"field {spec.name!r}: {e}") from None
                 msg = cls(**fields)
@@ -398,6 +405,9 @@ def cmd_topic(args) -> int:
             if want is not None and want is not cls:
                 raise UserError(f"pad topic pub: {args.key} carries {want.SCHEMA}, not "
                                 f"{cls.SCHEMA} (`pad schemas` lists each key's schema)")
+            if 0 < args.rate < MIN_RATE:
+                raise UserError(f"--rate {args.rate:g}: expected 0 (back to back) or ≥ "
+                                f"{MIN_RATE:g} Hz")
             pub = Publisher(session, args.key, cls, args.src)
             _warn_if_alone(session, args, 0.5)
             time.sleep(0.5)  # let the subscriptions arrive
@@ -514,6 +524,9 @@ def cmd_sim(args) -> int:
         subjects = subject_set(args.subjects)
     except ValueError as e:
         raise UserError(str(e)) from None
+    if len(subjects) < 2:   # (separability says so too, but after rendering the first)
+        raise UserError(f"--subjects {args.subjects}: needs a training subject and at least one "
+                        "test subject")
     check_png(args.png)
     n_actions = len({a for acts, _ in GROUPS.values() for a in acts})
     res = _with_progress(n_actions * len(subjects), "rendering executions",
@@ -550,6 +563,7 @@ def cmd_sim_reach(args) -> int:
         subjects = subject_set(args.subjects)
     except ValueError as e:
         raise UserError(str(e)) from None
+    check_scenario(args.scenario)
     repeats = args.repeats if args.repeats is not None else default_repeats(args.scenario)
     res = _with_progress(len(subjects), f"rendering {args.scenario} sessions",
                          lambda advance: reach_report(args.scenario, subjects, repeats, args.seed,
@@ -591,11 +605,7 @@ def cmd_sim_layout(args) -> int:
         subjects = subject_set(args.subjects)
     except ValueError as e:
         raise UserError(str(e)) from None
-    from pad.sims.scenario import SCENARIOS
-
-    if args.scenario not in SCENARIOS:
-        raise UserError(f"--scenario {args.scenario!r}: unknown scenario (known: "
-                        f"{', '.join(SCENARIOS)})")
+    check_scenario(args.scenario)
     seeds = range(args.first_seed, args.first_seed + args.seeds)
     check_png(args.png)
     res = _with_progress(len(seeds), f"laying out {args.scenario} sessions",
@@ -640,12 +650,29 @@ def check_png(path: str, option: str = "--png") -> None:
     if Path(path).suffix.lower() != ".png":
         raise UserError(f"{option} {path}: give a .png file name")
     check_out_folder(str(Path(path).parent), option)
+    existed = Path(path).exists()
+    try:   # writable now, not found out after the work (a folder root may write but /proc not)
+        open(path, "ab").close()
+    except OSError as e:
+        raise UserError(f"{option} {path}: cannot write it ({e.strerror})") from None
+    if not existed:
+        Path(path).unlink(missing_ok=True)
+
+
+def check_scenario(name: str) -> None:
+    """A simulated scenario's name, checked before anything is rendered."""
+    from pad.sims.scenario import SCENARIOS
+
+    if name not in SCENARIOS:
+        raise UserError(f"--scenario: unknown scenario {name!r} (known: {', '.join(SCENARIOS)})")
 
 
 def check_out_folder(out: str, option: str = "--out") -> None:
     """A folder to write into: it, or the nearest of its parents that exists, must be a folder,
     and it is made now (checked before any work, not found out when the first file is
     written: an --out under /proc fails here)."""
+    if not out.strip():
+        raise UserError(f"{option} is empty: name a folder (. for this one)")
     p = Path(out)
     while not p.exists() and p != p.parent:
         p = p.parent
@@ -667,6 +694,7 @@ def cmd_dataset(args) -> int:
             raise ValueError(f"--repeats must be ≥ 1, got {args.repeats}")
     except ValueError as e:
         raise UserError(str(e)) from None
+    check_scenario(args.scenario)
     check_out_folder(args.out)
     metas = _with_progress(len(subjects) * args.repeats, f"dataset {args.scenario}",
                            lambda advance: generate(args.scenario, subjects, args.repeats,
@@ -739,6 +767,19 @@ def read_skill_script(path: str):
         raise UserError(str(e)) from None
     except OSError as e:
         raise UserError(f"{path}: {e.strerror}") from None
+
+
+def read_executable_script(path: str):
+    """A skill script the robot can execute (``pad execute``, ``pad eval execution --script``):
+    valid, with steps, and each step it would run naming its action and its part."""
+    script = read_skill_script(path)
+    if not script.steps:
+        raise UserError(f"{path}: the script has no steps to execute")
+    for i, s in enumerate(script.steps):
+        if s.status == "ok" and not (s.action and s.part1):
+            raise UserError(f"{path}: steps[{i}]: an 'ok' step needs its action and part1 to be "
+                            f"executed, got action {s.action!r}, part1 {s.part1!r}")
+    return script
 
 
 def cmd_script(args) -> int:
@@ -911,8 +952,9 @@ def _number(kind, low: float, inclusive: bool = True, high: float | None = None)
     """An argparse type: a ``kind`` (int or float) ≥ ``low`` (> when not ``inclusive``) and
     < ``high`` if given; a wrong value is argparse's usage error naming the option."""
     what = "an integer" if kind is int else "a number"
-    limits = f"{'≥' if inclusive else '>'} {low:g}" + (f" and < {high:g}" if high is not None
-                                                       else "")
+    fmt = (lambda x: f"{x:g}") if kind is float else (lambda x: f"{int(x):d}")
+    limits = f"{'≥' if inclusive else '>'} {fmt(low)}" + (f" and < {fmt(high)}"
+                                                         if high is not None else "")
 
     def parse(text: str):
         try:
@@ -930,6 +972,8 @@ def _number(kind, low: float, inclusive: bool = True, high: float | None = None)
 
 POSITIVE_INT, COUNT, POSITIVE_S = _number(int, 1), _number(int, 0), _number(float, 0, False)
 NONNEG_FLOAT = _number(float, 0)
+SEED = _number(int, 0, high=2 ** 32)   # numpy's and scikit-learn's random_state take < 2**32
+MIN_RATE = 1e-3   # [Hz] or × real time: slower is a typo (a sleep of 1/1e-300 s overflows)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -943,10 +987,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="pad (default): the demonstration of Table 5.4 to script and execution; "
                         "table-lift: ch. 2, table lifting with a human; bus-check: the "
                         "runtime's own check")
-    p.add_argument("--pipeline", default="pad", choices=("pad", "table-lift", "bus-check"),
+    p.add_argument("--pipeline", default=None, choices=("pad", "table-lift", "bus-check"),
                    help="the same as TASK")
     p.add_argument("--out", default="pad-out/demo", help="output folder (recording, reports)")
-    p.add_argument("--seed", type=COUNT, default=0)
+    p.add_argument("--seed", type=SEED, default=0)
     p.add_argument("--subject", default="fine:1", help="fine:ID, breakfast:ID or random:N:SEED")
     p.add_argument("--speed", default="realtime", choices=("realtime", "max"),
                    help="real time, or as fast as possible")
@@ -980,7 +1024,7 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--speed", default="realtime", choices=("realtime", "max"),
                    help="realtime: the scene at 10 fps (78 s), the flood over its first 50 s; "
                         "max: both as fast as they go (for small counts)")
-    q.add_argument("--seed", type=COUNT, default=0)
+    q.add_argument("--seed", type=SEED, default=0)
     q.add_argument("--out", default="pad-out/chaos", help="folder for the two recordings")
     q.add_argument("--json", action="store_true")
     q.set_defaults(fn=cmd_chaos)
@@ -989,7 +1033,7 @@ def build_parser() -> argparse.ArgumentParser:
                                       "compared with a clean run")
     q.add_argument("--faults", default="drop=0.2,nan=0.02,dup=0.02,swap=0.02")
     q.add_argument("--silence", default="glove=25", metavar="SENSOR=SECONDS")
-    q.add_argument("--seed", type=COUNT, default=0)
+    q.add_argument("--seed", type=SEED, default=0)
     q.add_argument("--out", default="pad-out/chaos-sensors", help="folder for the two demos")
     q.add_argument("--json", action="store_true")
     q.set_defaults(fn=cmd_chaos_sensors)
@@ -998,7 +1042,7 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--actors", default="", help="comma-separated actors (default: all 15)")
     q.add_argument("--at", type=_number(float, 0, False, 1), default=0.4,
                    help="kill time as a fraction of the clean run's perception time")
-    q.add_argument("--seed", type=COUNT, default=0)
+    q.add_argument("--seed", type=SEED, default=0)
     q.add_argument("--out", default="pad-out/chaos-kill", help="folder for the demos")
     q.add_argument("--json", action="store_true")
     q.set_defaults(fn=cmd_chaos_kill)
@@ -1013,7 +1057,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--inbox", type=POSITIVE_INT, default=4096, help="inbox capacity [messages]")
     p.add_argument("--linger", action="store_true",
                    help="when finished, keep the session open until stopped (the launcher's way)")
-    p.add_argument("--parent", type=int, metavar="PID",
+    p.add_argument("--parent", type=POSITIVE_INT, metavar="PID",
                    help="stop when this parent process is gone (the launcher passes its pid)")
     p.add_argument("--mode", default="peer", choices=("peer", "client"),
                    help="peer (default: talks to the graph's other peers directly too) or client "
@@ -1106,7 +1150,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="executions per action, training subject")
     q.add_argument("--test", type=POSITIVE_INT, default=8,
                    help="executions per action, each test subject")
-    q.add_argument("--seed", type=COUNT, default=0)
+    q.add_argument("--seed", type=SEED, default=0)
     q.add_argument("--png", default="pad-out/separability.png", help="confusion matrices picture")
     q.add_argument("--json", action="store_true")
     q.set_defaults(fn=cmd_sim)
@@ -1120,7 +1164,7 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--repeats", type=POSITIVE_INT, default=None,
                    help="repeats of the scenario's actions (default 2; an assembly routine is "
                         "performed once)")
-    q.add_argument("--seed", type=COUNT, default=0)
+    q.add_argument("--seed", type=SEED, default=0)
     q.add_argument("--json", action="store_true")
     q.set_defaults(fn=cmd_sim_reach)
 
@@ -1134,7 +1178,7 @@ def build_parser() -> argparse.ArgumentParser:
                                                    "evaluation's, breakfast or fine)")
     q.add_argument("--seeds", type=POSITIVE_INT, default=40,
                    help="evaluation seeds, from --first-seed")
-    q.add_argument("--first-seed", type=COUNT, default=0)
+    q.add_argument("--first-seed", type=SEED, default=0)
     q.add_argument("--train-repeats", type=POSITIVE_INT, default=None,
                    help="the training subject's repeats (default: the evaluations', 10, "
                         "breakfast 6)")
@@ -1154,7 +1198,7 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--scenario", required=True, help="pad | four-step | fine | pad-actions | breakfast")
     q.add_argument("--subjects", default="fine", help="breakfast | fine | fine:1,2 | random:N:SEED")
     q.add_argument("--repeats", type=POSITIVE_INT, default=1)
-    q.add_argument("--seed", type=COUNT, default=0)
+    q.add_argument("--seed", type=SEED, default=0)
     q.add_argument("--out", required=True)
     q.add_argument("--json", action="store_true")
     q.set_defaults(fn=cmd_dataset)
@@ -1173,7 +1217,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("execute", help="run a skill script on the simulated Baxter, through the "
                                        "executor actor")
     p.add_argument("file", help="a pad.SkillScript JSON file (`pad demo` writes one)")
-    p.add_argument("--seed", type=COUNT, default=0, help="table layout, tracker noise, calibration")
+    p.add_argument("--seed", type=SEED, default=0, help="table layout, tracker noise, calibration")
     p.add_argument("--out", default="pad-out/execute", help="output folder (the recording)")
     p.add_argument("--json", action="store_true")
     p.set_defaults(fn=lambda a: __import__("pad.execute_cmd", fromlist=["run_execute"])
@@ -1185,7 +1229,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="training sessions of the 9 actions")
     p.add_argument("--objects", default=str(OBJECT_CONFUSION),
                    help="the object recognizer's measured confusion (JSON)")
-    p.add_argument("--seed", type=COUNT, default=0)
+    p.add_argument("--seed", type=SEED, default=0)
     p.add_argument("--evidence", choices=EVIDENCE, default="soft",
                    help="what the high-level HMM is trained on and given of each step: the "
                         "share of its windows deciding each action (soft) or its decided "
@@ -1212,7 +1256,7 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--json", action="store_true")
     q.set_defaults(fn=cmd_bench)
     q = bs.add_parser("recognition", help="the online recognition stack against hmmlearn score()")
-    q.add_argument("--seed", type=COUNT, default=0)
+    q.add_argument("--seed", type=SEED, default=0)
     q.add_argument("--repeats", type=POSITIVE_INT, default=3, help="training session repeats")
     q.add_argument("--frames", type=POSITIVE_INT, default=4000, help="frames through the stack")
     q.add_argument("--baseline-frames", type=POSITIVE_INT, default=600,
@@ -1222,18 +1266,18 @@ def build_parser() -> argparse.ArgumentParser:
     q.set_defaults(fn=cmd_bench)
     q = bs.add_parser("registration", help="the nut's state estimate, multi-start ICP and "
                                            "RANSAC seeds against one thread / one start")
-    q.add_argument("--seed", type=COUNT, default=0)
+    q.add_argument("--seed", type=SEED, default=0)
     q.add_argument("--repeats", type=POSITIVE_INT, default=5, help="alternating rounds (median)")
     q.add_argument("--json", action="store_true")
     q.set_defaults(fn=cmd_bench)
     q = bs.add_parser("load", help="parallel real-time demonstrations: how many one machine "
                                    "sustains, and which stage falls behind (issue 8)")
-    q.add_argument("--max", type=int, default=3, help="up to this many demonstrations at once")
+    q.add_argument("--max", type=POSITIVE_INT, default=3, help="up to this many demonstrations at once")
     q.add_argument("--out", default="pad-out/load", help="folder for the demos' outputs")
     q.add_argument("--json", action="store_true")
     q.set_defaults(fn=cmd_bench)
     q = bs.add_parser("sim", help="the simulated demonstrator and body sensors against real time")
-    q.add_argument("--seed", type=COUNT, default=0)
+    q.add_argument("--seed", type=SEED, default=0)
     q.add_argument("--json", action="store_true")
     q.set_defaults(fn=cmd_bench)
     return ap
@@ -1264,11 +1308,17 @@ def main(argv: list[str] | None = None) -> int:
     except Exception as e:   # (after BrokenPipeError, an Exception too)
         import zenoh
 
+        from pad.recording import RecordingError
+
+        if isinstance(e, RecordingError):   # a file given as a recording that is not one
+            print(f"pad: error: {one_line(e)}", file=sys.stderr)
+            return EXIT_USAGE
         if not isinstance(e, zenoh.ZError):
             raise
         # a key expression or endpoint zenoh refused (`pad topic echo 'a//b'`)
-        text = (str(e).splitlines() or [type(e).__name__])[0].split(" at /")[0]  # no Rust paths
-        print(f"pad: error: zenoh: {text}", file=sys.stderr)
+        from pad.bus.session import zenoh_reason
+
+        print(f"pad: error: zenoh: {zenoh_reason(e)}", file=sys.stderr)
         return EXIT_USAGE
 
 

@@ -216,7 +216,20 @@ def run_demo(args) -> int:
     from pad.recording import read_raw, valid_rows
 
     console = _console()
-    pipeline = args.task or args.pipeline
+    if args.task and args.pipeline and args.task != args.pipeline:
+        raise UserError(f"pad demo {args.task} --pipeline {args.pipeline}: two pipelines; "
+                        "give one")
+    pipeline = args.task or args.pipeline or "pad"
+    if pipeline != "pad":   # what only the assembly demonstration reads is a mistake elsewhere
+        given = [opt for opt, v in (("--replay", args.replay), ("--faults", args.faults),
+                                    ("--silence", args.silence), ("--kill", args.kill),
+                                    ("--subject", args.subject != "fine:1"),
+                                    ("--model", args.model != "pad-out/models/pad-actions"))
+                 if v]
+        if given:
+            raise UserError(f"pad demo {pipeline}: {', '.join(given)} "
+                            f"{'applies' if len(given) == 1 else 'apply'} to the pad "
+                            "pipeline only")
     if pipeline == "table-lift" and args.out == "pad-out/demo":
         args.out = "pad-out/table-lift"
     check_out_folder(args.out)
@@ -241,6 +254,10 @@ def run_demo(args) -> int:
             "pad-recompile" if args.replay else "pad-demo").actors])
     speed = 0.0 if args.speed == "max" else 1.0
     model = Path(args.model)
+    if model.exists() and not model.is_dir():
+        raise UserError(f"--model {model}: not a folder (a trained model is a folder of files)")
+    if not args.replay:   # every sensor option checked before any training, as --kill is
+        sensor_params(args.seed, getattr(args, "faults", ""), getattr(args, "silence", None))
     why = training_needed(model, args)
     if why:
         if args.replay:
@@ -284,9 +301,13 @@ def run_demo(args) -> int:
         console.print(f"[bold]pad demo[/]: subject {args.subject} performs the six-step task of "
                       f"Table 5.4 ({'as fast as possible' if not speed else 'in real time'})")
     script_path.unlink(missing_ok=True)   # only once every option has been checked
+    rrd.unlink(missing_ok=True)           # (an earlier run's must not pass for this one's)
     t0 = time.monotonic()
     summary = run_graph(g, table=console.is_terminal, on_launch=killer and killer.arm)
     wall = time.monotonic() - t0
+    if summary.get("stop_requested") and not rrd.is_file():
+        console.print("pad demo: stopped before the recording began; nothing to report")
+        return 130
     killed = killer.report(summary) if killer else None
     if killed:
         console.print(f"[yellow]kill -9[/]: {killed['text']}")

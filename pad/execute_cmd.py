@@ -38,14 +38,12 @@ def print_report(console, steps: list[dict], title: str) -> None:
 
 
 def run_execute(args) -> int:
-    from pad.cli import (UserError, _console, _print_json_last, check_out_folder,
-                         read_skill_script, run_graph)
+    from pad.cli import (_console, _print_json_last, check_out_folder, read_executable_script,
+                         run_graph)
     from pad.demo import _with_params, bundled_graph
     from pad.recording import read_raw
 
-    script = read_skill_script(args.file)
-    if not script.steps:
-        raise UserError(f"{args.file}: the script has no steps to execute")
+    script = read_executable_script(args.file)
     check_out_folder(args.out)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)

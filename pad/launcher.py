@@ -172,8 +172,10 @@ class Launcher:
             self.session = open_session(dataclasses.replace(
                 BusConfig.for_router(listen=(self.endpoint,)), extra=self.security))
         except ConnectionError as e:
-            raise LaunchError(f"{e} — is another graph running on {self.endpoint}? "
-                              "Use --endpoint or set PAD_ENDPOINT.") from None
+            taken = "in use" in str(e)   # the hint only where it is the likely cause
+            raise LaunchError(f"{e}" + (f" — is another graph running on {self.endpoint}? "
+                                        "Use --endpoint or set PAD_ENDPOINT." if taken else "")
+                              ) from None
         status_sub = self.session.declare_subscriber(keys.STATUS_ALL, self._on_status)
         alive = Tokens(self.session, keys.ALIVE.format(actor=""))
         started_token = finished_token = None
@@ -403,6 +405,7 @@ class Launcher:
             "graph": self.graph.name,
             "endpoint": self.endpoint,
             "wall_s": round(wall_s, 3),
+            "stop_requested": self._stop.is_set(),   # Ctrl-C / SIGTERM, not the graph's end
             "memory_mb": round(self.peak_pss_kb / 1024, 1),
             # [s] user + system CPU of the local actors until they were told to stop, and of
             # the launcher itself (its router among it), which the total includes

@@ -60,9 +60,11 @@ def run_replay(session: zenoh.Session, p: ReplayPlan, *, speed: float | None = 1
                 if should_stop():
                     return sent
                 if speed:
-                    delay = t0_wall + (r.recv_ns - t0_rec) / 1e9 / speed - time.monotonic()
-                    if delay > 0:
-                        time.sleep(delay)
+                    due = t0_wall + (r.recv_ns - t0_rec) / 1e9 / speed
+                    while (delay := due - time.monotonic()) > 0:   # a slow replay's long gap
+                        if should_stop():                          # still stops at once
+                            return sent
+                        time.sleep(min(delay, 0.1))
                 pubs[r.key].put(r.payload)
                 sent += 1
             if not loop:

@@ -1,4 +1,6 @@
 """The CLI as a user meets it: one-line errors with exit code 2, never a traceback."""
+import json
+
 import pytest
 
 from .conftest import run_pad
@@ -83,6 +85,12 @@ def test_readme_carries_the_current_schema_reference():
     (("bench", "recognition", "--baseline-frames", "0"), "--baseline-frames"),
     (("bench", "bus", "--pings", "0"), "--pings"),
     (("replay", "x.rrd", "--wait-subscribers", "-5"), "--wait-subscribers"),
+    # session 32's careless user: seeds numpy cannot take, counts typed as plain ints before
+    (("eval", "fine", "--seed", "99999999999999999999"), "--seed"),
+    (("execute", "x.json", "--seed", "4294967296"), "--seed"),
+    (("eval", "objects", "--scenes", "0"), "--scenes"),
+    (("eval", "breakfast-routine", "--seeds", "0"), "--seeds"),
+    (("bench", "load", "--max", "0"), "--max"),
 ])
 def test_bad_option_values_are_usage_errors_naming_the_option(args, option):
     r = run_pad(*args)
@@ -305,3 +313,73 @@ def test_a_closed_pipe_ends_quietly_and_zenohs_refusal_is_one_line(monkeypatch, 
     monkeypatch.setattr(cli.sys, "stderr", err)
     assert cli.main(["schemas"]) == 2
     assert err.getvalue() == "pad: error: zenoh: Invalid Key Expr `a//b`: empty chunks\n"
+
+
+def test_session_32s_careless_inputs_are_one_line_errors_before_any_work(tmp_path, endpoint):
+    """What a helper found still printing a traceback, running on, or accepted in session 32:
+    each is refused in one line, before anything is trained or rendered."""
+    import json
+
+    a_file = tmp_path / "a-file"
+    a_file.write_text("x")
+    nomodel = ("--model", str(tmp_path / "no-model"), "--out", str(tmp_path / "d"))
+    # rates so slow a sleep overflows; a duration too short for one reading
+    _one_line_error(run_pad("replay", str(a_file), "--speed", "1e-300"), "--speed", "0.001")
+    _one_line_error(run_pad("topic", "pub", "pad/control/estop", "--schema", "pad.EmergencyStop",
+                            "--data", '{"reason": "x"}', "--rate", "1e-300"), "--rate")
+    r = run_pad("topic", "hz", "pad/x", "--duration", "1e-300", "--json")
+    assert r.returncode == 0 and json.loads(r.stdout.splitlines()[-1])["rate_hz"] == 0.0
+    # a recording that is not one; a truncated model file
+    _one_line_error(run_pad("replay", str(a_file)), "a-file: not a readable .rrd file")
+    # the demo's options checked before it trains a missing model
+    _one_line_error(run_pad("demo", *nomodel, "--faults", "drop=2"), "drop must be")
+    _one_line_error(run_pad("demo", *nomodel, "--silence", "glove=nan"), "finite")
+    _one_line_error(run_pad("demo", *nomodel, "--kill", "objects@nan"), "--kill")
+    _one_line_error(run_pad("demo", "--model", str(a_file)), "not a folder")
+    _one_line_error(run_pad("demo", "pad", "--pipeline", "table-lift"), "two pipelines")
+    _one_line_error(run_pad("demo", "table-lift", "--faults", "drop=0.1"), "--faults applies")
+    # subjects: the training subject, twice, none after the colon
+    _one_line_error(run_pad("eval", "fine", "--test-subjects", "fine:1,2"), "training subject")
+    _one_line_error(run_pad("eval", "fine", "--test-subjects", "fine:2,2"), "listed twice")
+    _one_line_error(run_pad("eval", "breakfast", "--test-subjects", "breakfast:"), "no ids")
+    # names and files checked before rendering
+    _one_line_error(run_pad("sim", "reach", "--scenario", "foo"), "unknown scenario 'foo'")
+    _one_line_error(run_pad("dataset", "generate", "--scenario", "fine", "--subjects", "fine:2",
+                            "--out", ""), "--out is empty")
+    _one_line_error(run_pad("sim", "layout", "--png", "/proc/pad-x.png"), "cannot write it")
+    _one_line_error(run_pad("sim", "separability", "--subjects", "fine:1"), "test subject")
+    # an endpoint mistyped: one line, no Rust paths, the right blame
+    r = run_pad("router", "--connect", "garbage", "--listen", "tcp/127.0.0.1:17465")
+    _one_line_error(r, "endpoint 'garbage'")
+    assert ".rs" not in r.stderr and "Json5" not in r.stderr
+    # NaN parameters; a pattern as an actor's output key; a key zenoh refuses
+    _one_line_error(run_pad("actor", "ticker", "--param", "rate_hz=nan", "--no-wait"), "finite")
+    for param, words in (("key=pad/**", "is a key pattern"), ("key=pad//x", "zenoh: Invalid")):
+        r = run_pad("actor", "ticker", "--param", param, "--param", "count=1", "--no-wait",
+                    "--connect", endpoint)
+        assert r.returncode == 2 and "Traceback" not in r.stderr, r.stderr
+        assert "cannot start" in r.stderr and words in r.stderr, r.stderr
+    # a bool array given a string
+    _one_line_error(run_pad("topic", "pub", "pad/sensor/force", "--schema", "pad.ForceFrame",
+                            "--data", '{"force": [0.1, 0.2, 0.3, 0.4], "valid": [1, 0, "x", 1]}'),
+                    "true/false")
+
+
+def test_object_confusion_files_of_unknown_objects_or_empty_rows_are_refused(tmp_path):
+    from pad.evals.cli import load_object_context
+    from pad.sims import catalog
+
+    names = list(catalog.CATALOG)
+    good = [[5.0 if i == j else 0.0 for j in range(len(names) + 1)] for i in range(len(names))]
+    for classes, conf, words in ((["banana"] + names[1:], good, "not objects of the catalog"),
+                                 (names, [[0.0] * (len(names) + 1)] * len(names), "all zero"),
+                                 (names, [[-1.0] * (len(names) + 1)] * len(names), "negative")):
+        f = tmp_path / "c.json"
+        f.write_text(json.dumps({"classes": classes, "confusion": conf}))
+        with pytest.raises(ValueError, match=words):
+            load_object_context(str(f))
+    f.write_text(json.dumps({"confusion": good}))
+    with pytest.raises(ValueError, match="no field 'classes'.*--save-confusion"):
+        load_object_context(str(f))
+    f.write_text(json.dumps({"classes": names, "confusion": good}))
+    assert load_object_context(str(f))[0].classes == names

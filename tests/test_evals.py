@@ -113,7 +113,7 @@ def test_eval_breakfast_routine_prints_its_spread_over_seeds_and_a_picture(tmp_p
         assert res[how]["seeds_at_or_above_0.95"] == sum(x >= 0.95 for x in v)
     assert (tmp_path / "breakfast-routine.png").is_file()
     bad = run_pad("eval", "breakfast-routine", "--seeds", "0", "--out", str(tmp_path))
-    assert bad.returncode != 0 and "--seeds must be ≥ 1" in bad.stderr + bad.stdout
+    assert bad.returncode == 2 and "argument --seeds: 0 must be ≥ 1" in bad.stderr
     assert "Traceback" not in bad.stderr
 
 
@@ -154,7 +154,7 @@ def test_eval_fine_small_reports_the_fusion_tables_and_rejects_bad_options(tmp_p
         "objects seen right"))
     assert e["executions with a tool in use"] == t["n"]
     bad = run_pad("eval", "fine", "--train-repeats", "0")
-    assert bad.returncode == 2 and "--train-repeats must be ≥ 1" in bad.stderr
+    assert bad.returncode == 2 and "argument --train-repeats: 0 must be ≥ 1" in bad.stderr
     assert "Traceback" not in bad.stderr
     missing = run_pad("eval", "breakfast", "--objects", str(tmp_path / "none.json"))
     assert missing.returncode == 2 and "none.json: no object confusion file" in missing.stderr
@@ -311,6 +311,8 @@ def test_eval_routines_small_scores_every_level_on_assembly_routines(tmp_path, s
     assert set(res["per_subject"]["3"]) == set(levels)
     assert all((tmp_path / p.split("/")[-1]).is_file() for p in res["png"])
     bad = run_pad("eval", "routines", "--model", str(model), "--routines", "0")
+    assert bad.returncode == 2 and "argument --routines: 0 must be ≥ 1" in bad.stderr
+    bad = run_pad("eval", "routines", "--model", str(model), "--routines", "1000")
     assert bad.returncode == 2 and "--routines must be in 1..999" in bad.stderr
     missing = run_pad("eval", "routines", "--model", str(tmp_path / "none"))
     assert missing.returncode == 2 and "no such model file" in missing.stderr

@@ -39,3 +39,19 @@ def test_process_map_gives_the_serial_results_in_order_with_progress():
     assert process_map(math.factorial, []) == []
     with pytest.raises(ValueError):
         process_map(math.factorial, [3, -1], workers=2)
+
+
+def test_an_interrupted_process_map_stops_its_workers_at_once():
+    """Ctrl-C in the parent (here: raised from the progress callback after the first item) ends
+    the map now: the queued items do not run and the running ones are stopped, where the
+    executor's `with` would have waited for all of them (session 32: `pad eval breakfast` ran
+    on 45 s after a Ctrl-C)."""
+    import time
+
+    def stop(done, total):
+        raise KeyboardInterrupt
+
+    t0 = time.monotonic()
+    with pytest.raises(KeyboardInterrupt):
+        process_map(time.sleep, [0.0, 30.0, 30.0, 30.0], workers=2, progress=stop)
+    assert time.monotonic() - t0 < 20      # (spawning two workers takes a few seconds)

@@ -60,6 +60,8 @@ def test_round_trip_and_table():
     (lambda s: s["steps"][1].update(state=s["steps"][0]["state"]), r"steps\[1\]\.state: a failed step"),
     (lambda s: s.update(version=7), "version 7 is not 1"),
     (lambda s: s["steps"][0].update(part1=3), r"steps\[0\]\.part1: expected a string"),
+    (lambda s: s["steps"][0].update(part1=s["steps"][0]["part2"]),
+     r"steps\[0\]\.part2: 'red board' is part1 too"),
     (lambda s: s["steps"][0]["state"].update(D_x_mm=float("nan")),
      r"steps\[0\]\.state\.D_x_mm: expected a finite number"),
     (lambda s: s["steps"][0].update(index="abc"),
@@ -102,3 +104,17 @@ def test_pad_script_check_and_show_cli(tmp_path):
     r = run_pad("script", "check", str(f))
     assert r.returncode == 2 and "state.T: the last row must be 0 0 0 1" in r.stderr
     assert "Traceback" not in r.stderr
+
+
+def test_pad_execute_refuses_a_step_it_could_not_run_before_starting_the_graph(tmp_path):
+    """An 'ok' step without its part would run the graph for 18 s and then fail ("no basic
+    action 'inserting:' learned"): refused up front, as a script without steps is."""
+    d = json.loads(_compiled().to_json())
+    d["steps"][0]["part1"] = ""
+    f = tmp_path / "s.json"
+    f.write_text(json.dumps(d))
+    for args in (("execute", str(f), "--out", str(tmp_path / "x")),
+                 ("eval", "execution", "--script", str(f), "--runs", "1")):
+        r = run_pad(*args)
+        assert r.returncode == 2 and "Traceback" not in r.stderr, r.stderr
+        assert "steps[0]: an 'ok' step needs its action and part1" in r.stderr, r.stderr

@@ -207,7 +207,7 @@ def test_eval_table_lift_small(tmp_path):
     assert len(res["lifting"]) == 4 and len(res["png"]) == 3
     assert all((tmp_path / p.split("/")[-1]).is_file() for p in res["png"])
     bad = run_pad("eval", "table-lift", "--runs", "0")
-    assert bad.returncode == 2 and "--runs must be ≥ 1" in bad.stderr and "Traceback" not in bad.stderr
+    assert bad.returncode == 2 and "argument --runs: 0 must be ≥ 1" in bad.stderr and "Traceback" not in bad.stderr
 
 
 def _chaos_flood(tmp_path, count: int, speed: str) -> dict:

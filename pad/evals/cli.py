@@ -19,14 +19,15 @@ EVAL_DEFAULTS = {"breakfast": ("breakfast:2,3,4", 6, 3), "fine": ("fine:2,3,4,5"
 
 
 def add_parsers(sub, fn) -> None:
-    from pad.cli import COUNT      # (pad.cli imports this module only when it builds its parser)
+    from pad.cli import POSITIVE_INT, SEED   # (pad.cli imports this module only when it builds
+    #                                         its parser)
 
     p = sub.add_parser("eval", help="reproduce the dissertation's result tables")
     es = p.add_subparsers(dest="eval_cmd", required=True)
 
     def finish(q):
         """The options every evaluation ends with: --seed, --out (pictures), --json."""
-        q.add_argument("--seed", type=COUNT, default=0)
+        q.add_argument("--seed", type=SEED, default=0)
         q.add_argument("--out", default="pad-out/eval", help="folder for the PNG pictures")
         q.add_argument("--json", action="store_true")
         q.set_defaults(fn=fn)
@@ -35,9 +36,9 @@ def add_parsers(sub, fn) -> None:
         q.add_argument("--test-subjects", default=subjects,
                        help=f"test subjects: a table with ids ({subjects}) or random:N "
                             "(new subjects drawn from --seed)")
-        q.add_argument("--train-repeats", type=int, default=train,
+        q.add_argument("--train-repeats", type=POSITIVE_INT, default=train,
                        help=f"{unit} by the training subject (subject 1)")
-        q.add_argument("--test-repeats", type=int, default=test,
+        q.add_argument("--test-repeats", type=POSITIVE_INT, default=test,
                        help=f"{unit} by each test subject")
         q.add_argument("--emission", choices=("categorical", "gaussian"), default="categorical",
                        help="low-level HMM emissions (the dissertation's: categorical)")
@@ -61,14 +62,14 @@ def add_parsers(sub, fn) -> None:
                       help="ch. 3: the high level when the routine alone tells pour/stir/fill "
                            "at one object apart, on the routines `pad eval breakfast --seed K` "
                            "draws for many K (no simulation)")
-    q.add_argument("--seeds", type=int, default=1000, help="how many seeds, from --first-seed")
-    q.add_argument("--first-seed", type=int, default=0)
-    q.add_argument("--train-repeats", type=int, default=EVAL_DEFAULTS["breakfast"][1],
+    q.add_argument("--seeds", type=POSITIVE_INT, default=1000, help="how many seeds, from --first-seed")
+    q.add_argument("--first-seed", type=SEED, default=0)
+    q.add_argument("--train-repeats", type=POSITIVE_INT, default=EVAL_DEFAULTS["breakfast"][1],
                    help="routines until each action is performed this often by the training "
                         "subject (as `pad eval breakfast`)")
-    q.add_argument("--test-repeats", type=int, default=EVAL_DEFAULTS["breakfast"][2],
+    q.add_argument("--test-repeats", type=POSITIVE_INT, default=EVAL_DEFAULTS["breakfast"][2],
                    help="the same for each test subject (as `pad eval breakfast`)")
-    q.add_argument("--test-sessions", type=int, default=3,
+    q.add_argument("--test-sessions", type=POSITIVE_INT, default=3,
                    help="test subjects per seed (breakfast:2,3,4 and random:3 both have 3)")
     q.add_argument("--out", default="pad-out/eval", help="folder for the PNG picture")
     q.add_argument("--json", action="store_true")
@@ -83,13 +84,13 @@ def add_parsers(sub, fn) -> None:
     finish(q)
     q = es.add_parser("objects", help="object recognition in clutter and occlusion "
                                       "(Tables 3.2, 4.2, 5.1; Figs. 3.11, 4.9, 5.7)")
-    q.add_argument("--scenes", type=int, default=10, help="scenes per object and condition")
+    q.add_argument("--scenes", type=POSITIVE_INT, default=10, help="scenes per object and condition")
     q.add_argument("--save-confusion", action="store_true",
                    help=f"also write the confusion the action evaluations use ({OBJECT_CONFUSION.name})")
     finish(q)
     q = es.add_parser("script", help="the six-step task N times, demonstration to script "
                                      "(5.4.3: states within 10 mm / 10°)")
-    q.add_argument("--repeats", type=int, default=10)
+    q.add_argument("--repeats", type=POSITIVE_INT, default=10)
     q.add_argument("--model", default="pad-out/models/pad-actions",
                    help="the action recognizer (`pad train`)")
     q.add_argument("--no-high-level", action="store_true",
@@ -98,7 +99,7 @@ def add_parsers(sub, fn) -> None:
     q = es.add_parser("routines", help="the high-level HMM on assembly routines (3.3.4 / Table "
                                        "3.5 for PAD's steps): Bayesian model, online filter, "
                                        "one step late (fixed-lag), Viterbi")
-    q.add_argument("--routines", type=int, default=8, help="assembly routines per test subject")
+    q.add_argument("--routines", type=POSITIVE_INT, default=8, help="assembly routines per test subject")
     q.add_argument("--test-subjects", default="fine:2,3,4,5",
                    help="test subjects: a table with ids (fine:2,3,4,5) or random:N (new "
                         "subjects drawn from --seed)")
@@ -107,7 +108,7 @@ def add_parsers(sub, fn) -> None:
     finish(q)
     q = es.add_parser("execution", help="ch. 6: the simulated Baxter runs the four-step task's "
                                         "scripts N times each (Table 6.1)")
-    q.add_argument("--runs", type=int, default=20, help="runs of each script")
+    q.add_argument("--runs", type=POSITIVE_INT, default=20, help="runs of each script")
     q.add_argument("--script", default=None, help="also run this script file (e.g. the demo's)")
     finish(q)
     q = es.add_parser("gmr", help="GMM/GMR (Eq. 2.3-2.9) on reaching demonstrations and the "
@@ -116,20 +117,20 @@ def add_parsers(sub, fn) -> None:
                    help="the letters2d folder (e.g. ../shared/data/letters2d); without it, "
                         "only the reaching demonstrations")
     q.add_argument("--letters", default="A,S,W", help="comma-separated letters")
-    q.add_argument("--components", type=int, default=8, help="GMM components for the letters")
+    q.add_argument("--components", type=POSITIVE_INT, default=8, help="GMM components for the letters")
     finish(q)
     q = es.add_parser("table-lift", help="ch. 2: reach by GMM/GMR on unseen table poses, "
                                          "random vs guided Q-learning (Fig. 2.7), lifting "
                                          "(Fig. 2.8)")
-    q.add_argument("--runs", type=int, default=100, help="learning experiments per exploration")
-    q.add_argument("--trials", type=int, default=100, help="trials per learning experiment")
-    q.add_argument("--reach-poses", type=int, default=20, help="unseen table poses to reach")
-    q.add_argument("--lift-runs", type=int, default=10, help="20 s lifts per controller")
-    q.add_argument("--model-runs", type=int, default=30,
+    q.add_argument("--runs", type=POSITIVE_INT, default=100, help="learning experiments per exploration")
+    q.add_argument("--trials", type=POSITIVE_INT, default=100, help="trials per learning experiment")
+    q.add_argument("--reach-poses", type=POSITIVE_INT, default=20, help="unseen table poses to reach")
+    q.add_argument("--lift-runs", type=POSITIVE_INT, default=10, help="20 s lifts per controller")
+    q.add_argument("--model-runs", type=POSITIVE_INT, default=30,
                    help="runs of 100 random trials the reference policy's MDP is estimated from")
-    q.add_argument("--fine-runs", type=int, default=10,
+    q.add_argument("--fine-runs", type=POSITIVE_INT, default=10,
                    help="runs of 100 trials training the 11-state variant")
-    q.add_argument("--continuous-runs", type=int, default=20,
+    q.add_argument("--continuous-runs", type=POSITIVE_INT, default=20,
                    help="runs of 100 trials training the RBF variant")
     finish(q)
     q = es.add_parser("registration", help="assembly-state registration (Figs. 5.8, 5.9, "
@@ -148,10 +149,23 @@ def load_object_context(path: str):
         d = json.loads(p.read_text())
         table = d["confusion_all"] if "confusion_all" in d else d
         classes, conf = table["classes"], np.asarray(table["confusion"], float)
-    except (ValueError, KeyError, TypeError) as e:
-        raise ValueError(f"{p}: not an object confusion file ({e})") from None
-    if conf.shape[0] != len(classes) or conf.shape[1] < len(classes):
+    except (ValueError, KeyError, TypeError, IndexError) as e:
+        what = f"no field {e}" if isinstance(e, KeyError) else str(e)
+        raise ValueError(f"{p}: not an object confusion file ({what}; `pad eval objects "
+                         "--save-confusion` writes one)") from None
+    if conf.ndim != 2 or conf.shape[0] != len(classes) or conf.shape[1] < len(classes):
         raise ValueError(f"{p}: confusion is {conf.shape} for {len(classes)} classes")
+    from pad.sims import catalog
+
+    unknown = [c for c in classes if not isinstance(c, str) or c not in catalog.CATALOG]
+    if unknown:
+        raise ValueError(f"{p}: classes {unknown[:3]} are not objects of the catalog "
+                         f"({', '.join(catalog.CATALOG)})")
+    if not np.all(np.isfinite(conf)) or (conf < 0).any():
+        raise ValueError(f"{p}: the confusion holds a negative or non-finite count")
+    empty = [c for c, row in zip(classes, conf) if not row.sum() > 0]
+    if empty:
+        raise ValueError(f"{p}: no scene counted for {empty[:3]} (their rows are all zero)")
     return ObjectContext(classes, conf), str(p)
 
 
@@ -173,12 +187,21 @@ def combined_confusion(res: dict) -> dict:
     return {"classes": classes, "confusion": conf.tolist()}
 
 
-def subjects_spec(spec: str, seed: int) -> str:
+def subjects_spec(spec: str, seed: int, train_table: str = "fine") -> str:
     """``random:N`` takes its seed from ``--seed`` (+ 7919, so test subjects never coincide
-    with a session seed's draws)."""
+    with a session seed's draws); a table's subjects must leave out ``train_table``'s subject 1,
+    whom the evaluation trains on."""
     parts = spec.split(":")
     if parts[0] == "random" and len(parts) == 2:
+        if not parts[1]:
+            raise ValueError(f"--test-subjects {spec!r}: write random:N (N new subjects)")
         return f"random:{parts[1]}:{seed + 7919}"
+    if parts[0] == train_table:   # the training subject is that table's subject 1
+        from pad.core.anthropometry import subject_set
+
+        if any(s.id == "1" for s in subject_set(spec)):
+            raise ValueError(f"--test-subjects {spec!r}: subject 1 is the training subject; "
+                             f"test on the others (e.g. {parts[0]}:2,3)")
     return spec
 
 
@@ -208,7 +231,8 @@ def run(args, progress, print_md) -> dict:
             if getattr(args, name) < 1:
                 raise ValueError(f"--{name.replace('_', '-')} must be ≥ 1")
         ctx, ctx_file = load_object_context(args.objects)
-        subjects = subjects_spec(args.test_subjects, args.seed)
+        subjects = subjects_spec(args.test_subjects, args.seed,
+                                 "breakfast" if cmd == "breakfast" else "fine")
         if cmd == "breakfast":
             res = EA.evaluate_breakfast(ctx, args.train_repeats, args.test_repeats, subjects,
                                         args.seed, args.emission, progress, args.evidence,
@@ -363,9 +387,9 @@ def run(args, progress, print_md) -> dict:
         if args.runs < 1:
             raise ValueError("--runs must be ≥ 1")
         if args.script:     # checked before the basic actions are learned
-            from pad.cli import read_skill_script
+            from pad.cli import read_executable_script
 
-            read_skill_script(args.script)
+            read_executable_script(args.script)
         res = evaluate_execution(args.runs, args.seed, args.script, progress, out)
         print_md(markdown(res))
         return res
@@ -374,8 +398,11 @@ def run(args, progress, print_md) -> dict:
 
         if args.components < 1:
             raise ValueError("--components must be ≥ 1")
-        res = evaluate_gmr(args.letters_path, [x.strip() for x in args.letters.split(",")
-                                               if x.strip()], args.components, args.seed, out,
+        letters = [x.strip() for x in args.letters.split(",") if x.strip()]
+        odd = [x for x in letters if "/" in x or "\\" in x or x.startswith(".")]
+        if odd:   # (a path here would name a picture outside --out)
+            raise ValueError(f"--letters {args.letters}: letter names, e.g. A,S,W; got {odd[0]!r}")
+        res = evaluate_gmr(args.letters_path, letters, args.components, args.seed, out,
                            progress)
         rows = "".join(f"| {n} | {f['demonstrations']} | {f['components']} | "
                        f"{f['rms_to_demo_mean']} | {f['demo_spread_rms']} | "

@@ -9,6 +9,7 @@ start, middle and end, and the largest difference to ``gmr``'s conditional mean.
 """
 from __future__ import annotations
 
+import zipfile
 from pathlib import Path
 from typing import Callable
 
@@ -104,8 +105,8 @@ def _letter(f: Path) -> np.ndarray:
     except KeyError:
         raise ValueError(f"{f}: no array 'x' in it (letters2d files hold x: demonstrations × "
                          "time × 2)") from None
-    except (ValueError, OSError) as e:
-        raise ValueError(f"{f}: not a readable .npz ({e})"[:300]) from None
+    except (ValueError, OSError, EOFError, zipfile.BadZipFile) as e:
+        raise ValueError(f"{f}: not a readable .npz ({e or type(e).__name__})"[:300]) from None
     if X.ndim != 3 or X.shape[-1] != 2:
         raise ValueError(f"{f}: x has shape {X.shape}, expected demonstrations × time × 2")
     return X
