@@ -671,8 +671,11 @@ def _start_error(e: BaseException) -> str | None:
     """One line for an actor that cannot start because of what it was given — a parameter
     (a value, a key expression Zenoh refuses), a file (a model, a recording) — else None."""
     from pad.errors import one_line
-    from pad.recording import RecordingError
 
+    try:   # (rerun's reader: an import that fails must not hide the actor's own error)
+        from pad.recording import RecordingError
+    except Exception:
+        RecordingError = ()
     if isinstance(e, zenoh.ZError):
         from pad.bus.session import zenoh_reason
 

@@ -83,11 +83,10 @@ class BusConfig:
         return conf
 
 
-#: A Zenoh locator as PAD's endpoints write it: PROTOCOL/HOST:PORT (a host name, an IPv4 or a
-#: bracketed IPv6 address), optionally with Zenoh's ?metadata or #configuration suffix; or a
-#: unix socket path.
-_ENDPOINT = re.compile(r"^(?:(tcp|udp|tls|quic|ws)/(?:\[[0-9a-fA-F:.]+\]|[^\s/:\[\]?#]+):(\d{1,5})"
-                       r"|unixsock-stream/\S+?)(?:[?#]\S*)?$")
+#: The shape of a Zenoh locator: PROTOCOL/ADDRESS:PORT, optionally with Zenoh's ?metadata or
+#: #configuration suffix, or unixsock-stream/PATH (the address itself is left to Zenoh).
+_ENDPOINT = re.compile(r"^(?:(tcp|udp|tls|quic|ws)/[^\s/?#].*?:(\d{1,5})|unixsock-stream/.+?)"
+                       r"(?:[?#].*)?$")
 
 
 def check_endpoint(endpoint: str) -> None:
@@ -122,8 +121,8 @@ def open_session(cfg: BusConfig) -> zenoh.Session:
     try:
         return zenoh.open(cfg.to_zenoh())
     except zenoh.ZError as e:
-        raise ConnectionError(f"cannot open the bus ({cfg.mode}, {where}): "
-                              f"{zenoh_reason(e)}") from None
+        raise ConnectionError(f"cannot open the bus ({', '.join(filter(None, (cfg.mode, where)))}"
+                              f"): {zenoh_reason(e)}") from None
 
 
 class Tokens:

@@ -83,14 +83,17 @@ def process_map(fn: Callable[[T], R], items: Iterable[T], workers: int | None = 
     except BaseException:
         # Ctrl-C (or a worker's error): stop now, not after every queued item has run —
         # `with` would wait for them. Python 3.14 has terminate_workers(); before it, the
-        # executor's own process table.
-        ex.shutdown(wait=False, cancel_futures=True)
-        stop = getattr(ex, "terminate_workers", None)
-        if stop is not None:
-            stop()
+        # executor's own process table, read before shutdown() empties it.
+        if hasattr(ex, "terminate_workers"):
+            ex.terminate_workers()
         else:
-            for proc in list((getattr(ex, "_processes", None) or {}).values()):
-                proc.terminate()
+            procs = list((getattr(ex, "_processes", None) or {}).values())
+            for proc in procs:
+                if proc.is_alive():
+                    proc.terminate()
+            ex.shutdown(wait=False, cancel_futures=True)
+            for proc in procs:
+                proc.join(timeout=5)
         raise
     ex.shutdown()
     return res

@@ -131,7 +131,7 @@ class RecognizerModel:
             with np.load(folder / "priors.npz") as z:
                 p_apt, p_dec = z["p_a_given_pt"], z["p_decided"]
         except (OSError, KeyError, ValueError, EOFError, zipfile.BadZipFile) as e:
-            raise ModelFileError(f"{folder / 'priors.npz'}: {e or type(e).__name__}") from None
+            raise ModelFileError(f"{folder / 'priors.npz'}: {str(e) or type(e).__name__}") from None
         want = (len(h["parts"]), len(h["tools"]), len(h["actions"]))
         if p_apt.shape != want:
             raise ModelFileError(f"{folder / 'priors.npz'}: P(A | P, T) has shape "
@@ -225,7 +225,7 @@ def _load_high_level(path: Path, head, model: RecognizerModel
             arrays = {k: np.asarray(z[k], float) for k in ("startprob", "transmat",
                                                            "emissionprob")}
     except (OSError, KeyError, ValueError, EOFError, zipfile.BadZipFile) as e:
-        raise ModelFileError(f"{path}: not a readable .npz ({e or type(e).__name__})") from None
+        raise ModelFileError(f"{path}: not a readable .npz ({str(e) or type(e).__name__})") from None
     n, k = len(states), len(obs)
     for key, shape in (("startprob", (n,)), ("transmat", (n, n)), ("emissionprob", (n, k))):
         a = arrays[key]

@@ -140,7 +140,8 @@ def parse(text: str, where: str = "script", actions: tuple[str, ...] | None = No
         for k in ("part1", "part2"):
             if objects is not None and s[k] and s[k] not in objects:
                 raise ScriptError(f"{at}.{k}: unknown part {s[k]!r}")
-        if s["part1"] and s["part1"] == s["part2"]:
+        if s["status"] == "ok" and s["part1"] and s["part1"] == s["part2"]:
+            # (a failed step may: the registrar reports the reference recognized as the part)
             raise ScriptError(f"{at}.part2: {s['part2']!r} is part1 too; a part is assembled to "
                               "another (the reference part)")
         if objects is not None and tool and tool not in objects:

@@ -11,6 +11,7 @@ import dataclasses
 import json
 import logging
 import math
+import os
 import signal
 import sys
 import time
@@ -650,7 +651,7 @@ def check_png(path: str, option: str = "--png") -> None:
     if Path(path).suffix.lower() != ".png":
         raise UserError(f"{option} {path}: give a .png file name")
     check_out_folder(str(Path(path).parent), option)
-    existed = Path(path).exists()
+    existed = os.path.lexists(path)   # (a dangling link: not probed through, not removed)
     try:   # writable now, not found out after the work (a folder root may write but /proc not)
         open(path, "ab").close()
     except OSError as e:

@@ -224,7 +224,7 @@ def run_demo(args) -> int:
         given = [opt for opt, v in (("--replay", args.replay), ("--faults", args.faults),
                                     ("--silence", args.silence), ("--kill", args.kill),
                                     ("--subject", args.subject != "fine:1"),
-                                    ("--model", args.model != "pad-out/models/pad-actions"))
+                                    ("--model", args.model != DEFAULT_MODEL))
                  if v]
         if given:
             raise UserError(f"pad demo {pipeline}: {', '.join(given)} "
@@ -256,6 +256,9 @@ def run_demo(args) -> int:
     model = Path(args.model)
     if model.exists() and not model.is_dir():
         raise UserError(f"--model {model}: not a folder (a trained model is a folder of files)")
+    if args.replay and (args.faults or args.silence):
+        raise UserError("--faults/--silence act on the simulated sensors; a --replay has none "
+                        "(its sensor streams are the recording's)")
     if not args.replay:   # every sensor option checked before any training, as --kill is
         sensor_params(args.seed, getattr(args, "faults", ""), getattr(args, "silence", None))
     why = training_needed(model, args)
@@ -305,9 +308,12 @@ def run_demo(args) -> int:
     t0 = time.monotonic()
     summary = run_graph(g, table=console.is_terminal, on_launch=killer and killer.arm)
     wall = time.monotonic() - t0
-    if summary.get("stop_requested") and not rrd.is_file():
-        console.print("pad demo: stopped before the recording began; nothing to report")
-        return 130
+    if not rrd.is_file():
+        if summary.get("stop_requested"):
+            console.print("pad demo: stopped before the recording began; nothing to report")
+            return 130
+        console.print(f"[red]pad demo: the recorder wrote no {rrd}[/] (see its log above)")
+        return 1
     killed = killer.report(summary) if killer else None
     if killed:
         console.print(f"[yellow]kill -9[/]: {killed['text']}")

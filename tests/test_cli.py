@@ -335,7 +335,10 @@ def test_session_32s_careless_inputs_are_one_line_errors_before_any_work(tmp_pat
     _one_line_error(run_pad("demo", *nomodel, "--faults", "drop=2"), "drop must be")
     _one_line_error(run_pad("demo", *nomodel, "--silence", "glove=nan"), "finite")
     _one_line_error(run_pad("demo", *nomodel, "--kill", "objects@nan"), "--kill")
-    _one_line_error(run_pad("demo", "--model", str(a_file)), "not a folder")
+    _one_line_error(run_pad("demo", "--model", str(a_file), "--out", str(tmp_path / "d")),
+                    "not a folder")
+    _one_line_error(run_pad("demo", "--replay", str(a_file), "--faults", "drop=0.1",
+                            "--out", str(tmp_path / "d")), "a --replay has none")
     _one_line_error(run_pad("demo", "pad", "--pipeline", "table-lift"), "two pipelines")
     _one_line_error(run_pad("demo", "table-lift", "--faults", "drop=0.1"), "--faults applies")
     # subjects: the training subject, twice, none after the colon

@@ -51,7 +51,13 @@ def test_an_interrupted_process_map_stops_its_workers_at_once():
     def stop(done, total):
         raise KeyboardInterrupt
 
+    import multiprocessing as mp
+
     t0 = time.monotonic()
     with pytest.raises(KeyboardInterrupt):
         process_map(time.sleep, [0.0, 30.0, 30.0, 30.0], workers=2, progress=stop)
     assert time.monotonic() - t0 < 20      # (spawning two workers takes a few seconds)
+    deadline = time.monotonic() + 5       # the workers are gone (reaped within a moment)
+    while [p for p in mp.active_children() if p.is_alive()] and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert not [p for p in mp.active_children() if p.is_alive()]

@@ -88,6 +88,15 @@ def test_check_rejects_hand_edits_naming_the_field(edit, field):
         parse(json.dumps(d), actions=ACTIONS, objects=OBJECTS)
 
 
+def test_a_failed_step_may_name_the_reference_as_its_part():
+    """The registrar reports the reference recognized as the part (part1 == part2) as a failed
+    state; the compiler writes that step, so reading it back must not fail."""
+    d = json.loads(_compiled().to_json())
+    d["steps"][1]["part1"] = d["steps"][1]["part2"]
+    assert d["steps"][1]["status"] == "failed"
+    assert parse(json.dumps(d), actions=ACTIONS, objects=OBJECTS).steps[1].part1 == "red board"
+
+
 def test_a_step_the_compiler_never_got_is_a_gap_not_an_error():
     d = json.loads(_compiled().to_json())
     d["steps"][1]["index"] = 3

@@ -581,7 +581,7 @@ def test_pad_sim_layout_reports_the_evaluations_layouts_clean(tmp_path):
     res = json.loads(p.stdout.strip().splitlines()[-1])
     assert sorted(res["subjects"]) == ["1", "2", "3", "4"], res["subjects"]
     assert (res["train_repeats"], res["test_repeats"]) == (6, 3)
-    for bad, said in ((("--scenario", "kitchen"), "'kitchen': unknown scenario"),
+    for bad, said in ((("--scenario", "kitchen"), "unknown scenario 'kitchen'"),
                       (("--png", str(tmp_path / "lay.xyz")), "give a .png file name"),
                       (("--png", str(tmp_path)), "a folder")):
         p = run_pad("sim", "layout", "--seeds", "1", *(("--png", str(png)) if "--png" not in bad

@@ -106,7 +106,7 @@ def _letter(f: Path) -> np.ndarray:
         raise ValueError(f"{f}: no array 'x' in it (letters2d files hold x: demonstrations × "
                          "time × 2)") from None
     except (ValueError, OSError, EOFError, zipfile.BadZipFile) as e:
-        raise ValueError(f"{f}: not a readable .npz ({e or type(e).__name__})"[:300]) from None
+        raise ValueError(f"{f}: not a readable .npz ({str(e) or type(e).__name__})"[:300]) from None
     if X.ndim != 3 or X.shape[-1] != 2:
         raise ValueError(f"{f}: x has shape {X.shape}, expected demonstrations × time × 2")
     return X
