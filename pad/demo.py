@@ -259,8 +259,8 @@ def run_demo(args) -> int:
     if args.replay and (args.faults or args.silence):
         raise UserError("--faults/--silence act on the simulated sensors; a --replay has none "
                         "(its sensor streams are the recording's)")
-    if not args.replay:   # every sensor option checked before any training, as --kill is
-        sensor_params(args.seed, getattr(args, "faults", ""), getattr(args, "silence", None))
+    # every sensor option checked before any training, as --kill is (a replay has no sensors)
+    sensors = None if args.replay else sensor_params(args.seed, args.faults, args.silence)
     why = training_needed(model, args)
     if why:
         if args.replay:
@@ -293,8 +293,6 @@ def run_demo(args) -> int:
                       "recognizers, registrar and compiler (no simulator)")
     else:
         source = rrd
-        sensors = sensor_params(args.seed, getattr(args, "faults", ""),
-                                getattr(args, "silence", None))
         g = _with_params(bundled_graph("pad-demo"), recorder={"out": str(rrd)},
                          demonstrator={"seed": args.seed, "subject": args.subject, "speed": speed},
                          **sensors,

@@ -227,9 +227,6 @@ def run(args, progress, print_md) -> dict:
     if cmd in ("breakfast", "fine", "pad-actions"):
         from . import actions as EA
 
-        for name in ("train_repeats", "test_repeats"):
-            if getattr(args, name) < 1:
-                raise ValueError(f"--{name.replace('_', '-')} must be ≥ 1")
         ctx, ctx_file = load_object_context(args.objects)
         subjects = subjects_spec(args.test_subjects, args.seed,
                                  "breakfast" if cmd == "breakfast" else "fine")
@@ -290,11 +287,6 @@ def run(args, progress, print_md) -> dict:
     if cmd == "breakfast-routine":
         from .actions import evaluate_breakfast_routine
 
-        for name in ("seeds", "train_repeats", "test_repeats", "test_sessions"):
-            if getattr(args, name) < 1:
-                raise ValueError(f"--{name.replace('_', '-')} must be ≥ 1")
-        if args.first_seed < 0:
-            raise ValueError("--first-seed must be ≥ 0")
         res = evaluate_breakfast_routine(range(args.first_seed, args.first_seed + args.seeds),
                                          args.train_repeats, args.test_repeats,
                                          args.test_sessions, progress)
@@ -354,8 +346,6 @@ def run(args, progress, print_md) -> dict:
     if cmd == "script":
         from .script import evaluate_script
 
-        if args.repeats < 1:
-            raise ValueError("--repeats must be ≥ 1")
         res = evaluate_script(args.model, args.repeats, args.seed, not args.no_high_level,
                               progress)
         print_md("| figure | value | target |\n|---|---|---|\n"
@@ -384,8 +374,6 @@ def run(args, progress, print_md) -> dict:
     if cmd == "execution":
         from .execution import evaluate_execution, markdown
 
-        if args.runs < 1:
-            raise ValueError("--runs must be ≥ 1")
         if args.script:     # checked before the basic actions are learned
             from pad.cli import read_executable_script
 
@@ -396,8 +384,6 @@ def run(args, progress, print_md) -> dict:
     if cmd == "gmr":
         from .gmr import evaluate_gmr
 
-        if args.components < 1:
-            raise ValueError("--components must be ≥ 1")
         letters = [x.strip() for x in args.letters.split(",") if x.strip()]
         odd = [x for x in letters if "/" in x or "\\" in x or x.startswith(".")]
         if odd:   # (a path here would name a picture outside --out)
@@ -415,10 +401,6 @@ def run(args, progress, print_md) -> dict:
     if cmd == "table-lift":
         from .table_lift import evaluate_table_lift, markdown
 
-        for name in ("runs", "trials", "reach_poses", "lift_runs", "model_runs", "fine_runs",
-                     "continuous_runs"):
-            if getattr(args, name) < 1:
-                raise ValueError(f"--{name.replace('_', '-')} must be ≥ 1")
         res = evaluate_table_lift(args.runs, args.trials, args.seed, out, progress,
                                   args.reach_poses, args.lift_runs, args.model_runs,
                                   args.fine_runs, args.continuous_runs)
