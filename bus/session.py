@@ -9,6 +9,7 @@ start actors elsewhere with ``--connect tcp/<host>:7447``.
 from __future__ import annotations
 
 import json
+import logging
 import os
 import re
 import threading
@@ -26,9 +27,13 @@ from . import keys
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
 MSGPACK = zenoh.Encoding("application/msgpack")
 BLOCK_CLOSE_US = 60_000_000   # [µs] see to_zenoh()  # Zenoh 1.10 has no predefined constant for it
+log = logging.getLogger("pad.bus")
 ENV_ENDPOINT = "PAD_ENDPOINT"   # overrides the default endpoint (tests run graphs side by side)
 _time_ns = time.time_ns
 _monotonic = time.monotonic
+#: [s] a session that connects somewhere and has reached no router or peer this long after it was
+#: asked to open logs a warning (Zenoh keeps retrying, silently: a client's open blocks meanwhile)
+UNREACHED_WARN_S = 5.0
 #: a lossless publisher keeps what it published in the last CACHE_S seconds (at most
 #: CACHE_BYTES), so a recorder restarted after a kill can fetch what it missed (bus.history)
 CACHE_S = 30.0
@@ -108,9 +113,12 @@ def zenoh_reason(e: BaseException) -> str:
     return (m.group(1) if m else text).strip().rstrip(".")
 
 
-def open_session(cfg: BusConfig) -> zenoh.Session:
+def open_session(cfg: BusConfig, *,
+                 warn_after_s: float | None = UNREACHED_WARN_S) -> zenoh.Session:
     """Open a Zenoh session; a clear error when an endpoint is mistyped or e.g. the listen port
-    is taken, naming the endpoints it was given."""
+    is taken, naming the endpoints it was given. When it connects somewhere and has reached no
+    router or peer after ``warn_after_s`` (None: never), one warning says so; Zenoh goes on
+    retrying (a client's open blocks until the router answers)."""
     for ep in (*cfg.listen, *cfg.connect):
         try:
             check_endpoint(ep)
@@ -118,11 +126,38 @@ def open_session(cfg: BusConfig) -> zenoh.Session:
             raise ConnectionError(f"cannot open the bus: {e}") from None
     where = "; ".join(filter(None, (cfg.listen and f"listen {', '.join(cfg.listen)}",
                                     cfg.connect and f"connect {', '.join(cfg.connect)}")))
+    opened: list[zenoh.Session] = []
+    timer = None
+    if cfg.connect and warn_after_s is not None:
+        timer = threading.Timer(warn_after_s, _warn_unreached, (cfg, opened, warn_after_s))
+        timer.daemon = True
+        timer.start()
     try:
-        return zenoh.open(cfg.to_zenoh())
+        opened.append(zenoh.open(cfg.to_zenoh()))
     except zenoh.ZError as e:
+        if timer is not None:
+            timer.cancel()
         raise ConnectionError(f"cannot open the bus ({', '.join(filter(None, (cfg.mode, where)))}"
                               f"): {zenoh_reason(e)}") from None
+    return opened[0]
+
+
+def reached(session: zenoh.Session) -> bool:
+    """Whether ``session`` is linked to at least one router or peer."""
+    return bool(session.info.routers_zid() or session.info.peers_zid())
+
+
+def _warn_unreached(cfg: BusConfig, opened: list, after_s: float) -> None:
+    """The one warning of :func:`open_session` when nothing answered at ``cfg.connect``: a client
+    still blocked in Zenoh's open, or a peer that is open but alone."""
+    try:
+        if opened and (opened[0].is_closed() or reached(opened[0])):
+            return
+    except zenoh.ZError:   # closed meanwhile
+        return
+    log.warning("bus (%s) connecting to %s: nothing answered in %.0f s; Zenoh keeps trying "
+                "(is `pad up` or `pad router` running there, and is the endpoint right?)",
+                cfg.mode, ", ".join(cfg.connect), after_s)
 
 
 class Tokens:

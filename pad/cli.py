@@ -49,8 +49,10 @@ def _bus_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--tls-key", metavar="PEM", help="mutual TLS: this process's private key")
 
 
-def _security(args, trusted: str = "") -> dict:
-    """BusConfig extra entries from the TLS flags (all three or none) and a router's --trusted."""
+def _security(args, endpoints, trusted: str = "") -> dict:
+    """BusConfig extra entries from the TLS flags (all three or none) and a router's --trusted.
+    ``endpoints``: the ones the process listens on or connects to; TLS files with none of them
+    tls/ (or quic/) would be ignored by Zenoh, a link the user thinks secured that is not."""
     from pad.bus.security import command_acl, tls_settings
 
     files = (args.tls_ca, args.tls_cert, args.tls_key)
@@ -58,6 +60,9 @@ def _security(args, trusted: str = "") -> dict:
     if any(files):
         if not all(files):
             raise UserError("--tls-ca, --tls-cert and --tls-key go together")
+        if not any(ep.startswith(("tls/", "quic/")) for ep in endpoints):
+            raise UserError(f"--tls-ca/--tls-cert/--tls-key secure tls/ links only, and "
+                            f"{', '.join(endpoints)} has none: give a tls/HOST:PORT endpoint")
         try:
             extra.update(tls_settings(*files))
         except ValueError as e:
@@ -72,9 +77,10 @@ def _security(args, trusted: str = "") -> dict:
 def _session(args):
     from pad.bus import BusConfig, open_session
 
-    try:
+    bus = BusConfig.for_actor(tuple(args.connect), tuple(args.listen))
+    try:   # (the commands say themselves when they reach nobody: _warn_if_alone)
         return open_session(dataclasses.replace(
-            BusConfig.for_actor(tuple(args.connect), tuple(args.listen)), extra=_security(args)))
+            bus, extra=_security(args, bus.connect + bus.listen)), warn_after_s=None)
     except ConnectionError as e:
         raise UserError(str(e)) from None
 
@@ -115,7 +121,7 @@ def cmd_actor(args) -> int:
     bus = BusConfig.for_actor(tuple(args.connect), tuple(args.listen))
     if args.mode == "client":   # on another host: everything through the router it connects to
         bus = BusConfig("client", bus.connect, ())
-    bus = dataclasses.replace(bus, extra=_security(args))
+    bus = dataclasses.replace(bus, extra=_security(args, bus.connect + bus.listen))
     try:
         return asyncio.run(serve(mod.run, cfg, name=name, kind=args.kind, bus=bus,
                                  wait_for_start=not args.no_wait,
@@ -132,7 +138,10 @@ def cmd_up(args) -> int:
         graph = load_graph(args.graph)
     except GraphError as e:
         raise UserError(str(e)) from None
-    security = _security(args, args.trusted)
+    from pad.bus.session import default_endpoint
+
+    security = _security(args, (args.endpoint or graph.endpoint or default_endpoint(),),
+                         args.trusted)
     tls = [a for flag, v in (("--tls-ca", args.tls_ca), ("--tls-cert", args.tls_cert),
                              ("--tls-key", args.tls_key)) if v for a in (flag, str(Path(v).resolve()))]
     summary = run_graph(graph, endpoint=args.endpoint, security=security, actor_args=tuple(tls),
@@ -192,7 +201,7 @@ def cmd_router(args) -> int:
     from pad.bus import BusConfig, open_session
 
     cfg = BusConfig.for_router(tuple(args.listen), tuple(args.connect))
-    cfg = dataclasses.replace(cfg, extra=_security(args, args.trusted))
+    cfg = dataclasses.replace(cfg, extra=_security(args, cfg.listen + cfg.connect, args.trusted))
     try:
         session = open_session(cfg)
     except ConnectionError as e:
@@ -219,6 +228,7 @@ def _read_rrd(path: str):
 
 
 def cmd_replay(args) -> int:
+    from pad.bus.session import reached
     from pad.replay import plan, run_replay
 
     if args.speed == "max":
@@ -241,18 +251,34 @@ def cmd_replay(args) -> int:
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.__setitem__(0, True))
     t0 = time.monotonic()
+    unheard: list[str] = []
+
+    def no_subscriber(keys_: list[str]) -> None:
+        unheard.extend(keys_)
+        if reached(session):   # (alone, _warn_if_alone has said why)
+            print(f"pad: warning: no subscriber after {args.wait_subscribers:g} s for "
+                  f"{len(keys_)} of {n_keys} keys ({', '.join(keys_[:3])}"
+                  f"{', …' if len(keys_) > 3 else ''}); they are sent anyway",
+                  file=sys.stderr)
+
+    n_keys = len({r.key for r in p.rows})
     try:
+        _warn_if_alone(session, args)
         sent = run_replay(session, p, speed=speed, loop=args.loop,
-                          wait_subscribers_s=args.wait_subscribers, should_stop=lambda: stop[0])
+                          wait_subscribers_s=args.wait_subscribers, should_stop=lambda: stop[0],
+                          on_no_subscriber=no_subscriber)
     finally:
         session.close()
-    result = {"file": args.file, "sent": sent, "keys": len({r.key for r in p.rows}),
-              "replaced": list(p.replaced), "wall_s": round(time.monotonic() - t0, 3)}
+    result = {"file": args.file, "sent": sent, "keys": n_keys, "unheard_keys": unheard,
+              "replaced": list(p.replaced), "wall_s": round(time.monotonic() - t0, 3),
+              "stopped": stop[0]}
     print(f"replayed {sent} messages on {result['keys']} keys in {result['wall_s']} s"
-          + (f"; stood in for {', '.join(p.replaced)}" if p.replaced else ""))
+          + (f"; stood in for {', '.join(p.replaced)}" if p.replaced else "")
+          + ("; stopped before the end" if stop[0] and not args.loop else ""))
     if args.json:
         _print_json_last(result)
-    return 0
+    # a --loop replay runs until it is stopped; one cut short did not send all it was asked to
+    return 130 if stop[0] and not args.loop else 0
 
 
 def cmd_rrd_info(args) -> int:
@@ -284,12 +310,13 @@ def _warn_if_alone(session, args, wait_s: float = 1.0) -> None:
     """One line on stderr when the session reached no router and no peer within ``wait_s``:
     zenoh's peer mode does not fail on an endpoint nobody listens on, so a wrong --connect or
     PAD_ENDPOINT would otherwise look like a quiet bus."""
+    from pad.bus.session import default_endpoint, reached
+
     deadline = time.monotonic() + wait_s
     while time.monotonic() < deadline:
-        if list(session.info.routers_zid()) or list(session.info.peers_zid()):
+        if reached(session):
             return
         time.sleep(0.05)
-    from pad.bus.session import default_endpoint
 
     where = ", ".join(args.connect) or default_endpoint()
     print(f"pad: warning: nothing reached at {where} (no router, no peer): is a graph or "

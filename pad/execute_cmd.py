@@ -57,10 +57,12 @@ def run_execute(args) -> int:
     steps = execution_report(read_raw(rrd))
     print_report(console, steps, f"execution of {args.file}")
     done = sum(s["status"] == "done" for s in steps)
+    stopped = bool(summary.get("stop_requested"))   # Ctrl-C / SIGTERM cut it short
     console.print(f"{done}/{len(script.steps)} steps done; recording: {rrd}; graph wall time "
-                  f"{summary['wall_s']:.1f} s")
+                  f"{summary['wall_s']:.1f} s" + ("; stopped before the script's end"
+                                                  if stopped else ""))
     if args.json:
         _print_json_last({"file": str(args.file), "steps": steps, "done": done,
                           "of": len(script.steps), "recording": str(rrd),
-                          "wall_s": summary["wall_s"]})
-    return 0 if done == len(script.steps) else 1
+                          "wall_s": summary["wall_s"], "stopped": stopped})
+    return 130 if stopped else 0 if done == len(script.steps) else 1

@@ -40,8 +40,11 @@ def plan(rows: list[RawRow], only: tuple[str, ...] = (), replace: tuple[str, ...
 
 def run_replay(session: zenoh.Session, p: ReplayPlan, *, speed: float | None = 1.0,
                loop: bool = False, wait_subscribers_s: float = 2.0,
-               should_stop=lambda: False) -> int:
-    """Publish the plan; ``speed`` None = as fast as possible. Returns messages sent."""
+               should_stop=lambda: False, on_no_subscriber=None) -> int:
+    """Publish the plan; ``speed`` None = as fast as possible. Returns messages sent.
+    Each key's first message waits up to ``wait_subscribers_s`` for a subscriber; then
+    ``on_no_subscriber(keys)`` is called once with the keys that still have none (they are sent
+    anyway: a subscriber may come later)."""
     pubs = {k: raw_publisher(session, k) for k in dict.fromkeys(r.key for r in p.rows)}
     tokens = [session.liveliness().declare_token(keys.REPLACED.format(key=k)) for k in p.replaced]
     sent = 0
@@ -50,6 +53,9 @@ def run_replay(session: zenoh.Session, p: ReplayPlan, *, speed: float | None = 1
         while time.monotonic() < deadline and not all(
                 pub.matching_status.matching for pub in pubs.values()):
             time.sleep(0.02)
+        unheard = [k for k, pub in pubs.items() if not pub.matching_status.matching]
+        if unheard and on_no_subscriber is not None:
+            on_no_subscriber(unheard)
         if p.replaced:
             time.sleep(0.2)  # let live publishers see the replacement tokens first
         while True:

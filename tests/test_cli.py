@@ -289,6 +289,129 @@ def test_topic_commands_say_when_nothing_is_reachable(endpoint):
     assert f"nothing reached at {endpoint}" in r.stderr
 
 
+def test_a_replay_says_which_keys_nobody_hears(tmp_path, router, endpoint):
+    """`pad replay` onto a bus where one of its two keys has a subscriber: a warning names the
+    other (it is sent anyway), and --json lists it; with nobody on the bus at all, the warning
+    is that nothing was reached."""
+    from pad.bus import BusConfig, open_session
+    from pad.recording import RrdWriter
+
+    rrd = tmp_path / "two.rrd"
+    w = RrdWriter(rrd)
+    for i in range(3):
+        for key in ("pad/test/heard", "pad/test/unheard"):
+            w.add(key, b"tick %d" % i, i)   # (kept raw: a recording keeps what it cannot decode)
+    w.close()
+    s = open_session(BusConfig.for_actor())
+    got = []
+    sub = s.declare_subscriber("pad/test/heard", lambda sample: got.append(1))
+    try:
+        r = run_pad("replay", str(rrd), "--only", "pad/test/**", "--speed", "max",
+                    "--wait-subscribers", "0.5", "--json")
+    finally:
+        sub.undeclare()
+        s.close()
+    assert r.returncode == 0 and "Traceback" not in r.stderr, r.stderr
+    assert "no subscriber after 0.5 s for 1 of 2 keys (pad/test/unheard)" in r.stderr, r.stderr
+    res = json.loads(r.stdout.strip().splitlines()[-1])
+    assert res["sent"] == 6 and res["unheard_keys"] == ["pad/test/unheard"]
+    router.close()
+    r = run_pad("replay", str(rrd), "--only", "pad/test/**", "--speed", "max",
+                "--wait-subscribers", "0", "--json")
+    assert r.returncode == 0 and f"nothing reached at {endpoint}" in r.stderr, r.stderr
+    assert "no subscriber" not in r.stderr   # (one warning, the one that says why)
+
+
+def test_a_replay_cut_short_exits_130_and_a_looped_one_0(tmp_path, router):
+    """Ctrl-C ends a finite job early (130: not everything was sent); a --loop replay runs until
+    it is stopped, so stopping it is its normal end (0)."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    from pad.recording import RrdWriter
+
+    rrd = tmp_path / "slow.rrd"
+    w = RrdWriter(rrd)
+    for i in range(30):
+        w.add("pad/test/slow", b"%d" % i, i * 1_000_000_000)   # one a second
+    w.close()
+    for extra, code in (((), 130), (("--loop",), 0)):
+        p = subprocess.Popen([sys.executable, "-m", "pad.cli", "replay", str(rrd), "--only",
+                              "pad/test/**", "--wait-subscribers", "0", "--json", *extra],
+                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        time.sleep(4)
+        p.send_signal(signal.SIGINT)
+        out, err = p.communicate(timeout=30)
+        assert p.returncode == code and "Traceback" not in err, (extra, p.returncode, err)
+        res = json.loads(out.strip().splitlines()[-1])
+        assert res["stopped"] and 0 < res["sent"] < 30, res
+        assert ("stopped before the end" in out) == (code == 130)
+
+
+def test_an_execution_cut_short_exits_130(tmp_path, monkeypatch, capsys):
+    """`pad execute` stopped by Ctrl-C while the robot works: 130 (not 1, a step that failed),
+    after the report of what it did."""
+    import pad.cli as cli
+    from pad.evals.execution import six_step_script
+    from pad.recording import RrdWriter
+
+    f = tmp_path / "six.json"
+    six_step_script().write(f)
+
+    def stopped_graph(graph, **kw):   # the graph as a Ctrl-C leaves it: stopped, nothing done
+        RrdWriter(tmp_path / "x" / "recording.rrd").close()
+        return {"stop_requested": True, "wall_s": 1.0}
+
+    monkeypatch.setattr(cli, "run_graph", stopped_graph)
+    assert cli.main(["execute", str(f), "--out", str(tmp_path / "x"), "--json"]) == 130
+    out = capsys.readouterr().out
+    words = " ".join(out.split())   # (rich wraps the long line)
+    assert "0/6 steps done" in words and "stopped before the script's end" in words
+    assert json.loads(out.strip().splitlines()[-1])["done"] == 0
+
+
+def test_a_session_that_reaches_nobody_says_so_once(endpoint, caplog):
+    """An actor whose --connect names an endpoint nobody listens on: Zenoh retries silently (a
+    client's open blocks), so open_session logs one warning naming the endpoint; one that
+    reaches its router does not."""
+    import logging
+    import threading
+    import time
+
+    from pad.bus import BusConfig, open_session
+
+    caplog.set_level(logging.WARNING, logger="pad.bus")
+    peer = open_session(BusConfig.for_actor(), warn_after_s=0.2)
+    time.sleep(0.6)
+    peer.close()
+    alone = [r.getMessage() for r in caplog.records]
+    assert len(alone) == 1 and f"bus (peer) connecting to {endpoint}: nothing answered" in alone[0]
+
+    caplog.clear()
+    opened = []
+    client = threading.Thread(target=lambda: opened.append(open_session(
+        BusConfig("client", (endpoint,), ()), warn_after_s=0.2)), daemon=True)
+    client.start()
+    time.sleep(0.6)
+    assert not opened   # still blocked in Zenoh's open …
+    assert [r.getMessage() for r in caplog.records][0].startswith(
+        f"bus (client) connecting to {endpoint}: nothing answered")
+    r = open_session(BusConfig.for_router(listen=(endpoint,)))   # … until the router is up
+    try:
+        client.join(10)
+        assert opened
+        opened[0].close()
+        caplog.clear()
+        peer = open_session(BusConfig.for_actor(), warn_after_s=0.2)
+        time.sleep(0.6)
+        peer.close()
+        assert not caplog.records
+    finally:
+        r.close()
+
+
 def test_a_closed_pipe_ends_quietly_and_zenohs_refusal_is_one_line(monkeypatch, capsys):
     """`pad … | head`: the reader closing the pipe is exit 0, not a traceback — the handler for
     zenoh's errors (an Exception like BrokenPipeError) must not catch it first."""

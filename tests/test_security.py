@@ -196,3 +196,12 @@ params = {{ rate_hz = 200, count = 400 }}
     bad = subprocess.run([sys.executable, "-m", "pad.cli", "up", str(graph), "--endpoint", ep,
                           "--tls-ca", pki["ca"]], capture_output=True, text=True, timeout=60)
     assert bad.returncode != 0 and "go together" in bad.stderr and "Traceback" not in bad.stderr
+    # all three on a tcp/ endpoint: Zenoh would ignore them and the link would be plain
+    for cmd in (["up", str(graph), "--endpoint", "tcp/127.0.0.1:7999"],
+                ["router", "--listen", "tcp/127.0.0.1:7999"],
+                ["actor", "counter", "--connect", "tcp/127.0.0.1:7999"],
+                ["topic", "list", "--connect", "tcp/127.0.0.1:7999"]):
+        bad = subprocess.run(_pad(pki, "router", *cmd), capture_output=True, text=True,
+                             timeout=60)
+        assert bad.returncode == 2 and "Traceback" not in bad.stderr, (cmd, bad.stderr)
+        assert "secure tls/ links only, and tcp/127.0.0.1:7999 has none" in bad.stderr, bad.stderr
