@@ -59,6 +59,9 @@ class TrajectoryGMR:
         if not np.isfinite(X).all():
             raise ValueError("demonstrations must be finite")
         n, T, d = X.shape
+        if self.n_components > T:   # (sklearn's own error names samples, not time steps)
+            raise ValueError(f"{self.n_components} components for demonstrations of {T} time "
+                             "steps: a GMM over time takes at most one component a step")
         t = np.linspace(0, 1, T)
         data = np.concatenate([np.broadcast_to(t[None, :, None], (n, T, 1)), X], 2).reshape(-1, d + 1)
         gm = GaussianMixture(self.n_components, covariance_type="full", reg_covar=self.reg_covar,

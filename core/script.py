@@ -30,6 +30,10 @@ import numpy as np
 
 FORMAT = "pad.SkillScript"
 VERSION = 1
+#: [m] the farthest part1 may sit from part2 in a state: the two touch once assembled, and the
+#: catalog's largest object is 0.45 m long (the saw), so a metre is past any real assembly and
+#: short of the mistake it catches, millimetres written into T (25 for 0.025)
+MAX_OFFSET_M = 1.0
 STATE_KEYS = ("D_x_mm", "D_y_mm", "D_z_mm", "psi_deg", "theta_deg", "phi_deg")
 
 
@@ -152,6 +156,10 @@ def parse(text: str, where: str = "script", actions: tuple[str, ...] | None = No
             if not isinstance(state, dict):
                 raise ScriptError(f"{at}.state: a step with status 'ok' needs a state")
             T = _check_T(state.get("T"), f"{at}.state.T")
+            if (offset := float(np.linalg.norm(T[:3, 3]))) > MAX_OFFSET_M:
+                raise ScriptError(f"{at}.state.T: part1 is {offset:.3g} m from part2; an assembled "
+                                  f"part touches its reference, so over {MAX_OFFSET_M:g} m is a "
+                                  "unit mistake (T is in metres; D_x_mm… in millimetres)")
             want = state_numbers(T)
             for k in STATE_KEYS:
                 v = state.get(k)
@@ -283,8 +291,12 @@ class ScriptCompiler:
         if i in self._done or i not in self._steps or i not in self._states:
             return None
         st, es = self._steps[i], self._states[i]
-        ok = es["ok"] and bool(st["action"])
-        reason = ("" if ok else es["reason"] or "no action was recognized for this step")
+        offset = float(np.linalg.norm(es["S"][:3, 3])) if es["S"].shape == (4, 4) else 0.0
+        ok = es["ok"] and bool(st["action"]) and offset <= MAX_OFFSET_M
+        reason = ("" if ok else es["reason"] or (
+            "no action was recognized for this step" if not st["action"] else
+            f"the registered state puts part1 {offset:.3g} m from part2 (over "
+            f"{MAX_OFFSET_M:g} m: not an assembly)"))
         s = SkillStep(i, st["action"], st["tool"], st["part1"], es["part2"] or st["part2"],
                       es["S"] if ok else None, "ok" if ok else "failed", reason,
                       st["t_start_ns"], st["t_end_ns"],

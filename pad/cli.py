@@ -112,7 +112,7 @@ def cmd_actor(args) -> int:
         cfg = actors.make_config(args.kind, params)
     except actors.ActorError as e:
         raise UserError(str(e)) from None
-    name = args.name or args.kind
+    name = args.kind if args.name is None else args.name   # (--name "" is refused below)
     try:
         from pad.bus import keys
         keys.check_actor_name(name)
@@ -716,10 +716,8 @@ def cmd_dataset(args) -> int:
     from pad.core.anthropometry import subject_set
     from pad.sims.dataset import generate
 
-    try:
+    try:   # (--repeats ≥ 1: its POSITIVE_INT type)
         subjects = subject_set(args.subjects)
-        if args.repeats < 1:
-            raise ValueError(f"--repeats must be ≥ 1, got {args.repeats}")
     except ValueError as e:
         raise UserError(str(e)) from None
     check_scenario(args.scenario)
@@ -907,9 +905,7 @@ def cmd_chaos_kill(args) -> int:
 def cmd_chaos(args) -> int:
     from pad.chaos import flood, flood_demo
 
-    if args.count < 1:
-        raise UserError("--count must be ≥ 1")
-    demo = args.graph == "demo"
+    demo = args.graph == "demo"   # (--count ≥ 1: its POSITIVE_INT type)
     check_out_folder(args.out)
     _stop_children_on_sigterm()
     if demo:
@@ -1004,6 +1000,18 @@ SEED = _number(int, 0, high=2 ** 32)   # numpy's and scikit-learn's random_state
 MIN_RATE = 1e-3   # [Hz] or × real time: slower is a typo (a sleep of 1/1e-300 s overflows)
 
 
+class Once(argparse.Action):
+    """An option that may be given once: argparse keeps the last of a repeated option, which
+    for ``--kill a@5 --kill b@9`` would silently drop a fault the user asked for."""
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        if getattr(namespace, f"_given_{self.dest}", False):
+            parser.error(f"{option_string} given twice ({getattr(namespace, self.dest)!r}, then "
+                         f"{values!r}): a run takes one, and the second would replace the first")
+        setattr(namespace, f"_given_{self.dest}", True)
+        setattr(namespace, self.dest, values)
+
+
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="pad", description="PAD: robot assembly skills from human "
                                  "demonstration, as actors on a Zenoh bus recorded with Rerun.")
@@ -1026,12 +1034,12 @@ def build_parser() -> argparse.ArgumentParser:
                    help="bus-check: frames the source sends")
     p.add_argument("--model", default="pad-out/models/pad-actions",
                    help="the action recognizer's model folder (trained first if missing)")
-    p.add_argument("--faults", default="", metavar="SPEC",
+    p.add_argument("--faults", default="", metavar="SPEC", action=Once,
                    help="sensor faults on the Kinect, glove, force and marker streams, e.g. "
                         "drop=0.2,nan=0.02,dup=0.02,swap=0.02 (issue 8)")
-    p.add_argument("--silence", metavar="SENSOR=SECONDS",
+    p.add_argument("--silence", metavar="SENSOR=SECONDS", action=Once,
                    help="that sensor goes silent after so many seconds of the demonstration")
-    p.add_argument("--kill", metavar="ACTOR@SECONDS",
+    p.add_argument("--kill", metavar="ACTOR@SECONDS", action=Once,
                    help="kill -9 that actor so many seconds after the sources' go; the launcher "
                         "restarts it and it rebuilds its state from the recording (issue 8)")
     p.add_argument("--replay", metavar="RECORDING",
@@ -1059,8 +1067,8 @@ def build_parser() -> argparse.ArgumentParser:
     q = cs.add_parser("sensors", help="the demo with dropped, NaN, duplicated and "
                                       "out-of-order sensor frames and a sensor going silent; "
                                       "compared with a clean run")
-    q.add_argument("--faults", default="drop=0.2,nan=0.02,dup=0.02,swap=0.02")
-    q.add_argument("--silence", default="glove=25", metavar="SENSOR=SECONDS")
+    q.add_argument("--faults", default="drop=0.2,nan=0.02,dup=0.02,swap=0.02", action=Once)
+    q.add_argument("--silence", default="glove=25", metavar="SENSOR=SECONDS", action=Once)
     q.add_argument("--seed", type=SEED, default=0)
     q.add_argument("--out", default="pad-out/chaos-sensors", help="folder for the two demos")
     q.add_argument("--json", action="store_true")

@@ -281,7 +281,8 @@ def run_demo(args) -> int:
     if args.replay:
         source = Path(args.replay)
         if not source.is_file():
-            raise UserError(f"--replay {source}: no such recording")
+            raise UserError(f"--replay {source}: " + ("a folder, not a recording"
+                                                      if source.is_dir() else "no such recording"))
         if source.resolve() == rrd.resolve():
             raise UserError(f"--replay {source}: choose another --out, the replay would "
                             "overwrite the recording it reads")

@@ -209,19 +209,54 @@ class RawRow:
     recv_ns: int
 
 
+_RRF2 = b"RRF2"        # Rerun's file framing (0.2x-0.41): a 12-byte file header, then messages,
+_FILE_HEADER = 12      # each a 16-byte header (kind: u64, length: u64, little-endian) and its
+_MSG_HEADER = 16       # payload; kind 0 is the end marker (the footer follows it)
+
+
+def whole_messages_length(path: str | Path) -> int | None:
+    """The byte length of ``path``'s longest prefix of whole Rerun messages (before the end
+    marker), or None when the file is not Rerun's RRF2 framing. Written by hand: rerun's
+    ``RrdReader`` indexes the whole file first and refuses one cut inside a message (a copy
+    interrupted, a disk that filled, a power cut mid-write), with no partial mode (0.41)."""
+    import struct
+
+    with open(path, "rb") as f:
+        if f.read(_FILE_HEADER)[:4] != _RRF2:
+            return None
+        size = f.seek(0, 2)
+        off = _FILE_HEADER
+        while off + _MSG_HEADER <= size:
+            f.seek(off)
+            kind, length = struct.unpack("<QQ", f.read(_MSG_HEADER))
+            if kind == 0 or off + _MSG_HEADER + length > size:
+                break
+            off += _MSG_HEADER + length
+        return off
+
+
+def _read_chunks(path: Path) -> list:
+    with warnings.catch_warnings():  # a file cut short by a kill has no footer; that is fine
+        warnings.simplefilter("ignore")
+        return list(rr.chunk.RrdReader(str(path)).stream())
+
+
 def read_raw(path: str | Path) -> list[RawRow]:
-    """Every recorded message of ``path`` in arrival order."""
+    """Every recorded message of ``path`` in arrival order. A file cut inside a message is read
+    up to its last whole one, with a warning that says how much was left out."""
     path = Path(path)
+    if path.is_dir():
+        raise RecordingError(f"{path}: a folder, not a .rrd file")
     if not path.is_file():
         raise RecordingError(f"{path}: no such file")
     rows: list[RawRow] = []
     try:
-        with warnings.catch_warnings():  # a file cut short by a kill has no footer; that is fine
-            warnings.simplefilter("ignore")
-            reader = rr.chunk.RrdReader(str(path))
-            chunks = list(reader.stream())
+        chunks = _read_chunks(path)
     except Exception as e:
-        raise RecordingError(f"{path}: not a readable .rrd file ({type(e).__name__}: {e})"[:400]) from None
+        why = f"{path}: not a readable .rrd file ({type(e).__name__}: {e})"[:400]
+        chunks = _read_cut_short(path)
+        if chunks is None:
+            raise RecordingError(why) from None
     for chunk in chunks:
         if chunk.entity_path.lstrip("/") != RAW_ENTITY:
             continue
@@ -239,6 +274,40 @@ def read_raw(path: str | Path) -> list[RawRow]:
                                flat["t_src"][i][0], flat["t_pub"][i][0], recv[i]))
     rows.sort(key=lambda r: r.index)
     return rows
+
+
+def _read_cut_short(path: Path) -> list | None:
+    """The chunks of ``path``'s whole messages when it is cut inside one (else None): read from
+    a copy of that prefix, with one warning."""
+    import logging
+    import shutil
+    import tempfile
+
+    try:
+        keep = whole_messages_length(path)
+        size = path.stat().st_size
+    except (OSError, ValueError):
+        return None
+    if keep is None or keep <= _FILE_HEADER or keep >= size:
+        return None
+    with tempfile.TemporaryDirectory(prefix="pad-rrd-") as tmp:
+        part = Path(tmp) / path.name
+        with open(path, "rb") as src, open(part, "wb") as dst:
+            remaining = keep
+            while remaining:
+                block = src.read(min(remaining, 1 << 22))
+                if not block:
+                    return None
+                dst.write(block)
+                remaining -= len(block)
+        try:
+            chunks = _read_chunks(part)
+        except Exception:
+            return None
+    logging.getLogger("pad.recording").warning(
+        "%s is cut short: read up to its last whole message (%d of %d bytes; the %d bytes "
+        "after it left out)", path, keep, size, size - keep)
+    return chunks
 
 
 def valid_rows(rows: list[RawRow]) -> list[RawRow]:

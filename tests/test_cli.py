@@ -53,6 +53,36 @@ def test_missing_and_corrupt_rrd(tmp_path):
     bad.write_bytes(b"this is not a recording" * 10)
     _one_line_error(run_pad("rrd", "info", str(bad)), "bad.rrd", "not a readable .rrd")
     _one_line_error(run_pad("replay", str(bad)), "bad.rrd")
+    _one_line_error(run_pad("rrd", "info", str(tmp_path)), "a folder, not a .rrd file")
+
+
+def test_a_recording_cut_inside_a_message_is_read_up_to_its_last_whole_one(tmp_path, caplog):
+    """A copy interrupted or a disk that filled mid-write: rerun's reader refuses the whole file;
+    read_raw reads the messages before the cut, says how much it left out, and still refuses a
+    file that holds none."""
+    import logging
+
+    from pad.recording import RecordingError, RrdWriter, read_raw, whole_messages_length
+
+    rrd = tmp_path / "full.rrd"
+    w = RrdWriter(rrd)
+    for i in range(600):
+        w.add("pad/test/x", b"%05d" % i + bytes(200), i)
+        if i % 100 == 99:
+            w.flush()   # one message a flush: a cut can land inside the fourth
+    w.close()
+    full = read_raw(rrd)
+    data = rrd.read_bytes()
+    cut = tmp_path / "cut.rrd"
+    cut.write_bytes(data[:int(len(data) * 0.6)])
+    caplog.set_level(logging.WARNING, logger="pad.recording")
+    rows = read_raw(cut)
+    assert 0 < len(rows) < len(full) and rows == full[:len(rows)]
+    keep = whole_messages_length(cut)
+    assert f"cut.rrd is cut short: read up to its last whole message ({keep} of " in caplog.text
+    cut.write_bytes(data[:20])   # nothing whole in it
+    with pytest.raises(RecordingError, match="not a readable .rrd"):
+        read_raw(cut)
 
 
 def test_schemas_reference_lists_keys_units_and_rates():
@@ -91,6 +121,10 @@ def test_readme_carries_the_current_schema_reference():
     (("eval", "objects", "--scenes", "0"), "--scenes"),
     (("eval", "breakfast-routine", "--seeds", "0"), "--seeds"),
     (("bench", "load", "--max", "0"), "--max"),
+    # a fault asked twice: argparse would keep the last, dropping the first without a word
+    (("demo", "--kill", "registrar@5", "--kill", "compiler@9"), "--kill given twice"),
+    (("chaos", "sensors", "--silence", "glove=2", "--silence", "force=3"), "--silence given"),
+    (("actor", "counter", "--name", ""), "--name: actor name ''"),   # (was the kind's name)
 ])
 def test_bad_option_values_are_usage_errors_naming_the_option(args, option):
     r = run_pad(*args)
@@ -191,6 +225,16 @@ def test_a_bad_letters_file_is_named(tmp_path):
                             "--out", str(tmp_path / "o")), "A.npz", "not a readable .npz")
     _one_line_error(run_pad("eval", "gmr", "--letters-path", str(tmp_path), "--letters", "B",
                             "--out", str(tmp_path / "o")), "B.npz", "no array 'x'")
+    np.savez(tmp_path / "C.npz", x=np.zeros((2, 5, 2)))
+    _one_line_error(run_pad("eval", "gmr", "--letters-path", str(tmp_path), "--letters", "C",
+                            "--components", "6", "--out", str(tmp_path / "o")),
+                    "--components 6", "C.npz", "5 time steps")
+    # the letters' options without the letters: before, silently only the reaching set
+    for opt in (("--letters", "A"), ("--components", "4")):
+        _one_line_error(run_pad("eval", "gmr", *opt, "--out", str(tmp_path / "o")),
+                        f"{opt[0]} applies to the handwritten letters", "--letters-path")
+    _one_line_error(run_pad("eval", "gmr", "--letters-path", str(tmp_path), "--letters", ",",
+                            "--out", str(tmp_path / "o")), "no letter named")
 
 
 def test_a_command_running_demos_stops_its_child_when_terminated(tmp_path):

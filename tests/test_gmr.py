@@ -58,6 +58,8 @@ def test_constraints_tight_where_demonstrations_agree():
     assert all(a > b for a, b in zip(tr, tr[1:])) and tr[0] > 5 * tr[-1]
     with pytest.raises(ValueError, match="variance"):
         TrajectoryGMR(3, variance="nope")
+    with pytest.raises(ValueError, match="101 components for demonstrations of 100 time steps"):
+        TrajectoryGMR(101).fit(reach)
 
 
 def test_letters_regression_follows_the_demonstrations(shared_data):

@@ -33,6 +33,16 @@ def _compiled():
     return c.script
 
 
+def test_a_state_no_assembly_could_have_is_a_failed_step_not_an_ok_one():
+    """The compiler and the reader keep one rule: a registered state that puts part1 over
+    MAX_OFFSET_M from part2 is written as a failed step (the reader would refuse it as 'ok')."""
+    c = ScriptCompiler({"seed": 0})
+    c.step(0, "inserting", "", "bolt", "", 10, 20, 0.9)
+    s = c.state(0, True, "", _T((1500.0, 0.0, 0.0)), 0.8, 0.0015, [], "red board")
+    assert s.status == "failed" and s.T is None and "1.5 m from part2" in s.reason
+    assert parse(c.script.to_json(), actions=ACTIONS, objects=OBJECTS).steps[0].status == "failed"
+
+
 def test_eq_5_9_numbers_of_a_state():
     n = state_numbers(_T((1.0, 2.0, 3.0), (5.0, -4.0, 30.0)))
     assert n["D_x_mm"] == pytest.approx(1.0) and n["D_z_mm"] == pytest.approx(3.0)
@@ -57,6 +67,9 @@ def test_round_trip_and_table():
     (lambda s: s["steps"][0]["state"]["T"][0].__setitem__(0, 2.0),
      r"steps\[0\]\.state\.T: not a rigid transform"),
     (lambda s: s["steps"][0]["state"].update(D_x_mm=99.0), r"steps\[0\]\.state\.D_x_mm: 99.0 does not match T"),
+    # millimetres written into T: the part would sit 43 m from its reference
+    (lambda s: s["steps"][0]["state"]["T"][0].__setitem__(3, 43.0),
+     r"steps\[0\]\.state\.T: part1 is 43 m from part2; .* a unit mistake"),
     (lambda s: s["steps"][1].update(state=s["steps"][0]["state"]), r"steps\[1\]\.state: a failed step"),
     (lambda s: s.update(version=7), "version 7 is not 1"),
     (lambda s: s["steps"][0].update(part1=3), r"steps\[0\]\.part1: expected a string"),

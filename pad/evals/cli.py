@@ -116,8 +116,10 @@ def add_parsers(sub, fn) -> None:
     q.add_argument("--letters-path", default=None,
                    help="the letters2d folder (e.g. ../shared/data/letters2d); without it, "
                         "only the reaching demonstrations")
-    q.add_argument("--letters", default="A,S,W", help="comma-separated letters")
-    q.add_argument("--components", type=POSITIVE_INT, default=8, help="GMM components for the letters")
+    q.add_argument("--letters", default=None, help="comma-separated letters (default A,S,W; "
+                                                   "with --letters-path)")
+    q.add_argument("--components", type=POSITIVE_INT, default=None,
+                   help="GMM components for the letters (default 8; with --letters-path)")
     finish(q)
     q = es.add_parser("table-lift", help="ch. 2: reach by GMM/GMR on unseen table poses, "
                                          "random vs guided Q-learning (Fig. 2.7), lifting "
@@ -384,11 +386,20 @@ def run(args, progress, print_md) -> dict:
     if cmd == "gmr":
         from .gmr import evaluate_gmr
 
-        letters = [x.strip() for x in args.letters.split(",") if x.strip()]
+        given = [o for o, v in (("--letters", args.letters), ("--components", args.components))
+                 if v is not None]
+        if args.letters_path is None and given:
+            raise ValueError(f"{given[0]} applies to the handwritten letters: give "
+                             "--letters-path DIR too (e.g. ../shared/data/letters2d)")
+        text = "A,S,W" if args.letters is None else args.letters
+        components = 8 if args.components is None else args.components
+        letters = [x.strip() for x in text.split(",") if x.strip()]
+        if args.letters_path is not None and not letters:
+            raise ValueError(f"--letters {text!r}: no letter named (e.g. A,S,W)")
         odd = [x for x in letters if "/" in x or "\\" in x or x.startswith(".")]
         if odd:   # (a path here would name a picture outside --out)
-            raise ValueError(f"--letters {args.letters}: letter names, e.g. A,S,W; got {odd[0]!r}")
-        res = evaluate_gmr(args.letters_path, letters, args.components, args.seed, out,
+            raise ValueError(f"--letters {text}: letter names, e.g. A,S,W; got {odd[0]!r}")
+        res = evaluate_gmr(args.letters_path, letters, components, args.seed, out,
                            progress)
         rows = "".join(f"| {n} | {f['demonstrations']} | {f['components']} | "
                        f"{f['rms_to_demo_mean']} | {f['demo_spread_rms']} | "

@@ -122,7 +122,12 @@ def evaluate_gmr(letters_path: str | None, letters: list[str], components: int, 
             f = root / f"{L}.npz"
             if not f.is_file():
                 raise ValueError(f"{f}: no such letter file (letters2d holds A.npz … Z.npz)")
-            sets.append((f"letter {L}", _letter(f), components, ("x", "y")))
+            X = _letter(f)
+            if components > X.shape[1]:
+                raise ValueError(f"--components {components}: {f}'s demonstrations have "
+                                 f"{X.shape[1]} time steps, and a GMM over time takes at most "
+                                 "one component a step")
+            sets.append((f"letter {L}", X, components, ("x", "y")))
     res, pngs = {}, []
     for i, (name, X, K, labels) in enumerate(sets):
         if progress:
