@@ -118,7 +118,8 @@ async def run_scanner(node: Node, cfg: ScannerConfig) -> None:
                                  xyz=scan.xyz.astype(np.float32)))
             for _key, hdr, msg in node.drain():   # the inbox taken between scans: seconds of
                 take(hdr, msg)                    # scanning must not block Zenoh's thread
-            await node.sleep(0)
+            if not await node.sleep(0):           # a stop between scans ends it, not the
+                return                            # serve's grace period 5 s later
         while requests:
             scan_assembly(*requests.pop(0))
         async for _key, hdr, msg in node.messages():

@@ -318,4 +318,5 @@ async def run_objects(node: Node, cfg: ObjectsConfig) -> None:
             scene(*waiting.pop(0))
             for item in node.drain():
                 handle(*item)
-            await node.sleep(0)
+            if not await node.sleep(0):   # stopped: the held scenes are not recognized
+                return

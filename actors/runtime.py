@@ -106,6 +106,7 @@ class Node:
         self._pubs: list[Publisher] = []
         self._decoders: dict[str, tuple[type, ...] | None] = {}
         self._token: Any = None
+        self._on_ready: Callable[[], None] | None = None
         self._models_token: Any = None
         self._finished_sub: Any = None
         self._sources_finished = False
@@ -497,6 +498,9 @@ class Node:
                 keys.FINISHED, on_finished, history=True)
             self._token = self.session.liveliness().declare_token(keys.ALIVE.format(actor=self.name))
             self.state = "ready"
+            if self._on_ready is not None:   # (serve: stop signals become graceful)
+                self._on_ready()
+                self._on_ready = None
 
     async def started(self) -> bool:
         """Wait for the launcher's go; False if stopped first. ``--no-wait`` skips the wait."""
@@ -685,6 +689,15 @@ def _start_error(e: BaseException) -> str | None:
     return None
 
 
+def _stop_before_ready(signum, frame) -> None:
+    """A stop signal before the actor is ready: exit 0 at once, as a stop after it does. There
+    is nothing to close but the session (its links drop with the process) and nothing to flush
+    (no output yet); unwinding instead (SystemExit) would leave asyncio a task with an exception
+    nobody retrieves, printed as a traceback. Nothing is logged: the signal may have come while
+    the logging lock was held."""
+    os._exit(0)
+
+
 async def serve(run: RunFn, cfg: Any, *, name: str, kind: str, bus: BusConfig,
                 wait_for_start: bool = True, inbox_capacity: int = 4096,
                 linger: bool = False, parent: int | None = None) -> int:
@@ -706,8 +719,19 @@ async def serve(run: RunFn, cfg: Any, *, name: str, kind: str, bus: BusConfig,
         session.close()
         raise
     loop = asyncio.get_running_loop()
+    # Until it is ready an actor holds nothing another waits for (none of its subscriptions is
+    # announced, nothing is published), so a stop ends it at once, even inside a computation of
+    # its start that holds the loop (the executor learning its skills, ~6 s, would otherwise see
+    # the loop's handler only after it, and the launcher waits for it). Once it is ready, a stop
+    # is the loop's: its work ends where it is safe to (see ``messages``).
     for sig in (signal.SIGINT, signal.SIGTERM):
-        loop.add_signal_handler(sig, node.request_stop)
+        signal.signal(sig, _stop_before_ready)
+
+    def graceful_stop() -> None:
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            loop.add_signal_handler(sig, node.request_stop)
+
+    node._on_ready = graceful_stop
     beat = asyncio.ensure_future(node.heartbeat())
     orphan = (asyncio.ensure_future(stop_when_orphaned(node, parent)) if parent is not None
               else None)

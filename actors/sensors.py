@@ -205,7 +205,8 @@ async def _templates(node, cfg, cam, pub, rng) -> None:
             xyz, rgb = cam.capture(T, rng)
             pub.put(S.PointCloud(xyz=xyz, rgb=rgb, T_world_camera=T, mode="template", view=k,
                                  label=name))
-            await node.sleep(0)
+            if not await node.sleep(0):   # stopped: no more views (each is a render)
+                return
         cam.hide(name)
 
 

@@ -313,6 +313,7 @@ def run_demo(args) -> int:
             return 130
         console.print(f"[red]pad demo: the recorder wrote no {rrd}[/] (see its log above)")
         return 1
+    stopped = bool(summary.get("stop_requested"))   # Ctrl-C / SIGTERM cut the run short
     killed = killer.report(summary) if killer else None
     if killed:
         console.print(f"[yellow]kill -9[/]: {killed['text']}")
@@ -333,6 +334,9 @@ def run_demo(args) -> int:
         original = source.parent / "script.json"
         same_script = (original.is_file() and script_path.is_file()
                        and original.read_bytes() == script_path.read_bytes())
+    elif stopped:   # (a run cut short is not checked: its report is what it got to)
+        sent = got = sum(v for k, v in counts.items() if k.startswith("pad/sensor/"))
+        identical, replay_s, same_script = None, 0.0, None
     else:
         sent, got, identical, replay_s = replay_check(rows, "pad/sensor/**")
         same_script = None
@@ -382,7 +386,7 @@ def run_demo(args) -> int:
     dts = [r["dt_mm"] for r in cmp if "dt_mm" in r]
     drs = [r["dr_deg"] for r in cmp if "dr_deg" in r]
     expected_restarts = 1 if killed and killed["killed"] else 0
-    ok = (identical and got == sent and len(steps) == 6 and restarts == expected_restarts
+    ok = bool(identical and got == sent and len(steps) == 6 and restarts == expected_restarts
           and all(counts.get(k, 0) > 0 for k in SENSOR_KEYS) and script_path.is_file()
           and same_script is not False)
     console.print(f"steps right (action, tool, parts): {n_right}/{len(steps)}; state error "
@@ -393,6 +397,10 @@ def run_demo(args) -> int:
                       f"{wall:.1f} s; rejected {rejected}, restarts {restarts}")
         console.print(f"recompiled script {'IDENTICAL to' if same_script else 'DIFFERS from'} "
                       f"{source.parent / 'script.json'}")
+    elif stopped:
+        console.print(f"[yellow]stopped[/] (Ctrl-C / SIGTERM) after {wall:.1f} s of graph wall "
+                      f"time: the report covers the {demo_s:.1f} s demonstrated; the replay was "
+                      f"not checked; rejected {rejected}, restarts {restarts}")
     else:
         console.print(f"demonstration {demo_s:.1f} s, graph wall time {wall:.1f} s; replay of "
                       f"{sent} sensor messages {'byte-identical' if identical else 'DIFFERENT'} "
@@ -436,8 +444,8 @@ def run_demo(args) -> int:
                           "degraded": [{"input": d.input, "problem": d.problem,
                                         "recovered": d.recovered} for d in degraded],
                           "killed": killed,
-                          "script": str(script_path)}))
-    return 0 if ok else 1
+                          "script": str(script_path), "stopped": stopped}))
+    return 130 if stopped else 0 if ok else 1
 
 
 def machine_busy(cpu_s: float, wall_s: float) -> float | None:

@@ -416,6 +416,33 @@ def test_an_execution_cut_short_exits_130(tmp_path, monkeypatch, capsys):
     assert json.loads(out.strip().splitlines()[-1])["done"] == 0
 
 
+def test_a_demo_cut_short_reports_what_it_got_to_and_exits_130(tmp_path, monkeypatch, capsys,
+                                                                small_pad_model):
+    """`pad demo` stopped by Ctrl-C once its recording has begun: the report of what it got to,
+    no replay check (it is not the whole demonstration), "stopped" in --json, exit 130."""
+    import pad.cli as cli
+    from pad.recording import RrdWriter
+
+    out = tmp_path / "d"
+
+    def stopped_graph(graph, **kw):   # the graph as a Ctrl-C leaves it: stopped, a recording
+        w = RrdWriter(out / "recording.rrd")
+        w.add("pad/sensor/glove", b"a frame", 0)
+        w.close()
+        return {"stop_requested": True, "wall_s": 2.0, "memory_mb": 1.0, "cpu_s": 1.0,
+                "launcher_cpu_s": 0.1, "actors": {"glove": {
+                    "rejected": 0, "restarts": 0, "cpu_s": 1.0, "peak_rss_mb": 1.0,
+                    "exit_code": 0, "blocked_s": 0.0}}}
+
+    monkeypatch.setattr(cli, "run_graph", stopped_graph)
+    code = cli.main(["demo", "--out", str(out), "--model", str(small_pad_model), "--json"])
+    printed = capsys.readouterr().out
+    assert code == 130
+    assert "stopped (Ctrl-C / SIGTERM)" in " ".join(printed.split())
+    res = json.loads(printed.strip().splitlines()[-1])
+    assert res["stopped"] is True and res["ok"] is False and res["replay"]["identical"] is None
+
+
 def test_a_session_that_reaches_nobody_says_so_once(endpoint, caplog):
     """An actor whose --connect names an endpoint nobody listens on: Zenoh retries silently (a
     client's open blocks), so open_session logs one warning naming the endpoint; one that

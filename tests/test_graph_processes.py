@@ -86,6 +86,49 @@ params = {{ rate_hz = 0, count = 10000 }}
     assert got == [(x.key, x.payload) for x in rows]
 
 
+_SLOW_START = """
+import asyncio, sys, time
+from pad.actors.runtime import serve
+from pad.bus import BusConfig
+
+async def run(node, cfg):
+    print("starting", flush=True)
+    t = time.monotonic()
+    while time.monotonic() - t < {start_s}:   # a start that holds the loop (no await)
+        sum(range(1000))
+    await node.ready()
+    print("ready", flush=True)
+    while not node.stopping:
+        t = time.monotonic()
+        while time.monotonic() - t < 0.5:      # work in slices, as the actors do
+            sum(range(1000))
+        await node.sleep(0)
+
+sys.exit(asyncio.run(serve(run, None, name="slow", kind="slow", bus=BusConfig.for_actor(),
+                           wait_for_start=False)))
+"""
+
+
+@pytest.mark.parametrize("start_s", [60, 0.2])
+def test_a_stop_during_a_long_start_ends_the_actor_at_once(router, start_s):
+    """SIGTERM while an actor's start holds its event loop (the executor learning its skills):
+    the loop's handler would run only once that computation returned, so until the actor is
+    ready a stop ends it at once, exit 0; once ready, the stop is the loop's (graceful, 0)."""
+    p = subprocess.Popen([sys.executable, "-c", _SLOW_START.format(start_s=start_s)],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT)
+    try:
+        want = "starting" if start_s > 1 else "ready"
+        while want not in p.stdout.readline():
+            assert p.poll() is None, p.stderr.read()
+        time.sleep(0.5)
+        p.send_signal(signal.SIGTERM)
+        p.wait(30)   # (its start alone would take 60 s: before, it ran to the end of it)
+    finally:
+        p.kill()
+    err = p.stderr.read()
+    assert p.returncode == 0 and "Traceback" not in err, (p.returncode, err)
+
+
 def _launch(graph_text: str, endpoint: str):
     return launch_in_thread(parse_graph(graph_text, "test.toml"), endpoint)
 
