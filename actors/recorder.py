@@ -41,6 +41,7 @@ class Config:
 
 
 async def run(node: Node, cfg: Config) -> None:
+    node.keep_stops_graceful()   # a stop in a restart's resume must not leave the file half-done
     node.subscribe(cfg.key, raw=True)
     queries = node.queries(keys.HISTORY_ALL)
     # a restarted recorder resumes the file its killed predecessor flushed, not overwrite it

@@ -498,9 +498,7 @@ class Node:
                 keys.FINISHED, on_finished, history=True)
             self._token = self.session.liveliness().declare_token(keys.ALIVE.format(actor=self.name))
             self.state = "ready"
-            if self._on_ready is not None:   # (serve: stop signals become graceful)
-                self._on_ready()
-                self._on_ready = None
+            self.keep_stops_graceful()   # (serve: stop signals become the loop's)
 
     async def started(self) -> bool:
         """Wait for the launcher's go; False if stopped first. ``--no-wait`` skips the wait."""
@@ -556,6 +554,15 @@ class Node:
 
     def request_stop(self) -> None:
         self._stop.set()
+
+    def keep_stops_graceful(self) -> None:
+        """From now on a stop signal is the loop's (graceful), also before :meth:`ready`: for an
+        actor whose start has side effects a stop must not cut short (the recorder's file: a
+        restarted one moves its predecessor's file aside and writes it back before it is ready).
+        Without it, a stop before ready ends the process at once (see :func:`serve`)."""
+        if self._on_ready is not None:
+            self._on_ready()
+            self._on_ready = None
 
     async def sleep(self, seconds: float) -> bool:
         """Sleep unless asked to stop; True if the actor should carry on."""
@@ -720,10 +727,12 @@ async def serve(run: RunFn, cfg: Any, *, name: str, kind: str, bus: BusConfig,
         raise
     loop = asyncio.get_running_loop()
     # Until it is ready an actor holds nothing another waits for (none of its subscriptions is
-    # announced, nothing is published), so a stop ends it at once, even inside a computation of
-    # its start that holds the loop (the executor learning its skills, ~6 s, would otherwise see
-    # the loop's handler only after it, and the launcher waits for it). Once it is ready, a stop
-    # is the loop's: its work ends where it is safe to (see ``messages``).
+    # announced, nothing but its heartbeat is published), so a stop ends it at once, even inside
+    # a computation of its start that holds the loop (the executor learning its skills, ~6 s,
+    # would otherwise see the loop's handler only after it, and the launcher waits for it). Once
+    # it is ready, a stop is the loop's: its work ends where it is safe to (see ``messages``).
+    # An actor with work to keep before it is ready (the recorder's file) says so first:
+    # ``node.keep_stops_graceful()``.
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, _stop_before_ready)
 
@@ -740,6 +749,8 @@ async def serve(run: RunFn, cfg: Any, *, name: str, kind: str, bus: BusConfig,
     try:
         stop = asyncio.ensure_future(node._stop.wait())
         await asyncio.wait({task, stop}, return_when=asyncio.FIRST_COMPLETED)
+        node.keep_stops_graceful()   # (one that ended before it was ready: cleanup and its exit
+        #                               code are not cut short by a stop either)
         if not task.done():
             node.state = "stopping"
             done, _ = await asyncio.wait({task}, timeout=STOP_GRACE_S)

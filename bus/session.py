@@ -126,6 +126,7 @@ def open_session(cfg: BusConfig, *,
             raise ConnectionError(f"cannot open the bus: {e}") from None
     where = "; ".join(filter(None, (cfg.listen and f"listen {', '.join(cfg.listen)}",
                                     cfg.connect and f"connect {', '.join(cfg.connect)}")))
+    conf = cfg.to_zenoh()
     opened: list[zenoh.Session] = []
     timer = None
     if cfg.connect and warn_after_s is not None:
@@ -133,12 +134,15 @@ def open_session(cfg: BusConfig, *,
         timer.daemon = True
         timer.start()
     try:
-        opened.append(zenoh.open(cfg.to_zenoh()))
-    except zenoh.ZError as e:
+        opened.append(zenoh.open(conf))
+    except BaseException as e:   # (a Ctrl-C in a client's blocked open too: no warning later)
         if timer is not None:
             timer.cancel()
-        raise ConnectionError(f"cannot open the bus ({', '.join(filter(None, (cfg.mode, where)))}"
-                              f"): {zenoh_reason(e)}") from None
+        if isinstance(e, zenoh.ZError):
+            raise ConnectionError(f"cannot open the bus "
+                                  f"({', '.join(filter(None, (cfg.mode, where)))}): "
+                                  f"{zenoh_reason(e)}") from None
+        raise
     return opened[0]
 
 

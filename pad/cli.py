@@ -266,19 +266,21 @@ def cmd_replay(args) -> int:
         _warn_if_alone(session, args)
         sent = run_replay(session, p, speed=speed, loop=args.loop,
                           wait_subscribers_s=args.wait_subscribers, should_stop=lambda: stop[0],
-                          on_no_subscriber=no_subscriber)
+                          # (with no wait, no subscription would have arrived yet)
+                          on_no_subscriber=no_subscriber if args.wait_subscribers > 0 else None)
     finally:
         session.close()
+    # a --loop replay runs until it is stopped; one cut short did not send all it was asked to
+    cut_short = stop[0] and not args.loop and sent < len(p.rows)
     result = {"file": args.file, "sent": sent, "keys": n_keys, "unheard_keys": unheard,
               "replaced": list(p.replaced), "wall_s": round(time.monotonic() - t0, 3),
               "stopped": stop[0]}
     print(f"replayed {sent} messages on {result['keys']} keys in {result['wall_s']} s"
           + (f"; stood in for {', '.join(p.replaced)}" if p.replaced else "")
-          + ("; stopped before the end" if stop[0] and not args.loop else ""))
+          + (f"; stopped before the end ({len(p.rows) - sent} not sent)" if cut_short else ""))
     if args.json:
         _print_json_last(result)
-    # a --loop replay runs until it is stopped; one cut short did not send all it was asked to
-    return 130 if stop[0] and not args.loop else 0
+    return 130 if cut_short else 0
 
 
 def cmd_rrd_info(args) -> int:

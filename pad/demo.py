@@ -332,8 +332,9 @@ def run_demo(args) -> int:
         got = sum(v for k, v in counts.items() if k.startswith("pad/sensor/"))
         identical, replay_s = got == sent, 0.0
         original = source.parent / "script.json"
-        same_script = (original.is_file() and script_path.is_file()
-                       and original.read_bytes() == script_path.read_bytes())
+        same_script = None if stopped else (   # (a run cut short is not compared)
+            original.is_file() and script_path.is_file()
+            and original.read_bytes() == script_path.read_bytes())
     elif stopped:   # (a run cut short is not checked: its report is what it got to)
         sent = got = sum(v for k, v in counts.items() if k.startswith("pad/sensor/"))
         identical, replay_s, same_script = None, 0.0, None
@@ -395,7 +396,9 @@ def run_demo(args) -> int:
     if args.replay:
         console.print(f"replayed {sent} sensor messages, {got} recorded back; graph wall time "
                       f"{wall:.1f} s; rejected {rejected}, restarts {restarts}")
-        console.print(f"recompiled script {'IDENTICAL to' if same_script else 'DIFFERS from'} "
+        console.print("[yellow]stopped[/] (Ctrl-C / SIGTERM) before the recompiled script was "
+                      "complete: not compared" if stopped else
+                      f"recompiled script {'IDENTICAL to' if same_script else 'DIFFERS from'} "
                       f"{source.parent / 'script.json'}")
     elif stopped:
         console.print(f"[yellow]stopped[/] (Ctrl-C / SIGTERM) after {wall:.1f} s of graph wall "

@@ -54,10 +54,14 @@ def run_execute(args) -> int:
     console.print(f"[bold]pad execute[/]: {args.file} ({len(script.steps)} steps) on the "
                   "simulated Baxter")
     summary = run_graph(g, table=console.is_terminal)
+    stopped = bool(summary.get("stop_requested"))   # Ctrl-C / SIGTERM cut it short
+    if stopped and not rrd.is_file():
+        console.print("pad execute: stopped before the recording began; nothing to report")
+        return 130
     steps = execution_report(read_raw(rrd))
     print_report(console, steps, f"execution of {args.file}")
     done = sum(s["status"] == "done" for s in steps)
-    stopped = bool(summary.get("stop_requested"))   # Ctrl-C / SIGTERM cut it short
+    stopped = stopped and done < len(script.steps)   # (not if it had finished)
     console.print(f"{done}/{len(script.steps)} steps done; recording: {rrd}; graph wall time "
                   f"{summary['wall_s']:.1f} s" + ("; stopped before the script's end"
                                                   if stopped else ""))

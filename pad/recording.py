@@ -209,30 +209,37 @@ class RawRow:
     recv_ns: int
 
 
-_RRF2 = b"RRF2"        # Rerun's file framing (0.2x-0.41): a 12-byte file header, then messages,
-_FILE_HEADER = 12      # each a 16-byte header (kind: u64, length: u64, little-endian) and its
-_MSG_HEADER = 16       # payload; kind 0 is the end marker (the footer follows it)
+_RRF2 = b"RRF2"        # Rerun's file framing (0.2x-0.41): a 12-byte file header (RRF2, the
+_FILE_HEADER = 12      # version, options: compression, serializer 2 = protobuf), then messages,
+_MSG_HEADER = 16       # each a 16-byte header (kind: u64, length: u64, little-endian) and its
+_PROTOBUF = 2          # payload; kind 0 is the end marker (the footer follows it)
 
 
-def whole_messages_length(path: str | Path) -> int | None:
-    """The byte length of ``path``'s longest prefix of whole Rerun messages (before the end
-    marker), or None when the file is not Rerun's RRF2 framing. Written by hand: rerun's
-    ``RrdReader`` indexes the whole file first and refuses one cut inside a message (a copy
-    interrupted, a disk that filled, a power cut mid-write), with no partial mode (0.41)."""
+def rrd_messages(path: str | Path) -> tuple[list[tuple[int, int, int]], bool] | None:
+    """``(offset, kind, length)`` of each whole message of ``path`` before its end marker, and
+    whether the end marker is there; None when the file is not Rerun's RRF2 framing of protobuf
+    messages. Written by hand: rerun's ``RrdReader`` indexes the whole file first and refuses
+    one cut inside a message (a copy interrupted, a disk that filled, a power cut mid-write),
+    with no partial mode (0.41)."""
     import struct
 
+    spans: list[tuple[int, int, int]] = []
     with open(path, "rb") as f:
-        if f.read(_FILE_HEADER)[:4] != _RRF2:
+        head = f.read(_FILE_HEADER)
+        if len(head) < _FILE_HEADER or head[:4] != _RRF2 or head[9] != _PROTOBUF:
             return None
         size = f.seek(0, 2)
         off = _FILE_HEADER
         while off + _MSG_HEADER <= size:
             f.seek(off)
             kind, length = struct.unpack("<QQ", f.read(_MSG_HEADER))
-            if kind == 0 or off + _MSG_HEADER + length > size:
+            if kind == 0:
+                return spans, True
+            if off + _MSG_HEADER + length > size:
                 break
+            spans.append((off, kind, length))
             off += _MSG_HEADER + length
-        return off
+    return spans, False
 
 
 def _read_chunks(path: Path) -> list:
@@ -277,18 +284,22 @@ def read_raw(path: str | Path) -> list[RawRow]:
 
 
 def _read_cut_short(path: Path) -> list | None:
-    """The chunks of ``path``'s whole messages when it is cut inside one (else None): read from
-    a copy of that prefix, with one warning."""
+    """The chunks of ``path``'s whole messages when it is cut inside one or inside its footer
+    (else None): read from a copy of that prefix, with one warning."""
     import logging
-    import shutil
     import tempfile
 
     try:
-        keep = whole_messages_length(path)
+        frames = rrd_messages(path)
         size = path.stat().st_size
     except (OSError, ValueError):
         return None
-    if keep is None or keep <= _FILE_HEADER or keep >= size:
+    if frames is None or not frames[0]:
+        return None
+    spans, footer = frames
+    off, _kind, length = spans[-1]
+    keep = off + _MSG_HEADER + length
+    if keep >= size:   # whole messages and nothing after them: not what the reader refused
         return None
     with tempfile.TemporaryDirectory(prefix="pad-rrd-") as tmp:
         part = Path(tmp) / path.name
@@ -305,8 +316,9 @@ def _read_cut_short(path: Path) -> list | None:
         except Exception:
             return None
     logging.getLogger("pad.recording").warning(
-        "%s is cut short: read up to its last whole message (%d of %d bytes; the %d bytes "
-        "after it left out)", path, keep, size, size - keep)
+        "%s: its footer (the index after the last message) is cut; every message read" if footer
+        else "%s is cut short: read up to its last whole message (%d of %d bytes; the %d bytes "
+        "after it left out)", *((path,) if footer else (path, keep, size, size - keep)))
     return chunks
 
 

@@ -81,6 +81,9 @@ class FakeNode:
     def stopping(self) -> bool:
         return self._stop
 
+    def keep_stops_graceful(self) -> None:   # (no signals here)
+        pass
+
     def request_stop(self) -> None:
         self._stop = True
 

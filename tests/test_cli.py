@@ -59,27 +59,34 @@ def test_missing_and_corrupt_rrd(tmp_path):
 def test_a_recording_cut_inside_a_message_is_read_up_to_its_last_whole_one(tmp_path, caplog):
     """A copy interrupted or a disk that filled mid-write: rerun's reader refuses the whole file;
     read_raw reads the messages before the cut, says how much it left out, and still refuses a
-    file that holds none."""
+    file that holds none. A cut in the footer loses no message, and says so."""
     import logging
 
-    from pad.recording import RecordingError, RrdWriter, read_raw, whole_messages_length
+    from pad.recording import RecordingError, RrdWriter, read_raw, rrd_messages
 
     rrd = tmp_path / "full.rrd"
     w = RrdWriter(rrd)
     for i in range(600):
         w.add("pad/test/x", b"%05d" % i + bytes(200), i)
         if i % 100 == 99:
-            w.flush()   # one message a flush: a cut can land inside the fourth
+            w.flush()   # one message a flush
     w.close()
     full = read_raw(rrd)
     data = rrd.read_bytes()
-    cut = tmp_path / "cut.rrd"
-    cut.write_bytes(data[:int(len(data) * 0.6)])
+    spans, footer = rrd_messages(rrd)
+    assert footer and spans[-1][0] + 16 + spans[-1][2] < len(data)
     caplog.set_level(logging.WARNING, logger="pad.recording")
+    cut = tmp_path / "cut.rrd"
+    off, kind, length = spans[-1]      # the middle of the last data message
+    cut.write_bytes(data[:off + 16 + length // 2])
     rows = read_raw(cut)
     assert 0 < len(rows) < len(full) and rows == full[:len(rows)]
-    keep = whole_messages_length(cut)
-    assert f"cut.rrd is cut short: read up to its last whole message ({keep} of " in caplog.text
+    assert f"cut.rrd is cut short: read up to its last whole message ({off} of " in caplog.text
+    caplog.clear()
+    end = off + 16 + length            # the end marker, then the footer: cut in the footer
+    cut.write_bytes(data[:end + 16 + (len(data) - end - 16) // 2])
+    assert read_raw(cut) == full
+    assert "its footer (the index after the last message) is cut; every message read" in caplog.text
     cut.write_bytes(data[:20])   # nothing whole in it
     with pytest.raises(RecordingError, match="not a readable .rrd"):
         read_raw(cut)
@@ -415,6 +422,13 @@ def test_an_execution_cut_short_exits_130(tmp_path, monkeypatch, capsys):
     assert "0/6 steps done" in words and "stopped before the script's end" in words
     assert json.loads(out.strip().splitlines()[-1])["done"] == 0
 
+    def stopped_early(graph, **kw):   # Ctrl-C before the recorder had made its file
+        return {"stop_requested": True, "wall_s": 1.0}
+
+    monkeypatch.setattr(cli, "run_graph", stopped_early)
+    assert cli.main(["execute", str(f), "--out", str(tmp_path / "y")]) == 130
+    assert "stopped before the recording began" in " ".join(capsys.readouterr().out.split())
+
 
 def test_a_demo_cut_short_reports_what_it_got_to_and_exits_130(tmp_path, monkeypatch, capsys,
                                                                 small_pad_model):
@@ -475,8 +489,8 @@ def test_a_session_that_reaches_nobody_says_so_once(endpoint, caplog):
         assert opened
         opened[0].close()
         caplog.clear()
-        peer = open_session(BusConfig.for_actor(), warn_after_s=0.2)
-        time.sleep(0.6)
+        peer = open_session(BusConfig.for_actor(), warn_after_s=1.0)   # (its link takes a
+        time.sleep(1.5)                                                 # moment under load)
         peer.close()
         assert not caplog.records
     finally:

@@ -92,10 +92,13 @@ from pad.actors.runtime import serve
 from pad.bus import BusConfig
 
 async def run(node, cfg):
+    if {graceful}:
+        node.keep_stops_graceful()            # (the recorder's start: its file)
     print("starting", flush=True)
     t = time.monotonic()
     while time.monotonic() - t < {start_s}:   # a start that holds the loop (no await)
         sum(range(1000))
+    print("started", flush=True)
     await node.ready()
     print("ready", flush=True)
     while not node.stopping:
@@ -109,12 +112,14 @@ sys.exit(asyncio.run(serve(run, None, name="slow", kind="slow", bus=BusConfig.fo
 """
 
 
-@pytest.mark.parametrize("start_s", [60, 0.2])
-def test_a_stop_during_a_long_start_ends_the_actor_at_once(router, start_s):
+@pytest.mark.parametrize("start_s, graceful", [(60, False), (0.2, False), (3, True)])
+def test_a_stop_during_a_long_start_ends_the_actor_at_once(router, start_s, graceful):
     """SIGTERM while an actor's start holds its event loop (the executor learning its skills):
     the loop's handler would run only once that computation returned, so until the actor is
-    ready a stop ends it at once, exit 0; once ready, the stop is the loop's (graceful, 0)."""
-    p = subprocess.Popen([sys.executable, "-c", _SLOW_START.format(start_s=start_s)],
+    ready a stop ends it at once, exit 0; once ready, the stop is the loop's (graceful, 0). An
+    actor that keeps its stops graceful (the recorder) finishes its start first."""
+    p = subprocess.Popen([sys.executable, "-c", _SLOW_START.format(start_s=start_s,
+                                                                    graceful=graceful)],
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT)
     try:
         want = "starting" if start_s > 1 else "ready"
@@ -125,8 +130,9 @@ def test_a_stop_during_a_long_start_ends_the_actor_at_once(router, start_s):
         p.wait(30)   # (its start alone would take 60 s: before, it ran to the end of it)
     finally:
         p.kill()
-    err = p.stderr.read()
+    err, out = p.stderr.read(), p.stdout.read()
     assert p.returncode == 0 and "Traceback" not in err, (p.returncode, err)
+    assert ("started" in out) == graceful or start_s < 1, out
 
 
 def _launch(graph_text: str, endpoint: str):
