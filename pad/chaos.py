@@ -161,7 +161,7 @@ def flood(count: int, seed: int, out: Path, progress=None, realtime: bool = True
     g = graph(out / "flooded")
     subs = subscriptions(g)
     targets = flood_targets(subs)
-    from pad.launcher import default_endpoint
+    from pad.launcher import default_endpoint, failed_actors
 
     endpoint = g.endpoint or default_endpoint()
     flooder = Flooder(endpoint, targets, count, seed, over_s if realtime else 0.0)
@@ -186,7 +186,7 @@ def flood(count: int, seed: int, out: Path, progress=None, realtime: bool = True
            "every_rejection_counted": all(rejected[n] - clean_rej[n] == expected[n]
                                           for n in subs),
            "restarts": sum(a["restarts"] for a in actors.values()),
-           "died": sorted(n for n, a in actors.items() if a["exit_code"] not in (0, -15, None)),
+           "died": failed_actors(summary),
            "figures_unchanged": all(same.values()), "changed": [k for k, v in same.items()
                                                                 if not v],
            "clean": {k: clean.get(k) for k in COMPARED},

@@ -148,7 +148,9 @@ def cmd_up(args) -> int:
                         table=not args.no_table and sys.stdout.isatty())
     if args.json:
         _print_json_last(summary)
-    failed = [n for n, a in summary["actors"].items() if a["exit_code"] not in (0, -15, None)]
+    from pad.launcher import failed_actors
+
+    failed = failed_actors(summary)
     return 1 if failed else 0
 
 

@@ -212,6 +212,7 @@ def check_replay_source(source: Path) -> list:
 
 def run_demo(args) -> int:
     from pad.cli import UserError, _console, check_out_folder, run_graph
+    from pad.launcher import failed_actors
     from pad.core.anthropometry import subject_set
     from pad.recording import read_raw, valid_rows
 
@@ -442,8 +443,7 @@ def run_demo(args) -> int:
                           "rejected": rejected, "restarts": restarts, "recording": str(rrd),
                           "rejected_by": {n: a["rejected"] for n, a in summary["actors"].items()},
                           "blocked_s": {n: a["blocked_s"] for n, a in summary["actors"].items()},
-                          "died": sorted(n for n, a in summary["actors"].items()
-                                         if a["exit_code"] not in (0, -15, None)),
+                          "died": failed_actors(summary),
                           "degraded": [{"input": d.input, "problem": d.problem,
                                         "recovered": d.recovered} for d in degraded],
                           "killed": killed,

@@ -72,6 +72,7 @@ class Child:
     peak_rss_kb: int = 0         # the process's high-water resident set (VmHWM), last seen
     cpu_s: float = 0.0           # [s] user + system CPU of the running process, last seen
     cpu_before_s: float = 0.0    # [s] … and of its crashed predecessors (each as last seen)
+    killed_at_stop: bool = False   # still running STOP_GRACE_S after the stop's SIGTERM: killed
 
     @property
     def cpu_total_s(self) -> float:
@@ -362,7 +363,9 @@ class Launcher:
             try:
                 c.proc.wait(max(0.0, deadline - time.monotonic()))
             except subprocess.TimeoutExpired:
-                log.error("actor %s ignored SIGTERM; killing it", c.spec.name)
+                log.warning("actor %s still running %.0f s after SIGTERM (a computation holding "
+                            "its loop?); killing it", c.spec.name, STOP_GRACE_S)
+                c.killed_at_stop = True
                 c.proc.kill()
                 c.proc.wait()
         for c in self.children.values():
@@ -422,12 +425,21 @@ class Launcher:
                        "peak_rss_mb": round(c.peak_rss_kb / 1024, 1),
                        "cpu_s": None if c.spec.remote else round(c.cpu_total_s, 2),
                        "unresponsive": c.unresponsive_since is not None,
+                       "killed_at_stop": c.killed_at_stop,
                        # a restart's state rebuild from the recorder's history (bus.history)
                        "rebuilt_s": _figure(c.status, "rebuilt_s"),
                        "caught_up_s": _figure(c.status, "caught_up_s"),
                        "blocked_s": _figure(c.status, "blocked_s")}
                 for name, c in self.children.items()},
         }
+
+
+def failed_actors(summary: dict) -> list[str]:
+    """The actors of a launcher's summary that failed: exited with an error or died of a signal
+    other than the stop's SIGTERM (one killed for outlasting the stop's grace period was slow to
+    stop, not failed: ``killed_at_stop``, and the launcher's warning)."""
+    return sorted(n for n, a in summary["actors"].items()
+                  if a["exit_code"] not in (0, -15, None) and not a.get("killed_at_stop"))
 
 
 def _figure(status: S.Status | None, name: str) -> float | None:

@@ -135,6 +135,28 @@ def test_a_stop_during_a_long_start_ends_the_actor_at_once(router, start_s, grac
     assert ("started" in out) == graceful or start_s < 1, out
 
 
+def test_an_actor_slow_to_stop_is_killed_and_not_counted_as_failed(monkeypatch):
+    """An actor still busy STOP_GRACE_S after the stop's SIGTERM is killed; the summary says so
+    (``killed_at_stop``) and does not count it as failed (`pad up`'s exit code, the demo's and
+    the flood's "died")."""
+    import pad.launcher as L
+
+    launcher = L.Launcher(parse_graph("[actors.ticker]\n", "t.toml"), endpoint="tcp/127.0.0.1:9")
+    child = launcher.children["ticker"]
+    child.proc = subprocess.Popen([sys.executable, "-c", "import signal, time; signal.signal("
+                                   "signal.SIGTERM, signal.SIG_IGN); print('up', flush=True); "
+                                   "time.sleep(60)"], stdout=subprocess.PIPE, text=True)
+    assert child.proc.stdout.readline().strip() == "up"
+    monkeypatch.setattr(L, "STOP_GRACE_S", 0.5)
+    launcher._stop_all()
+    assert child.killed_at_stop and child.exit_code == -signal.SIGKILL
+    summary = launcher.summary(1.0)
+    assert summary["actors"]["ticker"]["killed_at_stop"] is True
+    assert L.failed_actors(summary) == []
+    child.killed_at_stop = False   # the same exit without the stop: a failure
+    assert L.failed_actors(launcher.summary(1.0)) == ["ticker"]
+
+
 def _launch(graph_text: str, endpoint: str):
     return launch_in_thread(parse_graph(graph_text, "test.toml"), endpoint)
 
