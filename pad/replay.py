@@ -42,7 +42,7 @@ def run_replay(session: zenoh.Session, p: ReplayPlan, *, speed: float | None = 1
                loop: bool = False, wait_subscribers_s: float = 2.0,
                should_stop=lambda: False, on_no_subscriber=None) -> int:
     """Publish the plan; ``speed`` None = as fast as possible. Returns messages sent.
-    Each key's first message waits up to ``wait_subscribers_s`` for a subscriber; then
+    It starts once every key has a subscriber, or after ``wait_subscribers_s``; then
     ``on_no_subscriber(keys)`` is called once with the keys that still have none (they are sent
     anyway: a subscriber may come later)."""
     pubs = {k: raw_publisher(session, k) for k in dict.fromkeys(r.key for r in p.rows)}
