@@ -212,14 +212,14 @@ class ActionHMMs:
             mu, sd = g_mu[list(feats)], g_sd[list(feats)]
             Z = (np.concatenate(segs)[:, list(feats)] - mu) / sd
             lengths = [len(s) for s in segs]
-            rs = np.random.RandomState((self.seed + j) % 2 ** 32)   # numpy's range; the same
-            #                                                      seeds below 2**32 - j
+            seed_j = (self.seed + j) % 2 ** 32   # numpy's range; the same seeds below 2**32 - j
+            rs = np.random.RandomState(seed_j)
             if self.emission == "categorical":
                 if shared is not None:
                     centers = shared
                 else:
                     centers = KMeans(self.n_symbols, n_init=4,
-                                     random_state=(self.seed + j) % 2 ** 32).fit(Z).cluster_centers_
+                                     random_state=seed_j).fit(Z).cluster_centers_
                 d2 = ((Z[:, None] - centers[None]) ** 2).sum(-1)
                 sym = d2.argmin(1).reshape(-1, 1)
                 # per-action codebooks: the quantisation error is part of the emission (a frame

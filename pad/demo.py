@@ -308,13 +308,13 @@ def run_demo(args) -> int:
     t0 = time.monotonic()
     summary = run_graph(g, table=console.is_terminal, on_launch=killer and killer.arm)
     wall = time.monotonic() - t0
+    stopped = bool(summary.get("stop_requested"))   # Ctrl-C / SIGTERM cut the run short
     if not rrd.is_file():
-        if summary.get("stop_requested"):
+        if stopped:
             console.print("pad demo: stopped before the recording began; nothing to report")
             return 130
         console.print(f"[red]pad demo: the recorder wrote no {rrd}[/] (see its log above)")
         return 1
-    stopped = bool(summary.get("stop_requested"))   # Ctrl-C / SIGTERM cut the run short
     killed = killer.report(summary) if killer else None
     if killed:
         console.print(f"[yellow]kill -9[/]: {killed['text']}")

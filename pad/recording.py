@@ -287,6 +287,8 @@ def _read_cut_short(path: Path) -> list | None:
     """The chunks of ``path``'s whole messages when it is cut inside one or inside its footer
     (else None): read from a copy of that prefix, with one warning."""
     import logging
+    import os
+    import shutil
     import tempfile
 
     try:
@@ -303,22 +305,19 @@ def _read_cut_short(path: Path) -> list | None:
         return None
     with tempfile.TemporaryDirectory(prefix="pad-rrd-") as tmp:
         part = Path(tmp) / path.name
-        with open(path, "rb") as src, open(part, "wb") as dst:
-            remaining = keep
-            while remaining:
-                block = src.read(min(remaining, 1 << 22))
-                if not block:
-                    return None
-                dst.write(block)
-                remaining -= len(block)
         try:
+            shutil.copyfile(path, part)
+            os.truncate(part, keep)
             chunks = _read_chunks(part)
         except Exception:
             return None
-    logging.getLogger("pad.recording").warning(
-        "%s: its footer (the index after the last message) is cut; every message read" if footer
-        else "%s is cut short: read up to its last whole message (%d of %d bytes; the %d bytes "
-        "after it left out)", *((path,) if footer else (path, keep, size, size - keep)))
+    log = logging.getLogger("pad.recording")
+    if footer:
+        log.warning("%s: its footer (the index after the last message) is cut; every message "
+                    "read", path)
+    else:
+        log.warning("%s is cut short: read up to its last whole message (%d of %d bytes; the %d "
+                    "bytes after it left out)", path, keep, size, size - keep)
     return chunks
 
 
