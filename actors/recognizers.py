@@ -14,6 +14,7 @@ key out ``pad/recog/objects``.
 """
 from __future__ import annotations
 
+import asyncio
 from dataclasses import dataclass
 
 import numpy as np
@@ -236,7 +237,8 @@ class ObjectsConfig:
 
 async def run_objects(node: Node, cfg: ObjectsConfig) -> None:
     from pad.core.bayes import class_posterior
-    from pad.core.objects import SceneMemory, TemplateLibrary, recognize_with_memory
+    from pad.core.objects import (RecognitionStopped, SceneMemory, TemplateLibrary,
+                                  recognize_with_memory)
     from pad.core.tracking import ObjectTracks
     from pad.evals.cli import OBJECT_CONFUSION, load_object_context
     from pad.sims import rgbd, scans
@@ -257,21 +259,27 @@ async def run_objects(node: Node, cfg: ObjectsConfig) -> None:
     def complete() -> bool:
         return all(len(views.get(n, ())) >= k for n, k in wanted.items())
 
-    def scene(key, hdr, msg):
+    async def scene(key, hdr, msg) -> bool:
         # one detection message per scene cloud, so the action recognizer's sensor-time merge
         # advances at the cloud rate: recognized in this cloud, or (skipped: the last scan's
-        # slot is still running) the tracks as they stand
+        # slot is still running) the tracks as they stand. The search runs in a thread, so the
+        # heartbeat goes on and a stop is heard within a template's hypotheses; False if stopped
         fresh = hdr.t_src >= state["next_t"]
         if fresh:
+            if node.stopping:
+                return False
             state["next_t"] = hdr.t_src + int(cfg.scan_every_s * 1e9)
             memory = SceneMemory() if state["scans"] % cfg.search_every == 0 else state["memory"]
             state["scans"] += 1
             try:
-                dets, state["memory"] = recognize_with_memory(
-                    msg.xyz, msg.rgb, msg.T_world_camera, lib, memory, seed=cfg.seed)
+                dets, state["memory"] = await asyncio.to_thread(
+                    recognize_with_memory, msg.xyz, msg.rgb, msg.T_world_camera, lib, memory,
+                    seed=cfg.seed, should_stop=lambda: node.stopping)
+            except RecognitionStopped:
+                return False
             except ValueError as e:
                 node.reject(S.SchemaError(str(e), key=key, schema=msg.SCHEMA))
-                return
+                return True
             state["live"] = tracks.update(dets, msg.xyz, msg.T_world_camera, lib)
         live = state["live"]
         post = np.array([class_posterior(ctx.classes.index(t.cls), ctx.p_decided)
@@ -284,8 +292,10 @@ async def run_objects(node: Node, cfg: ObjectsConfig) -> None:
             fitness=np.clip(np.array([t.fitness for t in live], float), 0, 1),
             rmse=np.array([t.rmse for t in live], float), vocabulary=list(ctx.classes),
             posterior=post, fresh=fresh), t_src=hdr.t_src)
+        return True
 
-    def handle(key, hdr, msg):
+    async def handle(key, hdr, msg) -> bool:
+        """Take one message; False if a stop cut its scene's recognition short."""
         if msg.mode == "template":
             # the Lazy Susan protocol of 4.3.1: views at equal turns, 2 or 4 by symmetry
             try:
@@ -294,11 +304,11 @@ async def run_objects(node: Node, cfg: ObjectsConfig) -> None:
                 lib.add_view(msg.label, msg.xyz, msg.rgb, msg.T_world_camera, T_wo)
             except ValueError as e:
                 node.reject(S.SchemaError(str(e), key=key, schema=msg.SCHEMA, field="label"))
-                return
+                return True
             views.setdefault(msg.label, set()).add(msg.view)
             if complete():
                 node.models_ready()     # a demonstrator waiting for the templates may begin
-            return
+            return True
         if not complete() or waiting:   # the Lazy Susan views are still coming, or scenes
             waiting.append((key, hdr, msg))   # held for them are still being worked off
             if len(waiting) == 10 and not complete():   # say so once, and what is missing
@@ -306,17 +316,21 @@ async def run_objects(node: Node, cfg: ObjectsConfig) -> None:
                 node.reject(S.SchemaError(
                     f"10 scene clouds held: no Lazy Susan views yet of {', '.join(missing)} "
                     "(parameter 'templates' lists them)", key=key, schema=msg.SCHEMA))
-            return
-        scene(key, hdr, msg)
+            return True
+        return await scene(key, hdr, msg)
 
-    async for key, hdr, msg in node.messages():
-        handle(key, hdr, msg)
+    # a stop ends the work at once: the queue's scenes would each cost seconds, for nobody
+    async for key, hdr, msg in node.messages(drain_on_stop=False):
+        if not await handle(key, hdr, msg):
+            return
         # the held scenes one at a time, the inbox taken between them: a backlog of tens of
         # seconds must not stall Zenoh's thread on a full inbox (its lease would lapse and the
-        # link close, losing what was in flight) nor the heartbeat
+        # link close, losing what was in flight)
         while waiting and complete():
-            scene(*waiting.pop(0))
+            if not await scene(*waiting.pop(0)):
+                return
             for item in node.drain():
-                handle(*item)
+                if not await handle(*item):
+                    return
             if not await node.sleep(0):   # stopped: the held scenes are not recognized
                 return

@@ -15,7 +15,8 @@ A :class:`Node` is the actor's handle on the bus:
   (messages waiting for another stream, an open step) releases it then, while the graph still
   runs, instead of at stop.
 - ``node.stopping`` turns true on SIGINT/SIGTERM; ``messages()`` then ends after the samples
-  already queued, and ``await node.sleep(dt)`` returns False.
+  already queued (at once with ``drain_on_stop=False``), and ``await node.sleep(dt)`` returns
+  False.
 
 The runner publishes a heartbeat on ``pad/status/<actor>`` every 0.5 s and a last one on stop,
 then undeclares everything and closes the session.
@@ -213,15 +214,20 @@ class Node:
             key, lambda q: loop.call_soon_threadsafe(queue.put_nowait, q)))
         return queue
 
-    async def messages(self, idle_s: float | None = None
+    async def messages(self, idle_s: float | None = None, *, drain_on_stop: bool = True
                        ) -> AsyncIterator[tuple[str | None, S.Header | None, Any]]:
         """Decoded messages in arrival order, until stop (the queue is drained first).
 
         With ``idle_s``, ``(None, None, None)`` is yielded whenever nothing came for that long,
         so an actor can do periodic work (the recorder flushes) without a second task.
+        ``drain_on_stop=False`` ends at a stop without what is still queued: for an actor whose
+        every message costs seconds (the object recognizer's scenes), which would otherwise
+        work off a backlog nobody will read before it stopped.
         """
         inbox = self.inbox
         while True:
+            if not drain_on_stop and self._stop.is_set():
+                return
             try:
                 item = self._next_item()
             except IndexError:

@@ -27,6 +27,7 @@ detections.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Callable
 
 import numpy as np
 import open3d as o3d
@@ -35,7 +36,7 @@ from scipy.spatial import cKDTree
 from . import pointcloud as pc
 
 __all__ = ["Template", "TemplateLibrary", "Detection", "RecognizerConfig", "recognize",
-           "segment_scene", "ObjectPosterior", "calibrate", "manipulated_object", "NOT_DETECTED"]
+           "recognize_with_memory", "RecognitionStopped", "SceneMemory", "segment_scene", "ObjectPosterior", "calibrate", "manipulated_object", "NOT_DETECTED"]
 
 from .hmm import NOT_DETECTED  # noqa: E402  the one spelling of "not detected"
 
@@ -749,10 +750,16 @@ def recognize(scene_xyz: np.ndarray, scene_rgb: np.ndarray, T_world_camera: np.n
                                  seed=seed, config=config)[0]
 
 
+class RecognitionStopped(Exception):
+    """:func:`recognize_with_memory` was asked to stop (its ``should_stop`` said so) before it
+    had searched every cluster: there is no result for the scene."""
+
+
 def recognize_with_memory(scene_xyz: np.ndarray, scene_rgb: np.ndarray,
                           T_world_camera: np.ndarray, library: TemplateLibrary,
                           memory: SceneMemory, *, seed: int = 0,
-                          config: RecognizerConfig = RecognizerConfig()
+                          config: RecognizerConfig = RecognizerConfig(),
+                          should_stop: Callable[[], bool] | None = None
                           ) -> tuple[list[Detection], SceneMemory]:
     """:func:`recognize` helped by the last scan's ``memory``; returns the detections and the
     memory for the next scan.
@@ -766,7 +773,13 @@ def recognize_with_memory(scene_xyz: np.ndarray, scene_rgb: np.ndarray,
     ``memory.empty`` (:func:`_same_points`) is not searched again. What is left is searched with
     every template as :func:`recognize` does. (A resting object is re-verified, not re-recognized
     — its class is not compared with the other templates again — so a caller should search
-    without a memory now and then: ``SceneMemory()``.)"""
+    without a memory now and then: ``SceneMemory()``.)
+
+    ``should_stop``, if given, is asked before each remembered object's confirmation and each
+    template's hypotheses (a fraction of a second each; a whole scene takes seconds): when it
+    says True, :class:`RecognitionStopped` is raised, and the scene has no result. Asking it
+    changes nothing else, so a run that is not stopped gives the same detections."""
+    stop = should_stop or (lambda: False)
     xyz = np.asarray(scene_xyz, float)
     if xyz.ndim != 2 or xyz.shape[1] != 3:
         raise ValueError(f"scene_xyz must have shape (N, 3), got {xyz.shape}")
@@ -800,6 +813,8 @@ def recognize_with_memory(scene_xyz: np.ndarray, scene_rgb: np.ndarray,
         t, T = library.template(name), T_cw @ np.asarray(T_wo, float)
         if abs(plane.height(T[None, :3, 3])[0]) > PRIOR_REST or _rest_on(T, plane) is None:
             continue    # not resting on the table: in the hand, on the assembly — search it
+        if stop():
+            raise RecognitionStopped("stopped while confirming the remembered objects")
         found = _confirm(t, T, P, B, free, plane, scene, config)
         if found is not None:
             h, region = found
@@ -844,6 +859,8 @@ def recognize_with_memory(scene_xyz: np.ndarray, scene_rgb: np.ndarray,
                 ext = np.ptp(P[region][same], axis=0).max()
                 if t.size.max() > 3 * ext + 0.03 or t.size[2] > 2 * top + 0.03:
                     continue
+                if stop():
+                    raise RecognitionStopped(f"stopped while searching cluster {int(c)}")
                 h = _hypotheses(t, P[region], C[region], B[region], same, anchor, plane, scene,
                                 config, seed + 1000 * int(c) + k, cache)
                 if h is not None and h.ok and (best is None or h.score > best[1].score):

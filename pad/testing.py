@@ -108,8 +108,10 @@ class FakeNode:
         self.counters.degraded += 0 if recovered else 1
         self.degradations.append((what, problem, recovered))
 
-    async def messages(self, idle_s: float | None = None):
+    async def messages(self, idle_s: float | None = None, *, drain_on_stop: bool = True):
         for item in self._script:
+            if self._stop and not drain_on_stop:
+                return
             yield item
         self._stop = True
 

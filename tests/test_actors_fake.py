@@ -68,6 +68,59 @@ def test_object_recognizer_works_off_scenes_held_for_the_templates_in_order():
     assert rejected_after == [1] and node.counters.rejected == 1
 
 
+def test_object_recognizer_stops_mid_scene_and_leaves_the_queued_scenes():
+    """A stop is heard inside a scene's search (it runs in a thread that asks ``stopping``
+    between templates) and the scenes still queued are not worked off: each costs seconds, and
+    a Ctrl-C'd demo waited for them (7.8–12.3 s, the launcher killing the actor at 10 s)."""
+    from pad.actors import recognizers, sensors
+    from pad.sims import rgbd
+
+    class StopsAt(FakeNode):
+        """``stopping`` turns true at its ``at``-th read (or on request)."""
+        def __init__(self, inputs, at):
+            super().__init__(inputs)
+            self.at, self.reads = at, 0
+
+        @property
+        def stopping(self):
+            self.reads += 1
+            if self.reads >= self.at:
+                self._stop = True
+            return self._stop
+
+    views = run_actor(sensors.run_rgbd, sensors.Config(rgbd_mode="template",
+                                                       objects="red board"), [])
+    templates = [("pad/sensor/templates", m, i) for i, (_, m)
+                 in enumerate(views.outputs["pad/sensor/cloud"])]
+    cam = rgbd.RGBDCamera(320, 240)
+    T_wc = rgbd.scene_camera()
+    try:
+        cam.add_object("red board")
+        cam.place("red board", [0.52, 0.06, rgbd.TABLE_HEIGHT], [0, 0, 0.34, 0.94])
+        xyz, rgb = cam.capture(T_wc, np.random.default_rng(1))
+    finally:
+        cam.close()
+    scene = S.PointCloud(xyz=xyz, rgb=rgb, T_world_camera=T_wc, mode="scene", view=0)
+    scenes = [("pad/sensor/cloud", scene, k * int(3e9)) for k in (1, 2, 3)]
+    cfg = recognizers.ObjectsConfig(templates="red board")
+    # never stopped: every scene recognized; the first scene alone says how often it asks
+    whole = StopsAt(templates + scenes, at=10**9)
+    asyncio.run(recognizers.run_objects(whole, cfg))
+    assert [m.classes for _, m in whole.outputs["pad/recog/objects"]] == [["red board"]] * 3
+    first = StopsAt(templates + scenes[:1], at=10**9)
+    asyncio.run(recognizers.run_objects(first, cfg))
+    assert first.reads >= 2                # one before the search, at least one inside it
+    # stopped at the first scene's second read, inside its search: nothing published, the two
+    # queued scenes left
+    mid = StopsAt(templates + scenes, at=2)
+    asyncio.run(recognizers.run_objects(mid, cfg))
+    assert mid.outputs["pad/recog/objects"] == [] and mid.reads == 2
+    # stopped once the first scene is out: the queue's other two are not recognized
+    after = StopsAt(templates + scenes, at=first.reads + 1)
+    asyncio.run(recognizers.run_objects(after, cfg))
+    assert len(after.outputs["pad/recog/objects"]) == 1
+
+
 def test_scanner_answers_a_request_that_came_during_the_part_scans():
     """The scanner takes its inbox between the part models' scans (seconds of work must not
     block Zenoh's thread on a full inbox); a scan request taken then is answered after the

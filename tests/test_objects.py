@@ -266,6 +266,37 @@ def test_scene_memory_confirms_resting_objects_and_skips_unchanged_empty_cluster
                    for d in dets)
 
 
+def test_a_recognition_asked_to_stop_ends_within_the_scene_and_asking_changes_nothing(world):
+    """``should_stop`` is asked between the remembered objects' confirmations and before each
+    template's hypotheses: a scene is several of them, so a stop is heard inside one. When it
+    says True the scene has no result (RecognitionStopped); when it never does, the detections
+    are exactly those of a run without it."""
+    cam, lib = world
+    T_wc = rgbd.scene_camera()
+    cam.place("red board", [0.50, 0.08, rgbd.TABLE_HEIGHT], [0, 0, np.sin(0.2), np.cos(0.2)])
+    cam.place("hammer", [0.45, -0.15, rgbd.TABLE_HEIGHT])
+    try:
+        xyz, rgb = cam.capture(T_wc, np.random.default_rng(20))
+    finally:
+        for n in ("red board", "hammer"):
+            cam.hide(n)
+    asked = []
+    dets, memory = OB.recognize_with_memory(xyz, rgb, T_wc, lib, OB.SceneMemory(), seed=0,
+                                            should_stop=lambda: asked.append(1) and False)
+    plain, _ = OB.recognize_with_memory(xyz, rgb, T_wc, lib, OB.SceneMemory(), seed=0)
+    assert [(d.name, d.T_world_object.tolist()) for d in dets] == [
+        (d.name, d.T_world_object.tolist()) for d in plain]
+    assert sorted(d.name for d in dets) == ["hammer", "red board"] and len(asked) >= 2
+    for after in (1, len(asked) - 1):    # stopped at the second ask, and at the last
+        calls = []
+        with pytest.raises(OB.RecognitionStopped, match="stopped while"):
+            OB.recognize_with_memory(xyz, rgb, T_wc, lib, OB.SceneMemory(), seed=0,
+                                     should_stop=lambda: calls.append(1) or len(calls) > after)
+        assert len(calls) == after + 1          # nothing was searched after the stop
+    with pytest.raises(OB.RecognitionStopped, match="confirming the remembered"):
+        OB.recognize_with_memory(xyz, rgb, T_wc, lib, memory, seed=0, should_stop=lambda: True)
+
+
 def test_same_points_tells_a_rescan_from_a_changed_set():
     rng = np.random.default_rng(0)
     block = np.c_[rng.uniform(0, 0.05, (400, 2)), np.full(400, 0.02)]
