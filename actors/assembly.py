@@ -120,11 +120,13 @@ async def run_scanner(node: Node, cfg: ScannerConfig) -> None:
                 take(hdr, msg)                    # scanning must not block Zenoh's thread
             if not await node.sleep(0):           # a stop between scans ends it, not the
                 return                            # serve's grace period 5 s later
-        while requests:
+        # the requests queued one at a time, a stop heard between them (a scan is 1–3 s; at
+        # --speed max a Ctrl-C'd demo waited for six of them)
+        while requests and not node.stopping:
             scan_assembly(*requests.pop(0))
-        async for _key, hdr, msg in node.messages():
+        async for _key, hdr, msg in node.messages(drain_on_stop=False):
             take(hdr, msg)
-            while requests:
+            while requests and not node.stopping:
                 scan_assembly(*requests.pop(0))
     finally:
         cam.close()

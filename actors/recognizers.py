@@ -14,7 +14,6 @@ key out ``pad/recog/objects``.
 """
 from __future__ import annotations
 
-import asyncio
 from dataclasses import dataclass
 
 import numpy as np
@@ -259,11 +258,12 @@ async def run_objects(node: Node, cfg: ObjectsConfig) -> None:
     def complete() -> bool:
         return all(len(views.get(n, ())) >= k for n, k in wanted.items())
 
-    async def scene(key, hdr, msg) -> bool:
+    def scene(key, hdr, msg) -> bool:
         # one detection message per scene cloud, so the action recognizer's sensor-time merge
         # advances at the cloud rate: recognized in this cloud, or (skipped: the last scan's
-        # slot is still running) the tracks as they stand. The search runs in a thread, so the
-        # heartbeat goes on and a stop is heard within a template's hypotheses; False if stopped
+        # slot is still running) the tracks as they stand. A stop is heard within the search,
+        # between templates (it takes seconds, holding the loop: the launcher reads the stale
+        # heartbeat as busy, as it must); False if stopped
         fresh = hdr.t_src >= state["next_t"]
         if fresh:
             if node.stopping:
@@ -272,9 +272,9 @@ async def run_objects(node: Node, cfg: ObjectsConfig) -> None:
             memory = SceneMemory() if state["scans"] % cfg.search_every == 0 else state["memory"]
             state["scans"] += 1
             try:
-                dets, state["memory"] = await asyncio.to_thread(
-                    recognize_with_memory, msg.xyz, msg.rgb, msg.T_world_camera, lib, memory,
-                    seed=cfg.seed, should_stop=lambda: node.stopping)
+                dets, state["memory"] = recognize_with_memory(
+                    msg.xyz, msg.rgb, msg.T_world_camera, lib, memory, seed=cfg.seed,
+                    should_stop=lambda: node.stopping)
             except RecognitionStopped:
                 return False
             except ValueError as e:
@@ -294,7 +294,7 @@ async def run_objects(node: Node, cfg: ObjectsConfig) -> None:
             posterior=post, fresh=fresh), t_src=hdr.t_src)
         return True
 
-    async def handle(key, hdr, msg) -> bool:
+    def handle(key, hdr, msg) -> bool:
         """Take one message; False if a stop cut its scene's recognition short."""
         if msg.mode == "template":
             # the Lazy Susan protocol of 4.3.1: views at equal turns, 2 or 4 by symmetry
@@ -317,20 +317,20 @@ async def run_objects(node: Node, cfg: ObjectsConfig) -> None:
                     f"10 scene clouds held: no Lazy Susan views yet of {', '.join(missing)} "
                     "(parameter 'templates' lists them)", key=key, schema=msg.SCHEMA))
             return True
-        return await scene(key, hdr, msg)
+        return scene(key, hdr, msg)
 
     # a stop ends the work at once: the queue's scenes would each cost seconds, for nobody
     async for key, hdr, msg in node.messages(drain_on_stop=False):
-        if not await handle(key, hdr, msg):
+        if not handle(key, hdr, msg):
             return
         # the held scenes one at a time, the inbox taken between them: a backlog of tens of
         # seconds must not stall Zenoh's thread on a full inbox (its lease would lapse and the
         # link close, losing what was in flight)
         while waiting and complete():
-            if not await scene(*waiting.pop(0)):
+            if not scene(*waiting.pop(0)):
                 return
             for item in node.drain():
-                if not await handle(*item):
+                if not handle(*item):
                     return
             if not await node.sleep(0):   # stopped: the held scenes are not recognized
                 return

@@ -113,6 +113,7 @@ class Node:
         self._sources_finished = False
         self._replaced = replaced_keys(session)
         self._stop = asyncio.Event()
+        self._signalled = False     # a stop signal came (set by the handler, before the loop runs)
         self._wait_for_start = wait_for_start
         self._t0 = time.monotonic()
         self.state = "starting"
@@ -226,7 +227,7 @@ class Node:
         """
         inbox = self.inbox
         while True:
-            if not drain_on_stop and self._stop.is_set():
+            if not drain_on_stop and self.stopping:
                 return
             try:
                 item = self._next_item()
@@ -556,7 +557,9 @@ class Node:
 
     @property
     def stopping(self) -> bool:
-        return self._stop.is_set()
+        """True once a stop is requested: at once after SIGINT/SIGTERM, even while the actor's
+        code computes holding the loop (a long computation can ask it between its parts)."""
+        return self._signalled or self._stop.is_set()
 
     def request_stop(self) -> None:
         self._stop.set()
@@ -579,7 +582,7 @@ class Node:
                 pass
         else:
             await asyncio.sleep(0)
-        return not self._stop.is_set()
+        return not self.stopping
 
     def status(self) -> S.Status:
         muted = sum(p.muted for p in self._pubs)
@@ -742,9 +745,21 @@ async def serve(run: RunFn, cfg: Any, *, name: str, kind: str, bus: BusConfig,
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, _stop_before_ready)
 
+    def on_stop_signal(signum, frame) -> None:
+        # a plain handler, not the loop's (loop.add_signal_handler): Python runs it between two
+        # bytecodes of the main thread, so code computing for seconds while it holds the loop (a
+        # scene's recognition) hears the stop through ``node.stopping`` at once; the loop's stop
+        # event follows as soon as the loop runs (what asyncio's own handler does: a callback
+        # and a write to the loop's self-pipe)
+        node._signalled = True
+        try:
+            loop.call_soon_threadsafe(node.request_stop)
+        except RuntimeError:    # the loop has closed: the actor is ending anyway
+            pass
+
     def graceful_stop() -> None:
         for sig in (signal.SIGINT, signal.SIGTERM):
-            loop.add_signal_handler(sig, node.request_stop)
+            signal.signal(sig, on_stop_signal)
 
     node._on_ready = graceful_stop
     beat = asyncio.ensure_future(node.heartbeat())

@@ -69,9 +69,9 @@ def test_object_recognizer_works_off_scenes_held_for_the_templates_in_order():
 
 
 def test_object_recognizer_stops_mid_scene_and_leaves_the_queued_scenes():
-    """A stop is heard inside a scene's search (it runs in a thread that asks ``stopping``
-    between templates) and the scenes still queued are not worked off: each costs seconds, and
-    a Ctrl-C'd demo waited for them (7.8–12.3 s, the launcher killing the actor at 10 s)."""
+    """A stop is heard inside a scene's search (it asks ``stopping`` between templates) and the
+    scenes still queued are not worked off: each costs seconds, and a Ctrl-C'd demo waited for
+    them (6.7–12.4 s, the launcher killing the actor at 10 s)."""
     from pad.actors import recognizers, sensors
     from pad.sims import rgbd
 

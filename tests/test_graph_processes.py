@@ -135,6 +135,46 @@ def test_a_stop_during_a_long_start_ends_the_actor_at_once(router, start_s, grac
     assert ("started" in out) == graceful or start_s < 1, out
 
 
+_BUSY_WHEN_READY = """
+import asyncio, sys, time
+from pad.actors.runtime import serve
+from pad.bus import BusConfig
+
+async def run(node, cfg):
+    await node.ready()
+    print("ready", flush=True)
+    t = time.monotonic()
+    while time.monotonic() - t < 60:   # one computation holding the loop (a scene's search),
+        sum(range(1000))               # asking between its parts
+        if node.stopping:
+            print("heard the stop", flush=True)
+            return
+
+sys.exit(asyncio.run(serve(run, None, name="busy", kind="busy", bus=BusConfig.for_actor(),
+                           wait_for_start=False)))
+"""
+
+
+def test_a_ready_actor_computing_with_its_loop_held_hears_a_stop_at_once(router):
+    """After ``ready()`` a stop is graceful, and ``node.stopping`` says so at once, even while
+    the actor's code computes without giving its loop a turn (the object recognizer's scene
+    search asks between templates): the loop's own signal handler would have waited for the
+    computation's end."""
+    p = subprocess.Popen([sys.executable, "-c", _BUSY_WHEN_READY], stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE, text=True, cwd=ROOT)
+    try:
+        while "ready" not in p.stdout.readline():
+            assert p.poll() is None, p.stderr.read()
+        time.sleep(0.5)
+        p.send_signal(signal.SIGTERM)
+        p.wait(30)    # (the computation alone would take 60 s)
+    finally:
+        p.kill()
+    err, out = p.stderr.read(), p.stdout.read()
+    assert p.returncode == 0 and "Traceback" not in err, (p.returncode, err)
+    assert "heard the stop" in out, out
+
+
 def test_an_actor_slow_to_stop_is_killed_and_not_counted_as_failed(monkeypatch):
     """An actor still busy STOP_GRACE_S after the stop's SIGTERM is killed; the summary says so
     (``killed_at_stop``) and does not count it as failed (`pad up`'s exit code, the demo's and
