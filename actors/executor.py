@@ -48,7 +48,7 @@ class BusTracker:
     def __init__(self, node, timeout_s: float):
         import queue
 
-        self.timeout_s, self.t = timeout_s, 0
+        self.node, self.timeout_s, self.t = node, timeout_s, 0
         self.q: queue.Queue = queue.Queue()
         self.early: dict[int, S.MarkerPoses] = {}   # readings of a later look (a restart's replay)
         self.truth = node.publisher("pad/truth/robot/objects", S.ObjectPoses)
@@ -77,7 +77,7 @@ class BusTracker:
         for t in sorted(sent & self.early.keys()):
             m = self.early.pop(t)
             got[t] = (m.ids, m.pos, m.quat)
-        while len(got) < n and time.monotonic() < deadline:
+        while len(got) < n and time.monotonic() < deadline and not self.node.stopping:
             try:
                 t, m = self.q.get(timeout=0.1)
             except queue.Empty:
@@ -86,7 +86,7 @@ class BusTracker:
                 got[t] = (m.ids, m.pos, m.quat)
             elif t > self.t:
                 self.early[t] = m
-        if len(got) < n:
+        if len(got) < n and not self.node.stopping:   # (at a stop the markers actor may be gone)
             self.missing += n - len(got)
             log.warning("robot markers: %d of %d frames came back in %.0f s (is the robot "
                         "Xtion's markers actor running?)", len(got), n, self.timeout_s)
@@ -127,7 +127,11 @@ async def run(node: Node, cfg: Config) -> None:
                 else float(res.state_error_mm), state_error_deg=-1.0
                 if res.state_error_deg is None else float(res.state_error_deg)))
 
-        async for key, hdr, msg in node.messages():
+        class Halt:   # what the robot checks at every path point: the e-stop key, or the actor
+            def is_set(self) -> bool:   # stopped (a step runs for seconds holding the loop)
+                return stop.is_set() or node.stopping
+
+        async for key, hdr, msg in node.messages(drain_on_stop=False):
             if isinstance(msg, (S.EmergencyStop, S.MarkerPoses)):
                 continue   # already acted on, on Zenoh's thread
             try:
@@ -143,10 +147,12 @@ async def run(node: Node, cfg: Config) -> None:
                 failed_at = st.index if failed_at is None else failed_at
                 continue
             robot.estop = False
-            robot.stop_event = stop
+            robot.stop_event = Halt()
             res = execute_step(robot, skills, st.index, st.action, st.tool or None, st.part1,
                                st.part2, st.T, bool(st.ambiguous),
                                progress=lambda r, st=st: report(st, r, "running"))
+            if not res.ok and node.stopping and not stop.is_set():
+                res.reason = "stopped: the executor was stopped during the step"
             report(st, res, "done" if res.ok else "failed")
             if not res.ok:
                 failed_at = st.index

@@ -1,6 +1,7 @@
 """Ch. 6 on arrays and in the simulated Baxter: the S' mapping (Eq. 6.6, 6.7), basic actions
 reproduced relative to a part (Eq. 6.5), millimetre IK, a script step executed and repeated until
 its state, the failure reasons, and the executor actor's emergency stop."""
+import asyncio
 import json
 
 import numpy as np
@@ -137,6 +138,37 @@ def test_executor_actor_halts_on_the_emergency_stop():
     prog = [m for _, m in node.outputs["pad/robot/progress"]]
     assert prog and prog[-1].status == "failed" and prog[-1].reason == "emergency stop"
     assert node.rejections and "step_json" in str(node.rejections[0])
+
+
+def test_executor_actor_stopped_mid_step_halts_the_robot_and_leaves_the_queued_steps():
+    """A stop of the actor (SIGINT/SIGTERM: ``node.stopping``) halts the robot at its next path
+    point, as the emergency stop does, and says so; the steps still queued are not executed (a
+    Ctrl-C'd demo waited for the step under way, the launcher killing the executor at 10 s)."""
+    from pad import schemas as S
+    from pad.actors.executor import Config, run
+    from pad.evals.execution import six_step_script
+    from pad.testing import FakeNode
+
+    class StopsAt(FakeNode):
+        def __init__(self, inputs, at):
+            super().__init__(inputs)
+            self.at, self.reads = at, 0
+
+        @property
+        def stopping(self):
+            self.reads += 1
+            self._stop = self._stop or self.reads >= self.at
+            return self._stop
+
+    steps = [S.ScriptStep(index=k, step_json=json.dumps(st.to_dict()), ok=True)
+             for k, st in enumerate(six_step_script().steps[:2])]
+    node = StopsAt([("pad/script/step", m) for m in steps], at=20)
+    asyncio.run(run(node, Config(demos=4, tracker="internal")))
+    prog = [m for _, m in node.outputs["pad/robot/progress"]]
+    assert prog and {m.step for m in prog} == {0}          # step 1 was left in the queue
+    assert prog[-1].status == "failed"
+    assert prog[-1].reason == "stopped: the executor was stopped during the step"
+    assert node.reads == 21     # halted at the 20th, the one that said stop; the 21st asked why
 
 
 def test_bad_steps_are_refused_before_any_motion(skills):
