@@ -14,7 +14,8 @@ A :class:`Node` is the actor's handle on the bus:
   graph's ``stop_when`` sources are done and the rest is idle): an actor holding work back
   (messages waiting for another stream, an open step) releases it then, while the graph still
   runs, instead of at stop.
-- ``node.stopping`` turns true on SIGINT/SIGTERM; ``messages()`` then ends after the samples
+- ``node.stopping`` turns true on SIGINT/SIGTERM, at once, even while the actor's code computes
+  holding the loop (a scene's search asks it between templates); ``messages()`` then ends after the samples
   already queued (at once with ``drain_on_stop=False``), and ``await node.sleep(dt)`` returns
   False.
 
@@ -739,10 +740,12 @@ async def serve(run: RunFn, cfg: Any, *, name: str, kind: str, bus: BusConfig,
     # announced, nothing but its heartbeat is published), so a stop ends it at once, even inside
     # a computation of its start that holds the loop (the executor learning its skills, ~6 s,
     # would otherwise see the loop's handler only after it, and the launcher waits for it). Once
-    # it is ready, a stop is the loop's: its work ends where it is safe to (see ``messages``).
+    # it is ready, a stop is graceful: ``node.stopping`` turns true at once, the loop's stop event
+    # when the loop next runs, and its work ends where it is safe to (see ``messages``).
     # An actor with work to keep before it is ready (the recorder's file) says so first:
     # ``node.keep_stops_graceful()``.
-    for sig in (signal.SIGINT, signal.SIGTERM):
+    before = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM)}
+    for sig in before:
         signal.signal(sig, _stop_before_ready)
 
     def on_stop_signal(signum, frame) -> None:
@@ -810,4 +813,6 @@ async def serve(run: RunFn, cfg: Any, *, name: str, kind: str, bus: BusConfig,
             orphan.cancel()
         node.close()
         session.close()
+        for sig, handler in before.items():   # (as the loop's handlers were removed with it: a
+            signal.signal(sig, handler)        # stop signal in the interpreter's exit is not lost)
     return code
