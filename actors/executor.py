@@ -61,6 +61,7 @@ class BusTracker:
         # the valid ones: they were taken here)
         node.subscribe("pad/sensor/robot_markers", S.MarkerPoses)
         self.missing = 0
+        self.cut_short = False   # a look the actor's stop cut short (its step is "stopped")
 
     def __call__(self, names, pos, quat, hand, n):
         import queue
@@ -86,7 +87,9 @@ class BusTracker:
                 got[t] = (m.ids, m.pos, m.quat)
             elif t > self.t:
                 self.early[t] = m
-        if len(got) < n and not self.node.stopping:   # (at a stop the markers actor may be gone)
+        if len(got) < n and self.node.stopping:   # (at a stop the markers actor may be gone)
+            self.cut_short = True
+        elif len(got) < n:
             self.missing += n - len(got)
             log.warning("robot markers: %d of %d frames came back in %.0f s (is the robot "
                         "Xtion's markers actor running?)", len(got), n, self.timeout_s)
@@ -128,8 +131,13 @@ async def run(node: Node, cfg: Config) -> None:
                 if res.state_error_deg is None else float(res.state_error_deg)))
 
         class Halt:   # what the robot checks at every path point: the e-stop key, or the actor
-            def is_set(self) -> bool:   # stopped (a step runs for seconds holding the loop)
-                return stop.is_set() or node.stopping
+            tripped = False   # stopped (a step runs for seconds holding the loop)
+
+            def is_set(self) -> bool:
+                if stop.is_set():
+                    return True
+                self.tripped = self.tripped or node.stopping
+                return self.tripped
 
         async for key, hdr, msg in node.messages(drain_on_stop=False):
             if isinstance(msg, (S.EmergencyStop, S.MarkerPoses)):
@@ -147,11 +155,14 @@ async def run(node: Node, cfg: Config) -> None:
                 failed_at = st.index if failed_at is None else failed_at
                 continue
             robot.estop = False
-            robot.stop_event = Halt()
+            robot.stop_event = halt = Halt()
+            tracker = robot.marker_source if cfg.tracker == "bus" else None
+            if tracker is not None:
+                tracker.cut_short = False
             res = execute_step(robot, skills, st.index, st.action, st.tool or None, st.part1,
                                st.part2, st.T, bool(st.ambiguous),
                                progress=lambda r, st=st: report(st, r, "running"))
-            if not res.ok and node.stopping and not stop.is_set():
+            if not res.ok and (halt.tripped or tracker is not None and tracker.cut_short):
                 res.reason = "stopped: the executor was stopped during the step"
             report(st, res, "done" if res.ok else "failed")
             if not res.ok:

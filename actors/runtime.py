@@ -506,7 +506,7 @@ class Node:
                 keys.FINISHED, on_finished, history=True)
             self._token = self.session.liveliness().declare_token(keys.ALIVE.format(actor=self.name))
             self.state = "ready"
-            self.keep_stops_graceful()   # (serve: stop signals become the loop's)
+            self.keep_stops_graceful()   # (serve: stop signals become graceful)
 
     async def started(self) -> bool:
         """Wait for the launcher's go; False if stopped first. ``--no-wait`` skips the wait."""
@@ -566,7 +566,8 @@ class Node:
         self._stop.set()
 
     def keep_stops_graceful(self) -> None:
-        """From now on a stop signal is the loop's (graceful), also before :meth:`ready`: for an
+        """From now on a stop signal is graceful (``stopping``, then the loop's stop event), also
+        before :meth:`ready`: for an
         actor whose start has side effects a stop must not cut short (the recorder's file: a
         restarted one moves its predecessor's file aside and writes it back before it is ready).
         Without it, a stop before ready ends the process at once (see :func:`serve`)."""
@@ -813,6 +814,6 @@ async def serve(run: RunFn, cfg: Any, *, name: str, kind: str, bus: BusConfig,
             orphan.cancel()
         node.close()
         session.close()
-        for sig, handler in before.items():   # (as the loop's handlers were removed with it: a
-            signal.signal(sig, handler)        # stop signal in the interpreter's exit is not lost)
+        for sig, handler in before.items():   # the handlers it found: a stop signal after the
+            signal.signal(sig, handler)        # actor is closed ends the process as before serve
     return code

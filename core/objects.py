@@ -36,7 +36,8 @@ from scipy.spatial import cKDTree
 from . import pointcloud as pc
 
 __all__ = ["Template", "TemplateLibrary", "Detection", "RecognizerConfig", "recognize",
-           "recognize_with_memory", "RecognitionStopped", "SceneMemory", "segment_scene", "ObjectPosterior", "calibrate", "manipulated_object", "NOT_DETECTED"]
+           "recognize_with_memory", "RecognitionStopped", "SceneMemory", "segment_scene",
+           "ObjectPosterior", "calibrate", "manipulated_object", "NOT_DETECTED"]
 
 from .hmm import NOT_DETECTED  # noqa: E402  the one spelling of "not detected"
 

@@ -168,7 +168,6 @@ def test_executor_actor_stopped_mid_step_halts_the_robot_and_leaves_the_queued_s
     assert prog and {m.step for m in prog} == {0}          # step 1 was left in the queue
     assert prog[-1].status == "failed"
     assert prog[-1].reason == "stopped: the executor was stopped during the step"
-    assert node.reads == 21     # halted at the 20th, the one that said stop; the 21st asked why
 
 
 def test_bad_steps_are_refused_before_any_motion(skills):

@@ -116,7 +116,7 @@ sys.exit(asyncio.run(serve(run, None, name="slow", kind="slow", bus=BusConfig.fo
 def test_a_stop_during_a_long_start_ends_the_actor_at_once(router, start_s, graceful):
     """SIGTERM while an actor's start holds its event loop (the executor learning its skills):
     the loop's handler would run only once that computation returned, so until the actor is
-    ready a stop ends it at once, exit 0; once ready, the stop is the loop's (graceful, 0). An
+    ready a stop ends it at once, exit 0; once ready, the stop is graceful (0). An
     actor that keeps its stops graceful (the recorder) finishes its start first."""
     p = subprocess.Popen([sys.executable, "-c", _SLOW_START.format(start_s=start_s,
                                                                     graceful=graceful)],
