@@ -14,10 +14,10 @@ A :class:`Node` is the actor's handle on the bus:
   graph's ``stop_when`` sources are done and the rest is idle): an actor holding work back
   (messages waiting for another stream, an open step) releases it then, while the graph still
   runs, instead of at stop.
-- ``node.stopping`` turns true on SIGINT/SIGTERM, at once, even while the actor's code computes
-  holding the loop (a scene's search asks it between templates); ``messages()`` then ends after the samples
-  already queued (at once with ``drain_on_stop=False``), and ``await node.sleep(dt)`` returns
-  False.
+- ``node.stopping`` turns true on SIGINT/SIGTERM, at once, even while the actor's code
+  computes holding the loop (a scene's search asks it between templates); ``messages()`` then
+  ends after the samples already queued (at once with ``drain_on_stop=False``), and
+  ``await node.sleep(dt)`` returns False.
 
 The runner publishes a heartbeat on ``pad/status/<actor>`` every 0.5 s and a last one on stop,
 then undeclares everything and closes the session.
@@ -567,10 +567,10 @@ class Node:
 
     def keep_stops_graceful(self) -> None:
         """From now on a stop signal is graceful (``stopping``, then the loop's stop event), also
-        before :meth:`ready`: for an
-        actor whose start has side effects a stop must not cut short (the recorder's file: a
-        restarted one moves its predecessor's file aside and writes it back before it is ready).
-        Without it, a stop before ready ends the process at once (see :func:`serve`)."""
+        before :meth:`ready`: for an actor whose start has side effects a stop must not cut
+        short (the recorder's file: a restarted one moves its predecessor's file aside and
+        writes it back before it is ready). Without it, a stop before ready ends the process at
+        once (see :func:`serve`)."""
         if self._on_ready is not None:
             self._on_ready()
             self._on_ready = None
@@ -758,8 +758,8 @@ async def serve(run: RunFn, cfg: Any, *, name: str, kind: str, bus: BusConfig,
         node._signalled = True
         try:
             loop.call_soon_threadsafe(node.request_stop)
-        except RuntimeError:    # the loop has closed: the actor is ending anyway
-            pass
+        except RuntimeError:    # the loop has closed (serve's cleanup failed before it put the
+            pass                # old handlers back): the actor is ending anyway
 
     def graceful_stop() -> None:
         for sig in (signal.SIGINT, signal.SIGTERM):
