@@ -143,6 +143,21 @@ class FakeNode:
             yield key, hdr, msg
 
 
+class StopsAtRead(FakeNode):
+    """A FakeNode whose ``stopping`` turns true at its ``at``-th read (or on request), as a
+    stop signal that comes while the actor computes: ``reads`` counts how often it asked."""
+
+    def __init__(self, inputs: list[tuple[str, Any]], at: int, name: str = "fake"):
+        super().__init__(inputs, name)
+        self.at, self.reads = at, 0
+
+    @property
+    def stopping(self) -> bool:
+        self.reads += 1
+        self._stop = self._stop or self.reads >= self.at
+        return self._stop
+
+
 def run_actor(run, cfg, inputs: list[tuple[str, Any]], name: str = "fake",
               drain_takes_all: bool = False) -> FakeNode:
     """Run an actor to completion on scripted inputs; returns the node with its outputs."""

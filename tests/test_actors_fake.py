@@ -32,17 +32,14 @@ def test_counter_finds_gaps(tmp_path):
     assert stats["received"] == 4 and stats["gaps"] == 1
 
 
-def test_object_recognizer_works_off_scenes_held_for_the_templates_in_order():
-    """Scene clouds that come before the Lazy Susan views are held; once the views are in they
-    are recognized oldest first, and what arrives meanwhile — taken from the inbox between held
-    scenes, as a busy actor must (Zenoh's thread blocks on a full inbox) — waits behind them;
-    a bad payload among it is rejected and counted."""
-    from pad.actors import recognizers, sensors
+def _red_board_views_and_scene():
+    """The red board's Lazy Susan views (as the templates actor publishes them) and one scene
+    cloud with the board on the table."""
+    from pad.actors import sensors
     from pad.sims import rgbd
 
     views = run_actor(sensors.run_rgbd, sensors.Config(rgbd_mode="template",
                                                        objects="red board"), [])
-    templates = [("pad/sensor/templates", m) for _, m in views.outputs["pad/sensor/cloud"]]
     cam = rgbd.RGBDCamera(320, 240)
     T_wc = rgbd.scene_camera()
     try:
@@ -52,6 +49,18 @@ def test_object_recognizer_works_off_scenes_held_for_the_templates_in_order():
     finally:
         cam.close()
     scene = S.PointCloud(xyz=xyz, rgb=rgb, T_world_camera=T_wc, mode="scene", view=0)
+    return [m for _, m in views.outputs["pad/sensor/cloud"]], scene
+
+
+def test_object_recognizer_works_off_scenes_held_for_the_templates_in_order():
+    """Scene clouds that come before the Lazy Susan views are held; once the views are in they
+    are recognized oldest first, and what arrives meanwhile — taken from the inbox between held
+    scenes, as a busy actor must (Zenoh's thread blocks on a full inbox) — waits behind them;
+    a bad payload among it is rejected and counted."""
+    from pad.actors import recognizers
+
+    views, scene = _red_board_views_and_scene()
+    templates = [("pad/sensor/templates", m) for m in views]
     s = int(3e9)        # 3 s of sensor time apart: every scene is a scan of its own
     inputs = ([("pad/sensor/cloud", scene, 1 * s), ("pad/sensor/cloud", scene, 2 * s)]
               + [(k, m, 2 * s + i + 1) for i, (k, m) in enumerate(templates)]
@@ -72,35 +81,11 @@ def test_object_recognizer_stops_mid_scene_and_leaves_the_queued_scenes():
     """A stop is heard inside a scene's search (it asks ``stopping`` between templates) and the
     scenes still queued are not worked off: each costs seconds, and a Ctrl-C'd demo waited for
     them (6.7–12.4 s, the launcher killing the actor at 10 s)."""
-    from pad.actors import recognizers, sensors
-    from pad.sims import rgbd
+    from pad.actors import recognizers
+    from pad.testing import StopsAtRead as StopsAt
 
-    class StopsAt(FakeNode):
-        """``stopping`` turns true at its ``at``-th read (or on request)."""
-        def __init__(self, inputs, at):
-            super().__init__(inputs)
-            self.at, self.reads = at, 0
-
-        @property
-        def stopping(self):
-            self.reads += 1
-            if self.reads >= self.at:
-                self._stop = True
-            return self._stop
-
-    views = run_actor(sensors.run_rgbd, sensors.Config(rgbd_mode="template",
-                                                       objects="red board"), [])
-    templates = [("pad/sensor/templates", m, i) for i, (_, m)
-                 in enumerate(views.outputs["pad/sensor/cloud"])]
-    cam = rgbd.RGBDCamera(320, 240)
-    T_wc = rgbd.scene_camera()
-    try:
-        cam.add_object("red board")
-        cam.place("red board", [0.52, 0.06, rgbd.TABLE_HEIGHT], [0, 0, 0.34, 0.94])
-        xyz, rgb = cam.capture(T_wc, np.random.default_rng(1))
-    finally:
-        cam.close()
-    scene = S.PointCloud(xyz=xyz, rgb=rgb, T_world_camera=T_wc, mode="scene", view=0)
+    views, scene = _red_board_views_and_scene()
+    templates = [("pad/sensor/templates", m, i) for i, m in enumerate(views)]
     scenes = [("pad/sensor/cloud", scene, k * int(3e9)) for k in (1, 2, 3)]
     cfg = recognizers.ObjectsConfig(templates="red board")
     # never stopped: every scene recognized; the first scene alone says how often it asks

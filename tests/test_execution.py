@@ -147,18 +147,7 @@ def test_executor_actor_stopped_mid_step_halts_the_robot_and_leaves_the_queued_s
     from pad import schemas as S
     from pad.actors.executor import Config, run
     from pad.evals.execution import six_step_script
-    from pad.testing import FakeNode
-
-    class StopsAt(FakeNode):
-        def __init__(self, inputs, at):
-            super().__init__(inputs)
-            self.at, self.reads = at, 0
-
-        @property
-        def stopping(self):
-            self.reads += 1
-            self._stop = self._stop or self.reads >= self.at
-            return self._stop
+    from pad.testing import StopsAtRead as StopsAt
 
     steps = [S.ScriptStep(index=k, step_json=json.dumps(st.to_dict()), ok=True)
              for k, st in enumerate(six_step_script().steps[:2])]
