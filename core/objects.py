@@ -18,8 +18,10 @@ rest on the table, upright poses at a few turns and shifts, refined in the table
 refined by ICP; (5) hypothesis verification against the scene's depth: a template
 point hidden behind something nearer is occluded, not missing, while one with the table visible
 *behind* it contradicts the hypothesis. That is what tells a red board from a red block of another
-size, and keeps a partly covered board recognisable. Each cluster is explained greedily by its best
-verified hypotheses. Nothing here reads ground truth; the recognizer can and does fail.
+size, and keeps a partly covered board recognisable. Each cluster is explained greedily: the best
+verified hypothesis claims its points (points of another colour only on its surface: beside it
+they are another object), then every other verified one whose points are still free, and the
+search goes on in what is left. Nothing here reads ground truth; the recognizer can and does fail.
 
 Everything is seeded (the plane RANSAC and the feature RANSAC), so the same cloud gives the same
 detections.
@@ -67,6 +69,17 @@ class Template:
     @property
     def bounds(self) -> tuple[np.ndarray, np.ndarray]:
         return self.xyz.min(0), self.xyz.max(0)
+
+    @property
+    def low_top(self) -> float:
+        """[m] how low the object can look from above when its tall part is hidden: the 10th
+        percentile, over 1 cm cells of its footprint, of the highest point's height (a hammer
+        lying down: 2.7 cm, its handle; its head stands 8.8 cm)."""
+        cell = np.floor(self.xyz[:, :2] / 0.01).astype(int)
+        _, inv = np.unique(cell, axis=0, return_inverse=True)
+        tops = np.full(inv.max() + 1, -np.inf)
+        np.maximum.at(tops, inv.ravel(), self.xyz[:, 2])
+        return float(np.percentile(tops, 10))
 
 
 def _estimate_eps(xyz: np.ndarray, k: float = 4.0, floor: float = 0.003) -> float:
@@ -799,6 +812,7 @@ def recognize_with_memory(scene_xyz: np.ndarray, scene_rgb: np.ndarray,
         return [], SceneMemory()
     scene = _SceneDepth(xyz)
     templates = library.templates()
+    low_tops = [t.low_top for t in templates]
     sizes = np.bincount(labels[labels >= 0])
     use = (labels >= 0) & (sizes[np.maximum(labels, 0)] >= config.min_cluster)
     members = np.flatnonzero(use)
@@ -820,7 +834,8 @@ def recognize_with_memory(scene_xyz: np.ndarray, scene_rgb: np.ndarray,
         if found is not None:
             h, region = found
             labels_used = L[region[h.used]]
-            _claim(t, h, region, int(np.bincount(labels_used).argmax()), P, T_wc, free, out)
+            _claim(t, h, region, int(np.bincount(labels_used).argmax()), P, B, T_wc, free,
+                   out, config)
     for c in np.argsort(-sizes, kind="stable"):
         if sizes[c] < config.min_cluster:
             break
@@ -842,7 +857,7 @@ def recognize_with_memory(scene_xyz: np.ndarray, scene_rgb: np.ndarray,
             hist = np.bincount(B[seed_pts], minlength=pc.COLOR_DIM).astype(float)
             hist /= hist.sum()
             top = plane.height(P[seed_pts]).max()
-            best: tuple[Template, _Hypothesis, np.ndarray] | None = None
+            found: list[tuple[Template, _Hypothesis, np.ndarray]] = []
             cache: dict = {}
             regions: dict = {}
             for k, t in enumerate(templates):
@@ -856,21 +871,27 @@ def recognize_with_memory(scene_xyz: np.ndarray, scene_rgb: np.ndarray,
                 anchor = same & seed_pts[region]
                 if anchor.sum() < config.min_points:
                     continue
-                # far too big for what is there (occlusion hides parts, not three quarters)
+                # far too big for what is there (occlusion hides parts, not three quarters; a
+                # hand over a hammer's head leaves its handle, so the low part's height counts)
                 ext = np.ptp(P[region][same], axis=0).max()
-                if t.size.max() > 3 * ext + 0.03 or t.size[2] > 2 * top + 0.03:
+                if t.size.max() > 3 * ext + 0.03 or low_tops[k] > 2 * top + 0.03:
                     continue
                 if stop():
                     raise RecognitionStopped(f"stopped while searching cluster {int(c)}")
                 h = _hypotheses(t, P[region], C[region], B[region], same, anchor, plane, scene,
                                 config, seed + 1000 * int(c) + k, cache)
-                if h is not None and h.ok and (best is None or h.score > best[1].score):
-                    best = (t, h, region)
-            if best is None:
+                if h is not None and h.ok:
+                    found.append((t, h, region))
+            if not found:
                 empty.append(seed_world)
                 break
-            t, h, region = best
-            _claim(t, h, region, int(c), P, T_wc, free, out)
+            # the best claims its points; each other template verified here whose points are
+            # still free is another object of the cluster (a hammer merged with a wood planer
+            # into one cluster, found in it beside the planer: searched again from the leftover
+            # seed, its starts stood over the planer's remains)
+            for t, h, region in sorted(found, key=lambda f: -f[1].score):
+                if free[region[h.used]].mean() >= STILL_FREE:
+                    _claim(t, h, region, int(c), P, B, T_wc, free, out, config)
     dets = _suppress(out, library, T_wc)
     resting = []
     for d in dets:
@@ -879,6 +900,8 @@ def recognize_with_memory(scene_xyz: np.ndarray, scene_rgb: np.ndarray,
             resting.append((d.name, d.T_world_object))
     return dets, SceneMemory(tuple(resting), tuple(empty))
 
+
+STILL_FREE = 0.9     # a second object of one search: this share of its points not yet claimed
 
 SAME_SHARE = 0.1      # one point set in two scans: counts differ by at most this share, …
 SAME_CENTROID = 0.003 # [m] … centroids by at most this, …
@@ -901,18 +924,24 @@ def _same_points(a: np.ndarray, b: np.ndarray) -> bool:
 
 
 def _claim(t: Template, h: _Hypothesis, region: np.ndarray, cluster: int, P: np.ndarray,
-           T_wc: np.ndarray, free: np.ndarray, out: list[Detection]) -> None:
-    """Record hypothesis ``h`` of ``t`` as a detection and take its points out of ``free``."""
+           B: np.ndarray, T_wc: np.ndarray, free: np.ndarray, out: list[Detection],
+           cfg: RecognizerConfig) -> None:
+    """Record hypothesis ``h`` of ``t`` as a detection and take its points (``P``, colour bins
+    ``B``) out of ``free``."""
     used = region[h.used]
     T_wo = pc.settle(T_wc @ h.T)
     centroid = pc.transform(T_wc, P[used].mean(0, keepdims=True))[0]
     out.append(Detection(t.name, T_wo, round(h.score, 6), round(h.fitness, 9),
                          round(h.rmse, 12), np.round(centroid, 10), len(used),
                          round(h.visible, 9), round(h.explained, 9), cluster))
-    # everything near the placed template is its own (edges, noise), not another object
+    # its colours near the placed template are its own (edges, noise); a point of another
+    # colour is its own only on its surface (within :func:`_verify`'s "on"): one beside it is
+    # another object's (a grey nut under an occluding red board's edge: 3 voxels of the board
+    # are 2 cm, the whole nut)
     p = t.xyz @ h.T[:3, :3].T + h.T[:3, 3]
     d, _ = cKDTree(p).query(P, distance_upper_bound=3 * t.voxel)
-    free[np.isfinite(d)] = False
+    on = d < max(2.5 * cfg.sigma, 0.6 * t.voxel)
+    free[np.isfinite(d) & (_colour_mask(B, t) | on)] = False
 
 
 def _confirm(t: Template, T: np.ndarray, P: np.ndarray, B: np.ndarray, free: np.ndarray,
@@ -941,21 +970,24 @@ def _confirm(t: Template, T: np.ndarray, P: np.ndarray, B: np.ndarray, free: np.
 def _suppress(dets: list[Detection], library: TemplateLibrary, T_wc: np.ndarray
               ) -> list[Detection]:
     """Non-maximum suppression across clusters: a detection whose template, placed, lies mostly
-    (≥ 50 % of its points) within two voxels of a better detection's template is a piece of
-    that object (a drill's chuck is not a nut)."""
+    (≥ 50 % of its points) within two voxels of a better detection's template, and whose
+    template's colours are mostly (≥ 50 %) that one's, is a piece of that object (a drill's
+    chuck is not a nut; a grey nut under a red board's edge is a nut)."""
     dets = sorted(dets, key=lambda d: -d.score)
-    kept: list[tuple[Detection, cKDTree, float]] = []
+    kept: list[tuple[Detection, cKDTree, Template]] = []
     for d in dets:
         t = library.template(d.name)
         p = pc.transform(d.T_world_object, t.xyz)
         inside = False
-        for k, tree, v in kept:
-            dist, _ = tree.query(p, distance_upper_bound=2 * max(v, t.voxel))
+        for k, tree, tk in kept:
+            if t.color_hist[_colour_mask(np.arange(pc.COLOR_DIM), tk)].sum() < 0.5:
+                continue    # mostly not its colours: not a piece of it (a grey nut by a red board)
+            dist, _ = tree.query(p, distance_upper_bound=2 * max(tk.voxel, t.voxel))
             if np.isfinite(dist).mean() >= 0.5:
                 inside = True
                 break
         if not inside:
-            kept.append((d, cKDTree(p), t.voxel))
+            kept.append((d, cKDTree(p), t))
     return [k[0] for k in kept]
 
 
