@@ -29,8 +29,10 @@ from pad.sims import catalog
 #: elongated ones lie along the table's depth; 8: every object's centre on the table, the PAD
 #: actions' objects across the centre line where the acting side is full; 9: the torso bends over
 #: the table for what lies beyond the standing arm; 10: P(decided | true) from the object
-#: confusion re-measured at the current recognizer, stale since session 20 by one wrench scene)
-PROTOCOL = 10
+#: confusion re-measured at the current recognizer, stale since session 20 by one wrench scene;
+#: 11: that confusion re-measured after the recognizer's claims and height gate changed, session
+#: 35: the nut and the wrench no longer missed)
+PROTOCOL = 11
 #: assembly routines the high level's transitions are counted from (orders only), and those
 #: the training subject performs for its emissions
 ROUTINES = 500
