@@ -33,6 +33,10 @@ def test_templates_follow_the_view_protocol(world):
     assert np.median(top) == pytest.approx(0.02, abs=0.0015)                # its top face
     with pytest.raises(ValueError, match="no template for 'drill'"):
         lib.template("drill")
+    # how low an object can look with its tall part hidden: a hammer's handle, a board's top
+    hammer = lib.template("hammer")
+    assert hammer.low_top == pytest.approx(0.027, abs=0.005) and hammer.size[2] > 0.08
+    assert board.low_top == pytest.approx(0.02, abs=0.003)
 
 
 def test_recognizes_the_object_in_a_clean_scene(world):
