@@ -19,9 +19,9 @@ refined by ICP; (5) hypothesis verification against the scene's depth: a templat
 point hidden behind something nearer is occluded, not missing, while one with the table visible
 *behind* it contradicts the hypothesis. That is what tells a red board from a red block of another
 size, and keeps a partly covered board recognisable. Each cluster is explained greedily: the best
-verified hypothesis claims its points (points of another colour only on its surface: beside it
-they are another object), then every other verified one whose points are still free, and the
-search goes on in what is left. Nothing here reads ground truth; the recognizer can and does fail.
+verified hypothesis claims its points (points outside its colour mask only on its surface:
+beside it they are another object), then every other verified one whose points are still free,
+and the search goes on in what is left. Nothing here reads ground truth; the recognizer can and does fail.
 
 Everything is seeded (the plane RANSAC and the feature RANSAC), so the same cloud gives the same
 detections.
@@ -265,7 +265,7 @@ class RecognizerConfig:
     max_penetration: float = 0.0045 # the base may sink this far into the table (fit bias ~2 mm)
     min_color: float = 0.5          # Bhattacharyya coefficient of the explained colours
     min_points: int = 15            # scene points a detection must explain
-    max_per_cluster: int = 3        # objects explained per cluster, greedily
+    max_per_cluster: int = 3        # searches per cluster, each claiming what it verified
     min_color_presence: float = 0.2 # histogram intersection to try a template on a cluster
     upright_yaws: int = 8           # upright hypotheses for an asymmetric template
     ransac_iterations: int = 20_000
@@ -934,10 +934,11 @@ def _claim(t: Template, h: _Hypothesis, region: np.ndarray, cluster: int, P: np.
     out.append(Detection(t.name, T_wo, round(h.score, 6), round(h.fitness, 9),
                          round(h.rmse, 12), np.round(centroid, 10), len(used),
                          round(h.visible, 9), round(h.explained, 9), cluster))
-    # its colours near the placed template are its own (edges, noise); a point of another
-    # colour is its own only on its surface (within :func:`_verify`'s "on"): one beside it is
-    # another object's (a grey nut under an occluding red board's edge: 3 voxels of the board
-    # are 2 cm, the whole nut)
+    # its colours (its colour mask) near the placed template are its own (edges, noise); a
+    # point outside them is its own only on its surface (within :func:`_verify`'s "on"): one
+    # beside it is another object's (a grey nut under an occluding red board's edge: 3 voxels
+    # of the board are 2 cm, the whole nut). A template with any grey allows every grey, so a
+    # grey part beside a hammer's head is still taken to 3 voxels
     p = t.xyz @ h.T[:3, :3].T + h.T[:3, 3]
     d, _ = cKDTree(p).query(P, distance_upper_bound=3 * t.voxel)
     on = d < max(2.5 * cfg.sigma, 0.6 * t.voxel)

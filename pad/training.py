@@ -31,7 +31,7 @@ from pad.sims import catalog
 #: the table for what lies beyond the standing arm; 10: P(decided | true) from the object
 #: confusion re-measured at the current recognizer, stale since session 20 by one wrench scene;
 #: 11: that confusion re-measured after the recognizer's claims and height gate changed, session
-#: 35: the nut and the wrench no longer missed)
+#: 35: the nut and the wrench no longer missed in that run's scenes)
 PROTOCOL = 11
 #: assembly routines the high level's transitions are counted from (orders only), and those
 #: the training subject performs for its emissions
