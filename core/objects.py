@@ -29,6 +29,7 @@ detections.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 from typing import Callable
 
 import numpy as np
@@ -70,11 +71,12 @@ class Template:
     def bounds(self) -> tuple[np.ndarray, np.ndarray]:
         return self.xyz.min(0), self.xyz.max(0)
 
-    @property
+    @cached_property
     def low_top(self) -> float:
         """[m] how low the object can look from above when its tall part is hidden: the 10th
         percentile, over 1 cm cells of its footprint, of the highest point's height (a hammer
-        lying down: 2.7 cm, its handle; its head stands 8.8 cm)."""
+        lying down: 2.7 cm, its handle; its head stands 8.8 cm). Computed once a template (13
+        of them: 24 ms, which every scan paid before it was cached)."""
         cell = np.floor(self.xyz[:, :2] / 0.01).astype(int)
         _, inv = np.unique(cell, axis=0, return_inverse=True)
         tops = np.full(inv.max() + 1, -np.inf)
@@ -812,7 +814,6 @@ def recognize_with_memory(scene_xyz: np.ndarray, scene_rgb: np.ndarray,
         return [], SceneMemory()
     scene = _SceneDepth(xyz)
     templates = library.templates()
-    low_tops = [t.low_top for t in templates]
     sizes = np.bincount(labels[labels >= 0])
     use = (labels >= 0) & (sizes[np.maximum(labels, 0)] >= config.min_cluster)
     members = np.flatnonzero(use)
@@ -874,7 +875,7 @@ def recognize_with_memory(scene_xyz: np.ndarray, scene_rgb: np.ndarray,
                 # far too big for what is there (occlusion hides parts, not three quarters; a
                 # hand over a hammer's head leaves its handle, so the low part's height counts)
                 ext = np.ptp(P[region][same], axis=0).max()
-                if t.size.max() > 3 * ext + 0.03 or low_tops[k] > 2 * top + 0.03:
+                if t.size.max() > 3 * ext + 0.03 or t.low_top > 2 * top + 0.03:
                     continue
                 if stop():
                     raise RecognitionStopped(f"stopped while searching cluster {int(c)}")
@@ -975,20 +976,20 @@ def _suppress(dets: list[Detection], library: TemplateLibrary, T_wc: np.ndarray
     template's colours are mostly (≥ 50 %) that one's, is a piece of that object (a drill's
     chuck is not a nut; a grey nut under a red board's edge is a nut)."""
     dets = sorted(dets, key=lambda d: -d.score)
-    kept: list[tuple[Detection, cKDTree, Template]] = []
+    kept: list[tuple[Detection, cKDTree, float, np.ndarray]] = []   # …, voxel, colour mask
     for d in dets:
         t = library.template(d.name)
         p = pc.transform(d.T_world_object, t.xyz)
         inside = False
-        for k, tree, tk in kept:
-            if t.color_hist[_colour_mask(np.arange(pc.COLOR_DIM), tk)].sum() < 0.5:
+        for k, tree, v, allowed in kept:
+            if t.color_hist[allowed].sum() < 0.5:
                 continue    # mostly not its colours: not a piece of it (a grey nut by a red board)
-            dist, _ = tree.query(p, distance_upper_bound=2 * max(tk.voxel, t.voxel))
+            dist, _ = tree.query(p, distance_upper_bound=2 * max(v, t.voxel))
             if np.isfinite(dist).mean() >= 0.5:
                 inside = True
                 break
         if not inside:
-            kept.append((d, cKDTree(p), t))
+            kept.append((d, cKDTree(p), t.voxel, _colour_mask(np.arange(pc.COLOR_DIM), t)))
     return [k[0] for k in kept]
 
 

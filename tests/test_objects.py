@@ -145,14 +145,15 @@ def test_a_small_part_under_the_edge_of_a_board_of_another_colour_is_found(world
     """A red board laid across a grey nut (a fresh occlusion scene, `pad eval objects --seed 1`'s
     first nut scene, built again): the nut's seen points lie within 3 of the board's voxels, so a
     claim of everything near the board took them all, and a nut found beside the board was
-    suppressed as a piece of it. Another colour beside an object is another object."""
+    suppressed as a piece of it. A colour outside an object's colour mask, beside it, is another
+    object."""
     cam, _ = world
     lib = EO.build_library(cam, ("red board", "nut"), np.random.default_rng([1, 0]))
     nut, board = [0.6181, -0.0324, rgbd.TABLE_HEIGHT], [0.6095, -0.0827, 0.911]
     cam.add_object("nut")
     cam.add_object("red board", "occluder")
-    cam.place("nut", nut, [0, 0, np.sin(-0.4854 / 2), np.cos(-0.4854 / 2)])
-    cam.place("occluder", board, [0, 0, np.sin(0.1773 / 2), np.cos(0.1773 / 2)])
+    cam.place("nut", nut, EO._quat_z(-0.4854))
+    cam.place("occluder", board, EO._quat_z(0.1773))
     T_wc = rgbd.scene_camera()
     try:
         xyz, rgb = cam.capture(T_wc, np.random.default_rng(2))
