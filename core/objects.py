@@ -655,7 +655,11 @@ def _start_scores(t: Template, starts: list[np.ndarray], scene: _SceneDepth, tol
                   ) -> list[float]:
     """How well the scene's depth agrees with template ``t`` at each pose of ``starts``: its
     keypoints that face the sensor and are supported, minus twice those the sensor sees
-    through (every start's points classified in one call)."""
+    through (every start's points classified in one call). The tolerance is twice ``tol``
+    (a start is not refined yet), but at most half the template's height: an 8 mm wrench
+    placed over bare table is within 1 cm of the table everywhere, so every start over the
+    table scored as well as the right one (the true pose 133, twelve wrong ones 157–163) and
+    the three kept were all wrong (`pad eval objects --seed 3`'s occluded wrenches)."""
     step = max(1, len(t.down.points) // 300)
     src, nrm = np.asarray(t.down.points)[::step], np.asarray(t.down.normals)[::step]
     pts, owner = [], []
@@ -664,7 +668,7 @@ def _start_scores(t: Template, starts: list[np.ndarray], scene: _SceneDepth, tol
         p = p[np.einsum("ij,ij->i", nrm @ T[:3, :3].T, p) < 0]
         pts.append(p)
         owner.append(np.full(len(p), k))
-    cls = scene.classify(np.concatenate(pts), 2 * tol)
+    cls = scene.classify(np.concatenate(pts), min(2 * tol, 0.5 * float(t.size[2])))
     owner = np.concatenate(owner)
     good = np.bincount(owner[cls == 0], minlength=len(starts))
     bad = np.bincount(owner[cls == 1], minlength=len(starts))

@@ -1,5 +1,6 @@
 """3D object recognition (4.3.1, 5.4.1) and its calibration into P(O | ψ_o) (Eq. 3.4, 4.9)."""
 import numpy as np
+import open3d as o3d
 import pytest
 
 from pad.core import objects as OB
@@ -367,3 +368,43 @@ def test_kabsch_2d_is_the_svd_solution_without_its_reflection():
     R = np.array([[np.cos(0.7), -np.sin(0.7)], [np.sin(0.7), np.cos(0.7)]])
     ang, got_R, t = OB._kabsch_2d(a, a @ R.T + [0.1, -0.2])
     assert np.isclose(ang, 0.7) and np.allclose(t, [0.1, -0.2])
+
+
+def test_start_scores_tell_a_thin_part_from_the_bare_table_beside_it():
+    """:func:`_start_scores` on arrays: an 8 mm plate (a wrench's height) lying on a table seen
+    from 45° above. Its true pose must score well above the same pose moved onto bare table;
+    at a tolerance above its height (1 cm, twice the depth tolerance) the table 8 mm below the
+    moved plate counted as support, and both scored alike."""
+    z = np.array([0.0, -np.sqrt(0.5), -np.sqrt(0.5)])       # table normal, camera frame
+    ex = np.array([1.0, 0.0, 0.0])
+    ey = np.cross(z, ex)
+    c0 = np.array([0.0, 0.0, 0.9])
+    g = np.arange(-0.25, 0.25, 0.002)
+    u, v = (a.ravel() for a in np.meshgrid(g, g))
+    under = (np.abs(u) < 0.09) & (np.abs(v) < 0.02)
+    table = c0 + u[~under, None] * ex + v[~under, None] * ey
+    top = c0 + u[under, None] * ex + v[under, None] * ey + 0.008 * z
+    scene = OB._SceneDepth(np.concatenate([table, top]))
+    # the plate's template: its top and its four sides, outward normals
+    gu, gv = np.arange(-0.09, 0.0901, 0.0025), np.arange(-0.02, 0.0201, 0.0025)
+    tu, tv = (a.ravel() for a in np.meshgrid(gu, gv))
+    parts = [(np.stack([tu, tv, np.full_like(tu, 0.008)], 1), [0, 0, 1])]
+    for h in (0.002, 0.006):
+        parts += [(np.stack([gu, np.full_like(gu, s * 0.02), np.full_like(gu, h)], 1), [0, s, 0])
+                  for s in (-1, 1)]
+        parts += [(np.stack([np.full_like(gv, s * 0.09), gv, np.full_like(gv, h)], 1), [s, 0, 0])
+                  for s in (-1, 1)]
+    xyz = np.concatenate([p for p, _ in parts])
+    normals = np.concatenate([np.tile(n, (len(p), 1)) for p, n in parts]).astype(float)
+    down = pc.to_o3d(xyz, np.zeros((len(xyz), 3), np.uint8))
+    down.normals = o3d.utility.Vector3dVector(normals)
+    t = OB.Template("plate", xyz, np.zeros((len(xyz), 3), np.uint8), normals, 0.005, 4,
+                    np.ones(pc.COLOR_DIM) / pc.COLOR_DIM, False, down)
+    T_true = np.eye(4)
+    T_true[:3, :3] = np.stack([ex, ey, z], 1)
+    T_true[:3, 3] = c0
+    beside = T_true.copy()
+    beside[:3, 3] += 0.06 * ey
+    tol = OB.RecognizerConfig().depth_tolerance
+    right, wrong = OB._start_scores(t, [T_true, beside], scene, tol)
+    assert right > 50 and wrong < 0.5 * right, (right, wrong)
