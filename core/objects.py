@@ -692,19 +692,24 @@ def _planar_icp(t: Template, tree: cKDTree, target: np.ndarray, T: np.ndarray,
                 plane: pc.Plane, iterations: int = 20) -> tuple[np.ndarray, float]:
     """ICP in the table's plane (x, y and the turn about the normal; the base stays on the
     table): point-to-point correspondences within 3 then 1.2 voxels, a 2D Kabsch step each
-    iteration. Returns (pose, share of template keypoints with a correspondence within 1.2
-    voxels)."""
+    iteration. Only the keypoints that face the sensor at the current pose are matched: the
+    scene holds one side of an object, and the far side's keypoints, matched to the near
+    side's points, pulled the template towards the sensor by its thickness and turned it (a
+    G clamp started 0.6 cm from its pose in a clean scene refined to visible 0.56 and was
+    missed; matching its facing side, it refines to visible 0.89). Returns (pose, share of all
+    template keypoints with a correspondence within 1.2 voxels)."""
     z = plane.normal
     ex = np.cross([0.0, 1.0, 0.0], z)
     if np.linalg.norm(ex) < 1e-6:
         ex = np.cross([1.0, 0.0, 0.0], z)
     ex /= np.linalg.norm(ex)
     F2 = np.stack([ex, np.cross(z, ex)], 1)            # the table's x, y axes, camera frame
-    src = np.asarray(t.down.points)
+    src, nrm = np.asarray(t.down.points), np.asarray(t.down.normals)
     T = T.copy()
     for it in range(iterations):
         radius = (3.0 if it < iterations // 2 else 1.2) * t.voxel
         p = src @ T[:3, :3].T + T[:3, 3]
+        p = p[np.einsum("ij,ij->i", nrm @ T[:3, :3].T, p) < 0]     # facing the sensor
         d, i = tree.query(p, distance_upper_bound=radius)
         ok = np.isfinite(d)
         if ok.sum() < 3:

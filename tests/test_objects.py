@@ -2,6 +2,7 @@
 import numpy as np
 import open3d as o3d
 import pytest
+from scipy.spatial import cKDTree
 
 from pad.core import objects as OB
 from pad.core import pointcloud as pc
@@ -408,3 +409,43 @@ def test_start_scores_tell_a_thin_part_from_the_bare_table_beside_it():
     tol = OB.RecognizerConfig().depth_tolerance
     right, wrong = OB._start_scores(t, [T_true, beside], scene, tol)
     assert right > 50 and wrong < 0.5 * right, (right, wrong)
+
+
+def test_planar_icp_matches_the_side_the_sensor_sees():
+    """:func:`_planar_icp` on arrays: a 14 × 2.6 × 20 cm slab (a G clamp's size) standing on a
+    table seen from 45° above; the scene holds only its sides that face the sensor. From a
+    start 6 mm and 4° off it must refine to within 3 mm and 1°: matching the far side's
+    keypoints too (to the near side's points) left it 2.2° turned."""
+    g = np.linspace(-0.5, 0.5, 41)
+    faces = []
+    for axis in range(3):
+        for sign in (-1, 1):
+            u, v = np.meshgrid(g, g)
+            p = np.zeros((u.size, 3))
+            p[:, axis] = 0.5 * sign
+            p[:, [a for a in range(3) if a != axis]] = np.stack([u.ravel(), v.ravel()], 1)
+            n = np.zeros_like(p)
+            n[:, axis] = sign
+            faces.append((p, n))
+    xyz = np.concatenate([p for p, _ in faces]) * [0.14, 0.026, 0.2] + [0, 0, 0.1]
+    normals = np.concatenate([n for _, n in faces])
+    down = pc.to_o3d(xyz, np.zeros((len(xyz), 3), np.uint8))
+    down.normals = o3d.utility.Vector3dVector(normals)
+    t = OB.Template("slab", xyz, np.zeros((len(xyz), 3), np.uint8), normals, 0.006, 4,
+                    np.ones(pc.COLOR_DIM) / pc.COLOR_DIM, False, down)
+    z = np.array([0.0, -np.sqrt(0.5), -np.sqrt(0.5)])        # table normal, camera frame
+    x = np.array([np.cos(0.3), np.sin(0.3) * np.sqrt(0.5), -np.sin(0.3) * np.sqrt(0.5)])
+    T_true = np.eye(4)
+    T_true[:3, :3] = np.stack([x, np.cross(z, x), z], 1)
+    T_true[:3, 3] = [0.0, 0.0, 0.9]
+    plane = pc.Plane(z, -float(z @ T_true[:3, 3]), 0)
+    p = xyz @ T_true[:3, :3].T + T_true[:3, 3]
+    seen = p[np.einsum("ij,ij->i", normals @ T_true[:3, :3].T, p) < 0]
+    a = np.radians(4.0)
+    turn = np.eye(4)
+    turn[:3, :3] = np.array([[np.cos(a), -np.sin(a), 0], [np.sin(a), np.cos(a), 0], [0, 0, 1]])
+    start = T_true @ turn
+    start[:3, 3] += 0.006 * x
+    T, _ = OB._planar_icp(t, cKDTree(seen), seen, start, plane)
+    assert np.linalg.norm(T[:3, 3] - T_true[:3, 3]) < 0.003
+    assert np.degrees(np.arccos(np.clip((np.trace(T[:3, :3].T @ T_true[:3, :3]) - 1) / 2, -1, 1))) < 1.0
