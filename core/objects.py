@@ -656,8 +656,9 @@ def _start_scores(t: Template, starts: list[np.ndarray], scene: _SceneDepth, tol
     """How well the scene's depth agrees with template ``t`` at each pose of ``starts``: its
     keypoints that face the sensor and are supported, minus twice those the sensor sees
     through (every start's points classified in one call). The tolerance is twice ``tol``
-    (a start is not refined yet), but at most half the template's height: an 8 mm wrench
-    placed over bare table is within 1 cm of the table everywhere, so every start over the
+    (a start is not refined yet; :func:`_slide`'s poses are, and are scored alike), but at
+    most half the height of the template's top above its base: a wrench (its top 1.2 cm up)
+    placed over bare table was within 1 cm of the table everywhere, so every start over the
     table scored as well as the right one (the true pose 133, twelve wrong ones 157–163) and
     the three kept were all wrong (`pad eval objects --seed 3`'s occluded wrenches)."""
     step = max(1, len(t.down.points) // 300)
@@ -668,7 +669,8 @@ def _start_scores(t: Template, starts: list[np.ndarray], scene: _SceneDepth, tol
         p = p[np.einsum("ij,ij->i", nrm @ T[:3, :3].T, p) < 0]
         pts.append(p)
         owner.append(np.full(len(p), k))
-    cls = scene.classify(np.concatenate(pts), min(2 * tol, 0.5 * float(t.size[2])))
+    top = float(t.bounds[1][2])          # the object frame's origin is its base's centre
+    cls = scene.classify(np.concatenate(pts), min(2 * tol, 0.5 * max(top, tol)))
     owner = np.concatenate(owner)
     good = np.bincount(owner[cls == 0], minlength=len(starts))
     bad = np.bincount(owner[cls == 1], minlength=len(starts))
