@@ -694,12 +694,15 @@ def _planar_icp(t: Template, tree: cKDTree, target: np.ndarray, T: np.ndarray,
                 plane: pc.Plane, iterations: int = 20) -> tuple[np.ndarray, float]:
     """ICP in the table's plane (x, y and the turn about the normal; the base stays on the
     table): point-to-point correspondences within 3 then 1.2 voxels, a 2D Kabsch step each
-    iteration. Only the keypoints that face the sensor at the current pose are matched: the
-    scene holds one side of an object, and the far side's keypoints, matched to the near
-    side's points, pulled the template towards the sensor by its thickness and turned it (a
-    G clamp started 0.6 cm from its pose in a clean scene refined to visible 0.56 and was
-    missed; matching its facing side, it refines to visible 0.89). Returns (pose, share of all
-    template keypoints with a correspondence within 1.2 voxels)."""
+    iteration, each half until it converges. The wide half matches every keypoint (the whole
+    shape settles the turn), the fine half only those that face the sensor at the current
+    pose: the scene holds one side of an object, and the far side's keypoints, matched to the
+    near side's points, turned a G clamp started 0.6 cm from its pose in a clean scene to
+    visible 0.56, missed (its seen side alone: visible 0.89). Matching only the seen side in
+    both halves lost three boards and a screwdriver found before, whose starts were 16° off;
+    and a wide half that converged used to end the refinement before the fine half ran.
+    Returns (pose, share of all template keypoints with a correspondence within 1.2
+    voxels)."""
     z = plane.normal
     ex = np.cross([0.0, 1.0, 0.0], z)
     if np.linalg.norm(ex) < 1e-6:
@@ -708,21 +711,22 @@ def _planar_icp(t: Template, tree: cKDTree, target: np.ndarray, T: np.ndarray,
     F2 = np.stack([ex, np.cross(z, ex)], 1)            # the table's x, y axes, camera frame
     src, nrm = np.asarray(t.down.points), np.asarray(t.down.normals)
     T = T.copy()
-    for it in range(iterations):
-        radius = (3.0 if it < iterations // 2 else 1.2) * t.voxel
-        p = src @ T[:3, :3].T + T[:3, 3]
-        p = p[np.einsum("ij,ij->i", nrm @ T[:3, :3].T, p) < 0]     # facing the sensor
-        d, i = tree.query(p, distance_upper_bound=radius)
-        ok = np.isfinite(d)
-        if ok.sum() < 3:
-            break
-        ang, R2, t2 = _kabsch_2d(p[ok] @ F2, target[i[ok]] @ F2)
-        step = np.eye(4)
-        step[:3, :3] += F2 @ (R2 - np.eye(2)) @ F2.T
-        step[:3, 3] = F2 @ t2
-        T = step @ T
-        if np.abs(t2).max() < 1e-5 and abs(ang) < 1e-5:
-            break
+    for fine in (False, True):
+        for it in range(iterations // 2):
+            p = src @ T[:3, :3].T + T[:3, 3]
+            if fine:                                                # the seen side
+                p = p[np.einsum("ij,ij->i", nrm @ T[:3, :3].T, p) < 0]
+            d, i = tree.query(p, distance_upper_bound=(1.2 if fine else 3.0) * t.voxel)
+            ok = np.isfinite(d)
+            if ok.sum() < 3:
+                break
+            ang, R2, t2 = _kabsch_2d(p[ok] @ F2, target[i[ok]] @ F2)
+            step = np.eye(4)
+            step[:3, :3] += F2 @ (R2 - np.eye(2)) @ F2.T
+            step[:3, 3] = F2 @ t2
+            T = step @ T
+            if np.abs(t2).max() < 1e-5 and abs(ang) < 1e-5:
+                break
     p = src @ T[:3, :3].T + T[:3, 3]
     d, _ = tree.query(p, distance_upper_bound=1.2 * t.voxel)
     return T, float(np.isfinite(d).mean())
