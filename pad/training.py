@@ -31,8 +31,10 @@ from pad.sims import catalog
 #: the table for what lies beyond the standing arm; 10: P(decided | true) from the object
 #: confusion re-measured at the current recognizer, stale since session 20 by one wrench scene;
 #: 11: that confusion re-measured after the recognizer's claims and height gate changed, session
-#: 35: the nut and the wrench no longer missed in that run's scenes)
-PROTOCOL = 11
+#: 35: the nut and the wrench no longer missed in that run's scenes; 12: re-measured after the
+#: start scores' thin-part tolerance and the planar ICP's seen-side half, session 36: the drill
+#: and the G clamp no longer missed)
+PROTOCOL = 12
 #: assembly routines the high level's transitions are counted from (orders only), and those
 #: the training subject performs for its emissions
 ROUTINES = 500
