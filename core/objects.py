@@ -712,7 +712,7 @@ def _planar_icp(t: Template, tree: cKDTree, target: np.ndarray, T: np.ndarray,
     src, nrm = np.asarray(t.down.points), np.asarray(t.down.normals)
     T = T.copy()
     for fine in (False, True):
-        for it in range(iterations // 2):
+        for _ in range(iterations // 2):
             p = src @ T[:3, :3].T + T[:3, 3]
             if fine:                                                # the seen side
                 p = p[np.einsum("ij,ij->i", nrm @ T[:3, :3].T, p) < 0]
