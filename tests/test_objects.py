@@ -24,6 +24,34 @@ def _near(det: OB.Detection, pos, tol=0.01) -> bool:
     return np.linalg.norm(det.position[:2] - np.asarray(pos)[:2]) < tol
 
 
+def _box(size, per_side: int) -> tuple[np.ndarray, np.ndarray]:
+    """A box of ``size`` standing on z = 0 (its base's centre at the origin): a grid of
+    ``per_side`` × ``per_side`` points on each of its six faces, and their outward normals."""
+    g = np.linspace(-0.5, 0.5, per_side)
+    faces = []
+    for axis in range(3):
+        for sign in (-1, 1):
+            u, v = np.meshgrid(g, g)
+            p = np.zeros((u.size, 3))
+            p[:, axis] = 0.5 * sign
+            p[:, [a for a in range(3) if a != axis]] = np.stack([u.ravel(), v.ravel()], 1)
+            n = np.zeros_like(p)
+            n[:, axis] = sign
+            faces.append((p, n))
+    size = np.asarray(size, float)
+    xyz = np.concatenate([p for p, _ in faces]) * size + [0, 0, size[2] / 2]
+    return xyz, np.concatenate([n for _, n in faces])
+
+
+def _array_template(name: str, xyz: np.ndarray, normals: np.ndarray, voxel: float
+                    ) -> OB.Template:
+    """A template made from arrays, its keypoints (``down``) the points themselves."""
+    down = pc.to_o3d(xyz, np.zeros((len(xyz), 3), np.uint8))
+    down.normals = o3d.utility.Vector3dVector(normals)
+    return OB.Template(name, xyz, np.zeros((len(xyz), 3), np.uint8), normals, voxel, 4,
+                       np.ones(pc.COLOR_DIM) / pc.COLOR_DIM, False, down)
+
+
 def test_templates_follow_the_view_protocol(world):
     _, lib = world
     assert lib.names == list(NAMES)
@@ -90,22 +118,8 @@ def test_upright_starts_put_the_seen_side_over_the_cluster():
     """:func:`_seen_over`: a box seen from one side is placed so that its sensor-facing points'
     centroid lies over the cluster's, in the table's plane (not its middle over that
     centroid)."""
-    g = np.linspace(-0.5, 0.5, 11)
-    faces = []
-    for axis in range(3):                       # a 0.2 × 0.1 × 0.3 box's six faces
-        for sign in (-1, 1):
-            u, v = np.meshgrid(g, g)
-            p = np.zeros((u.size, 3))
-            p[:, axis] = 0.5 * sign
-            p[:, [a for a in range(3) if a != axis]] = np.stack([u.ravel(), v.ravel()], 1)
-            n = np.zeros_like(p)
-            n[:, axis] = sign
-            faces.append((p, n))
-    half = np.array([0.2, 0.1, 0.3])
-    xyz = np.concatenate([p for p, _ in faces]) * half + [0, 0, 0.15]
-    normals = np.concatenate([n for _, n in faces])
-    t = OB.Template("box", xyz, np.zeros((len(xyz), 3), np.uint8), normals, 0.01, 4,
-                    np.ones(pc.COLOR_DIM) / pc.COLOR_DIM, False)
+    xyz, normals = _box([0.2, 0.1, 0.3], 11)
+    t = _array_template("box", xyz, normals, 0.01)
     z = np.array([0.0, -np.sqrt(0.5), -np.sqrt(0.5)])      # table normal in the camera frame
     T_true = np.eye(4)
     T_true[:3, :3] = np.stack([[1.0, 0, 0], np.cross(z, [1.0, 0, 0]), z], 1)
@@ -397,10 +411,7 @@ def test_start_scores_tell_a_thin_part_from_the_bare_table_beside_it():
                   for s in (-1, 1)]
     xyz = np.concatenate([p for p, _ in parts])
     normals = np.concatenate([np.tile(n, (len(p), 1)) for p, n in parts]).astype(float)
-    down = pc.to_o3d(xyz, np.zeros((len(xyz), 3), np.uint8))
-    down.normals = o3d.utility.Vector3dVector(normals)
-    t = OB.Template("plate", xyz, np.zeros((len(xyz), 3), np.uint8), normals, 0.005, 4,
-                    np.ones(pc.COLOR_DIM) / pc.COLOR_DIM, False, down)
+    t = _array_template("plate", xyz, normals, 0.005)
     T_true = np.eye(4)
     T_true[:3, :3] = np.stack([ex, ey, z], 1)
     T_true[:3, 3] = c0
@@ -416,23 +427,8 @@ def test_planar_icp_matches_the_side_the_sensor_sees():
     table seen from 45° above; the scene holds only its sides that face the sensor. From a
     start 6 mm and 4° off it must refine to within 3 mm and 1°: matching the far side's
     keypoints too (to the near side's points) left it 2.2° turned."""
-    g = np.linspace(-0.5, 0.5, 41)
-    faces = []
-    for axis in range(3):
-        for sign in (-1, 1):
-            u, v = np.meshgrid(g, g)
-            p = np.zeros((u.size, 3))
-            p[:, axis] = 0.5 * sign
-            p[:, [a for a in range(3) if a != axis]] = np.stack([u.ravel(), v.ravel()], 1)
-            n = np.zeros_like(p)
-            n[:, axis] = sign
-            faces.append((p, n))
-    xyz = np.concatenate([p for p, _ in faces]) * [0.14, 0.026, 0.2] + [0, 0, 0.1]
-    normals = np.concatenate([n for _, n in faces])
-    down = pc.to_o3d(xyz, np.zeros((len(xyz), 3), np.uint8))
-    down.normals = o3d.utility.Vector3dVector(normals)
-    t = OB.Template("slab", xyz, np.zeros((len(xyz), 3), np.uint8), normals, 0.006, 4,
-                    np.ones(pc.COLOR_DIM) / pc.COLOR_DIM, False, down)
+    xyz, normals = _box([0.14, 0.026, 0.2], 41)
+    t = _array_template("slab", xyz, normals, 0.006)
     z = np.array([0.0, -np.sqrt(0.5), -np.sqrt(0.5)])        # table normal, camera frame
     x = np.array([np.cos(0.3), np.sin(0.3) * np.sqrt(0.5), -np.sin(0.3) * np.sqrt(0.5)])
     T_true = np.eye(4)
